@@ -1,0 +1,151 @@
+"""The data contract: snapshot files, event tables and run metadata on disk.
+
+Everything that touches the file system for the science lives here, so the
+engines and the analysis stay pure.  Every write goes to a temporary file in
+the destination folder and is renamed into place, so a reader never sees a
+half-written file under its final name, and the same content always gives the
+same bytes (zip members carry a fixed timestamp).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from engine_api import Snapshot
+
+__all__ = [
+    "EVENT_COLUMNS",
+    "atomic_write_bytes",
+    "read_events",
+    "read_json",
+    "read_npz",
+    "read_snapshot",
+    "snapshot_arrays",
+    "write_events",
+    "write_json",
+    "write_npz",
+    "write_snapshot",
+]
+
+#: Columns of ``avalanches.parquet``, in order, with their dtypes.
+EVENT_COLUMNS: dict[str, str] = {
+    "event": "int64",
+    "removed": "int64",
+    "size": "int64",
+    "grains": "int64",
+    "lifetime": "int64",
+    "packing_fraction": "float64",
+}
+
+_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "wb") as handle:
+        handle.write(data)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
+    """The bytes of an ``.npz`` archive of ``arrays``, identical for identical input.
+
+    ``numpy.savez`` stamps each member with the current time; this writer
+    stamps 1980-01-01 so that a file's bytes depend on its content alone.
+    """
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, mode="w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for name, value in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.asanyarray(value), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            archive.writestr(info, member.getvalue())
+    return buffer.getvalue()
+
+
+def write_npz(path: str | os.PathLike[str], arrays: Mapping[str, Any]) -> None:
+    atomic_write_bytes(path, npz_bytes(arrays))
+
+
+def read_npz(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as data:
+        return {name: data[name] for name in data.files}
+
+
+def snapshot_arrays(snapshot: Snapshot) -> dict[str, np.ndarray]:
+    """The arrays of the snapshot file format (see ``shared/design.md``)."""
+    return {
+        "x": snapshot.x,
+        "y": snapshot.y,
+        "radius": np.float64(snapshot.radius),
+        "width": np.float64(snapshot.width),
+        "boundary": np.str_(snapshot.boundary),
+        "support_left": snapshot.support_left,
+        "support_right": snapshot.support_right,
+        "source": np.str_(snapshot.source),
+        "lattice": np.bool_(snapshot.lattice),
+    }
+
+
+def write_snapshot(path: str | os.PathLike[str], snapshot: Snapshot) -> None:
+    write_npz(path, snapshot_arrays(snapshot))
+
+
+def read_snapshot(path: str | os.PathLike[str]) -> Snapshot:
+    data = read_npz(path)
+    return Snapshot(
+        x=data["x"],
+        y=data["y"],
+        radius=float(data["radius"]),
+        width=float(data["width"]),
+        boundary=str(data["boundary"]),
+        support_left=data["support_left"],
+        support_right=data["support_right"],
+        source=str(data["source"]),
+        lattice=bool(data["lattice"]),
+    )
+
+
+def events_table_bytes(columns: Mapping[str, np.ndarray]) -> bytes:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    arrays = [pa.array(np.asarray(columns[name], dtype=dtype)) for name, dtype in EVENT_COLUMNS.items()]
+    table = pa.Table.from_arrays(arrays, names=list(EVENT_COLUMNS))
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd", write_statistics=True)
+    return sink.getvalue().to_pybytes()
+
+
+def write_events(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray]) -> None:
+    """Write the event table (``avalanches.parquet``) atomically."""
+    atomic_write_bytes(path, events_table_bytes(columns))
+
+
+def read_events(path: str | os.PathLike[str]):
+    """The event table as a ``pandas.DataFrame``."""
+    import pandas as pd
+
+    return pd.read_parquet(path)
+
+
+def write_json(path: str | os.PathLike[str], payload: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(payload, indent=2, sort_keys=True) + "\n").encode())
+
+
+def read_json(path: str | os.PathLike[str]) -> Any:
+    return json.loads(Path(path).read_text())

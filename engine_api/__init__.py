@@ -1,0 +1,180 @@
+"""The in-memory types every engine returns, and the shape every engine has.
+
+The three sources of packings (the disc pseudo-dynamics and the lattice
+automata in :mod:`pseudo`, the rigid-body reference in :mod:`reference`) know
+nothing of each other, of files or of plots.  They meet here: each returns a
+:class:`Snapshot` of its configuration and an :class:`Event` per perturbation,
+and each is a :class:`Pile`, so that one driver (:mod:`comparison.run`) runs
+any of them and one analysis (:mod:`comparison`) measures them alike.
+
+Conventions
+-----------
+Lengths are in units of the cell of the search grid.  For discs the default
+radius is ``R = 1/sqrt(2) + 1e-6`` (one disc centre per cell at most, so the
+24 neighbouring cells hold every possible contact; Manna and Khakhar 1998).
+For the lattice automata ``x`` and ``y`` are integer site coordinates and the
+radius is 0.5.  The floor is the line ``y = 0``.
+
+Support codes, used in ``support_left`` / ``support_right``:
+
+* ``>= 0``: index of the supporting grain,
+* ``SUPPORT_FLOOR = -1``: the floor,
+* ``SUPPORT_WALL = -2``: a side wall,
+* ``SUPPORT_NONE = -3``: nothing on that side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = [
+    "BOUNDARIES",
+    "SUPPORT_FLOOR",
+    "SUPPORT_NONE",
+    "SUPPORT_WALL",
+    "Event",
+    "Pile",
+    "Snapshot",
+]
+
+SUPPORT_FLOOR = -1
+SUPPORT_WALL = -2
+SUPPORT_NONE = -3
+
+BOUNDARIES = ("periodic", "walls")
+
+
+def _as_array(value: Any, dtype: Any, name: str, n: int | None = None) -> np.ndarray:
+    array = np.ascontiguousarray(value, dtype=dtype)
+    if array.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {array.shape}")
+    if n is not None and array.shape[0] != n:
+        raise ValueError(f"{name} must have length {n}, got {array.shape[0]}")
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """A configuration of grains at rest (or at any moment the engine is asked).
+
+    Parameters
+    ----------
+    x, y : ndarray of float64, shape (N,)
+        Centres, in cell units.  For a periodic bin ``0 <= x < width``.
+    radius : float
+        Grain radius in cell units (0.5 for the lattice automata).
+    width : float
+        Width L of the bin in cell units.
+    boundary : {"periodic", "walls"}
+        Side boundary.
+    support_left, support_right : ndarray of int64, shape (N,)
+        Supporting grain on each side, or one of the ``SUPPORT_*`` codes.
+    source : str
+        Which engine made it (``"pseudo"``, ``"lattice-a"``, ``"lattice-b"``,
+        ``"reference"``, or anything a user builds by hand).
+    lattice : bool
+        True for the lattice automata: ``x``, ``y`` are integer site coordinates.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    radius: float
+    width: float
+    boundary: str
+    support_left: np.ndarray
+    support_right: np.ndarray
+    source: str
+    lattice: bool = False
+
+    def __post_init__(self) -> None:
+        x = _as_array(self.x, np.float64, "x")
+        n = x.shape[0]
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "y", _as_array(self.y, np.float64, "y", n))
+        object.__setattr__(
+            self, "support_left", _as_array(self.support_left, np.int64, "support_left", n)
+        )
+        object.__setattr__(
+            self, "support_right", _as_array(self.support_right, np.int64, "support_right", n)
+        )
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
+        if not self.radius > 0:
+            raise ValueError(f"radius must be positive, got {self.radius}")
+        if not self.width > 0:
+            raise ValueError(f"width must be positive, got {self.width}")
+        object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "width", float(self.width))
+        object.__setattr__(self, "lattice", bool(self.lattice))
+        object.__setattr__(self, "source", str(self.source))
+
+    @property
+    def n(self) -> int:
+        """Number of grains."""
+        return int(self.x.shape[0])
+
+    @property
+    def periodic(self) -> bool:
+        return self.boundary == "periodic"
+
+
+@dataclass(frozen=True)
+class Event:
+    """What one perturbation did: a floor grain removed, the avalanche, re-deposition.
+
+    Parameters
+    ----------
+    removed : int
+        Index of the grain taken from the floor (it keeps its index when it is
+        re-deposited on the top surface).
+    size : int
+        Total number of grain displacements (moves) during the avalanche.
+    grains : int
+        Number of distinct grains that moved.
+    lifetime : int
+        Number of time steps with at least one move.
+    moved : ndarray of int64
+        Indices of the distinct grains that moved (for pictures such as the
+        paper's Fig. 1; not written to the event table).
+    removed_xy, replaced_xy : tuple of float
+        Where the removed grain was taken from and where it was re-deposited.
+    """
+
+    removed: int
+    size: int
+    grains: int
+    lifetime: int
+    moved: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    removed_xy: tuple[float, float] = (np.nan, np.nan)
+    replaced_xy: tuple[float, float] = (np.nan, np.nan)
+
+    COLUMNS: ClassVar[tuple[str, ...]] = ("removed", "size", "grains", "lifetime")
+
+
+@runtime_checkable
+class Pile(Protocol):
+    """The shape of every engine.
+
+    An engine is built by a classmethod ``deposit(grains=..., width=..., rng=..., **options)``
+    that makes the initial packing.  Its state can be saved and restored exactly
+    (``checkpoint`` / ``from_checkpoint``), which is what makes killed runs resumable
+    with identical output: the restored pile must produce the same future
+    events, bit for bit, as the pile that was never saved.
+    """
+
+    source: str
+
+    def snapshot(self) -> Snapshot: ...
+
+    def avalanche(self) -> Event: ...
+
+    def checkpoint(self) -> dict[str, np.ndarray]: ...
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, np.ndarray]) -> Pile: ...
+
+    def parameters(self) -> dict[str, Any]: ...
