@@ -1,0 +1,346 @@
+"""Arches in a packing: which grains lean on each other, for discs and for the lattice.
+
+Manna and Khakhar (1998) explain the larger exponents of the disc model and of
+lattice model A by arches: "a chain of grains where the weight of each grain is
+balanced by the reaction forces from two neighbouring grains in the chain".
+
+Discs (any off-lattice source)
+------------------------------
+The definition of the literature on pseudo-dynamics deposits (Pugnaloni,
+Barker and co-workers; Arevalo, Maza and Pugnaloni, Phys. Rev. E 74, 021303,
+2006): every grain rests on two supports (``support_left``,
+``support_right`` in the snapshot).  Grains ``i`` and ``j`` are *mutually
+stable* when ``j`` is one of the two supports of ``i`` and ``i`` one of the two
+supports of ``j``.  An *arch* is a connected set of mutually stable grains
+(at least two), and its size is its number of grains.  Each grain has two
+supports, so it has at most two mutually stable partners and an arch is a
+chain (or, across a periodic bin, possibly a closed ring).
+
+Lattice (``snapshot.lattice``)
+------------------------------
+On the square lattice of models A and B the paper's arch is a grain at ``C``
+with the site below, ``D``, vacant, held by a diagonally opposite pair of
+occupied sites, ``LD`` and ``RU`` or ``LU`` and ``RD`` (paper, text before
+Fig. 3; "the only possible shape of an arch consists of two sides of a
+triangle", Fig. 4).  The supports stored in the snapshot are not used: the
+arch is read from the occupancy implied by the integer sites ``(x, y)``.
+
+Here a grain meeting that condition is *held*; it is joined to the grains
+of every occupied diagonal pair holding it.  An arch is a connected set of
+such links: the held grains together with their holders, and its size is its
+number of grains.  A triangular arch over a void, say sites (0,0), (1,1),
+(2,2), (3,1), (4,0) with (1,0), (2,1), (3,0) vacant, is one arch of five
+grains: (1,1) is held by (0,0) and (2,2), (3,1) by (2,2) and (4,0); the apex
+(2,2) itself sits on two grains below, not across a void, so it is a holder,
+not held.  Sites with ``y < 0`` are the floor, which is never vacant, so a
+grain on the bottom row is never held.  Sites beyond a side wall are empty
+(a wall holds no arch), and with periodic boundaries ``x`` wraps modulo the
+width.
+
+Horizontal span
+---------------
+The span of an arch is the horizontal distance between the centres of its
+leftmost and rightmost grains, in the snapshot's length units, measured along
+the arch, that is with positions unwrapped across a periodic boundary.  It is
+computed as the bin width minus the widest horizontal gap between the sorted
+centres on the periodic circle; this equals the unwrapped extent whenever that
+gap is wider than the longest link of the arch, which holds for every arch
+that does not wind round the whole bin.  An arch that does (its widest gap is
+no wider than its longest link) gets the span ``width``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from engine_api import SUPPORT_NONE, Snapshot
+
+__all__ = ["ArchStatistics", "arch_links", "arch_statistics", "arches", "lattice_holders"]
+
+
+def _check_supports(snapshot: Snapshot) -> None:
+    n = snapshot.n
+    for name in ("support_left", "support_right"):
+        support = getattr(snapshot, name)
+        if support.size and (support.max() >= n or support.min() < SUPPORT_NONE):
+            raise ValueError(
+                f"{name} must hold grain indices below {n} or a support code >= {SUPPORT_NONE}"
+            )
+
+
+def _mutual_pairs(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs ``(i, j)``, ``i < j``, of mutually stable grains (each supports the other)."""
+    _check_supports(snapshot)
+    grain = np.arange(snapshot.n)
+    firsts, seconds = [], []
+    for support in (snapshot.support_left, snapshot.support_right):
+        has = support >= 0
+        i = grain[has]
+        j = support[has]
+        back = (snapshot.support_left[j] == i) | (snapshot.support_right[j] == i)
+        i, j = i[back], j[back]
+        firsts.append(np.minimum(i, j))
+        seconds.append(np.maximum(i, j))
+    pairs = np.unique(
+        np.stack([np.concatenate(firsts), np.concatenate(seconds)], axis=1), axis=0
+    ).reshape(-1, 2)
+    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
+    return pairs[:, 0], pairs[:, 1]
+
+
+def _lattice_sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
+    if not np.all(snapshot.x == np.round(snapshot.x)) or not np.all(snapshot.y == np.round(snapshot.y)):
+        raise ValueError("lattice snapshot coordinates must be integers")
+    width = int(round(snapshot.width))
+    if width != snapshot.width:
+        raise ValueError(f"lattice width must be an integer, got {snapshot.width}")
+    col = snapshot.x.astype(np.int64)
+    row = snapshot.y.astype(np.int64)
+    if snapshot.n and (col.min() < 0 or col.max() >= width):
+        raise ValueError(f"lattice x must lie in [0, {width - 1}]")
+    if snapshot.n and row.min() < 0:
+        raise ValueError("lattice y must be non-negative (y < 0 is the floor)")
+    return col, row, width
+
+
+def lattice_holders(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+    """Links ``(held, holder)`` of the lattice arch definition (see module docstring).
+
+    Returns
+    -------
+    held, holder : ndarray of int64
+        Grain indices: ``holder[k]`` is one of the diagonal pair holding
+        ``held[k]`` over its vacant site below.
+    """
+    if not snapshot.lattice:
+        raise ValueError("lattice_holders needs a lattice snapshot")
+    col, row, width = _lattice_sites(snapshot)
+    n = snapshot.n
+    if n == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    height = int(row.max()) + 2
+    # Grain index per site, -1 for vacant; one spare row on top so that "up" exists.
+    site = np.full((height, width), -1, dtype=np.int64)
+    if np.unique(row * width + col).size != n:
+        raise ValueError("two lattice grains occupy the same site")
+    site[row, col] = np.arange(n)
+    periodic = snapshot.periodic
+
+    def grain_at(dx: int, dy: int) -> np.ndarray:
+        c = col + dx
+        r = row + dy
+        if periodic:
+            c = c % width
+            inside = (r >= 0) & (r < height)
+        else:
+            inside = (r >= 0) & (r < height) & (c >= 0) & (c < width)
+        out = np.full(n, -1, dtype=np.int64)
+        out[inside] = site[r[inside], c[inside]]
+        return out
+
+    below_vacant = (row >= 1) & (grain_at(0, -1) < 0)
+    held_parts, holder_parts = [], []
+    for first, second in (((-1, -1), (1, 1)), ((-1, 1), (1, -1))):
+        a = grain_at(*first)
+        b = grain_at(*second)
+        held = below_vacant & (a >= 0) & (b >= 0)
+        index = np.flatnonzero(held)
+        held_parts += [index, index]
+        holder_parts += [a[held], b[held]]
+    return np.concatenate(held_parts), np.concatenate(holder_parts)
+
+
+def arch_links(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+    """The links arches are built from, as two arrays of grain indices.
+
+    Discs: the mutually stable pairs ``(i, j)`` with ``i < j``.  Lattice: the
+    ``(held, holder)`` pairs of :func:`lattice_holders`.
+    """
+    if snapshot.lattice:
+        return lattice_holders(snapshot)
+    return _mutual_pairs(snapshot)
+
+
+def _components(snapshot: Snapshot, first: np.ndarray, second: np.ndarray):
+    """Component label per grain and the labels of components with links."""
+    n = snapshot.n
+    graph = coo_matrix((np.ones(len(first)), (first, second)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    linked = np.unique(np.concatenate([first, second]))
+    return labels, np.unique(labels[linked])
+
+
+def arches(snapshot: Snapshot) -> list[np.ndarray]:
+    """The arches of a snapshot, as arrays of grain indices.
+
+    Parameters
+    ----------
+    snapshot : engine_api.Snapshot
+        Discs (arches from the supports) or lattice (arches from the
+        occupancy); see the module docstring for both definitions.
+
+    Returns
+    -------
+    list of ndarray of int64
+        One sorted index array per arch, ordered by their smallest index.
+    """
+    first, second = arch_links(snapshot)
+    if len(first) == 0:
+        return []
+    labels, arch_labels = _components(snapshot, first, second)
+    in_arch = np.isin(labels, arch_labels)
+    grains = np.flatnonzero(in_arch)
+    order = np.argsort(labels[grains], kind="stable")
+    grains = grains[order]
+    boundaries = np.flatnonzero(np.diff(labels[grains])) + 1
+    groups = np.split(grains, boundaries)
+    groups.sort(key=lambda g: int(g[0]))
+    return [np.sort(g).astype(np.int64) for g in groups]
+
+
+@dataclass(frozen=True)
+class ArchStatistics:
+    """Counts and shapes of the arches of one snapshot.
+
+    Attributes
+    ----------
+    n_grains : int
+        Grains in the snapshot.
+    n_arches : int
+        Number of arches.
+    sizes : ndarray of int64, shape (n_arches,)
+        Grains per arch, in the order of :func:`arches`.
+    spans : ndarray of float64, shape (n_arches,)
+        Horizontal span of each arch (centre to centre, unwrapped across a
+        periodic boundary), in the snapshot's length units.
+    size_values, size_counts : ndarray of int64
+        The arch size distribution: ``size_counts[k]`` arches of ``size_values[k]`` grains.
+    grains_in_arches : int
+        Grains belonging to some arch.
+    fraction_in_arches : float
+        ``grains_in_arches / n_grains`` (0 for an empty snapshot).
+    mean_size, mean_span : float
+        Means over arches (NaN when there are none).
+    max_size : int
+        Largest arch (0 when there are none).
+    lattice : bool
+        Which definition was used.
+    """
+
+    n_grains: int
+    n_arches: int
+    sizes: np.ndarray
+    spans: np.ndarray
+    size_values: np.ndarray
+    size_counts: np.ndarray
+    grains_in_arches: int
+    fraction_in_arches: float
+    mean_size: float
+    mean_span: float
+    max_size: int
+    lattice: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able summary (the per-arch arrays are summarised by the distribution)."""
+        return {
+            "n_grains": int(self.n_grains),
+            "n_arches": int(self.n_arches),
+            "grains_in_arches": int(self.grains_in_arches),
+            "fraction_in_arches": float(self.fraction_in_arches),
+            "mean_size": None if np.isnan(self.mean_size) else float(self.mean_size),
+            "max_size": int(self.max_size),
+            "mean_span": None if np.isnan(self.mean_span) else float(self.mean_span),
+            "size_values": [int(v) for v in self.size_values],
+            "size_counts": [int(v) for v in self.size_counts],
+            "lattice": bool(self.lattice),
+        }
+
+
+def _spans(snapshot: Snapshot, labels: np.ndarray, arch_labels: np.ndarray,
+           first: np.ndarray, second: np.ndarray) -> np.ndarray:
+    """Horizontal span per arch label (see the module docstring for the rule)."""
+    x = snapshot.x
+    width = snapshot.width
+    label_index = np.full(labels.max() + 1, -1, dtype=np.int64)
+    label_index[arch_labels] = np.arange(len(arch_labels))
+    member = label_index[labels] >= 0
+    grains = np.flatnonzero(member)
+    arch_of = label_index[labels[grains]]
+    order = np.lexsort((x[grains], arch_of))
+    arch_sorted = arch_of[order]
+    x_sorted = x[grains][order]
+    n_arch = len(arch_labels)
+    starts = np.searchsorted(arch_sorted, np.arange(n_arch), side="left")
+    ends = np.searchsorted(arch_sorted, np.arange(n_arch), side="right") - 1
+    extent = x_sorted[ends] - x_sorted[starts]
+    if not snapshot.periodic:
+        return extent
+    # Widest gap on the circle: the interior gaps and the wrap-around one.
+    gaps = np.diff(x_sorted)
+    same_arch = arch_sorted[1:] == arch_sorted[:-1]
+    interior = np.zeros(n_arch)
+    if len(gaps):
+        np.maximum.at(interior, arch_sorted[1:][same_arch], gaps[same_arch])
+    wrap = width - extent
+    widest = np.maximum(interior, wrap)
+    # Longest link of each arch, by minimum image.
+    dx = np.abs(x[first] - x[second])
+    dx = np.minimum(dx, width - dx)
+    longest = np.zeros(n_arch)
+    np.maximum.at(longest, label_index[labels[first]], dx)
+    spans = width - widest
+    winds = widest <= longest
+    spans[winds] = width
+    return spans
+
+
+def arch_statistics(snapshot: Snapshot) -> ArchStatistics:
+    """Number, sizes, spans and grain fraction of the arches of ``snapshot``.
+
+    Parameters
+    ----------
+    snapshot : engine_api.Snapshot
+        Discs or lattice; see the module docstring.
+
+    Returns
+    -------
+    ArchStatistics
+    """
+    first, second = arch_links(snapshot)
+    n = snapshot.n
+    if len(first) == 0:
+        empty_i = np.zeros(0, dtype=np.int64)
+        return ArchStatistics(
+            n_grains=n, n_arches=0, sizes=empty_i, spans=np.zeros(0), size_values=empty_i,
+            size_counts=empty_i, grains_in_arches=0, fraction_in_arches=0.0,
+            mean_size=float("nan"), mean_span=float("nan"), max_size=0,
+            lattice=snapshot.lattice,
+        )
+    labels, arch_labels = _components(snapshot, first, second)
+    # Order arches as arches() does: by their smallest grain index.
+    smallest = np.full(labels.max() + 1, n, dtype=np.int64)
+    np.minimum.at(smallest, labels, np.arange(n))
+    arch_labels = arch_labels[np.argsort(smallest[arch_labels], kind="stable")]
+    sizes = np.bincount(labels, minlength=labels.max() + 1)[arch_labels].astype(np.int64)
+    spans = _spans(snapshot, labels, arch_labels, first, second)
+    size_values, size_counts = np.unique(sizes, return_counts=True)
+    in_arches = int(sizes.sum())
+    return ArchStatistics(
+        n_grains=n,
+        n_arches=len(arch_labels),
+        sizes=sizes,
+        spans=spans,
+        size_values=size_values.astype(np.int64),
+        size_counts=size_counts.astype(np.int64),
+        grains_in_arches=in_arches,
+        fraction_in_arches=in_arches / n,
+        mean_size=float(sizes.mean()),
+        mean_span=float(spans.mean()),
+        max_size=int(sizes.max()),
+        lattice=snapshot.lattice,
+    )

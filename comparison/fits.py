@@ -1,0 +1,705 @@
+"""Power-law fits of avalanche sizes and lifetimes, with honest errors.
+
+The paper reports ``D(s) ~ s^-tau_s`` and ``D(t) ~ t^-tau_t`` from the slope of
+a log-log plot (Manna and Khakhar 1998, Fig. 2: ``tau_s ~ 1.7``, ``tau_t ~ 2.1``
+for the discs).  Here the exponent is measured by the method of Clauset,
+Shalizi and Newman, SIAM Review 51, 661 (2009) (CSN below):
+
+1. For each candidate lower cutoff ``xmin`` the exponent is the maximum
+   likelihood estimate on the tail ``xmin <= x (<= xmax)``.  For integer data
+   the model is the discrete power law (CSN eq. 2.4 with an optional upper
+   cutoff)::
+
+       p(x) = x^-alpha / Z(alpha),  Z = zeta(alpha, xmin) - zeta(alpha, xmax + 1)
+
+   with ``zeta`` the Hurwitz zeta function (``scipy.special.zeta``) and
+   ``zeta(alpha, inf + 1) = 0`` without an upper cutoff.  For real data it is
+   the continuous power law with ``Z = (xmin^(1-alpha) - xmax^(1-alpha)) / (alpha - 1)``.
+2. ``xmin`` is the candidate with the smallest Kolmogorov-Smirnov distance
+   between the empirical and the fitted distribution of the tail (CSN sec. 3.3).
+3. The standard error comes from the Fisher information, the bootstrap
+   confidence interval from resampling the events (CSN sec. 3.4), and the
+   power law is compared with a power law with an exponential cutoff
+   ``x^-alpha exp(-lambda x)`` by a likelihood ratio (CSN sec. 5, nested models).
+
+Speed: the scan over ``xmin`` is vectorised.  All candidates are fitted at
+once by a golden-section search on the (concave) log-likelihood, and the KS
+distances of all candidates are computed on one matrix of tail masses, with
+the Hurwitz zeta function at large arguments taken from its Euler-Maclaurin
+expansion (relative error below 1e-11, tested against ``scipy.special.zeta``),
+which is about ten times cheaper than ``scipy.special.zeta`` per value.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+from scipy import integrate, optimize, special, stats
+
+__all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned"]
+
+#: Smallest and largest exponent the search considers.  A power law without an
+#: upper cutoff is normalisable only for alpha > 1; every exponent in the paper
+#: lies between 1.3 and 2.2.
+ALPHA_BOUNDS = (1.0 + 1e-6, 12.0)
+
+#: Golden-section iterations: the bracket shrinks by 0.618 per step, so 70 steps
+#: take the 11-wide bracket below 1e-13, beyond the precision that matters.
+_GOLDEN_STEPS = 70
+
+#: Below this argument ``hurwitz_zeta`` calls scipy; above it uses the
+#: Euler-Maclaurin expansion, whose first omitted term is below 1e-11 of the
+#: value for alpha <= 12 (see ``_euler_maclaurin_zeta``).
+_ZETA_ASYMPTOTIC_FROM = 32.0
+
+#: Matrix elements per chunk of the KS scan (memory bound: a few arrays of
+#: this many float64 at a time, about 32 MB each).
+_KS_CHUNK = 4_000_000
+
+
+def hurwitz_zeta(s: np.ndarray | float, q: np.ndarray | float) -> np.ndarray:
+    """Hurwitz zeta function ``zeta(s, q) = sum_{k>=0} (k + q)^-s`` for ``s > 1, q >= 1``.
+
+    Equal to ``scipy.special.zeta(s, q)`` to a relative 1e-11; for ``q >= 32``
+    it uses the Euler-Maclaurin expansion with the Bernoulli terms up to B_8
+    (Abramowitz and Stegun 23.1.30), which needs one power per value.
+    """
+    s, q = np.broadcast_arrays(np.asarray(s, dtype=np.float64), np.asarray(q, dtype=np.float64))
+    out = np.empty(s.shape, dtype=np.float64)
+    small = q < _ZETA_ASYMPTOTIC_FROM
+    if np.any(small):
+        out[small] = special.zeta(s[small], q[small])
+    large = ~small
+    if np.any(large):
+        out[large] = _euler_maclaurin_zeta(s[large], q[large])
+    return out
+
+
+def _euler_maclaurin_zeta(s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    # zeta(s,q) = q^(1-s)/(s-1) + q^-s/2 + sum_k B_2k/(2k)! (s)_(2k-1) q^(-s-2k+1);
+    # B2 = 1/6, B4 = -1/30, B6 = 1/42, B8 = -1/30.  The first omitted term
+    # (B10) is below 1e-11 of the leading one for q >= 32 and s <= 12.
+    q_to_minus_s = q ** (-s)
+    inv_q2 = 1.0 / (q * q)
+    rising = s  # (s)_1
+    term_sum = (1.0 / 12.0) * rising / q
+    rising = rising * (s + 1.0) * (s + 2.0)  # (s)_3
+    term_sum = term_sum - (1.0 / 720.0) * rising / q * inv_q2
+    rising = rising * (s + 3.0) * (s + 4.0)  # (s)_5
+    term_sum = term_sum + (1.0 / 30240.0) * rising / q * inv_q2 * inv_q2
+    rising = rising * (s + 5.0) * (s + 6.0)  # (s)_7
+    term_sum = term_sum - (1.0 / 1209600.0) * rising / q * inv_q2 * inv_q2 * inv_q2
+    return q_to_minus_s * (q / (s - 1.0) + 0.5 + term_sum)
+
+
+def _log_normaliser(alpha, xmin, xmax, discrete: bool) -> np.ndarray:
+    """``log Z(alpha)`` of the power law on ``[xmin, xmax]`` (``xmax`` may be inf)."""
+    alpha = np.asarray(alpha, dtype=np.float64)
+    if discrete:
+        total = hurwitz_zeta(alpha, xmin)
+        if np.isfinite(xmax):
+            total = total - hurwitz_zeta(alpha, xmax + 1.0)
+        return np.log(total)
+    one_minus = 1.0 - alpha
+    upper = 0.0 if not np.isfinite(xmax) else np.asarray(xmax, dtype=np.float64) ** one_minus
+    return np.log((np.asarray(xmin, dtype=np.float64) ** one_minus - upper) / (alpha - 1.0))
+
+
+def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
+    """Maximum-likelihood exponents, vectorised over candidates.
+
+    Maximises ``-alpha * mean_log - log Z(alpha)`` (the log-likelihood per
+    event) by golden-section search; the function is concave in alpha (log Z
+    is a log-partition function), so the search finds the global maximum in
+    ``ALPHA_BOUNDS`` (or the bound itself when the maximum lies beyond).
+    """
+    mean_log = np.asarray(mean_log, dtype=np.float64)
+    shape = np.broadcast_shapes(mean_log.shape, np.shape(xmin), np.shape(xmax))
+    lo = np.full(shape, ALPHA_BOUNDS[0])
+    hi = np.full(shape, ALPHA_BOUNDS[1])
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+
+    def objective(alpha):
+        return -alpha * mean_log - _log_normaliser(alpha, xmin, xmax, discrete)
+
+    a = hi - ratio * (hi - lo)
+    b = lo + ratio * (hi - lo)
+    fa = objective(a)
+    fb = objective(b)
+    for _ in range(_GOLDEN_STEPS):
+        left_better = fa > fb
+        # Keep [lo, b] when f(a) > f(b), otherwise [a, hi].
+        hi = np.where(left_better, b, hi)
+        lo = np.where(left_better, lo, a)
+        new_a = np.where(left_better, hi - ratio * (hi - lo), b)
+        new_b = np.where(left_better, a, lo + ratio * (hi - lo))
+        a, b = new_a, new_b
+        fa_new = np.where(left_better, np.nan, fb)
+        fb_new = np.where(left_better, fa, np.nan)
+        need_a = left_better
+        need_b = ~left_better
+        if np.any(need_a):
+            fa_new = np.where(need_a, objective(a), fa_new)
+        if np.any(need_b):
+            fb_new = np.where(need_b, objective(b), fb_new)
+        fa, fb = fa_new, fb_new
+    return 0.5 * (lo + hi)
+
+
+def _fisher_error(alpha: float, xmin: float, xmax: float, n: int, discrete: bool) -> float:
+    """Standard error ``1 / sqrt(n Var(log x))`` of the MLE (Fisher information).
+
+    For ``p(x) ~ x^-alpha`` the Fisher information per event is
+    ``d^2 log Z / d alpha^2 = Var(log x)``, taken here by a central second
+    difference with step 1e-3 (truncation error ~1e-7 relative).
+    """
+    step = 1e-3
+    alphas = np.array([alpha - step, alpha, alpha + step])
+    alphas = np.maximum(alphas, ALPHA_BOUNDS[0] + 1e-9)
+    log_z = _log_normaliser(alphas, xmin, xmax, discrete)
+    h = (alphas[2] - alphas[0]) / 2.0
+    curvature = (log_z[2] - 2.0 * log_z[1] + log_z[0]) / (h * h)
+    if not curvature > 0:
+        return math.nan
+    return 1.0 / math.sqrt(n * curvature)
+
+
+def _ks_distances(values, counts, candidates, alphas, xmax, discrete: bool) -> np.ndarray:
+    """KS distance of the fitted power law for each candidate cutoff.
+
+    ``values`` are the sorted unique observations inside ``[min, xmax]`` with
+    their ``counts``; candidate ``k`` has ``xmin = values[candidates[k]]`` and
+    exponent ``alphas[k]``.  For discrete data the supremum is taken over every
+    integer of the tail, not only the observed ones: between two observed
+    values the empirical CDF is flat while the model's rises, so the supremum
+    on each gap is at one of its two ends.  For continuous data the supremum is
+    at the observations, on either side of each step.
+    """
+    u = len(values)
+    tail_counts_ge = np.cumsum(counts[::-1])[::-1].astype(np.float64)  # count of x >= values[j]
+    tail_counts_gt = np.append(tail_counts_ge[1:], 0.0)  # count of x > values[j]
+    distances = np.empty(len(candidates))
+    rows_per_chunk = max(1, _KS_CHUNK // max(u, 1))
+    columns = np.arange(u)
+    for start in range(0, len(candidates), rows_per_chunk):
+        cand = candidates[start : start + rows_per_chunk]
+        alpha = alphas[start : start + rows_per_chunk, None]
+        xmin = values[cand][:, None]
+        in_tail = columns[None, :] >= cand[:, None]
+        n_tail = tail_counts_ge[cand][:, None]
+        emp_gt = tail_counts_gt[None, :] / n_tail  # empirical P(X > values[j])
+        grid = np.where(in_tail, values[None, :], xmin)  # keep the model defined off-tail
+        if discrete:
+            end = hurwitz_zeta(alpha, xmax + 1.0) if np.isfinite(xmax) else 0.0
+            norm = hurwitz_zeta(alpha, xmin) - end
+            mass_ge = (hurwitz_zeta(alpha, grid) - end) / norm  # model P(X >= values[j])
+            mass_gt = mass_ge - grid ** (-alpha) / norm  # model P(X > values[j])
+            # Model P(X >= next observed value): the mass just after each gap.
+            mass_next = np.append(mass_ge[:, 1:], np.zeros((len(cand), 1)), axis=1)
+            gap_start = np.abs(emp_gt - mass_gt)
+            gap_end = np.abs(emp_gt - mass_next)
+        else:
+            one_minus = 1.0 - alpha
+            upper = xmax**one_minus if np.isfinite(xmax) else 0.0
+            mass_gt = (grid**one_minus - upper) / (xmin**one_minus - upper)
+            emp_ge = tail_counts_ge[None, :] / n_tail
+            gap_start = np.abs(emp_gt - mass_gt)
+            gap_end = np.abs(emp_ge - mass_gt)
+        distance = np.where(in_tail, np.maximum(gap_start, gap_end), 0.0)
+        distances[start : start + rows_per_chunk] = distance.max(axis=1)
+    return distances
+
+
+# --------------------------------------------------------------------------
+# power law with exponential cutoff, for the likelihood-ratio test
+# --------------------------------------------------------------------------
+
+#: Terms summed exactly before the Euler-Maclaurin tail of the cutoff
+#: normaliser; at x > xmin + 1000 the remainder's correction terms are below
+#: 1e-10 of the tail.
+_CUTOFF_EXACT_TERMS = 1000
+
+
+def _tail_integral(alpha: float, lam: float, start: float, stop: float) -> float:
+    """``int_start^stop x^-alpha exp(-lam x) dx`` by quadrature in ``u = log x``.
+
+    In ``u`` the integrand ``exp((1 - alpha) u - lam e^u)`` is smooth and has
+    no power-law tail to chase.  Quadrature warnings are silenced because the
+    caller, an optimiser, only needs the value; accuracy is checked in the
+    tests against exact sums.
+    """
+    upper = math.log(stop) if np.isfinite(stop) else np.inf
+
+    def integrand(u):
+        return math.exp((1.0 - alpha) * u - lam * math.exp(u)) if u < 700 else 0.0
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", integrate.IntegrationWarning)
+        value, _ = integrate.quad(integrand, math.log(start), upper, limit=200)
+    return value
+
+
+def _cutoff_log_normaliser(alpha: float, lam: float, xmin: float, xmax: float, discrete: bool) -> float:
+    """``log C`` with ``C = sum_{x=xmin}^{xmax} x^-alpha exp(-lam x)`` (or the integral)."""
+
+    def density(x):
+        return np.exp(-alpha * np.log(x) - lam * x)
+
+    if not discrete:
+        return math.log(_tail_integral(alpha, lam, xmin, xmax))
+    last_exact = xmin + _CUTOFF_EXACT_TERMS - 1
+    if np.isfinite(xmax) and xmax <= last_exact:
+        return math.log(float(np.sum(density(np.arange(xmin, xmax + 1.0)))))
+    head = float(np.sum(density(np.arange(xmin, last_exact + 1.0))))
+    start = last_exact + 1.0
+    # Euler-Maclaurin: sum_{x=a}^{b} f = int_a^b f + (f(a) + f(b))/2 + (f'(b) - f'(a))/12 + ...
+    f_start = float(density(start))
+    tail = _tail_integral(alpha, lam, start, xmax) + 0.5 * f_start
+    tail -= f_start * (-alpha / start - lam) / 12.0
+    if np.isfinite(xmax):
+        f_end = float(density(xmax))
+        tail += 0.5 * f_end + f_end * (-alpha / xmax - lam) / 12.0
+    return math.log(head + tail)
+
+
+def _fit_cutoff(sum_log: float, sum_x: float, n: int, xmin: float, xmax: float,
+                discrete: bool, alpha_start: float) -> tuple[float, float, float]:
+    """MLE of ``x^-alpha exp(-lambda x)`` on the tail: (alpha, lambda, log-likelihood).
+
+    lambda is optimised as ``exp(eta)`` so it stays positive; the power law is
+    the limit lambda -> 0, whose log-likelihood is the floor of this one.
+    """
+
+    def negative_log_likelihood(params):
+        alpha, eta = params
+        lam = math.exp(eta)
+        if alpha < -5.0 or alpha > ALPHA_BOUNDS[1]:
+            return np.inf
+        try:
+            log_c = _cutoff_log_normaliser(alpha, lam, xmin, xmax, discrete)
+        except (OverflowError, ValueError, ZeroDivisionError):
+            return np.inf
+        value = alpha * sum_log + lam * sum_x + n * log_c
+        return value if np.isfinite(value) else np.inf
+
+    mean_x = sum_x / n
+    best = None
+    # Two starts: a weak cutoff far beyond the data and one at the mean.
+    for eta0 in (math.log(0.1 / max(mean_x, xmin) / 10.0), math.log(1.0 / max(mean_x, 1.0))):
+        result = optimize.minimize(
+            negative_log_likelihood,
+            x0=np.array([alpha_start - 0.2, eta0]),
+            method="Nelder-Mead",
+            options={"xatol": 1e-6, "fatol": 1e-6, "maxiter": 600},
+        )
+        if best is None or result.fun < best.fun:
+            best = result
+    alpha, eta = best.x
+    return float(alpha), float(math.exp(eta)), float(-best.fun)
+
+
+# --------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PowerLawFit:
+    """Result of :func:`fit_power_law`.
+
+    Attributes
+    ----------
+    alpha : float
+        Maximum-likelihood exponent (``tau`` in the paper's notation).
+    alpha_error : float
+        Standard error from the Fisher information, ``1 / sqrt(n_tail Var(log x))``.
+    ci_low, ci_high : float
+        Bootstrap percentile confidence interval of alpha at ``ci_level``
+        (NaN when ``bootstrap == 0``).
+    ci_level : float
+        Coverage of the interval (0.95).
+    bootstrap : int
+        Number of bootstrap resamples.
+    bootstrap_error : float
+        Standard deviation of the bootstrap exponents.
+    xmin : float
+        Lower cutoff: chosen by the KS distance unless it was given.
+    xmax : float
+        Upper cutoff (``inf`` for none).
+    xmin_fixed : bool
+        True when ``xmin`` was given by the caller.
+    n_tail, n_total : int
+        Events inside ``[xmin, xmax]`` and events in the sample.
+    ks_distance : float
+        KS distance between the tail and the fitted law.
+    log_likelihood : float
+        Log-likelihood of the tail under the fitted power law.
+    cutoff_alpha, cutoff_lambda : float
+        Parameters of the power law with exponential cutoff
+        ``x^-alpha exp(-lambda x)`` fitted to the same tail (lambda in 1/units of x).
+    lr_R : float
+        ``log L(power law) - log L(with cutoff)``; negative favours the cutoff.
+    lr_p : float
+        p-value of ``lr_R`` for nested models: ``chi2.sf(|2 R|, 1)`` (Wilks;
+        CSN sec. 5.1).  Small p means the cutoff is a significantly better fit.
+    discrete : bool
+        Whether the discrete law was fitted.
+    """
+
+    alpha: float
+    alpha_error: float
+    ci_low: float
+    ci_high: float
+    ci_level: float
+    bootstrap: int
+    bootstrap_error: float
+    xmin: float
+    xmax: float
+    xmin_fixed: bool
+    n_tail: int
+    n_total: int
+    ks_distance: float
+    log_likelihood: float
+    cutoff_alpha: float
+    cutoff_lambda: float
+    lr_R: float
+    lr_p: float
+    discrete: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able dict; non-finite numbers become ``None``."""
+        return {key: _json_number(value) for key, value in asdict(self).items()}
+
+
+def _json_number(value: Any) -> Any:
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def _check_values(values: Any, discrete: bool) -> np.ndarray:
+    data = np.asarray(values)
+    if data.ndim != 1:
+        raise ValueError(f"values must be one-dimensional, got shape {data.shape}")
+    if data.size == 0:
+        raise ValueError("values is empty")
+    if not np.issubdtype(data.dtype, np.number) or np.issubdtype(data.dtype, np.complexfloating):
+        raise ValueError(f"values must be real numbers, got dtype {data.dtype}")
+    data = data.astype(np.float64)
+    if not np.all(np.isfinite(data)):
+        raise ValueError("values must be finite")
+    if discrete:
+        if np.any(data < 1):
+            raise ValueError("discrete values must be integers >= 1 (drop zero-size events first)")
+        if np.any(data != np.round(data)):
+            raise ValueError("discrete=True needs integer values")
+    elif np.any(data <= 0):
+        raise ValueError("continuous values must be positive")
+    return data
+
+
+def _candidate_indices(tail_counts_ge: np.ndarray, min_tail: int, max_candidates: int) -> np.ndarray:
+    """Indices of unique values usable as ``xmin``: enough events above, log-thinned."""
+    usable = np.flatnonzero(tail_counts_ge >= min_tail)
+    # A cutoff at the largest value leaves a one-point tail, with no slope.
+    usable = usable[usable < len(tail_counts_ge) - 1]
+    if len(usable) > max_candidates:
+        # Keep every small value (where xmin usually lies), thin the large ones geometrically.
+        picks = np.unique(np.round(np.geomspace(1, len(usable), max_candidates)).astype(int) - 1)
+        usable = usable[picks]
+    return usable
+
+
+def _select_xmin(values, counts, xmax, discrete, min_tail, max_candidates):
+    """CSN scan: (xmin index, alpha, ks distance) over all candidates."""
+    tail_counts_ge = np.cumsum(counts[::-1])[::-1]
+    candidates = _candidate_indices(tail_counts_ge, min_tail, max_candidates)
+    if len(candidates) == 0:
+        raise ValueError(
+            f"no candidate xmin leaves at least {min_tail} events and two distinct values in the tail"
+        )
+    log_values = np.log(values)
+    tail_sum_log = np.cumsum((counts * log_values)[::-1])[::-1]
+    mean_log = tail_sum_log[candidates] / tail_counts_ge[candidates]
+    alphas = _mle_alpha(mean_log, values[candidates], xmax, discrete)
+    distances = _ks_distances(values, counts, candidates, alphas, xmax, discrete)
+    best = int(np.argmin(distances))
+    return int(candidates[best]), float(alphas[best]), float(distances[best])
+
+
+def fit_power_law(
+    values: Any,
+    *,
+    discrete: bool = True,
+    xmin: float | None = None,
+    xmax: float | None = None,
+    bootstrap: int = 200,
+    rng: Any = None,
+    min_tail: int = 50,
+    max_candidates: int = 200,
+    ci_level: float = 0.95,
+    bootstrap_xmin: bool = False,
+) -> PowerLawFit:
+    """Fit ``p(x) ~ x^-alpha`` on ``xmin <= x <= xmax`` (Clauset, Shalizi, Newman 2009).
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        Observations: avalanche sizes or lifetimes (integers >= 1 when
+        ``discrete``; zero-size events must be dropped first).
+    discrete : bool
+        Fit the discrete law (Hurwitz zeta normalisation) rather than the continuous one.
+    xmin : float, optional
+        Lower cutoff.  ``None`` chooses it by the KS distance among the unique
+        values leaving at least ``min_tail`` events in the tail (at most
+        ``max_candidates`` of them, the large ones thinned geometrically).
+    xmax : float, optional
+        Upper cutoff; events above it are left out and the law is truncated
+        there.  ``None`` means no upper cutoff.
+    bootstrap : int
+        Number of bootstrap resamples of the whole sample for the confidence
+        interval (0 for none).
+    rng : seed or numpy.random.Generator
+        Randomness of the bootstrap.
+    min_tail : int
+        Fewest events a candidate tail may have.
+    max_candidates : int
+        Most ``xmin`` candidates scanned.
+    ci_level : float
+        Coverage of the bootstrap interval.
+    bootstrap_xmin : bool
+        If True each resample repeats the whole CSN procedure, xmin scan
+        included, so the interval also carries the uncertainty of xmin (CSN
+        sec. 3.4; about ``bootstrap`` times slower).  If False (default) each
+        resample refits alpha on the chosen ``[xmin, xmax]``: the interval is
+        then conditional on that range.
+
+    Returns
+    -------
+    PowerLawFit
+
+    Raises
+    ------
+    ValueError
+        For empty, non-finite, non-positive or (when ``discrete``) non-integer
+        values, bad cutoffs, or a tail too small to fit.
+    """
+    data = _check_values(values, discrete)
+    if not isinstance(bootstrap, int | np.integer) or bootstrap < 0:
+        raise ValueError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
+    if not 0 < ci_level < 1:
+        raise ValueError(f"ci_level must lie in (0, 1), got {ci_level}")
+    if min_tail < 2:
+        raise ValueError(f"min_tail must be at least 2, got {min_tail}")
+    upper = math.inf if xmax is None else float(xmax)
+    if xmin is not None and not float(xmin) > 0:
+        raise ValueError(f"xmin must be positive, got {xmin}")
+    if xmin is not None and discrete and float(xmin) != round(float(xmin)):
+        raise ValueError(f"xmin must be an integer for discrete data, got {xmin}")
+    if xmin is not None and not upper > float(xmin):
+        raise ValueError(f"xmax ({xmax}) must exceed xmin ({xmin})")
+    generator = np.random.default_rng(rng)
+
+    n_total = len(data)
+    inside = data[data <= upper]
+    values_u, counts = np.unique(inside, return_counts=True)
+    if len(values_u) < 2:
+        raise ValueError("need at least two distinct values below xmax to fit a power law")
+
+    if xmin is None:
+        xmin_index, alpha, ks = _select_xmin(values_u, counts, upper, discrete, min_tail, max_candidates)
+        xmin_value = float(values_u[xmin_index])
+    else:
+        xmin_value = float(xmin)
+        xmin_index = int(np.searchsorted(values_u, xmin_value))
+        n_in = int(counts[xmin_index:].sum())
+        if n_in < 2 or xmin_index >= len(values_u) - 1:
+            raise ValueError(f"fewer than two distinct values in [{xmin_value}, {upper}]")
+        mean_log = float(np.sum(counts[xmin_index:] * np.log(values_u[xmin_index:])) / n_in)
+        alpha = float(_mle_alpha(mean_log, xmin_value, upper, discrete))
+        # KS distance with the tail starting exactly at the given xmin.
+        tail_values = values_u[xmin_index:]
+        tail_counts = counts[xmin_index:]
+        if tail_values[0] != xmin_value:
+            tail_values = np.insert(tail_values, 0, xmin_value)
+            tail_counts = np.insert(tail_counts, 0, 0)
+        ks = float(_ks_distances(tail_values, tail_counts, np.array([0]), np.array([alpha]),
+                                 upper, discrete)[0])
+
+    tail_values = values_u[xmin_index:]
+    tail_counts = counts[xmin_index:]
+    n_tail = int(tail_counts.sum())
+    sum_log = float(np.sum(tail_counts * np.log(tail_values)))
+    sum_x = float(np.sum(tail_counts * tail_values))
+    log_likelihood = float(-alpha * sum_log - n_tail * _log_normaliser(alpha, xmin_value, upper, discrete))
+    alpha_error = _fisher_error(alpha, xmin_value, upper, n_tail, discrete)
+
+    # Likelihood ratio against the exponential cutoff on the same tail.
+    cutoff_alpha, cutoff_lambda, cutoff_ll = _fit_cutoff(
+        sum_log, sum_x, n_tail, xmin_value, upper, discrete, alpha
+    )
+    if cutoff_ll < log_likelihood:
+        # The power law is the lambda -> 0 limit of the cutoff law; an optimiser
+        # stopping short of it must not make the wider model look worse.
+        cutoff_alpha, cutoff_lambda, cutoff_ll = alpha, 0.0, log_likelihood
+    lr_R = log_likelihood - cutoff_ll
+    lr_p = float(stats.chi2.sf(abs(2.0 * lr_R), 1))
+
+    boot_alphas = _bootstrap_alphas(
+        data, upper, discrete, xmin_value, bootstrap, generator, bootstrap_xmin,
+        min_tail, max_candidates, xmin is None,
+    )
+    if len(boot_alphas):
+        tail_prob = (1.0 - ci_level) / 2.0
+        ci_low, ci_high = (float(v) for v in np.quantile(boot_alphas, [tail_prob, 1.0 - tail_prob]))
+        bootstrap_error = float(np.std(boot_alphas, ddof=1)) if len(boot_alphas) > 1 else math.nan
+    else:
+        ci_low = ci_high = bootstrap_error = math.nan
+
+    return PowerLawFit(
+        alpha=float(alpha),
+        alpha_error=float(alpha_error),
+        ci_low=ci_low,
+        ci_high=ci_high,
+        ci_level=float(ci_level),
+        bootstrap=int(bootstrap),
+        bootstrap_error=bootstrap_error,
+        xmin=xmin_value,
+        xmax=upper,
+        xmin_fixed=xmin is not None,
+        n_tail=n_tail,
+        n_total=int(n_total),
+        ks_distance=float(ks),
+        log_likelihood=log_likelihood,
+        cutoff_alpha=float(cutoff_alpha),
+        cutoff_lambda=float(cutoff_lambda),
+        lr_R=float(lr_R),
+        lr_p=lr_p,
+        discrete=bool(discrete),
+    )
+
+
+def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, rescan,
+                      min_tail, max_candidates, xmin_free) -> np.ndarray:
+    """Exponents of ``bootstrap`` resamples of the whole sample (see ``fit_power_law``)."""
+    if bootstrap == 0:
+        return np.zeros(0)
+    n_total = len(data)
+    inside = data[data <= upper]
+    values_u, counts = np.unique(inside, return_counts=True)
+    if rescan and xmin_free:
+        all_values, all_counts = np.unique(data, return_counts=True)
+        probabilities = all_counts / n_total
+        inside_mask = all_values <= upper
+        alphas = np.empty(bootstrap)
+        for b in range(bootstrap):
+            resampled = generator.multinomial(n_total, probabilities)[inside_mask]
+            keep = resampled > 0
+            _, alphas[b], _ = _select_xmin(all_values[inside_mask][keep], resampled[keep], upper,
+                                           discrete, min_tail, max_candidates)
+        return alphas
+    # Resampling n_total events and keeping the tail is the same as drawing the
+    # tail's size from a binomial and its content from a multinomial.
+    start = int(np.searchsorted(values_u, xmin_value))
+    tail_values = values_u[start:]
+    tail_counts = counts[start:]
+    n_tail = int(tail_counts.sum())
+    tail_sizes = generator.binomial(n_total, n_tail / n_total, size=bootstrap)
+    probabilities = tail_counts / n_tail
+    log_values = np.log(tail_values)
+    mean_logs = np.empty(bootstrap)
+    for b in range(bootstrap):
+        resampled = generator.multinomial(max(tail_sizes[b], 1), probabilities)
+        mean_logs[b] = resampled @ log_values / max(tail_sizes[b], 1)
+    return _mle_alpha(mean_logs, xmin_value, upper, discrete)
+
+
+@dataclass(frozen=True)
+class LogBinned:
+    """A distribution estimated on logarithmic bins.
+
+    Attributes
+    ----------
+    centres : ndarray
+        Geometric centre of each bin (for integers: of its first and last integer).
+    density : ndarray
+        ``D(x)``: fraction of events per unit of x (per integer for discrete
+        data), so that ``sum D(x) dx = 1`` over all bins.
+    error : ndarray
+        Poisson error of ``density``: ``sqrt(count) / (n width)``.
+    counts : ndarray of int64
+        Events per bin.
+    lower, upper : ndarray
+        Bin edges (for integers: first and last integer in the bin).
+    """
+
+    centres: np.ndarray
+    density: np.ndarray
+    error: np.ndarray
+    counts: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+
+
+def log_binned(values: Any, *, bins_per_decade: int = 10, discrete: bool = True) -> LogBinned:
+    """``D(x)`` on logarithmic bins (for the paper's log-log plots, Fig. 2).
+
+    Parameters
+    ----------
+    values : array_like, shape (n,)
+        Positive observations (integers >= 1 when ``discrete``).
+    bins_per_decade : int
+        Bins per factor of ten.
+    discrete : bool
+        For integers each bin holds whole integers and its width is their
+        number, so the density is the probability per integer value.
+
+    Returns
+    -------
+    LogBinned
+        Only non-empty bins.
+    """
+    data = _check_values(values, discrete)
+    if bins_per_decade < 1:
+        raise ValueError(f"bins_per_decade must be at least 1, got {bins_per_decade}")
+    lo, hi = float(data.min()), float(data.max())
+    decades = max(math.log10(hi / lo), 1e-9)
+    n_bins = max(1, math.ceil(decades * bins_per_decade))
+    edges = lo * 10.0 ** (np.arange(n_bins + 1) / bins_per_decade)
+    if discrete:
+        # Integer k falls in the bin [ceil(e_i), ceil(e_{i+1}) - 1].
+        first = np.unique(np.ceil(edges - 1e-9).astype(np.int64))
+        if first[-1] <= hi:
+            first = np.append(first, int(hi) + 1)
+        lower = first[:-1].astype(np.float64)
+        upper = (first[1:] - 1).astype(np.float64)
+        width = upper - lower + 1.0
+        index = np.searchsorted(first, data, side="right") - 1
+        counts = np.bincount(index, minlength=len(lower)).astype(np.int64)
+        centres = np.sqrt(lower * upper)
+    else:
+        edges[-1] = np.nextafter(hi, np.inf)
+        lower, upper = edges[:-1], edges[1:]
+        width = upper - lower
+        counts = np.histogram(data, bins=edges)[0].astype(np.int64)
+        centres = np.sqrt(lower * upper)
+    n = len(data)
+    keep = counts > 0
+    density = counts / (n * width)
+    error = np.sqrt(counts) / (n * width)
+    return LogBinned(
+        centres=centres[keep],
+        density=density[keep],
+        error=error[keep],
+        counts=counts[keep],
+        lower=lower[keep],
+        upper=upper[keep],
+    )
