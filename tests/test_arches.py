@@ -1,0 +1,227 @@
+"""Arches on hand-built packings with known answers, for discs and for the lattice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from comparison.arches import arch_statistics, arches, lattice_holders
+from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Snapshot
+
+F = SUPPORT_FLOOR
+R = 1.0 / np.sqrt(2.0) + 1e-6
+
+
+def discs(x, y, left, right, *, width=20.0, boundary="periodic"):
+    return Snapshot(x=x, y=y, radius=R, width=width, boundary=boundary,
+                    support_left=left, support_right=right, source="hand")
+
+
+def lattice(sites, *, width=10, boundary="periodic"):
+    sites = np.asarray(sites, dtype=np.float64).reshape(-1, 2)
+    n = len(sites)
+    none = np.full(n, SUPPORT_NONE)
+    return Snapshot(x=sites[:, 0], y=sites[:, 1], radius=0.5, width=width, boundary=boundary,
+                    support_left=none, support_right=none, source="hand", lattice=True)
+
+
+def as_sets(groups):
+    return sorted(tuple(int(i) for i in g) for g in groups)
+
+
+# ---------------------------------------------------------------- discs
+
+
+def three_grain_arch():
+    """Grains 0 and 4 on the floor, 1-2-3 a bridge over the hole between them.
+
+    Grain 1 rests on 0 and 2, grain 2 on 1 and 3, grain 3 on 2 and 4: the
+    pairs (1, 2) and (2, 3) are mutually stable, (0, 1) and (3, 4) are not
+    (0 and 4 rest on the floor).  Positions only matter for the span.
+    """
+    x = np.array([1.0, 2.2, 3.5, 4.8, 6.0])
+    y = np.array([R, 2.0, 2.6, 2.0, R])
+    left = np.array([F, 0, 1, 2, F])
+    right = np.array([F, 2, 3, 4, F])
+    return discs(x, y, left, right)
+
+
+def test_three_grain_arch_over_a_hole():
+    snap = three_grain_arch()
+    assert as_sets(arches(snap)) == [(1, 2, 3)]
+    stats = arch_statistics(snap)
+    assert stats.n_arches == 1
+    assert stats.sizes.tolist() == [3]
+    assert stats.grains_in_arches == 3
+    assert stats.fraction_in_arches == pytest.approx(3 / 5)
+    assert stats.spans.tolist() == pytest.approx([4.8 - 2.2])
+    assert stats.size_values.tolist() == [3]
+    assert stats.size_counts.tolist() == [1]
+
+
+def test_two_separate_arches():
+    # Arch A: 1-2 (a pair); arch B: 5-6-7.  Grain 8 rests on 7 and the floor
+    # but 7 rests on 6 and 9, so (7, 8) is not mutual.
+    x = np.array([0.0, 1.0, 2.0, 3.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0])
+    y = np.full(10, 3.0)
+    left = np.array([F, 0, 1, F, F, 4, 5, 6, 7, F])
+    right = np.array([F, 2, 3, F, F, 6, 7, 9, F, F])
+    snap = discs(x, y, left, right)
+    assert as_sets(arches(snap)) == [(1, 2), (5, 6, 7)]
+    stats = arch_statistics(snap)
+    assert stats.n_arches == 2
+    assert stats.sizes.tolist() == [2, 3]
+    assert stats.spans.tolist() == pytest.approx([1.0, 2.0])
+    assert stats.size_values.tolist() == [2, 3]
+    assert stats.size_counts.tolist() == [1, 1]
+    assert stats.fraction_in_arches == pytest.approx(0.5)
+    assert stats.mean_size == pytest.approx(2.5)
+    assert stats.max_size == 3
+
+
+def test_chain_that_is_not_mutually_stable_is_no_arch():
+    # A staircase: each grain rests on its left neighbour and on the floor
+    # or a wall; no grain is supported by a grain it supports.
+    x = np.arange(5.0)
+    y = 1.0 + np.arange(5.0)
+    left = np.array([F, 0, 1, 2, 3])
+    right = np.array([F, SUPPORT_WALL, F, SUPPORT_NONE, F])
+    snap = discs(x, y, left, right)
+    assert arches(snap) == []
+    stats = arch_statistics(snap)
+    assert stats.n_arches == 0
+    assert stats.fraction_in_arches == 0.0
+    assert np.isnan(stats.mean_size)
+    assert stats.max_size == 0
+
+
+def test_one_sided_support_is_not_mutual():
+    # 1 rests on 2 but 2 rests on 3 and 4: 1 -> 2 without 2 -> 1.
+    x = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    y = np.array([R, 2.0, 3.0, R, R])
+    left = np.array([F, 0, 3, F, F])
+    right = np.array([F, 2, 4, F, F])
+    assert arches(discs(x, y, left, right)) == []
+
+
+def test_arch_across_the_periodic_boundary():
+    # Bin of width 20: grains at x = 19.0, 19.9 and 0.8 form one chain across x = 0.
+    x = np.array([18.0, 19.0, 19.9, 0.8, 1.8])
+    y = np.array([R, 2.0, 2.5, 2.0, R])
+    left = np.array([F, 0, 1, 2, F])
+    right = np.array([F, 2, 3, 4, F])
+    stats = arch_statistics(discs(x, y, left, right, width=20.0))
+    assert as_sets(arches(discs(x, y, left, right, width=20.0))) == [(1, 2, 3)]
+    # Unwrapped: 19.0 to 20.8, span 1.8, not the 18.2 of the raw coordinates.
+    assert stats.spans.tolist() == pytest.approx([1.8])
+    # With walls the same coordinates are far apart: the raw extent.
+    walls = arch_statistics(discs(x, y, left, right, width=20.0, boundary="walls"))
+    assert walls.spans.tolist() == pytest.approx([19.9 - 0.8])
+
+
+def test_ring_round_the_whole_bin_spans_the_width():
+    # Four grains each resting on both neighbours round a bin of width 4.
+    x = np.array([0.5, 1.5, 2.5, 3.5])
+    y = np.full(4, 3.0)
+    left = np.array([3, 0, 1, 2])
+    right = np.array([1, 2, 3, 0])
+    stats = arch_statistics(discs(x, y, left, right, width=4.0))
+    assert stats.sizes.tolist() == [4]
+    assert stats.spans.tolist() == pytest.approx([4.0])
+
+
+def test_bad_support_index_is_rejected():
+    x = np.array([0.0, 1.0])
+    with pytest.raises(ValueError, match="support_left"):
+        arches(discs(x, x, np.array([F, 5]), np.array([F, F])))
+
+
+# ---------------------------------------------------------------- lattice
+
+
+def filled_rows(width, rows):
+    return [(i, j) for j in range(rows) for i in range(width)]
+
+
+def test_lattice_triangular_arch_over_a_void():
+    # Floor row (y = 0) with a gap at x = 1..3 under a triangle (1,1), (2,2), (3,1).
+    sites = [(0, 0), (4, 0), (1, 1), (2, 2), (3, 1)]
+    snap = lattice(sites, width=10)
+    held, holder = lattice_holders(snap)
+    links = sorted(zip(held.tolist(), holder.tolist(), strict=True))
+    # (1,1) = grain 2 held by (0,0) = 0 and (2,2) = 3; (3,1) = 4 held by 3 and (4,0) = 1.
+    assert links == [(2, 0), (2, 3), (4, 1), (4, 3)]
+    assert as_sets(arches(snap)) == [(0, 1, 2, 3, 4)]
+    stats = arch_statistics(snap)
+    assert stats.sizes.tolist() == [5]
+    assert stats.spans.tolist() == [4.0]
+    assert stats.fraction_in_arches == 1.0
+
+
+def test_lattice_three_grain_arch():
+    # (1,1) over the vacant (1,0), held by LD (0,0) and RU (2,2).
+    snap = lattice([(0, 0), (1, 1), (2, 2), (2, 1), (2, 0)], width=10)
+    assert as_sets(arches(snap)) == [(0, 1, 2)]
+    stats = arch_statistics(snap)
+    assert stats.fraction_in_arches == pytest.approx(3 / 5)
+    assert stats.spans.tolist() == [2.0]
+
+
+def test_lattice_two_separate_arches():
+    left_arch = [(0, 0), (1, 1), (2, 2)]  # held by LD and RU
+    right_arch = [(6, 2), (7, 1), (8, 0)]  # (7,1) held by LU (6,2) and RD (8,0)
+    snap = lattice(left_arch + right_arch, width=12, boundary="walls")
+    assert as_sets(arches(snap)) == [(0, 1, 2), (3, 4, 5)]
+    stats = arch_statistics(snap)
+    assert stats.n_arches == 2
+    assert stats.size_values.tolist() == [3]
+    assert stats.size_counts.tolist() == [2]
+
+
+def test_lattice_dense_block_and_diagonal_without_holders_have_no_arch():
+    # A full block: every D is occupied, so nothing is held.
+    assert arches(lattice(filled_rows(6, 4), width=6)) == []
+    # A diagonal staircase over vacant sites but held on one side only:
+    # (1,1) has LD (0,0) but neither RU (2,2) nor the LU-RD pair.
+    assert arches(lattice([(0, 0), (1, 1), (3, 0)], width=10)) == []
+    # D occupied: (1,1) sits on (1,0) even though LD and RU are present.
+    assert arches(lattice([(0, 0), (1, 0), (1, 1), (2, 2), (2, 1), (2, 0)], width=10)) == []
+
+
+def test_lattice_arch_across_the_periodic_boundary():
+    # Width 6: (0,1) held by LD (5,0) (wrapped) and RU (1,2).
+    sites = [(5, 0), (0, 1), (1, 2), (1, 1), (1, 0)]
+    snap = lattice(sites, width=6)
+    assert as_sets(arches(snap)) == [(0, 1, 2)]
+    assert arch_statistics(snap).spans.tolist() == [2.0]
+    # With walls, (5,0) is not the LD of (0,1): no arch.
+    assert arches(lattice(sites, width=6, boundary="walls")) == []
+
+
+def test_lattice_bottom_row_is_never_held():
+    # (1,0) rests on the floor; the "holders" (0,-1) do not exist.
+    assert arches(lattice([(0, 1), (1, 0), (2, 1)], width=10)) == []
+
+
+def test_lattice_rejects_bad_sites():
+    with pytest.raises(ValueError, match="same site"):
+        arches(lattice([(1, 1), (1, 1)], width=4))
+    with pytest.raises(ValueError, match="integers"):
+        arches(lattice([(0.5, 1)], width=4))
+    with pytest.raises(ValueError, match=r"lattice x"):
+        arches(lattice([(4, 1)], width=4))
+
+
+def test_arch_statistics_agrees_with_arches_on_a_random_lattice():
+    # Cross-check the vectorised statistics with the list of arches.
+    rng = np.random.default_rng(3)
+    occupied = rng.random((30, 40)) < 0.6
+    rows, cols = np.nonzero(occupied)
+    snap = lattice(np.column_stack([cols, rows]), width=40)
+    groups = arches(snap)
+    stats = arch_statistics(snap)
+    assert stats.n_arches == len(groups) > 0
+    assert stats.sizes.tolist() == [len(g) for g in groups]
+    assert stats.grains_in_arches == sum(len(g) for g in groups)
+    assert np.all(stats.spans >= 2.0)
+    assert np.all(stats.spans <= 40)
