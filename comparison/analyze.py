@@ -1,0 +1,383 @@
+"""``avalanches analyze``: the paper's measurements on run directories.
+
+For every run directory (written by :mod:`comparison.run`: ``run.json``,
+``avalanches.parquet``, ``snapshots/event-XXXXXXX.npz``) :func:`analyze`
+measures, the same way for every source:
+
+* the packing fraction of the deposit and of the steady state
+  (:func:`comparison.plateau.steady_state`),
+* the exponents ``tau_s`` and ``tau_t`` of the avalanche size and lifetime
+  distributions (:func:`comparison.fits.fit_power_law`), fitted on the events
+  of the steady state only, with zero-size (zero-lifetime) events left out,
+* the arches (:func:`comparison.arches.arch_statistics`) of the first and of
+  the last snapshot,
+
+and, for runs of one engine (same parameters) at two or more widths, the
+moment analysis of :mod:`comparison.scaling` next to the direct fits.
+:func:`format_text` prints the result; ``--json`` prints the dict itself.
+Fits draw bootstrap resamples from ``rng`` (default 0), so the output of a
+given set of runs is always the same.
+
+JSON schema (``schema_version`` 1)
+----------------------------------
+Top level:
+
+==================  =========  ==============================================
+key                 type       meaning
+==================  =========  ==============================================
+``schema``          str        ``"internal-avalanches/analyze"``
+``schema_version``  int        1; bumped when a key changes meaning or goes
+``runs``            list       one *run* object per directory, in input order
+``scaling``         list       one *scaling* object per engine group with
+                               at least two widths (may be empty)
+==================  =========  ==============================================
+
+*run* object:
+
+========================  =========  ========================================
+key                       type       meaning
+========================  =========  ========================================
+``path``                  str        the directory as given
+``engine``                str|null   ``run.json`` "engine"
+``width``                 num|null   bin width L (cell units / sites)
+``grains``                int|null   number of grains N
+``seed``                  any        ``run.json`` "seed"
+``events``                int        rows of ``avalanches.parquet``
+``packing.initial``       num        packing fraction of the deposit
+``packing.initial_from``  str        ``"snapshot"`` (first snapshot, by
+                                     :func:`comparison.packing.packing_fraction`)
+                                     or ``"first_event"`` (first row)
+``packing.steady``        obj|null   :class:`~comparison.plateau.SteadyState`
+                                     fields (``initial, start_event,
+                                     avalanches_per_grain, mean, error,
+                                     naive_error, correlation_time, n_plateau,
+                                     reached, rule``); null if too few events
+``fit_events``            int        events from the plateau start on (all
+                                     events when ``packing.steady`` is null)
+``tau_s``, ``tau_t``      obj|null   fit of ``size`` / ``lifetime``:
+                                     :class:`~comparison.fits.PowerLawFit`
+                                     fields (``alpha, alpha_error, ci_low,
+                                     ci_high, ci_level, bootstrap,
+                                     bootstrap_error, xmin, xmax (null = none),
+                                     xmin_fixed, n_tail, n_total, ks_distance,
+                                     log_likelihood, cutoff_alpha,
+                                     cutoff_lambda, lr_R, lr_p, discrete``)
+                                     plus ``zeros`` (events left out for being
+                                     0) and ``error`` (null, or why no fit)
+``arches_initial``        obj|null   arch statistics of the first snapshot
+``arches_final``          obj|null   arch statistics of the last snapshot
+========================  =========  ========================================
+
+Arch statistics: ``snapshot`` (file name), ``n_grains, n_arches,
+grains_in_arches, fraction_in_arches, mean_size, max_size, mean_span,
+size_values, size_counts, lattice`` (see
+:class:`~comparison.arches.ArchStatistics`).
+
+*scaling* object: ``engine`` (str), ``widths`` (list), ``runs`` (indices
+into ``runs``), ``size_moments`` and ``lifetime_moments``
+(:class:`~comparison.scaling.MomentAnalysis` fields ``sizes, n_events, q,
+sigma, sigma_error, D, D_error, tau, tau_error, q_fit, bootstrap``, or null
+with ``error``), and ``direct_tau_s``, ``direct_tau_t`` (lists of
+``[width, alpha, alpha_error]`` from the per-run fits).  Non-finite numbers
+are written as null.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from comparison.arches import arch_statistics
+from comparison.fits import fit_power_law
+from comparison.io import read_events, read_json, read_snapshot
+from comparison.plateau import MIN_EVENTS, steady_state
+from comparison.scaling import moment_analysis
+
+__all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text"]
+
+SCHEMA = "internal-avalanches/analyze"
+SCHEMA_VERSION = 1
+
+#: run.json keys that name the size or the sampling of a run rather than the
+#: model; runs differing only in these belong to one finite-size-scaling group.
+_NOT_MODEL_KEYS = {"width", "grains", "events", "seed", "snapshot_every", "started", "start_time",
+                   "version", "package_version", "out", "resume", "elapsed", "finished"}
+
+
+def _json_clean(value: Any) -> Any:
+    """Replace non-finite floats by None and numpy scalars by Python ones, recursively."""
+    if isinstance(value, dict):
+        return {str(k): _json_clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_clean(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [_json_clean(v) for v in value.tolist()]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
+
+
+def _snapshot_paths(directory: Path) -> list[Path]:
+    folder = directory / "snapshots"
+    if not folder.is_dir():
+        return []
+    return sorted(folder.glob("event-*.npz"))
+
+
+def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[float, str]:
+    if first_snapshot is not None:
+        try:
+            from comparison.packing import packing_fraction
+        except ImportError:
+            packing_fraction = None
+        if packing_fraction is not None:
+            return float(packing_fraction(read_snapshot(first_snapshot))), "snapshot"
+    return float(series[0]), "first_event"
+
+
+def _fit(values: np.ndarray, *, bootstrap: int, rng: np.random.Generator) -> dict[str, Any]:
+    values = np.asarray(values, dtype=np.int64)
+    zeros = int(np.sum(values <= 0))
+    positive = values[values > 0]
+    try:
+        fit = fit_power_law(positive, discrete=True, bootstrap=bootstrap, rng=rng)
+    except ValueError as error:
+        return {"zeros": zeros, "error": str(error)}
+    out = fit.to_dict()
+    out["zeros"] = zeros
+    out["error"] = None
+    return out
+
+
+def _arches(path: Path) -> dict[str, Any]:
+    stats = arch_statistics(read_snapshot(path)).to_dict()
+    return {"snapshot": path.name, **stats}
+
+
+def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any = 0) -> dict[str, Any]:
+    """The *run* object of the JSON schema (module docstring) for one run directory.
+
+    Raises
+    ------
+    ValueError
+        If the directory, ``run.json`` or ``avalanches.parquet`` is missing or
+        the event table lacks a column.
+    """
+    directory = Path(path)
+    if not directory.is_dir():
+        raise ValueError(f"{path}: not a run directory")
+    for name in ("run.json", "avalanches.parquet"):
+        if not (directory / name).is_file():
+            raise ValueError(f"{path}: no {name} (is this a run directory?)")
+    generator = np.random.default_rng(rng)
+    meta = read_json(directory / "run.json")
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path}: run.json is not a JSON object")
+    events = read_events(directory / "avalanches.parquet")
+    for column in ("size", "lifetime", "packing_fraction"):
+        if column not in events.columns:
+            raise ValueError(f"{path}: avalanches.parquet has no column {column!r}")
+    if len(events) == 0:
+        raise ValueError(f"{path}: avalanches.parquet has no events")
+    parameters = meta.get("parameters", {}) if isinstance(meta.get("parameters"), dict) else {}
+    grains = meta.get("grains", parameters.get("grains"))
+    width = meta.get("width", parameters.get("width"))
+    series = events["packing_fraction"].to_numpy(dtype=np.float64)
+    snapshots = _snapshot_paths(directory)
+    initial, initial_from = _initial_packing(snapshots[0] if snapshots else None, series)
+
+    steady = None
+    start = 0
+    finite = np.isfinite(series)
+    if len(series) >= MIN_EVENTS and np.all(finite) and isinstance(grains, int) and grains > 0:
+        state = steady_state(series, grains, initial=initial)
+        steady = state.to_dict()
+        start = state.start_event
+    kept = events.iloc[start:]
+    return _json_clean({
+        "path": str(path),
+        "engine": meta.get("engine"),
+        "width": width,
+        "grains": grains,
+        "seed": meta.get("seed"),
+        "events": len(events),
+        "packing": {"initial": initial, "initial_from": initial_from, "steady": steady},
+        "fit_events": len(kept),
+        "tau_s": _fit(kept["size"].to_numpy(), bootstrap=bootstrap, rng=generator),
+        "tau_t": _fit(kept["lifetime"].to_numpy(), bootstrap=bootstrap, rng=generator),
+        "arches_initial": _arches(snapshots[0]) if snapshots else None,
+        "arches_final": _arches(snapshots[-1]) if snapshots else None,
+        "_model": _model_key(meta),
+    })
+
+
+def _model_key(meta: dict[str, Any]) -> str:
+    """A string naming the engine and every model parameter (not the size)."""
+    parameters = meta.get("parameters", {}) if isinstance(meta.get("parameters"), dict) else {}
+    model = {k: v for k, v in parameters.items() if k not in _NOT_MODEL_KEYS}
+    for key in ("boundary", "delta", "model", "options"):
+        if key in meta:
+            model[key] = meta[key]
+    return f"{meta.get('engine')}|{sorted((str(k), repr(v)) for k, v in model.items())}"
+
+
+def _steady_values(path: str, start: int, column: str) -> np.ndarray:
+    values = read_events(Path(path) / "avalanches.parquet")[column].to_numpy()[start:]
+    return values[values > 0].astype(np.float64)
+
+
+def _scaling(runs: list[dict[str, Any]], *, bootstrap: int, generator) -> list[dict[str, Any]]:
+    groups: dict[str, list[int]] = {}
+    for index, run in enumerate(runs):
+        if run["width"] is not None:
+            groups.setdefault(run["_model"], []).append(index)
+    out = []
+    for members in groups.values():
+        widths = sorted({float(runs[i]["width"]) for i in members})
+        if len(widths) < 2:
+            continue
+        entry: dict[str, Any] = {"engine": runs[members[0]]["engine"], "widths": widths, "runs": members}
+        for column, key, fit_key in (("size", "size_moments", "tau_s"),
+                                     ("lifetime", "lifetime_moments", "tau_t")):
+            samples = []
+            for width in widths:
+                parts = [
+                    _steady_values(runs[i]["path"], runs[i]["events"] - runs[i]["fit_events"], column)
+                    for i in members if float(runs[i]["width"]) == width
+                ]
+                samples.append(np.concatenate(parts))
+            try:
+                entry[key] = moment_analysis(widths, samples, bootstrap=bootstrap, rng=generator).to_dict()
+                entry[key]["error"] = None
+            except ValueError as error:
+                entry[key] = {"error": str(error)}
+            entry[f"direct_{fit_key}"] = [
+                [float(runs[i]["width"]), runs[i][fit_key].get("alpha"), runs[i][fit_key].get("alpha_error")]
+                for i in members
+            ]
+        out.append(entry)
+    return out
+
+
+def analyze(paths: list[str], *, bootstrap: int = 200, rng: Any = 0) -> dict[str, Any]:
+    """Measure packing fractions, exponents and arches of run directories.
+
+    Parameters
+    ----------
+    paths : list of str
+        Run directories written by :func:`comparison.run.run`.
+    bootstrap : int
+        Bootstrap resamples per power-law fit and per moment analysis.
+    rng : seed or numpy.random.Generator
+        Randomness of the bootstraps (default 0: the same output every time).
+
+    Returns
+    -------
+    dict
+        JSON-able, following the schema in the module docstring.
+
+    Raises
+    ------
+    ValueError
+        For an empty list or a directory that is not a run.
+    """
+    if isinstance(paths, str | os.PathLike):
+        paths = [paths]
+    if len(paths) == 0:
+        raise ValueError("analyze needs at least one run directory")
+    generator = np.random.default_rng(rng)
+    # One child generator per run: a run's bootstrap draws depend on rng and on
+    # its position in the list, not on how many draws the runs before it took.
+    children = generator.spawn(len(paths) + 1)
+    runs = [analyze_run(path, bootstrap=bootstrap, rng=children[k]) for k, path in enumerate(paths)]
+    scaling_rng = children[-1]
+    scaling = _scaling(runs, bootstrap=min(bootstrap, 100), generator=scaling_rng)
+    for run in runs:
+        run.pop("_model")
+    return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "runs": runs, "scaling": scaling}
+
+
+def _number(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "n/a"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value)
+
+
+def _fit_line(name: str, fit: dict[str, Any] | None) -> str:
+    if not fit or fit.get("error"):
+        reason = fit.get("error") if fit else "no data"
+        return f"  {name}: no fit ({reason})"
+    xmax = "inf" if fit.get("xmax") is None else _number(fit["xmax"], 0)
+    return (
+        f"  {name} = {_number(fit['alpha'], 3)} +- {_number(fit['alpha_error'], 3)}"
+        f"  (95% CI {_number(fit['ci_low'], 3)}-{_number(fit['ci_high'], 3)}),"
+        f" range [{_number(fit['xmin'], 0)}, {xmax}], n_tail {fit['n_tail']} of {fit['n_total']},"
+        f" KS {_number(fit['ks_distance'], 4)}; vs exp. cutoff: R {_number(fit['lr_R'], 2)},"
+        f" p {_number(fit['lr_p'], 3)}; zeros left out {fit['zeros']}"
+    )
+
+
+def _arch_line(name: str, stats: dict[str, Any] | None) -> str:
+    if not stats:
+        return f"  {name}: no snapshot"
+    return (
+        f"  {name} ({stats['snapshot']}): {stats['n_arches']} arches,"
+        f" {100 * stats['fraction_in_arches']:.1f}% of {stats['n_grains']} grains,"
+        f" mean size {_number(stats['mean_size'], 2)}, max {stats['max_size']},"
+        f" mean span {_number(stats['mean_span'], 2)}"
+    )
+
+
+def format_text(result: dict[str, Any]) -> str:
+    """Plain-text report of an :func:`analyze` result."""
+    lines = []
+    for run in result["runs"]:
+        lines.append(
+            f"{run['path']}: engine {run['engine']}, L = {run['width']}, N = {run['grains']},"
+            f" seed {run['seed']}, {run['events']} events"
+        )
+        packing = run["packing"]
+        lines.append(f"  packing fraction: initial {_number(packing['initial'])} ({packing['initial_from']})")
+        steady = packing["steady"]
+        if steady:
+            flag = "" if steady["reached"] else "  [plateau not clearly reached]"
+            lines.append(
+                f"  steady {_number(steady['mean'])} +- {_number(steady['error'])}"
+                f" from event {steady['start_event']}"
+                f" ({_number(steady['avalanches_per_grain'], 2)} avalanches per grain, {steady['rule']}),"
+                f" correlation time {_number(steady['correlation_time'], 1)} events{flag}"
+            )
+        else:
+            lines.append("  steady: too few events for a plateau; fits use all events")
+        lines.append(f"  fits on {run['fit_events']} events:")
+        lines.append(_fit_line("tau_s", run["tau_s"]))
+        lines.append(_fit_line("tau_t", run["tau_t"]))
+        lines.append(_arch_line("arches, first snapshot", run["arches_initial"]))
+        lines.append(_arch_line("arches, last snapshot", run["arches_final"]))
+    for group in result["scaling"]:
+        widths = ", ".join(f"{w:g}" for w in group["widths"])
+        lines.append(f"finite-size scaling, engine {group['engine']}, L = {widths}:")
+        for key, name in (("size_moments", "s"), ("lifetime_moments", "t")):
+            moments = group[key]
+            if moments.get("error"):
+                lines.append(f"  {name}: {moments['error']}")
+                continue
+            lines.append(
+                f"  {name}: D = {_number(moments['D'], 3)} +- {_number(moments['D_error'], 3)},"
+                f" tau = {_number(moments['tau'], 3)} +- {_number(moments['tau_error'], 3)}"
+                f" (moments q in {moments['q_fit'][0]}-{moments['q_fit'][1]})"
+            )
+        for key, name in (("direct_tau_s", "tau_s"), ("direct_tau_t", "tau_t")):
+            pairs = "; ".join(f"L={w:g}: {_number(a, 3)} +- {_number(e, 3)}" for w, a, e in group[key])
+            lines.append(f"  direct {name}: {pairs}")
+    return "\n".join(lines) + "\n"

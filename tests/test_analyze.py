@@ -1,0 +1,132 @@
+"""analyze() on tiny run directories written here with comparison.io."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from comparison.analyze import SCHEMA, SCHEMA_VERSION, analyze, format_text
+from comparison.io import write_events, write_json, write_snapshot
+from engine_api import SUPPORT_FLOOR, Snapshot
+
+F = SUPPORT_FLOOR
+R = 1.0 / np.sqrt(2.0) + 1e-6
+
+
+def bridge_snapshot(width=20.0):
+    """Five grains: 0 and 4 on the floor, the arch 1-2-3 over the hole between them."""
+    return Snapshot(
+        x=np.array([1.0, 2.2, 3.5, 4.8, 6.0]), y=np.array([R, 2.0, 2.6, 2.0, R]), radius=R,
+        width=width, boundary="periodic", support_left=np.array([F, 0, 1, 2, F]),
+        support_right=np.array([F, 2, 3, 4, F]), source="hand",
+    )
+
+
+def flat_snapshot(width=20.0):
+    """Five grains on the floor: no arch."""
+    return Snapshot(
+        x=np.arange(5.0) * 2 * R, y=np.full(5, R), radius=R, width=width, boundary="periodic",
+        support_left=np.full(5, F), support_right=np.full(5, F), source="hand",
+    )
+
+
+def make_run(directory, *, width=20, grains=5, events=3000, tau=1.6, seed=0, cutoff=None):
+    """A run directory with a power-law size column of exponent ``tau`` and lifetimes of 1.9.
+
+    The packing fraction relaxes from 0.82 to 0.75 over the first 500 events.
+    """
+    rng = np.random.default_rng(seed)
+    directory.mkdir(parents=True)
+    (directory / "snapshots").mkdir()
+    sizes = rng.zipf(tau, events)
+    if cutoff is not None:
+        while np.any(sizes > cutoff):
+            big = sizes > cutoff
+            sizes[big] = rng.zipf(tau, int(big.sum()))
+    sizes[:5] = 0  # a few events where nothing moved
+    lifetimes = rng.zipf(1.9, events)
+    lifetimes[:5] = 0
+    t = np.arange(events)
+    packing = np.where(t < 500, 0.82 - 0.07 * t / 500, 0.75) + rng.normal(0, 1e-3, events)
+    write_events(directory / "avalanches.parquet", {
+        "event": t, "removed": rng.integers(0, grains, events), "size": sizes,
+        "grains": np.minimum(sizes, grains), "lifetime": lifetimes, "packing_fraction": packing,
+    })
+    write_json(directory / "run.json", {"engine": "hand", "width": width, "grains": grains,
+                                        "events": events, "seed": seed, "parameters": {"delta": 0.1}})
+    write_snapshot(directory / "snapshots" / "event-0000000.npz", flat_snapshot(width))
+    write_snapshot(directory / "snapshots" / f"event-{events:07d}.npz", bridge_snapshot(width))
+    return directory
+
+
+def test_analyze_one_run(tmp_path):
+    run = make_run(tmp_path / "run")
+    result = analyze([str(run)], bootstrap=50)
+    assert result["schema"] == SCHEMA
+    assert result["schema_version"] == SCHEMA_VERSION
+    assert result["scaling"] == []
+    (entry,) = result["runs"]
+    assert entry["engine"] == "hand"
+    assert entry["width"] == 20
+    assert entry["grains"] == 5
+    assert entry["events"] == 3000
+    steady = entry["packing"]["steady"]
+    # The ramp ends at event 500; MSER cuts within a few batches of it.
+    assert 450 <= steady["start_event"] <= 600
+    assert steady["mean"] == pytest.approx(0.75, abs=5e-4)
+    assert entry["fit_events"] == 3000 - steady["start_event"]
+    # The zero-size events are all in the transient, so none reach the fit.
+    assert entry["tau_s"]["zeros"] == 0
+    assert entry["tau_s"]["n_total"] == entry["fit_events"]
+    for key, alpha in (("tau_s", 1.6), ("tau_t", 1.9)):
+        fit = entry[key]
+        assert fit["error"] is None
+        assert abs(fit["alpha"] - alpha) < 4 * fit["alpha_error"]
+        assert fit["ci_low"] < fit["alpha"] < fit["ci_high"]
+    assert entry["arches_initial"]["n_arches"] == 0
+    final = entry["arches_final"]
+    assert final["snapshot"] == "event-0003000.npz"
+    assert final["n_arches"] == 1
+    assert final["size_values"] == [3]
+    assert final["fraction_in_arches"] == pytest.approx(0.6)
+    # The JSON form is strict JSON (no NaN) and round-trips.
+    text = json.dumps(result, allow_nan=False)
+    assert json.loads(text) == result
+    report = format_text(result)
+    assert "tau_s = " in report
+    assert "steady 0.75" in report
+    assert "1 arches, 60.0% of 5 grains" in report
+
+
+def test_analyze_is_reproducible(tmp_path):
+    run = make_run(tmp_path / "run")
+    assert analyze([str(run)], bootstrap=20, rng=3) == analyze([str(run)], bootstrap=20, rng=3)
+    assert analyze([str(run)], bootstrap=20, rng=3) != analyze([str(run)], bootstrap=20, rng=4)
+
+
+def test_analyze_several_widths_gives_finite_size_scaling(tmp_path):
+    # Cutoff growing as L^2: the moment analysis must see D ~ 2.
+    runs = [make_run(tmp_path / f"L{w}", width=w, seed=w, events=4000, tau=1.5, cutoff=w**2)
+            for w in (8, 16, 32)]
+    result = analyze([str(r) for r in runs], bootstrap=20)
+    (group,) = result["scaling"]
+    assert group["widths"] == [8.0, 16.0, 32.0]
+    assert group["runs"] == [0, 1, 2]
+    moments = group["size_moments"]
+    assert moments["error"] is None
+    assert moments["D"] == pytest.approx(2.0, abs=0.3)
+    assert len(group["direct_tau_s"]) == 3
+    assert "finite-size scaling, engine hand" in format_text(result)
+    json.dumps(result, allow_nan=False)
+
+
+def test_analyze_rejects_what_is_not_a_run(tmp_path):
+    with pytest.raises(ValueError, match="not a run directory"):
+        analyze([str(tmp_path / "missing")])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ValueError, match="no run.json"):
+        analyze([str(tmp_path / "empty")])
+    with pytest.raises(ValueError, match="at least one"):
+        analyze([])

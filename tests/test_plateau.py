@@ -1,0 +1,95 @@
+"""Plateau detection and correlated errors on synthetic series with known answers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from comparison.plateau import block_standard_errors, mser_truncation, steady_state
+
+
+def ar1(n, phi, sigma, rng):
+    """AR(1) noise x_t = phi x_{t-1} + e_t, stationary start; Var(mean) known exactly."""
+    noise = rng.normal(0.0, sigma, n)
+    out = np.empty(n)
+    out[0] = noise[0] / np.sqrt(1 - phi**2)
+    for t in range(1, n):
+        out[t] = phi * out[t - 1] + noise[t]
+    return out
+
+
+def test_step_transient_is_cut_where_the_plateau_starts():
+    # 300 events at 0.82, then 3000 at 0.75 with small white noise: the plateau starts at 300.
+    rng = np.random.default_rng(1)
+    series = np.concatenate([np.full(300, 0.82), np.full(3000, 0.75)]) + rng.normal(0, 1e-3, 3300)
+    state = steady_state(series, grains=100)
+    assert state.start_event == 300
+    assert state.avalanches_per_grain == pytest.approx(3.0)
+    assert state.mean == pytest.approx(0.75, abs=1e-4)
+    assert state.initial == pytest.approx(series[0])
+    assert state.reached
+    assert state.n_plateau == 3000
+
+
+def test_exponential_relaxation_reaches_the_plateau_after_the_decay():
+    rng = np.random.default_rng(2)
+    t = np.arange(20000)
+    series = 0.748 + 0.074 * np.exp(-t / 500.0) + rng.normal(0, 2e-3, len(t))
+    state = steady_state(series, grains=1000, initial=0.822)
+    # The bias exp(-t/500) * 0.074 falls below the noise of the mean after a few decay times.
+    assert 1000 <= state.start_event <= 5000
+    assert state.initial == 0.822
+    assert abs(state.mean - 0.748) < 3 * state.error + 1e-4
+
+
+def test_drifting_series_is_flagged_as_not_reached():
+    series = np.linspace(0.8, 0.7, 1000)
+    state = steady_state(series, grains=10)
+    assert not state.reached
+
+
+def test_block_error_matches_the_exact_error_of_correlated_noise():
+    # AR(1) with phi = 0.9: Var(mean) -> sigma^2 / (1 - phi)^2 / n; the block
+    # estimate must find it (within 20%: the largest-block estimate has ~16+ blocks,
+    # so its own relative error is ~ 1/sqrt(2 * 16) = 18% at worst; in the
+    # middle lengths it is much better) and the naive error must be ~4.4x too small.
+    rng = np.random.default_rng(3)
+    n, phi, sigma = 2**16, 0.9, 1.0
+    series = 0.75 + 1e-3 * ar1(n, phi, sigma, rng)
+    state = steady_state(series, grains=1000)
+    exact = 1e-3 * sigma / (1 - phi) / np.sqrt(n - state.start_event)
+    assert state.error == pytest.approx(exact, rel=0.2)
+    assert state.error / state.naive_error == pytest.approx(np.sqrt((1 + phi) / (1 - phi)), rel=0.2)
+    # Integrated autocorrelation time (1 + phi) / (2 (1 - phi)) = 9.5 events.
+    assert state.correlation_time == pytest.approx(9.5, rel=0.4)
+
+
+def test_white_noise_has_block_errors_equal_to_the_naive_one():
+    rng = np.random.default_rng(4)
+    data = rng.normal(size=4096)
+    lengths, errors = block_standard_errors(data)
+    assert lengths.tolist() == [1, 2, 4, 8, 16, 32, 64, 128, 256]
+    naive = data.std(ddof=1) / np.sqrt(len(data))
+    assert errors[0] == pytest.approx(naive)
+    assert np.all(np.abs(errors / naive - 1) < 0.6)
+
+
+def test_mser_on_a_flat_series_keeps_everything():
+    start, interior = mser_truncation(np.random.default_rng(5).normal(size=2000))
+    assert start < 200
+    assert interior
+
+
+@pytest.mark.parametrize(
+    ("series", "grains", "message"),
+    [
+        (np.ones(10), 10, "at least"),
+        (np.r_[np.ones(100), np.nan], 10, "finite"),
+        (np.ones((50, 2)), 10, "one-dimensional"),
+        (np.ones(100), 0, "grains"),
+        (np.ones(100), 2.5, "grains"),
+    ],
+)
+def test_bad_input_is_a_value_error(series, grains, message):
+    with pytest.raises(ValueError, match=message):
+        steady_state(series, grains)
