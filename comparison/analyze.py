@@ -313,13 +313,23 @@ def _number(value: Any, digits: int = 4) -> str:
     return str(value)
 
 
+def _value_error(value: Any, error: Any) -> str:
+    """``value +- error`` with the error to two significant figures and the value to match."""
+    if value is None:
+        return "n/a"
+    if error is None or not error > 0:
+        return f"{value:.4g} +- n/a"
+    decimals = max(0, 1 - math.floor(math.log10(error)))
+    return f"{value:.{decimals}f} +- {error:.{decimals}f}"
+
+
 def _fit_line(name: str, fit: dict[str, Any] | None) -> str:
     if not fit or fit.get("error"):
         reason = fit.get("error") if fit else "no data"
         return f"  {name}: no fit ({reason})"
     xmax = "inf" if fit.get("xmax") is None else _number(fit["xmax"], 0)
     return (
-        f"  {name} = {_number(fit['alpha'], 3)} +- {_number(fit['alpha_error'], 3)}"
+        f"  {name} = {_value_error(fit['alpha'], fit['alpha_error'])}"
         f"  (95% CI {_number(fit['ci_low'], 3)}-{_number(fit['ci_high'], 3)}),"
         f" range [{_number(fit['xmin'], 0)}, {xmax}], n_tail {fit['n_tail']} of {fit['n_total']},"
         f" KS {_number(fit['ks_distance'], 4)}; vs exp. cutoff: R {_number(fit['lr_R'], 2)},"
@@ -352,7 +362,7 @@ def format_text(result: dict[str, Any]) -> str:
         if steady:
             flag = "" if steady["reached"] else "  [plateau not clearly reached]"
             lines.append(
-                f"  steady {_number(steady['mean'])} +- {_number(steady['error'])}"
+                f"  steady {_value_error(steady['mean'], steady['error'])}"
                 f" from event {steady['start_event']}"
                 f" ({_number(steady['avalanches_per_grain'], 2)} avalanches per grain, {steady['rule']}),"
                 f" correlation time {_number(steady['correlation_time'], 1)} events{flag}"
@@ -373,11 +383,11 @@ def format_text(result: dict[str, Any]) -> str:
                 lines.append(f"  {name}: {moments['error']}")
                 continue
             lines.append(
-                f"  {name}: D = {_number(moments['D'], 3)} +- {_number(moments['D_error'], 3)},"
-                f" tau = {_number(moments['tau'], 3)} +- {_number(moments['tau_error'], 3)}"
+                f"  {name}: D = {_value_error(moments['D'], moments['D_error'])},"
+                f" tau = {_value_error(moments['tau'], moments['tau_error'])}"
                 f" (moments q in {moments['q_fit'][0]}-{moments['q_fit'][1]})"
             )
         for key, name in (("direct_tau_s", "tau_s"), ("direct_tau_t", "tau_t")):
-            pairs = "; ".join(f"L={w:g}: {_number(a, 3)} +- {_number(e, 3)}" for w, a, e in group[key])
+            pairs = "; ".join(f"L={w:g}: {_value_error(a, e)}" for w, a, e in group[key])
             lines.append(f"  direct {name}: {pairs}")
     return "\n".join(lines) + "\n"

@@ -86,11 +86,13 @@ def _mutual_pairs(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
         i, j = i[back], j[back]
         firsts.append(np.minimum(i, j))
         seconds.append(np.maximum(i, j))
-    pairs = np.unique(
-        np.stack([np.concatenate(firsts), np.concatenate(seconds)], axis=1), axis=0
-    ).reshape(-1, 2)
-    pairs = pairs[pairs[:, 0] != pairs[:, 1]]
-    return pairs[:, 0], pairs[:, 1]
+    first = np.concatenate(firsts)
+    second = np.concatenate(seconds)
+    # A pair found from both sides appears twice; one int64 code per pair dedupes it.
+    codes = np.unique(first * np.int64(snapshot.n) + second)
+    first, second = np.divmod(codes, np.int64(snapshot.n))
+    distinct = first != second
+    return first[distinct], second[distinct]
 
 
 def _lattice_sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:

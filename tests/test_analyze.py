@@ -97,6 +97,7 @@ def test_analyze_one_run(tmp_path):
     report = format_text(result)
     assert "tau_s = " in report
     assert "steady 0.75" in report
+    assert "tau_s = 1.6" in report
     assert "1 arches, 60.0% of 5 grains" in report
 
 
@@ -130,3 +131,20 @@ def test_analyze_rejects_what_is_not_a_run(tmp_path):
         analyze([str(tmp_path / "empty")])
     with pytest.raises(ValueError, match="at least one"):
         analyze([])
+
+
+def test_benchmarks_quick_reports_named_positive_numbers():
+    from comparison.bench_analysis import benchmarks
+
+    entries = benchmarks(quick=True)
+    assert [set(e) for e in entries] == [{"name", "value", "unit"}] * 4
+    assert all(e["value"] > 0 for e in entries)
+    assert [e["unit"] for e in entries] == ["fits/s", "fits/s", "s", "s"]
+
+
+def test_bench_snapshots_have_arches():
+    from comparison.arches import arch_statistics
+    from comparison.bench_analysis import synthetic_disc_snapshot, synthetic_lattice_snapshot
+
+    assert arch_statistics(synthetic_disc_snapshot(2000, width=50)).n_arches > 0
+    assert arch_statistics(synthetic_lattice_snapshot(2000, width=50)).n_arches > 0
