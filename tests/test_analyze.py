@@ -96,7 +96,7 @@ def test_analyze_one_run(tmp_path):
     assert json.loads(text) == result
     report = format_text(result)
     assert "tau_s = " in report
-    assert "steady 0.75" in report
+    assert "steady 0.7500" in report
     assert "tau_s = 1.6" in report
     assert "1 arches, 60.0% of 5 grains" in report
 
