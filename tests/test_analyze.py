@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -96,7 +97,8 @@ def test_analyze_one_run(tmp_path):
     assert json.loads(text) == result
     report = format_text(result)
     assert "tau_s = " in report
-    assert "steady 0.7500" in report
+    # Error to two significant figures, the mean to the same decimals.
+    assert re.search(r"steady 0\.7[45]\d{4} \+- 0\.0000\d\d from event", report)
     assert "tau_s = 1.6" in report
     assert "1 arches, 60.0% of 5 grains" in report
 
