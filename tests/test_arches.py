@@ -225,3 +225,23 @@ def test_arch_statistics_agrees_with_arches_on_a_random_lattice():
     assert stats.grains_in_arches == sum(len(g) for g in groups)
     assert np.all(stats.spans >= 2.0)
     assert np.all(stats.spans <= 40)
+
+
+def test_plot_arches_draws_discs_and_lattice_sites():
+    from matplotlib.axes import Axes
+
+    from comparison.plots import plot_arches
+
+    ax = plot_arches(three_grain_arch())
+    assert isinstance(ax, Axes)
+    assert ax.get_title() == "hand: 1 arches"
+    # One collection of discs, one of arch links (two links: 1-2 and 2-3).
+    assert len(ax.collections) == 2
+    assert len(ax.collections[1].get_segments()) == 2
+    assert ax.get_xlabel().startswith("x")
+    lattice_ax = plot_arches(lattice([(0, 0), (4, 0), (1, 1), (2, 2), (3, 1)], width=10))
+    assert lattice_ax.get_title() == "hand: 1 arches"
+    # Grain colours: the five arch grains are not the grey of free grains.
+    colours = lattice_ax.collections[0].get_facecolors()
+    assert len(colours) == 5
+    assert not np.allclose(colours[:, :3], 0.85)

@@ -263,3 +263,22 @@ def test_log_binned_density_is_normalised_and_has_the_slope():
     assert slope == pytest.approx(-2.0, abs=0.05)
     # The first bins are single integers: exact frequencies.
     assert binned.density[0] == pytest.approx(np.mean(data == 1))
+
+
+def test_plot_distribution_has_log_axes_points_and_the_fitted_line():
+    from comparison.plots import plot_distribution
+
+    data = discrete_power_law(1.7, 20_000, np.random.default_rng(13))
+    fit = fit_power_law(data, bootstrap=0)
+    ax = plot_distribution(data, fit, variable="s")
+    assert ax.get_xscale() == "log"
+    assert ax.get_yscale() == "log"
+    assert ax.get_xlabel() == "$s$"
+    assert ax.get_ylabel() == "$D(s)$"
+    (line,) = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+    x, y = line.get_data()
+    # The line is the fitted pmf scaled by the tail fraction: at xmin it equals
+    # (n_tail / n) xmin^-alpha / zeta(alpha, xmin).
+    expected = fit.n_tail / fit.n_total * fit.xmin ** -fit.alpha / special.zeta(fit.alpha, fit.xmin)
+    assert y[0] == pytest.approx(expected)
+    assert x[0] == fit.xmin

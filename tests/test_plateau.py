@@ -93,3 +93,15 @@ def test_mser_on_a_flat_series_keeps_everything():
 def test_bad_input_is_a_value_error(series, grains, message):
     with pytest.raises(ValueError, match=message):
         steady_state(series, grains)
+
+
+def test_plot_packing_series_marks_the_plateau():
+    from comparison.plots import plot_packing_series
+
+    rng = np.random.default_rng(9)
+    series = np.concatenate([np.full(200, 0.82), np.full(2000, 0.75)]) + rng.normal(0, 1e-3, 2200)
+    state = steady_state(series, grains=100)
+    ax = plot_packing_series(series, 100, state)
+    assert ax.get_xlabel() == "avalanches per grain"
+    start_line = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"][0]
+    assert start_line.get_xdata()[0] == pytest.approx(2.0)

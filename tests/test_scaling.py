@@ -77,3 +77,16 @@ def test_collapse_with_the_right_exponents_falls_on_one_curve():
 def test_bad_input_is_a_value_error(sizes, samples, message):
     with pytest.raises(ValueError, match=message):
         moment_analysis(sizes, samples)
+
+
+def test_plot_collapse_draws_one_curve_per_size():
+    from comparison.plots import plot_collapse
+
+    widths = [16, 32]
+    samples = synthetic(1.5, 1.8, widths, 5000, seed=7)
+    curves = collapse(widths, samples, tau=1.5, D=1.8, discrete=False)
+    ax = plot_collapse(curves, tau=1.5, D=1.8)
+    assert ax.get_xscale() == "log"
+    assert ax.get_yscale() == "log"
+    assert "1.800" in ax.get_xlabel()
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["L = 16", "L = 32"]
