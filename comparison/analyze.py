@@ -135,7 +135,9 @@ def _snapshot_paths(directory: Path) -> list[Path]:
 def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[float, str]:
     if first_snapshot is not None:
         try:
-            from comparison.packing import packing_fraction
+            # comparison.packing belongs to the run driver's side; without it the
+            # first event's value stands in for the deposit's.
+            from comparison.packing import packing_fraction  # noqa: PLC0415
         except ImportError:
             packing_fraction = None
         if packing_fraction is not None:
@@ -180,7 +182,7 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     generator = np.random.default_rng(rng)
     meta = read_json(directory / "run.json")
     if not isinstance(meta, dict):
-        raise ValueError(f"{path}: run.json is not a JSON object")
+        raise ValueError(f"{path}: run.json is not a JSON object")  # noqa: TRY004 (bad input)
     events = read_events(directory / "avalanches.parquet")
     for column in ("size", "lifetime", "packing_fraction"):
         if column not in events.columns:

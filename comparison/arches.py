@@ -98,7 +98,7 @@ def _mutual_pairs(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
 def _lattice_sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     if not np.all(snapshot.x == np.round(snapshot.x)) or not np.all(snapshot.y == np.round(snapshot.y)):
         raise ValueError("lattice snapshot coordinates must be integers")
-    width = int(round(snapshot.width))
+    width = round(snapshot.width)
     if width != snapshot.width:
         raise ValueError(f"lattice width must be an integer, got {snapshot.width}")
     col = snapshot.x.astype(np.int64)

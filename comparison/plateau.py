@@ -96,9 +96,8 @@ class SteadyState:
     def to_dict(self) -> dict[str, Any]:
         out = {}
         for key, value in asdict(self).items():
-            if isinstance(value, float) and not math.isfinite(value):
-                value = None
-            out[key] = value
+            finite = not (isinstance(value, float) and not math.isfinite(value))
+            out[key] = value if finite else None
         return out
 
 
@@ -192,7 +191,7 @@ def steady_state(series: Any, grains: int, *, initial: float | None = None) -> S
         raise ValueError(f"grains must be a positive integer, got {grains!r}")
     start, interior = mser_truncation(data)
     plateau = data[start:]
-    lengths, errors = block_standard_errors(plateau)
+    _, errors = block_standard_errors(plateau)
     naive = float(np.std(plateau, ddof=1) / math.sqrt(len(plateau)))
     error = float(errors.max()) if len(errors) else naive
     correlation = 0.5 * (error / naive) ** 2 if naive > 0 else math.nan

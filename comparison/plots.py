@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection, LineCollection
@@ -129,8 +130,6 @@ def plot_arches(snapshot: Snapshot, ax: Axes | None = None) -> Axes:
 
 
 def _palette():
-    from matplotlib import colormaps
-
     return colormaps["tab20"]
 
 

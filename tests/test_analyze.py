@@ -9,6 +9,12 @@ import numpy as np
 import pytest
 
 from comparison.analyze import SCHEMA, SCHEMA_VERSION, analyze, format_text
+from comparison.arches import arch_statistics
+from comparison.bench_analysis import (
+    benchmarks,
+    synthetic_disc_snapshot,
+    synthetic_lattice_snapshot,
+)
 from comparison.io import write_events, write_json, write_snapshot
 from engine_api import SUPPORT_FLOOR, Snapshot
 
@@ -129,15 +135,13 @@ def test_analyze_rejects_what_is_not_a_run(tmp_path):
     with pytest.raises(ValueError, match="not a run directory"):
         analyze([str(tmp_path / "missing")])
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ValueError, match="no run.json"):
+    with pytest.raises(ValueError, match=r"no run\.json"):
         analyze([str(tmp_path / "empty")])
     with pytest.raises(ValueError, match="at least one"):
         analyze([])
 
 
 def test_benchmarks_quick_reports_named_positive_numbers():
-    from comparison.bench_analysis import benchmarks
-
     entries = benchmarks(quick=True)
     assert [set(e) for e in entries] == [{"name", "value", "unit"}] * 4
     assert all(e["value"] > 0 for e in entries)
@@ -145,8 +149,5 @@ def test_benchmarks_quick_reports_named_positive_numbers():
 
 
 def test_bench_snapshots_have_arches():
-    from comparison.arches import arch_statistics
-    from comparison.bench_analysis import synthetic_disc_snapshot, synthetic_lattice_snapshot
-
     assert arch_statistics(synthetic_disc_snapshot(2000, width=50)).n_arches > 0
     assert arch_statistics(synthetic_lattice_snapshot(2000, width=50)).n_arches > 0

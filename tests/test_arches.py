@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from matplotlib.axes import Axes
 
 from comparison.arches import arch_statistics, arches, lattice_holders
+from comparison.plots import plot_arches
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Snapshot
 
 F = SUPPORT_FLOOR
@@ -228,10 +230,6 @@ def test_arch_statistics_agrees_with_arches_on_a_random_lattice():
 
 
 def test_plot_arches_draws_discs_and_lattice_sites():
-    from matplotlib.axes import Axes
-
-    from comparison.plots import plot_arches
-
     ax = plot_arches(three_grain_arch())
     assert isinstance(ax, Axes)
     assert ax.get_title() == "hand: 1 arches"

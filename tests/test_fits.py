@@ -14,6 +14,7 @@ from comparison.fits import (
     hurwitz_zeta,
     log_binned,
 )
+from comparison.plots import plot_distribution
 
 
 def discrete_power_law(alpha, n, rng, *, xmin=1, xmax=None, cutoff_lambda=0.0):
@@ -266,8 +267,6 @@ def test_log_binned_density_is_normalised_and_has_the_slope():
 
 
 def test_plot_distribution_has_log_axes_points_and_the_fitted_line():
-    from comparison.plots import plot_distribution
-
     data = discrete_power_law(1.7, 20_000, np.random.default_rng(13))
     fit = fit_power_law(data, bootstrap=0)
     ax = plot_distribution(data, fit, variable="s")

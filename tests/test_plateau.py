@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from comparison.plateau import block_standard_errors, mser_truncation, steady_state
+from comparison.plots import plot_packing_series
 
 
 def ar1(n, phi, sigma, rng):
@@ -96,12 +97,10 @@ def test_bad_input_is_a_value_error(series, grains, message):
 
 
 def test_plot_packing_series_marks_the_plateau():
-    from comparison.plots import plot_packing_series
-
     rng = np.random.default_rng(9)
     series = np.concatenate([np.full(200, 0.82), np.full(2000, 0.75)]) + rng.normal(0, 1e-3, 2200)
     state = steady_state(series, grains=100)
     ax = plot_packing_series(series, 100, state)
     assert ax.get_xlabel() == "avalanches per grain"
-    start_line = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"][0]
+    start_line = next(ln for ln in ax.get_lines() if ln.get_linestyle() == "--")
     assert start_line.get_xdata()[0] == pytest.approx(2.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from comparison.plots import plot_collapse
 from comparison.scaling import collapse, moment_analysis
 
 
@@ -22,21 +23,22 @@ def synthetic(tau, D, widths, n, seed):
 
 
 def test_moment_analysis_recovers_tau_and_D():
-    tau, D = 1.5, 1.8
+    tau, cutoff_exponent = 1.5, 1.8
     widths = [16, 32, 64, 128]
-    samples = synthetic(tau, D, widths, 50_000, seed=1)
+    samples = synthetic(tau, cutoff_exponent, widths, 50_000, seed=1)
     result = moment_analysis(widths, samples, bootstrap=40, rng=2)
     # sigma(q) = D (q + 1 - tau) exactly for a sharp cutoff, up to corrections
     # ~ cutoff^-(q + 1 - tau) from the lower end (< 1% at L = 16, q = 1.5),
     # and statistical errors of a few 0.01 on high moments: tolerance 0.06 and
     # 4 bootstrap errors.
-    assert result.D == pytest.approx(D, abs=0.06)
+    assert abs(result.D - cutoff_exponent) < 0.06
     assert result.tau == pytest.approx(tau, abs=0.06)
-    assert abs(result.D - D) < 4 * result.D_error + 0.02
-    assert result.D_error > 0 and result.tau_error > 0
+    assert abs(result.D - cutoff_exponent) < 4 * result.D_error + 0.02
+    assert result.D_error > 0
+    assert result.tau_error > 0
     assert result.sizes.tolist() == [16, 32, 64, 128]
     np.testing.assert_allclose(result.sigma[result.q >= 1.5][:3],
-                               D * (result.q[result.q >= 1.5][:3] + 1 - tau), atol=0.12)
+                               cutoff_exponent * (result.q[result.q >= 1.5][:3] + 1 - tau), atol=0.12)
 
 
 def test_moment_analysis_is_reproducible_and_sorts_sizes():
@@ -80,8 +82,6 @@ def test_bad_input_is_a_value_error(sizes, samples, message):
 
 
 def test_plot_collapse_draws_one_curve_per_size():
-    from comparison.plots import plot_collapse
-
     widths = [16, 32]
     samples = synthetic(1.5, 1.8, widths, 5000, seed=7)
     curves = collapse(widths, samples, tau=1.5, D=1.8, discrete=False)
