@@ -1,3 +1,17 @@
-"""One measurement for every source: packing fractions, arches, power-law fits, runs, reports, CLI."""
+"""One measurement for every source: packing fractions, arches, power-law fits, runs, reports, CLI.
+
+The Python API mirrors the command line: :func:`run` is ``avalanches run``.
+"""
+
+from __future__ import annotations
 
 __version__ = "0.1.0"
+
+__all__ = ["__version__", "run"]
+
+
+def run(**kwargs):
+    """Run perturbations and keep every event on disk; see :func:`comparison.driver.run`."""
+    from comparison.driver import run as _run
+
+    return _run(**kwargs)

@@ -9,6 +9,7 @@ lattice engine does not pay for importing pymunk.
 from __future__ import annotations
 
 import importlib
+import inspect
 from typing import Any
 
 from engine_api import Pile
@@ -37,5 +38,10 @@ def fixed_options(name: str) -> dict[str, Any]:
 def deposit(name: str, *, grains: int, width: int, rng: Any = None, **options: Any) -> Pile:
     """Build the initial packing of engine ``name`` (``ValueError`` on bad input)."""
     cls = engine_class(name)
+    accepted = inspect.signature(cls.deposit).parameters
+    if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in accepted.values()):
+        unknown = sorted(set(options) - set(accepted))
+        if unknown:
+            raise ValueError(f"engine {name!r} has no option {', '.join(unknown)}")
     merged = {**options, **fixed_options(name)}
     return cls.deposit(grains=grains, width=width, rng=rng, **merged)

@@ -1,0 +1,161 @@
+"""The ``avalanches`` command line: a friendly outer layer over the Python API.
+
+Every subcommand is a thin wrapper over a Python call.  Bad input of any kind
+(from argparse or from the strict inner layer, which raises ``ValueError``)
+gives one line on standard error and exit status 2, before anything is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+__all__ = ["main"]
+
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(Exception):
+    """Bad input found by the command line itself."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: error: {message}")
+
+
+def _engine_names() -> list[str]:
+    from comparison.engines import ENGINES
+
+    return list(ENGINES)
+
+
+def _add_engine_options(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--engine", required=True, help=f"one of {', '.join(_engine_names())}")
+    parser.add_argument("--width", type=int, required=True, help="bin width L in grid cells")
+    parser.add_argument("--grains", type=int, required=True, help="number of grains N")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="root seed (a fresh one is drawn and recorded if omitted)")
+    parser.add_argument("--boundary", choices=["periodic", "walls"], default=None,
+                        help="side boundary (engine default if omitted)")
+    parser.add_argument("--radius", type=float, default=None,
+                        help="disc radius in cells (must exceed 1/sqrt(2))")
+    parser.add_argument("--delta", type=float, default=None,
+                        help="pseudo-dynamics step length delta in cells")
+    parser.add_argument("--update-order", default=None,
+                        help="order of updates within a time step (e.g. random, sweep)")
+    parser.add_argument("--friction", type=float, default=None,
+                        help="Coulomb friction coefficient (reference engine)")
+
+
+def _engine_options(args: argparse.Namespace) -> dict[str, Any]:
+    names = ("boundary", "radius", "delta", "update_order", "friction")
+    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+
+
+def _build_parser() -> _Parser:
+    parser = _Parser(prog="avalanches", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    deposit = commands.add_parser("deposit", help="build an initial packing and save a snapshot")
+    _add_engine_options(deposit)
+    deposit.add_argument("--max-height", type=float, default=None,
+                         help="bin height; refuse more grains than fit below it")
+    deposit.add_argument("--out", required=True, help="snapshot file to write (.npz)")
+
+    run = commands.add_parser("run", help="perturb a packing K times, keeping every event")
+    _add_engine_options(run)
+    run.add_argument("--events", type=int, required=True, help="number of perturbations K")
+    run.add_argument("--snapshot-every", type=int, default=None,
+                     help="keep a snapshot every M events")
+    run.add_argument("--out", required=True, help="run directory (must not exist)")
+    run.add_argument("--resume", action="store_true", help="continue the run in --out")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
+    bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    bench.add_argument("--quick", action="store_true", help="smaller sizes (for a smoke test)")
+    return parser
+
+
+def _deposit(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from comparison import engines
+    from comparison.io import snapshot_arrays, write_npz
+    from comparison.packing import packing_fraction
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise UsageError(f"avalanches deposit: error: --out must end in .npz, got {out}")
+    if not out.parent.is_dir():
+        raise UsageError(f"avalanches deposit: error: the folder {out.parent} does not exist")
+    if out.exists():
+        raise UsageError(f"avalanches deposit: error: {out} already exists")
+    seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**63)
+    if seed < 0:
+        raise UsageError("avalanches deposit: error: --seed must be non-negative")
+    options = _engine_options(args)
+    if args.max_height is not None:
+        options["max_height"] = args.max_height
+    pile = engines.deposit(args.engine, grains=args.grains, width=args.width,
+                           rng=np.random.default_rng(np.random.SeedSequence(seed)), **options)
+    snapshot = pile.snapshot()
+    arrays = snapshot_arrays(snapshot)
+    arrays["seed"] = np.str_(str(seed))
+    arrays["parameters"] = np.str_(json.dumps(pile.parameters(), sort_keys=True))
+    write_npz(out, arrays)
+    phi = packing_fraction(snapshot)
+    print(f"{args.engine}: {snapshot.n} grains, L = {args.width}, seed {seed}: "
+          f"packing fraction {phi:.4f} -> {out}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from comparison.driver import run
+
+    out = run(engine=args.engine, width=args.width, grains=args.grains, events=args.events,
+              seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
+              resume=args.resume, progress=False if args.quiet else None,
+              **_engine_options(args))
+    print(f"run complete: {out}")
+    return 0
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from comparison.bench import format_table, run_benchmarks
+
+    results = run_benchmarks(quick=args.quick)
+    print(json.dumps(results, indent=2) if args.json else format_table(results))
+    return 0
+
+
+_COMMANDS = {"deposit": _deposit, "run": _run, "bench": _bench}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``avalanches`` console script; returns the exit status."""
+    parser = _build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return _COMMANDS[args.command](args)
+    except UsageError as error:
+        print(error, file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ValueError as error:
+        command = f"avalanches {args.command}" if "args" in locals() else "avalanches"
+        print(f"{command}: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("avalanches: interrupted; a run continues with --resume", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,770 @@
+"""Numba kernels of the disc pseudo-dynamics (private; see :mod:`pseudo.discs`).
+
+Geometry of hard discs of radius ``R`` on a square cell grid of unit cells,
+periodic in x with width ``L`` (or with walls at x = 0 and x = L), with a
+sticky floor at y = 0.  ``cell[row, col]`` holds the index of the disc whose
+centre lies in that cell, or -1.  With ``R > 1/sqrt(2)`` a cell holds at most
+one centre, and every disc within contact distance ``2R < 2`` of a centre lies
+in the 5 x 5 block of cells around it (Manna and Khakhar 1998).
+
+The motion rules (the paper's pseudo-dynamics) are in three functions, each
+readable on its own:
+
+* :func:`find_supports`: which contacting discs hold a disc up,
+* :func:`fall_height`: how far a disc falls before it meets a disc or the floor,
+* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall.
+
+:func:`deposit_one` (ballistic deposition with restructuring) and
+:func:`relax` (an avalanche in time steps) are built from those three.
+
+Every function here trusts its arguments; the public wrappers check them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from pseudo._random import next_u64, uniform01
+
+FLOOR = -1
+WALL = -2
+NONE = -3
+
+#: Two discs closer than ``2R + CONTACT_TOL`` are in contact (cell units).  Positions
+#: are placed at exact contact by the formulas, so real gaps are either zero up to
+#: rounding (1e-15) or macroscopic; 1e-9 separates the two with room to spare.
+CONTACT_TOL = 1e-9
+#: The same tolerance as an angle on the circle of radius 2R around a pivot.  Seen as a
+#: gap, an angle tolerance can exceed CONTACT_TOL (a roll that grazes a disc), which is
+#: why the avalanche agenda uses the wider AGENDA_TOL.
+ANGLE_TOL = 1e-9
+#: Discs closer than ``2R + AGENDA_TOL`` to a disc that moved are re-examined.  It must
+#: exceed every gap the motion rules treat as contact (CONTACT_TOL, and ANGLE_TOL times
+#: a diameter); 1e-6 does with a wide margin and adds almost no work.
+AGENDA_TOL = 1e-6
+#: A disc that rolls or falls more than this many times in one deposition is cycling.
+MAX_DEPOSITION_STEPS = 100_000
+
+OK = 0
+ERROR_CELL_OCCUPIED = 1
+ERROR_CYCLING = 2
+ERROR_GRID_FULL = 3
+
+
+@njit(cache=True)
+def wrap_dx(dx, width, periodic):
+    """Minimum-image horizontal separation."""
+    if periodic:
+        if dx > 0.5 * width:
+            dx -= width
+        elif dx < -0.5 * width:
+            dx += width
+    return dx
+
+
+@njit(cache=True)
+def wrap_x(xv, width, periodic):
+    """Put x back into [0, width) in a periodic bin."""
+    if periodic:
+        xv = xv % width
+        if xv >= width:
+            xv = 0.0
+    return xv
+
+
+@njit(cache=True)
+def cell_column(xv, width):
+    col = int(math.floor(xv))
+    if col >= width:
+        col = width - 1
+    elif col < 0:
+        col = 0
+    return col
+
+
+@njit(cache=True)
+def neighbour_column(col, offset, width, periodic):
+    """Column ``col + offset``, wrapped in a periodic bin, or -1 outside a walled one."""
+    c = col + offset
+    if periodic:
+        return c % width
+    if c < 0 or c >= width:
+        return -1
+    return c
+
+
+@njit(cache=True)
+def find_supports(n, xn, yn, x, y, cell, radius, width, periodic):
+    """The left and right supports of disc ``n`` placed at ``(xn, yn)``.
+
+    A *support* is a disc in contact (centre distance at most ``2R + CONTACT_TOL``)
+    whose centre lies strictly below the centre of ``n``.  It is on the left when
+    its centre is at or left of ``xn`` and on the right otherwise; where a side has
+    several, the one nearest the vertical (smallest horizontal offset) is the
+    support, because rolling over it is the motion gravity selects.  A contact
+    whose centre lies at or above ``yn`` never supports: it can block a roll
+    (see :func:`roll`) but it cannot carry weight.  A disc touching the floor
+    (``yn <= R + CONTACT_TOL``) has both supports ``FLOOR``.  With walls, a disc
+    touching a wall counts it as the support on that side when that side has no
+    disc support.
+
+    Returns
+    -------
+    (left, right) : tuple of int
+        Disc index, or ``FLOOR``, ``WALL``, ``NONE``.
+    """
+    if yn <= radius + CONTACT_TOL:
+        return FLOOR, FLOOR
+    reach = 2.0 * radius + CONTACT_TOL
+    reach2 = reach * reach
+    col = cell_column(xn, width)
+    row = int(math.floor(yn))
+    rows = cell.shape[0]
+    left = NONE
+    right = NONE
+    left_offset = np.inf
+    right_offset = np.inf
+    for drow in range(-2, 1):
+        r = row + drow
+        if r < 0 or r >= rows:
+            continue
+        for dcol in range(-2, 3):
+            c = neighbour_column(col, dcol, width, periodic)
+            if c < 0:
+                continue
+            k = cell[r, c]
+            if k < 0 or k == n:
+                continue
+            dy = y[k] - yn
+            if dy >= 0.0:
+                continue
+            dx = wrap_dx(x[k] - xn, width, periodic)
+            if dx * dx + dy * dy > reach2:
+                continue
+            if dx <= 0.0:
+                if -dx < left_offset:
+                    left_offset = -dx
+                    left = k
+            elif dx < right_offset:
+                right_offset = dx
+                right = k
+    if not periodic:
+        if left == NONE and xn - radius <= CONTACT_TOL:
+            left = WALL
+        if right == NONE and xn + radius >= width - CONTACT_TOL:
+            right = WALL
+    return left, right
+
+
+@njit(cache=True)
+def fall_height(n, xn, yn, limit, x, y, cell, radius, width, periodic):
+    """Where disc ``n`` at ``(xn, yn)`` stops falling vertically by at most ``limit``.
+
+    The paper's fall: the disc meets a disc ``r`` at
+
+        y_n' = y_r + sqrt(4 R^2 - (x_n - x_r)^2)     if y_n - y_n' < limit,
+
+    otherwise ``y_n' = y_n - limit``; the floor stops it at ``y = R``.
+
+    Returns
+    -------
+    (y_new, hit) : tuple
+        New height and what stopped it: a disc index, ``FLOOR``, or ``NONE`` when the
+        full ``limit`` was fallen.
+    """
+    diameter = 2.0 * radius
+    four_r2 = diameter * diameter
+    target = yn - limit
+    hit = NONE
+    if target <= radius:
+        target = radius
+        hit = FLOOR
+    best = target
+    col = cell_column(xn, width)
+    rows = cell.shape[0]
+    start_row = int(math.floor(yn))
+    if start_row >= rows:
+        start_row = rows - 1
+    lowest_row = int(math.floor(target - diameter))
+    if lowest_row < 0:
+        lowest_row = 0
+    for r in range(start_row, lowest_row - 1, -1):
+        # Discs with centres in row r reach at most r + 1 + 2R.
+        if best >= r + 1.0 + diameter:
+            break
+        for dcol in range(-2, 3):
+            c = neighbour_column(col, dcol, width, periodic)
+            if c < 0:
+                continue
+            k = cell[r, c]
+            if k < 0 or k == n:
+                continue
+            if y[k] >= yn:
+                continue
+            dx = wrap_dx(x[k] - xn, width, periodic)
+            gap2 = four_r2 - dx * dx
+            if gap2 <= 0.0:
+                continue
+            contact = y[k] + math.sqrt(gap2)
+            if contact > best:
+                best = contact
+                hit = k
+    if best > yn:
+        best = yn
+    return best, hit
+
+
+@njit(cache=True)
+def roll(n, xn, yn, pivot, direction, max_angle, x, y, cell, radius, width, periodic):
+    """Roll disc ``n`` over ``pivot``, keeping contact, by at most ``max_angle``.
+
+    The centre of ``n`` moves on the circle of radius 2R around the pivot; with
+    ``phi`` the angle of ``n`` seen from the pivot, ``direction = +1`` rolls to the
+    right (``phi`` decreases towards 0) and ``direction = -1`` to the left (``phi``
+    increases towards pi).  The roll ends at the first of:
+
+    * contact with another disc ``t``: the point touching both pivot ``r`` and ``t``
+      (the paper's formula, ``g = +-1`` for the two rolls),
+
+          x' = (x_t + x_r)/2 + g (y_t - y_r) sqrt(4R^2/d_rt^2 - 1/4)
+          y' = (y_t + y_r)/2 - g (x_t - x_r) sqrt(4R^2/d_rt^2 - 1/4);
+
+      here it is found as the entry angle ``psi + alpha`` (or ``psi - alpha``) of the
+      arc into the disc of radius 2R around ``t``, with ``psi`` the direction of
+      ``t`` from the pivot and ``cos(alpha) = d_rt / 4R``: the same point;
+    * contact with a wall;
+    * the horizontal through the pivot (``phi = 0`` or ``pi``), where rolling gives
+      way to falling;
+    * the angle limit ``max_angle`` (the paper's ``theta = delta / 2R``).
+
+    A disc already touching ``t`` and moving into it is blocked at once (no move).
+
+    Returns
+    -------
+    (x_new, y_new, blocker) : tuple
+        New centre and what stopped the roll: a disc index, ``WALL``, or ``NONE``
+        (angle limit or horizontal reached).
+    """
+    diameter = 2.0 * radius
+    px = x[pivot]
+    py = y[pivot]
+    phi0 = math.atan2(yn - py, wrap_dx(xn - px, width, periodic))
+    if direction > 0:
+        phi_end = phi0 - max_angle
+        if phi_end < 0.0:
+            phi_end = 0.0
+    else:
+        phi_end = phi0 + max_angle
+        if phi_end > math.pi:
+            phi_end = math.pi
+    best = abs(phi_end - phi0)
+    blocker = NONE
+    # A roll by an arc of at most 2 - 2R can only meet discs whose centres are within
+    # 2 of the moving centre: the 5 x 5 cells around it.  Longer rolls (deposition
+    # rolls until something stops them) search the 7 x 7 cells around the pivot,
+    # which hold every disc within 4R of it.
+    arc = diameter * best
+    if arc <= 2.0 - diameter:
+        col = cell_column(xn, width)
+        row = int(math.floor(yn))
+        half = 2
+        reach = diameter + arc + CONTACT_TOL
+    else:
+        col = cell_column(px, width)
+        row = int(math.floor(py))
+        half = 3
+        reach = 3.0 * diameter
+    reach2 = reach * reach
+    rows = cell.shape[0]
+    for drow in range(-half, half + 1):
+        r = row + drow
+        if r < 0 or r >= rows:
+            continue
+        for dcol in range(-half, half + 1):
+            c = neighbour_column(col, dcol, width, periodic)
+            if c < 0:
+                continue
+            t = cell[r, c]
+            if t < 0 or t == n or t == pivot:
+                continue
+            ddx = wrap_dx(x[t] - px, width, periodic)
+            ddy = y[t] - py
+            mover_dx = wrap_dx(x[t] - xn, width, periodic)
+            mover_dy = y[t] - yn
+            if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
+                continue
+            d = math.sqrt(ddx * ddx + ddy * ddy)
+            if d >= 2.0 * diameter or d < 1e-12:
+                continue
+            psi = math.atan2(ddy, ddx)
+            # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping
+            # on the roll range [0, pi].
+            if psi < -0.5 * math.pi:
+                psi += 2.0 * math.pi
+            alpha = math.acos(d / (2.0 * diameter))
+            low = psi - alpha
+            high = psi + alpha
+            if direction > 0:
+                if phi0 > high + ANGLE_TOL:
+                    sweep = phi0 - high
+                elif phi0 >= low + ANGLE_TOL:
+                    sweep = 0.0
+                else:
+                    continue
+            elif phi0 < low - ANGLE_TOL:
+                sweep = low - phi0
+            elif phi0 <= high - ANGLE_TOL:
+                sweep = 0.0
+            else:
+                continue
+            if sweep < best:
+                best = sweep
+                blocker = t
+    if not periodic:
+        if direction > 0:
+            reach = (width - radius - px) / diameter
+            if reach < 1.0:
+                phi_wall = math.acos(max(reach, -1.0))
+                if phi_wall <= phi0 + ANGLE_TOL:
+                    sweep = max(phi0 - phi_wall, 0.0)
+                    if sweep < best:
+                        best = sweep
+                        blocker = WALL
+        else:
+            reach = (radius - px) / diameter
+            if reach > -1.0:
+                phi_wall = math.acos(min(reach, 1.0))
+                if phi_wall >= phi0 - ANGLE_TOL:
+                    sweep = max(phi_wall - phi0, 0.0)
+                    if sweep < best:
+                        best = sweep
+                        blocker = WALL
+    if best == 0.0:
+        return xn, yn, blocker
+    phi = phi0 - direction * best
+    x_new = wrap_x(px + diameter * math.cos(phi), width, periodic)
+    if blocker == NONE and (phi <= 0.0 or phi >= math.pi):
+        y_new = py
+    else:
+        y_new = py + diameter * math.sin(phi)
+    return x_new, y_new, blocker
+
+
+@njit(cache=True)
+def place(n, xn, yn, x, y, cell):
+    """Put disc ``n`` at ``(xn, yn)`` in the grid; ``False`` if its cell is taken."""
+    width = cell.shape[1]
+    row = int(math.floor(yn))
+    col = cell_column(xn, width)
+    if row >= cell.shape[0]:
+        return False
+    if cell[row, col] >= 0 and cell[row, col] != n:
+        return False
+    cell[row, col] = n
+    x[n] = xn
+    y[n] = yn
+    return True
+
+
+@njit(cache=True)
+def lift(n, x, y, cell):
+    """Take disc ``n`` out of the grid (its coordinates are kept)."""
+    width = cell.shape[1]
+    row = int(math.floor(y[n]))
+    col = cell_column(x[n], width)
+    if cell[row, col] == n:
+        cell[row, col] = -1
+
+
+@njit(cache=True)
+def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, width, periodic):
+    """Random ballistic deposition with restructuring of disc ``n`` released at ``x0``.
+
+    Visscher and Bolsterli (1972); Jullien, Meakin and Pavlovitch (1993).  The disc
+    falls vertically from above the pile (``top`` is the highest centre so far)
+    until it touches a disc or the floor.  On the floor it sticks.  On a disc it
+    rolls over that disc, away from its centre, keeping contact (steepest descent)
+    until one of:
+
+    * it meets a disc on the far side of its own centre, lower than its centre:
+      it rests on two supports;
+    * it meets a disc on the far side that is higher than its centre: the roll is
+      blocked and no contact below carries it on that side (a *jammed* disc,
+      support ``NONE`` on that side);
+    * it meets a disc on the same side as the pivot: that disc becomes the pivot;
+    * it meets a wall: the wall is its support on that side;
+    * it reaches the horizontal through the pivot: it falls again.
+
+    Returns
+    -------
+    status : int
+        ``OK``, ``ERROR_CELL_OCCUPIED`` (would overlap: a bug), ``ERROR_CYCLING``
+        (more than ``MAX_DEPOSITION_STEPS`` rolls and falls), ``ERROR_GRID_FULL``.
+    """
+    diameter = 2.0 * radius
+    xn = x0
+    yn = top + diameter + 1.0
+    if yn >= cell.shape[0]:
+        return ERROR_GRID_FULL
+    left = NONE
+    right = NONE
+    pivot = NONE
+    steps = 0
+    while True:
+        if pivot == NONE:
+            yn, hit = fall_height(n, xn, yn, np.inf, x, y, cell, radius, width, periodic)
+            if hit == FLOOR:
+                yn = radius
+                left = FLOOR
+                right = FLOOR
+                break
+            pivot = hit
+        steps += 1
+        if steps > MAX_DEPOSITION_STEPS:
+            return ERROR_CYCLING
+        offset = wrap_dx(xn - x[pivot], width, periodic)
+        direction = 1 if offset >= 0.0 else -1
+        xn, yn, blocker = roll(
+            n, xn, yn, pivot, direction, np.inf, x, y, cell, radius, width, periodic
+        )
+        if blocker == WALL:
+            if direction > 0:
+                left, right = pivot, WALL
+            else:
+                left, right = WALL, pivot
+            break
+        if blocker >= 0:
+            side = wrap_dx(x[blocker] - xn, width, periodic)
+            if (direction > 0 and side > 0.0) or (direction < 0 and side < 0.0):
+                other = blocker if y[blocker] < yn else NONE
+                if direction > 0:
+                    left, right = pivot, other
+                else:
+                    left, right = other, pivot
+                break
+            pivot = blocker
+            continue
+        # The horizontal through the pivot: on the floor it sticks, otherwise it falls.
+        if yn <= radius + CONTACT_TOL:
+            yn = radius
+            left = FLOOR
+            right = FLOOR
+            break
+        pivot = NONE
+    if not place(n, xn, yn, x, y, cell):
+        return ERROR_CELL_OCCUPIED
+    # The roll ends on the contacts that stopped it; where the stop touches three discs
+    # at once (the equilateral motifs of a deposit make that common up to rounding), the
+    # support on each side is the one find_supports names, so that recorded and
+    # geometric supports are one and the same.
+    left, right = find_supports(n, xn, yn, x, y, cell, radius, width, periodic)
+    support_left[n] = left
+    support_right[n] = right
+    return OK
+
+
+@njit(cache=True)
+def deposit_many(first, x_release, top, x, y, cell, support_left, support_right, radius,
+                 width, periodic):
+    """Deposit discs ``first, first+1, ...`` released at ``x_release``, in order.
+
+    Returns ``(status, count_deposited, top)``.
+    """
+    for i in range(x_release.shape[0]):
+        n = first + i
+        status = deposit_one(
+            n, x_release[i], top, x, y, cell, support_left, support_right, radius, width,
+            periodic,
+        )
+        if status != OK:
+            return status, i, top
+        if y[n] > top:
+            top = y[n]
+    return OK, x_release.shape[0], top
+
+
+@njit(cache=True)
+def try_move(n, x, y, cell, radius, width, periodic, delta):
+    """One pseudo-dynamics update of disc ``n`` (Manna and Khakhar 1998).
+
+    With ``n_L``, ``n_R`` its supports (:func:`find_supports`):
+    (i) no disc support: it falls by at most ``delta``;
+    (ii) ``n_L`` only: it rolls over ``n_L`` to the right by at most ``theta = delta/2R``;
+    (iii) ``n_R`` only: it rolls over ``n_R`` to the left by at most ``theta``;
+    (iv) two supports (discs or a wall), or the floor: it stays.  A wall alone does
+    not hold a disc up: the disc slides down it, i.e. falls.
+
+    Returns ``(moved, x_new, y_new)``; the grid is not touched.
+    """
+    xn = x[n]
+    yn = y[n]
+    left, right = find_supports(n, xn, yn, x, y, cell, radius, width, periodic)
+    if left == FLOOR:
+        return False, xn, yn
+    left_disc = left >= 0
+    right_disc = right >= 0
+    if left != NONE and right != NONE and (left_disc or right_disc):
+        return False, xn, yn
+    if not left_disc and not right_disc:
+        y_new, hit = fall_height(n, xn, yn, delta, x, y, cell, radius, width, periodic)
+        if y_new <= radius + CONTACT_TOL:
+            y_new = radius
+        return y_new < yn, xn, y_new
+    theta = delta / (2.0 * radius)
+    if left_disc:
+        x_new, y_new, blocker = roll(n, xn, yn, left, 1, theta, x, y, cell, radius, width,
+                                     periodic)
+    else:
+        x_new, y_new, blocker = roll(n, xn, yn, right, -1, theta, x, y, cell, radius, width,
+                                     periodic)
+    if y_new <= radius + CONTACT_TOL:
+        y_new = radius
+    return (x_new != xn or y_new != yn), x_new, y_new
+
+
+@njit(cache=True)
+def list_contacts(xc, yc, x, y, cell, radius, width, periodic, out, count):
+    """Append to ``out`` every disc touching a disc placed at ``(xc, yc)``.
+
+    Only contacts can feel a move: a disc's supports and the discs that block its
+    roll all touch it, and a disc at rest is not disturbed by discs it does not touch.
+    "Touching" here means a gap below ``AGENDA_TOL``.
+    """
+    reach = 2.0 * radius + AGENDA_TOL
+    reach2 = reach * reach
+    col = cell_column(xc, width)
+    row = int(math.floor(yc))
+    rows = cell.shape[0]
+    for drow in range(-2, 3):
+        r = row + drow
+        if r < 0 or r >= rows:
+            continue
+        for dcol in range(-2, 3):
+            c = neighbour_column(col, dcol, width, periodic)
+            if c < 0:
+                continue
+            k = cell[r, c]
+            if k < 0:
+                continue
+            dx = wrap_dx(x[k] - xc, width, periodic)
+            dy = y[k] - yc
+            if dx * dx + dy * dy > reach2:
+                continue
+            out[count] = k
+            count += 1
+    return count
+
+
+ORDER_RANDOM = 0
+ORDER_SWEEP = 1
+
+_KEY_MIX = np.uint64(0x9E3779B97F4A7C15)
+
+
+@njit(cache=True)
+def _random_key(step_seed, n):
+    """A uniform key on [0, 1) for disc ``n`` in the step seeded by ``step_seed``.
+
+    The keys of all N discs in one step are a random permutation of the discs,
+    drawn without touching the discs that do not matter (counter-based: splitmix64
+    of ``step_seed + (n + 1) * golden``).
+    """
+    state = np.empty(1, dtype=np.uint64)
+    state[0] = step_seed + np.uint64(n + 1) * _KEY_MIX
+    return uniform01(state)
+
+
+@njit(cache=True)
+def _order_key(order, step_seed, n, x, y, width):
+    if order == ORDER_RANDOM:
+        return _random_key(step_seed, n)
+    # Bottom to top, ties left to right.
+    return y[n] * (4.0 * width) + x[n]
+
+
+@njit(cache=True)
+def _heap_push(keys, items, size, key, item):
+    i = size
+    keys[i] = key
+    items[i] = item
+    while i > 0:
+        parent = (i - 1) >> 1
+        if keys[parent] <= keys[i]:
+            break
+        keys[parent], keys[i] = keys[i], keys[parent]
+        items[parent], items[i] = items[i], items[parent]
+        i = parent
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(keys, items, size):
+    key = keys[0]
+    item = items[0]
+    size -= 1
+    keys[0] = keys[size]
+    items[0] = items[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and keys[left + 1] < keys[left]:
+            child = left + 1
+        if keys[i] <= keys[child]:
+            break
+        keys[child], keys[i] = keys[i], keys[child]
+        items[child], items[i] = items[i], items[child]
+        i = child
+    return key, item, size
+
+
+@njit(cache=True)
+def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng_state,
+          mark, token, moved_once, moved_list):
+    """Relax the pile after the disc at ``(hole_x, hole_y)`` was taken away.
+
+    Time proceeds in steps.  Within a step every disc is examined once, against
+    the current configuration, in the order of the step, and moves at most once
+    (:func:`try_move`).  ``order`` is ``ORDER_RANDOM`` (a fresh uniformly random
+    order of all discs every step: random sequential update) or ``ORDER_SWEEP``
+    (bottom to top, ties left to right).
+
+    Only discs that can move are visited, so the cost grows with the avalanche
+    and not with N, and the result is that of examining all N discs.  A disc can
+    only move if something it touches changed: a move of disc ``n`` in a step
+    puts its contacts before and after the move (:func:`collect_contacts`) on the
+    agenda; those whose turn in this step's order is still to come are examined
+    in this step, the others (and ``n`` itself) in the next.  The first step's
+    agenda is the contacts of the removed disc.
+
+    ``mark`` (int64, N) and ``token`` (a counter larger than every value in
+    ``mark``) de-duplicate the agendas without clearing arrays; ``moved_once``
+    (int64, N) marks the discs moved in this avalanche; ``moved_list``
+    receives their indices.
+
+    Returns
+    -------
+    (status, size, lifetime, distinct, token) : tuple of int
+        ``size`` counts moves, ``lifetime`` counts steps with at least one move,
+        ``distinct`` the discs that moved (the first ``distinct`` entries of
+        ``moved_list``).
+    """
+    n_grains = x.shape[0]
+    following = np.empty(n_grains, dtype=np.int64)
+    contacts = np.empty(2 * n_grains, dtype=np.int64)
+    heap_keys = np.empty(n_grains, dtype=np.float64)
+    heap_items = np.empty(n_grains, dtype=np.int64)
+    token += 1
+    avalanche_token = token
+    next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
+                               following, 0)
+    size = 0
+    lifetime = 0
+    distinct = 0
+    while next_count > 0:
+        # Three marks per step: on this step's agenda, on the next step's, examined.
+        in_agenda = token + 1
+        in_next = token + 2
+        examined = token + 3
+        token += 3
+        step_seed = next_u64(rng_state)
+        heap_size = 0
+        for i in range(next_count):
+            k = following[i]
+            mark[k] = in_agenda
+            heap_size = _heap_push(heap_keys, heap_items, heap_size,
+                                   _order_key(order, step_seed, k, x, y, width), k)
+        next_count = 0
+        moved_this_step = False
+        while heap_size > 0:
+            key, n, heap_size = _heap_pop(heap_keys, heap_items, heap_size)
+            mark[n] = examined
+            moved, x_new, y_new = try_move(n, x, y, cell, radius, width, periodic, delta)
+            if not moved:
+                continue
+            x_old = x[n]
+            y_old = y[n]
+            lift(n, x, y, cell)
+            if not place(n, x_new, y_new, x, y, cell):
+                return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
+            size += 1
+            moved_this_step = True
+            if moved_once[n] != avalanche_token:
+                moved_once[n] = avalanche_token
+                moved_list[distinct] = n
+                distinct += 1
+            mark[n] = in_next
+            following[next_count] = n
+            next_count += 1
+            count = list_contacts(x_old, y_old, x, y, cell, radius, width, periodic,
+                                  contacts, 0)
+            count = list_contacts(x_new, y_new, x, y, cell, radius, width, periodic,
+                                  contacts, count)
+            for i in range(count):
+                k = contacts[i]
+                if mark[k] == in_agenda or mark[k] == in_next:
+                    continue
+                # A disc not yet examined whose turn is still to come is examined in
+                # this step; one already examined, or whose turn has passed, in the next.
+                if mark[k] != examined:
+                    k_key = _order_key(order, step_seed, k, x, y, width)
+                    if k_key > key:
+                        mark[k] = in_agenda
+                        heap_size = _heap_push(heap_keys, heap_items, heap_size, k_key, k)
+                        continue
+                mark[k] = in_next
+                following[next_count] = k
+                next_count += 1
+        if moved_this_step:
+            lifetime += 1
+    return OK, size, lifetime, distinct, token
+
+
+@njit(cache=True)
+def all_supports(x, y, cell, radius, width, periodic, support_left, support_right):
+    """:func:`find_supports` for every disc, into the two output arrays."""
+    for n in range(x.shape[0]):
+        left, right = find_supports(n, x[n], y[n], x, y, cell, radius, width, periodic)
+        support_left[n] = left
+        support_right[n] = right
+
+
+@njit(cache=True)
+def floor_grains(x, y, cell, radius):
+    """Indices of the discs touching the floor, in column order (they all lie in row 0)."""
+    width = cell.shape[1]
+    out = np.empty(width, dtype=np.int64)
+    count = 0
+    for c in range(width):
+        k = cell[0, c]
+        if k >= 0 and y[k] <= radius + CONTACT_TOL:
+            out[count] = k
+            count += 1
+    return out[:count]
+
+
+@njit(cache=True)
+def build_grid(x, y, cell):
+    """Fill an empty grid (all -1) from the centres; returns the first clash or -1."""
+    for n in range(x.shape[0]):
+        if not place(n, x[n], y[n], x, y, cell):
+            return n
+    return -1
+
+
+@njit(cache=True)
+def movable_grains(x, y, cell, radius, width, periodic, delta):
+    """Indices of the discs that :func:`try_move` would move now (empty at rest)."""
+    out = np.empty(x.shape[0], dtype=np.int64)
+    count = 0
+    for n in range(x.shape[0]):
+        moved, _, _ = try_move(n, x, y, cell, radius, width, periodic, delta)
+        if moved:
+            out[count] = n
+            count += 1
+    return out[:count]

@@ -1,0 +1,456 @@
+"""Hard discs in a bin under the Manna-Khakhar pseudo-dynamics.
+
+:class:`DiscPile` is the disc engine: it builds an initial packing by random
+ballistic deposition with restructuring and perturbs it as in the paper (a
+random floor disc removed, the avalanche relaxed in time steps of fall-by-delta
+and roll-by-theta moves, the disc re-deposited on top).  The motion rules are
+in :mod:`pseudo._kernels` (``find_supports``, ``fall_height``, ``roll``); this
+module checks inputs, owns the state and draws the random numbers.
+
+Units: lengths in grid cells.  The default radius ``R = 1/sqrt(2) + 1e-6``
+puts at most one disc centre in a cell (the cell diagonal sqrt(2) is shorter
+than a diameter), so every contact lies in the 5 x 5 cells around a centre.
+
+References
+----------
+S. S. Manna and D. V. Khakhar, "Internal avalanches in a granular medium" (1998).
+W. M. Visscher and M. Bolsterli, Nature 239, 504 (1972).
+R. Jullien, P. Meakin and A. Pavlovitch, in *Disorder and Granular Media* (1993).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import numbers
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from engine_api import BOUNDARIES, Event, Snapshot
+from pseudo import _kernels
+from pseudo._random import new_state
+
+__all__ = [
+    "DEFAULT_DELTA",
+    "DEFAULT_RADIUS",
+        "UPDATE_ORDERS",
+    "DiscParameters",
+    "DiscPile",
+    "ballistic_deposit",
+    "max_delta",
+]
+
+#: R = 1/sqrt(2) + eps: the smallest radius that keeps one disc centre per cell.
+DEFAULT_RADIUS = 1.0 / math.sqrt(2.0) + 1e-6
+
+#: Default step length delta (cell units; about 0.07 diameters).  The paper does
+#: not print its value.  Pseudo-dynamics replaces inertia-free motion by small
+#: steps, so delta must be small beside a diameter: at 0.1 a disc needs about 14
+#: steps to fall one diameter, and a roll step turns it by theta = delta / 2R = 0.07
+#: rad (4 degrees).  Smaller values cost time in proportion (sizes and lifetimes
+#: both scale like 1/delta); the closing notes of the avalanche issue record how
+#: the steady packing fraction and the exponents move with delta.
+DEFAULT_DELTA = 0.1
+
+#: delta may not exceed ``2 - 2R`` (0.586 cells at the default radius): a disc that moves
+#: at most delta in a step can only meet discs whose centres lie within ``2R + delta <= 2``
+#: of its own, and those are exactly the 5 x 5 cells the kernels search.  A larger step
+#: would need a wider search (the paper's 24-neighbour argument no longer holds).
+def max_delta(radius: float) -> float:
+    """Largest step the 5 x 5 cell search supports for discs of this radius."""
+    return 2.0 - 2.0 * radius
+
+
+#: ``"random"``: random sequential update, a new permutation of the candidates every
+#: step (the default).  ``"sweep"``: candidates in order of height, lowest first,
+#: ties left to right; deterministic given the configuration.
+UPDATE_ORDERS = {"random": _kernels.ORDER_RANDOM, "sweep": _kernels.ORDER_SWEEP}
+
+#: Densest packing of equal discs, pi / (2 sqrt 3), to reject impossible requests.
+_HEXAGONAL_FRACTION = math.pi / (2.0 * math.sqrt(3.0))
+
+
+def _check_integer(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise ValueError(f"{name} must be an integer, got {value!r}")
+    value = int(value)
+    if value < minimum:
+        raise ValueError(f"{name} must be at least {minimum}, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class DiscParameters:
+    """Every parameter of a disc pile that changes its results.
+
+    Attributes
+    ----------
+    grains : int
+        Number of discs N.
+    width : int
+        Width L of the bin in cells (at least 5, so the 5 x 5 search block never
+        meets itself across the periodic boundary).
+    radius : float
+        Disc radius R in cells, ``1/sqrt(2) < R < 1``.
+    boundary : {"periodic", "walls"}
+        Periodic in x (the paper), or hard walls at x = 0 and x = L.
+    delta : float
+        Fall step, and roll arc ``2R theta``, per time step: ``0 < delta <= 2 - 2R``.
+    update_order : {"random", "sweep"}
+        Order in which the candidates of a time step are examined.
+    """
+
+    grains: int
+    width: int
+    radius: float = DEFAULT_RADIUS
+    boundary: str = "periodic"
+    delta: float = DEFAULT_DELTA
+    update_order: str = "random"
+
+    def __post_init__(self) -> None:
+        _check_integer(self.grains, "grains", 1)
+        _check_integer(self.width, "width", 5)
+        radius = float(self.radius)
+        if not radius > 1.0 / math.sqrt(2.0):
+            raise ValueError(
+                f"radius must exceed 1/sqrt(2) = {1 / math.sqrt(2):.9f} so that a grid cell "
+                f"holds at most one disc centre; got {self.radius}"
+            )
+        if not radius < 1.0:
+            raise ValueError(
+                f"radius must be below 1 so that every contact lies in the 5 x 5 neighbouring "
+                f"cells; got {self.radius}"
+            )
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(
+                f"boundary must be one of {', '.join(BOUNDARIES)}; got {self.boundary!r}"
+            )
+        delta = float(self.delta)
+        largest = max_delta(radius)
+        if not (delta > 0.0 and delta <= largest):
+            raise ValueError(
+                f"delta must be positive and at most 2 - 2R = {largest:.6f} cells (a step "
+                f"must stay inside the 5 x 5 cell search); got {self.delta}"
+            )
+        if self.update_order not in UPDATE_ORDERS:
+            raise ValueError(
+                f"update_order must be one of {', '.join(UPDATE_ORDERS)}; "
+                f"got {self.update_order!r}"
+            )
+        object.__setattr__(self, "grains", int(self.grains))
+        object.__setattr__(self, "width", int(self.width))
+        object.__setattr__(self, "radius", radius)
+        object.__setattr__(self, "delta", delta)
+
+    @property
+    def periodic(self) -> bool:
+        return self.boundary == "periodic"
+
+
+def _initial_rows(grains: int, width: int, radius: float) -> int:
+    """Grid rows for a pile of ``grains`` discs: room for a packing fraction down to 0.4."""
+    height = grains * math.pi * radius**2 / (0.4 * width)
+    return int(height) + 16
+
+
+def _raise_for_status(status: int, where: str) -> None:
+    if status == _kernels.ERROR_CELL_OCCUPIED:
+        raise RuntimeError(f"{where}: a disc would share a grid cell with another (overlap)")
+    if status == _kernels.ERROR_CYCLING:
+        raise RuntimeError(
+            f"{where}: a disc rolled and fell more than {_kernels.MAX_DEPOSITION_STEPS} "
+            "times without coming to rest (degenerate contacts)"
+        )
+    if status != _kernels.OK:
+        raise RuntimeError(f"{where}: kernel status {status}")
+
+
+def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFAULT_RADIUS,
+                      boundary: str = "periodic", initial_x: np.ndarray | None = None,
+                      initial_y: np.ndarray | None = None):
+    """Deposit discs released at the given x, in order, onto an optional initial set.
+
+    The rule is :func:`pseudo._kernels.deposit_one` (random ballistic deposition with
+    restructuring), with the release positions chosen by the caller: this is the
+    deterministic core of :meth:`DiscPile.deposit`, and what hand-built tests use.
+
+    Parameters
+    ----------
+    x_release : array of float, shape (M,)
+        Release abscissae in cells.
+    width, radius, boundary
+        See :class:`DiscParameters`.
+    initial_x, initial_y : arrays of float, shape (K,), optional
+        Discs already in the bin (not moved; for example a floor layer).
+
+    Returns
+    -------
+    x, y, support_left, support_right : ndarrays, shape (K + M,)
+        Centres and the supports each deposited disc came to rest on (initial discs
+        get ``NONE``, or ``FLOOR`` when they touch the floor).
+    """
+    x_release = np.ascontiguousarray(x_release, dtype=np.float64)
+    initial_x = np.zeros(0) if initial_x is None else np.asarray(initial_x, dtype=np.float64)
+    initial_y = np.zeros(0) if initial_y is None else np.asarray(initial_y, dtype=np.float64)
+    if x_release.ndim != 1 or initial_x.shape != initial_y.shape:
+        raise ValueError("x_release must be 1-d and initial_x, initial_y of equal shape")
+    first = initial_x.shape[0]
+    params = DiscParameters(grains=first + x_release.shape[0], width=width, radius=radius,
+                            boundary=boundary)
+    low, high = (0.0, params.width) if params.periodic else (radius, params.width - radius)
+    if np.any(x_release < low) or np.any(x_release > high):
+        raise ValueError(f"release positions must lie in [{low:.6g}, {high:.6g}]")
+    pile = DiscPile._on_floor_of(params, initial_x, initial_y)
+    on_floor = initial_y <= radius + _kernels.CONTACT_TOL
+    pile._support_left[:first] = np.where(on_floor, _kernels.FLOOR, _kernels.NONE)
+    pile._support_right[:first] = pile._support_left[:first]
+    pile._deposit_sequence(first, x_release)
+    return pile._x.copy(), pile._y.copy(), pile._support_left.copy(), pile._support_right.copy()
+
+
+class DiscPile:
+    """A bin of hard discs at rest, perturbed by the paper's internal avalanches.
+
+    Build one with :meth:`deposit`.  :meth:`avalanche` performs one perturbation;
+    :meth:`snapshot` returns the configuration with supports.
+
+    Examples
+    --------
+    >>> pile = DiscPile.deposit(grains=400, width=20, rng=1)
+    >>> event = pile.avalanche()
+    >>> event.size >= event.grains >= 0
+    True
+    """
+
+    source: ClassVar[str] = "pseudo"
+
+    def __init__(self, parameters: DiscParameters, x: np.ndarray, y: np.ndarray,
+                 rng: np.random.Generator, *, support_left: np.ndarray | None = None,
+                 support_right: np.ndarray | None = None) -> None:
+        """A pile at the given centres (which must not overlap); see :meth:`deposit`."""
+        n = parameters.grains
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        y = np.ascontiguousarray(y, dtype=np.float64)
+        if x.shape != (n,) or y.shape != (n,):
+            raise ValueError(f"x and y must have shape ({n},)")
+        self._allocate(parameters, rng, rows=int(y.max(initial=0.0)) + 16)
+        self._x[:] = x
+        self._y[:] = y
+        clash = _kernels.build_grid(self._x, self._y, self._cell)
+        if clash >= 0:
+            raise ValueError(f"disc {clash} shares a grid cell with another disc (overlap)")
+        if support_left is not None:
+            self._support_left[:] = support_left
+        if support_right is not None:
+            self._support_right[:] = support_right
+
+    def _allocate(self, parameters: DiscParameters, rng: np.random.Generator,
+                  rows: int = 0) -> None:
+        n = parameters.grains
+        self.params = parameters
+        self._rng = rng
+        self._x = np.zeros(n, dtype=np.float64)
+        self._y = np.zeros(n, dtype=np.float64)
+        rows = max(rows, _initial_rows(n, parameters.width, parameters.radius))
+        self._cell = np.full((rows, parameters.width), -1, dtype=np.int64)
+        self._support_left = np.full(n, _kernels.NONE, dtype=np.int64)
+        self._support_right = np.full(n, _kernels.NONE, dtype=np.int64)
+        # Scratch for the relaxation kernel; not part of the state (see relax()).
+        self._mark = np.zeros(n, dtype=np.int64)
+        self._moved_once = np.zeros(n, dtype=np.int64)
+        self._moved_list = np.empty(n, dtype=np.int64)
+        self._token = 0
+
+    # -- construction -------------------------------------------------------------
+
+    @classmethod
+    def deposit(cls, *, grains: int, width: int, rng: Any = None,
+                radius: float = DEFAULT_RADIUS, boundary: str = "periodic",
+                delta: float = DEFAULT_DELTA, update_order: str = "random",
+                max_height: float | None = None) -> DiscPile:
+        """Build the initial packing by random ballistic deposition with restructuring.
+
+        Discs are released one after another at x uniform on [0, L) (periodic) or
+        [R, L - R] (walls) and follow :func:`pseudo._kernels.deposit_one`.
+
+        Parameters
+        ----------
+        grains, width, radius, boundary, delta, update_order
+            See :class:`DiscParameters`.
+        rng : seed, SeedSequence or Generator
+            Passed to ``numpy.random.default_rng``.
+        max_height : float, optional
+            Height of the bin in cells.  ``ValueError`` if the discs cannot fit below
+            it even at the densest packing, or if the deposit ends above it.
+        """
+        params = DiscParameters(grains=grains, width=width, radius=radius, boundary=boundary,
+                                delta=delta, update_order=update_order)
+        if max_height is not None:
+            max_height = float(max_height)
+            capacity = _HEXAGONAL_FRACTION * params.width * max_height / (math.pi * radius**2)
+            if not max_height > 2 * radius or params.grains > capacity:
+                raise ValueError(
+                    f"{params.grains} discs of radius {radius:.6g} cannot fit in a bin "
+                    f"{params.width} wide and {max_height:g} high (at most {int(capacity)} "
+                    "even at hexagonal packing)"
+                )
+        generator = np.random.default_rng(rng)
+        x_release = cls._release_positions(params, generator, params.grains)
+        pile = cls.__new__(cls)
+        pile._allocate(params, generator)
+        pile._deposit_sequence(0, x_release)
+        if max_height is not None and pile._y.max() + radius > max_height:
+            raise ValueError(
+                f"the deposit of {params.grains} discs reaches y = {pile._y.max() + radius:.3f}, "
+                f"above max_height = {max_height:g}"
+            )
+        return pile
+
+    @classmethod
+    def _on_floor_of(cls, params: DiscParameters, initial_x: np.ndarray,
+                     initial_y: np.ndarray) -> DiscPile:
+        """An empty pile of ``params.grains`` slots whose first discs are given."""
+        pile = cls.__new__(cls)
+        pile._allocate(params, np.random.default_rng(0),
+                       rows=int(np.max(initial_y, initial=0.0)) + 16)
+        for n, (xn, yn) in enumerate(zip(initial_x, initial_y, strict=True)):
+            if not _kernels.place(n, float(xn), float(yn), pile._x, pile._y, pile._cell):
+                raise ValueError(f"initial disc {n} shares a grid cell with another disc")
+        return pile
+
+    @staticmethod
+    def _release_positions(params: DiscParameters, rng: np.random.Generator,
+                           count: int) -> np.ndarray:
+        if params.periodic:
+            return rng.uniform(0.0, params.width, size=count)
+        return rng.uniform(params.radius, params.width - params.radius, size=count)
+
+    def _ensure_rows(self, top: float) -> None:
+        needed = int(top + 2 * self.params.radius + 1.0) + 4
+        if needed < self._cell.shape[0]:
+            return
+        rows = max(needed + 16, int(self._cell.shape[0] * 1.5))
+        grown = np.full((rows, self.params.width), -1, dtype=np.int64)
+        grown[: self._cell.shape[0]] = self._cell
+        self._cell = grown
+
+    def _deposit_sequence(self, first: int, x_release: np.ndarray) -> None:
+        p = self.params
+        top = float(self._y[:first].max()) if first > 0 else 0.0
+        done = 0
+        while done < x_release.shape[0]:
+            self._ensure_rows(top)
+            # Deposit in chunks that cannot outgrow the grid: each disc raises the top
+            # by at most one diameter.
+            room = int((self._cell.shape[0] - 4 - top - 2 * p.radius - 1.0) / (2 * p.radius))
+            chunk = max(1, min(x_release.shape[0] - done, room))
+            status, count, top = _kernels.deposit_many(
+                first + done, x_release[done : done + chunk], top, self._x, self._y,
+                self._cell, self._support_left, self._support_right, p.radius, p.width,
+                p.periodic,
+            )
+            done += count
+            if status == _kernels.ERROR_GRID_FULL:
+                continue
+            _raise_for_status(status, "deposition")
+
+    # -- the engine interface ---------------------------------------------------
+
+    @property
+    def grains(self) -> int:
+        return self.params.grains
+
+    def parameters(self) -> dict[str, Any]:
+        return {"engine": self.source, **asdict(self.params)}
+
+    def supports(self) -> tuple[np.ndarray, np.ndarray]:
+        """Supports of every disc by :func:`pseudo._kernels.find_supports`."""
+        p = self.params
+        left = np.empty(p.grains, dtype=np.int64)
+        right = np.empty(p.grains, dtype=np.int64)
+        _kernels.all_supports(self._x, self._y, self._cell, p.radius, p.width, p.periodic,
+                              left, right)
+        return left, right
+
+    def deposition_supports(self) -> tuple[np.ndarray, np.ndarray]:
+        """The supports each disc came to rest on when it was last deposited."""
+        return self._support_left.copy(), self._support_right.copy()
+
+    def snapshot(self) -> Snapshot:
+        left, right = self.supports()
+        p = self.params
+        return Snapshot(x=self._x.copy(), y=self._y.copy(), radius=p.radius, width=p.width,
+                        boundary=p.boundary, support_left=left, support_right=right,
+                        source=self.source, lattice=False)
+
+    def floor_grains(self) -> np.ndarray:
+        """Indices of the discs touching the floor."""
+        return _kernels.floor_grains(self._x, self._y, self._cell, self.params.radius)
+
+    def avalanche(self) -> Event:
+        """Remove a random floor disc, relax the avalanche, re-deposit the disc on top.
+
+        The removed disc is chosen uniformly among the discs touching the floor; the
+        avalanche runs :func:`pseudo._kernels.relax`; the disc then falls from above
+        the pile at a uniformly random x (:func:`pseudo._kernels.deposit_one`).
+        """
+        p = self.params
+        floor = self.floor_grains()
+        if floor.shape[0] == 0:
+            raise RuntimeError("no disc touches the floor; nothing to remove")
+        removed = int(floor[self._rng.integers(floor.shape[0])])
+        update_seed = int(self._rng.integers(2**63))
+        x_release = self._release_positions(p, self._rng, 1)
+        hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
+        _kernels.lift(removed, self._x, self._y, self._cell)
+        status, size, lifetime, distinct, self._token = _kernels.relax(
+            hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
+            p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
+            self._token, self._moved_once, self._moved_list,
+        )
+        _raise_for_status(status, "avalanche")
+        moved = np.sort(self._moved_list[:distinct])
+        self._deposit_sequence_one(removed, float(x_release[0]))
+        return Event(removed=removed, size=int(size), grains=int(distinct),
+                     lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
+                     replaced_xy=(float(self._x[removed]), float(self._y[removed])))
+
+    def _deposit_sequence_one(self, n: int, x_release: float) -> None:
+        p = self.params
+        mask_top = float(self._y.max())
+        self._ensure_rows(mask_top)
+        status = _kernels.deposit_one(n, x_release, mask_top, self._x, self._y, self._cell,
+                                      self._support_left, self._support_right, p.radius,
+                                      p.width, p.periodic)
+        _raise_for_status(status, "re-deposition")
+
+    # -- checkpoints --------------------------------------------------------------
+
+    CHECKPOINT_VERSION: ClassVar[int] = 1
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """Everything that determines future events, as arrays (see :meth:`from_checkpoint`)."""
+        return {
+            "checkpoint_version": np.int64(self.CHECKPOINT_VERSION),
+            "parameters": np.str_(json.dumps(asdict(self.params), sort_keys=True)),
+            "rng_state": np.str_(json.dumps(self._rng.bit_generator.state)),
+            "x": self._x.copy(),
+            "y": self._y.copy(),
+            "support_left": self._support_left.copy(),
+            "support_right": self._support_right.copy(),
+        }
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, np.ndarray]) -> DiscPile:
+        if int(state["checkpoint_version"]) != cls.CHECKPOINT_VERSION:
+            raise ValueError("checkpoint was written by an incompatible version")
+        params = DiscParameters(**json.loads(str(state["parameters"])))
+        rng = np.random.default_rng()
+        rng.bit_generator.state = json.loads(str(state["rng_state"]))
+        return cls(params, state["x"], state["y"], rng, support_left=state["support_left"],
+                   support_right=state["support_right"])

@@ -1,0 +1,27 @@
+"""Shared fixtures and helpers for the tests."""
+
+from __future__ import annotations
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+
+
+def min_gap(snapshot) -> float:
+    """Smallest centre distance minus a diameter over all pairs (negative = overlap)."""
+    x = np.asarray(snapshot.x)
+    y = np.asarray(snapshot.y)
+    dx = x[:, None] - x[None, :]
+    if snapshot.periodic:
+        dx = (dx + 0.5 * snapshot.width) % snapshot.width - 0.5 * snapshot.width
+    distance = np.hypot(dx, y[:, None] - y[None, :])
+    np.fill_diagonal(distance, np.inf)
+    return float(distance.min() - 2 * snapshot.radius)
+
+
+@pytest.fixture
+def tmp_cwd(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
