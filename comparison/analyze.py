@@ -38,15 +38,17 @@ key                 type       meaning
 key                       type       meaning
 ========================  =========  ========================================
 ``path``                  str        the directory as given
-``engine``                str|null   ``run.json`` "engine"
+``engine``                str|null   engine name (``run.json`` "request")
 ``width``                 num|null   bin width L (cell units / sites)
 ``grains``                int|null   number of grains N
-``seed``                  any        ``run.json`` "seed"
+``seed``                  any        root seed (``run.json`` "request")
 ``events``                int        rows of ``avalanches.parquet``
 ``packing.initial``       num        packing fraction of the deposit
 ``packing.initial_from``  str        ``"snapshot"`` (first snapshot, by
                                      :func:`comparison.packing.packing_fraction`)
-                                     or ``"first_event"`` (first row)
+                                     or ``"first_event"`` (first row, when the
+                                     snapshot has no bulk band)
+``packing.note``          str|null   why there is no plateau, if there is none
 ``packing.steady``        obj|null   :class:`~comparison.plateau.SteadyState`
                                      fields (``initial, start_event,
                                      avalanches_per_grain, mean, error,
@@ -141,7 +143,12 @@ def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[f
         except ImportError:
             packing_fraction = None
         if packing_fraction is not None:
-            return float(packing_fraction(read_snapshot(first_snapshot))), "snapshot"
+            try:
+                return float(packing_fraction(read_snapshot(first_snapshot))), "snapshot"
+            except (ValueError, ImportError):
+                # A pile too low for a bulk band (ValueError), or a source whose
+                # density module is not installed: the first event stands in.
+                pass
     return float(series[0]), "first_event"
 
 
@@ -189,29 +196,47 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
             raise ValueError(f"{path}: avalanches.parquet has no column {column!r}")
     if len(events) == 0:
         raise ValueError(f"{path}: avalanches.parquet has no events")
-    parameters = meta.get("parameters", {}) if isinstance(meta.get("parameters"), dict) else {}
-    grains = meta.get("grains", parameters.get("grains"))
-    width = meta.get("width", parameters.get("width"))
+    request = meta.get("request") if isinstance(meta.get("request"), dict) else {}
+    parameters = meta.get("parameters") if isinstance(meta.get("parameters"), dict) else {}
+
+    def recorded(name: str) -> Any:
+        # The run driver writes what was asked under "request" and the engine's
+        # full parameter set under "parameters"; older or hand-made runs may
+        # keep the same keys at the top level.
+        for source in (request, meta, parameters):
+            if name in source:
+                return source[name]
+        return None
+
+    grains = recorded("grains")
+    width = recorded("width")
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
     snapshots = _snapshot_paths(directory)
     initial, initial_from = _initial_packing(snapshots[0] if snapshots else None, series)
 
     steady = None
     start = 0
-    finite = np.isfinite(series)
-    if len(series) >= MIN_EVENTS and np.all(finite) and isinstance(grains, int) and grains > 0:
+    note = None
+    if len(series) < MIN_EVENTS:
+        note = f"fewer than {MIN_EVENTS} events: no plateau"
+    elif not np.all(np.isfinite(series)):
+        note = f"{int(np.sum(~np.isfinite(series)))} events without a packing fraction: no plateau"
+    elif not isinstance(grains, int) or grains <= 0:
+        note = "run.json gives no number of grains: no plateau"
+    else:
         state = steady_state(series, grains, initial=initial)
         steady = state.to_dict()
         start = state.start_event
     kept = events.iloc[start:]
     return _json_clean({
         "path": str(path),
-        "engine": meta.get("engine"),
+        "engine": recorded("engine"),
         "width": width,
         "grains": grains,
-        "seed": meta.get("seed"),
+        "seed": recorded("seed"),
         "events": len(events),
-        "packing": {"initial": initial, "initial_from": initial_from, "steady": steady},
+        "packing": {"initial": initial, "initial_from": initial_from, "steady": steady,
+                    "note": note},
         "fit_events": len(kept),
         "tau_s": _fit(kept["size"].to_numpy(), bootstrap=bootstrap, rng=generator),
         "tau_t": _fit(kept["lifetime"].to_numpy(), bootstrap=bootstrap, rng=generator),
@@ -222,13 +247,15 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
 
 
 def _model_key(meta: dict[str, Any]) -> str:
-    """A string naming the engine and every model parameter (not the size)."""
-    parameters = meta.get("parameters", {}) if isinstance(meta.get("parameters"), dict) else {}
+    """A string naming the engine and every model parameter (not the size or the sampling)."""
+    request = meta.get("request") if isinstance(meta.get("request"), dict) else {}
+    parameters = meta.get("parameters") if isinstance(meta.get("parameters"), dict) else {}
     model = {k: v for k, v in parameters.items() if k not in _NOT_MODEL_KEYS}
-    for key in ("boundary", "delta", "model", "options"):
-        if key in meta:
-            model[key] = meta[key]
-    return f"{meta.get('engine')}|{sorted((str(k), repr(v)) for k, v in model.items())}"
+    options = request.get("options", meta.get("options", {}))
+    if isinstance(options, dict):
+        model.update({f"option:{k}": v for k, v in options.items()})
+    engine = request.get("engine", meta.get("engine"))
+    return f"{engine}|{sorted((str(k), repr(v)) for k, v in model.items())}"
 
 
 def _steady_values(path: str, start: int, column: str) -> np.ndarray:
@@ -370,7 +397,7 @@ def format_text(result: dict[str, Any]) -> str:
                 f" correlation time {_number(steady['correlation_time'], 1)} events{flag}"
             )
         else:
-            lines.append("  steady: too few events for a plateau; fits use all events")
+            lines.append(f"  steady: {packing['note']}; fits use all events")
         lines.append(f"  fits on {run['fit_events']} events:")
         lines.append(_fit_line("tau_s", run["tau_s"]))
         lines.append(_fit_line("tau_t", run["tau_t"]))

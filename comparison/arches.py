@@ -16,6 +16,21 @@ supports of ``j``.  An *arch* is a connected set of mutually stable grains
 supports, so it has at most two mutually stable partners and an arch is a
 chain (or, across a periodic bin, possibly a closed ring).
 
+Blocked rolls.  Where a snapshot has no support on one side
+(``SUPPORT_NONE``) the grain is at rest because its roll over the support it
+has is blocked by a contact on the other side, at or above its centre (the
+disc pseudo-dynamics records only contacts strictly below the centre as
+supports, so with its supports as stored no two grains can ever be mutually
+stable: each would have to lie below the other).  With ``blocked_rolls=True``
+(the default) that blocking contact takes the empty side's place: it is the
+contact on that side (centre distance at most ``2R + contact_tolerance``)
+lying furthest along the direction of the blocked roll, that is the tangent
+of the circle around the one support, turning towards the empty side.  This
+is the off-lattice form of the lattice's diagonal pair (``LD`` below, ``RU``
+above) and of Pugnaloni's supports, which may lie at any height so long as
+the two bracket the grain.  Supports that a source does record are never
+changed.
+
 Lattice (``snapshot.lattice``)
 ------------------------------
 On the square lattice of models A and B the paper's arch is a grain at ``C``
@@ -57,10 +72,24 @@ from typing import Any
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from engine_api import SUPPORT_NONE, Snapshot
 
-__all__ = ["ArchStatistics", "arch_links", "arch_statistics", "arches", "lattice_holders"]
+__all__ = [
+    "ArchStatistics",
+    "arch_links",
+    "arch_statistics",
+    "arches",
+    "effective_supports",
+    "lattice_holders",
+]
+
+#: Largest gap between two disc surfaces still counted as a contact, in cell
+#: units.  The pseudo-dynamics places discs at contact to rounding (1e-15) and
+#: calls gaps below 1e-9 contacts; 1e-6 also allows for sources that resolve
+#: contacts less finely, and is far below any real gap in a deposit.
+CONTACT_TOLERANCE = 1e-6
 
 
 def _check_supports(snapshot: Snapshot) -> None:
@@ -73,24 +102,105 @@ def _check_supports(snapshot: Snapshot) -> None:
             )
 
 
-def _mutual_pairs(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
-    """Pairs ``(i, j)``, ``i < j``, of mutually stable grains (each supports the other)."""
+def _min_image(dx: np.ndarray, width: float, periodic: bool) -> np.ndarray:
+    if not periodic:
+        return dx
+    return dx - width * np.round(dx / width)
+
+
+def effective_supports(
+    snapshot: Snapshot, *, contact_tolerance: float = CONTACT_TOLERANCE
+) -> tuple[np.ndarray, np.ndarray]:
+    """Supports with every empty side filled by the contact that blocks the roll.
+
+    See "Blocked rolls" in the module docstring.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        Disc snapshot (not lattice).
+    contact_tolerance : float
+        Largest surface gap counted as contact, in cell units.
+
+    Returns
+    -------
+    support_left, support_right : ndarray of int64, shape (N,)
+        The snapshot's supports, except that a ``SUPPORT_NONE`` side of a
+        grain resting on one grain support gets the blocking grain, if any.
+    """
+    if snapshot.lattice:
+        raise ValueError("effective_supports needs a disc snapshot")
     _check_supports(snapshot)
-    grain = np.arange(snapshot.n)
+    if not contact_tolerance >= 0:
+        raise ValueError(f"contact_tolerance must be non-negative, got {contact_tolerance}")
+    left = snapshot.support_left.copy()
+    right = snapshot.support_right.copy()
+    # Grains resting on one grain with nothing recorded on the other side.
+    needs_right = (right == SUPPORT_NONE) & (left >= 0)
+    needs_left = (left == SUPPORT_NONE) & (right >= 0)
+    if not (needs_left.any() or needs_right.any()):
+        return left, right
+    x, y, width = snapshot.x, snapshot.y, snapshot.width
+    periodic = snapshot.periodic
+    reach = 2.0 * snapshot.radius + contact_tolerance
+    if periodic:
+        # Periodic in x only: the y box is too tall for any pair to wrap in y.
+        tall = float(np.ptp(y)) * 2.0 + 4.0 * reach + 1.0
+        wrapped = np.mod(x, width)
+        wrapped[wrapped >= width] = 0.0  # np.mod(-1e-17, L) rounds to L
+        points = np.column_stack([wrapped, y - y.min()])
+        tree = cKDTree(points, boxsize=[width, tall])
+    else:
+        tree = cKDTree(np.column_stack([x, y]))
+    pairs = tree.query_pairs(reach, output_type="ndarray")
+    if len(pairs) == 0:
+        return left, right
+    grain = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    other = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    dx = _min_image(x[other] - x[grain], width, periodic)
+    dy = y[other] - y[grain]
+    for needs, held, side, target in ((needs_right, left, 1.0, right), (needs_left, right, -1.0, left)):
+        rows = needs[grain] & ((dx > 0) if side > 0 else (dx <= 0)) & (other != held[grain])
+        if not rows.any():
+            continue
+        g, o = grain[rows], other[rows]
+        pivot = held[g]
+        # Radius from the pivot to the grain, and the tangent of the roll towards `side`.
+        rx = _min_image(x[g] - x[pivot], width, periodic)
+        ry = y[g] - y[pivot]
+        tx, ty = side * ry, -side * rx
+        along = dx[rows] * tx + dy[rows] * ty
+        # A contact straight along the radius (along = 0 up to rounding) is not in the way.
+        blocking = along > 1e-9 * reach * reach
+        g, o, along = g[blocking], o[blocking], along[blocking]
+        if len(g) == 0:
+            continue
+        # Per grain, the contact furthest along the roll: sort by (grain, -along).
+        order = np.lexsort((-along, g))
+        g, o = g[order], o[order]
+        first = np.ones(len(g), dtype=bool)
+        first[1:] = g[1:] != g[:-1]
+        target[g[first]] = o[first]
+    return left, right
+
+
+def _mutual_pairs(n: int, support_left: np.ndarray, support_right: np.ndarray):
+    """Pairs ``(i, j)``, ``i < j``, of mutually stable grains (each supports the other)."""
+    grain = np.arange(n)
     firsts, seconds = [], []
-    for support in (snapshot.support_left, snapshot.support_right):
+    for support in (support_left, support_right):
         has = support >= 0
         i = grain[has]
         j = support[has]
-        back = (snapshot.support_left[j] == i) | (snapshot.support_right[j] == i)
+        back = (support_left[j] == i) | (support_right[j] == i)
         i, j = i[back], j[back]
         firsts.append(np.minimum(i, j))
         seconds.append(np.maximum(i, j))
     first = np.concatenate(firsts)
     second = np.concatenate(seconds)
     # A pair found from both sides appears twice; one int64 code per pair dedupes it.
-    codes = np.unique(first * np.int64(snapshot.n) + second)
-    first, second = np.divmod(codes, np.int64(snapshot.n))
+    codes = np.unique(first * np.int64(n) + second)
+    first, second = np.divmod(codes, np.int64(n))
     distinct = first != second
     return first[distinct], second[distinct]
 
@@ -157,15 +267,24 @@ def lattice_holders(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(held_parts), np.concatenate(holder_parts)
 
 
-def arch_links(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
+def arch_links(
+    snapshot: Snapshot, *, blocked_rolls: bool = True, contact_tolerance: float = CONTACT_TOLERANCE
+) -> tuple[np.ndarray, np.ndarray]:
     """The links arches are built from, as two arrays of grain indices.
 
-    Discs: the mutually stable pairs ``(i, j)`` with ``i < j``.  Lattice: the
-    ``(held, holder)`` pairs of :func:`lattice_holders`.
+    Discs: the mutually stable pairs ``(i, j)`` with ``i < j``, from the
+    snapshot's supports or, with ``blocked_rolls``, from
+    :func:`effective_supports`.  Lattice: the ``(held, holder)`` pairs of
+    :func:`lattice_holders` (the two options do not apply).
     """
     if snapshot.lattice:
         return lattice_holders(snapshot)
-    return _mutual_pairs(snapshot)
+    if blocked_rolls:
+        left, right = effective_supports(snapshot, contact_tolerance=contact_tolerance)
+    else:
+        _check_supports(snapshot)
+        left, right = snapshot.support_left, snapshot.support_right
+    return _mutual_pairs(snapshot.n, left, right)
 
 
 def _components(snapshot: Snapshot, first: np.ndarray, second: np.ndarray):
@@ -177,7 +296,9 @@ def _components(snapshot: Snapshot, first: np.ndarray, second: np.ndarray):
     return labels, np.unique(labels[linked])
 
 
-def arches(snapshot: Snapshot) -> list[np.ndarray]:
+def arches(
+    snapshot: Snapshot, *, blocked_rolls: bool = True, contact_tolerance: float = CONTACT_TOLERANCE
+) -> list[np.ndarray]:
     """The arches of a snapshot, as arrays of grain indices.
 
     Parameters
@@ -185,13 +306,19 @@ def arches(snapshot: Snapshot) -> list[np.ndarray]:
     snapshot : engine_api.Snapshot
         Discs (arches from the supports) or lattice (arches from the
         occupancy); see the module docstring for both definitions.
+    blocked_rolls : bool
+        Discs: fill an empty support side with the contact blocking the roll
+        (module docstring, "Blocked rolls").  False uses the supports as stored.
+    contact_tolerance : float
+        Largest surface gap counted as a contact for ``blocked_rolls``, in cell units.
 
     Returns
     -------
     list of ndarray of int64
         One sorted index array per arch, ordered by their smallest index.
     """
-    first, second = arch_links(snapshot)
+    first, second = arch_links(snapshot, blocked_rolls=blocked_rolls,
+                               contact_tolerance=contact_tolerance)
     if len(first) == 0:
         return []
     labels, arch_labels = _components(snapshot, first, second)
@@ -231,7 +358,11 @@ class ArchStatistics:
     max_size : int
         Largest arch (0 when there are none).
     lattice : bool
-        Which definition was used.
+        Lattice snapshot.
+    definition : str
+        Which arch definition was used: ``"lattice: diagonal holders"``,
+        ``"discs: mutual stability, blocked rolls"`` or
+        ``"discs: mutual stability, recorded supports"``.
     """
 
     n_grains: int
@@ -246,6 +377,7 @@ class ArchStatistics:
     mean_span: float
     max_size: int
     lattice: bool
+    definition: str
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able summary (the per-arch arrays are summarised by the distribution)."""
@@ -260,6 +392,7 @@ class ArchStatistics:
             "size_values": [int(v) for v in self.size_values],
             "size_counts": [int(v) for v in self.size_counts],
             "lattice": bool(self.lattice),
+            "definition": self.definition,
         }
 
 
@@ -301,27 +434,38 @@ def _spans(snapshot: Snapshot, labels: np.ndarray, arch_labels: np.ndarray,
     return spans
 
 
-def arch_statistics(snapshot: Snapshot) -> ArchStatistics:
+def arch_statistics(
+    snapshot: Snapshot, *, blocked_rolls: bool = True, contact_tolerance: float = CONTACT_TOLERANCE
+) -> ArchStatistics:
     """Number, sizes, spans and grain fraction of the arches of ``snapshot``.
 
     Parameters
     ----------
     snapshot : engine_api.Snapshot
         Discs or lattice; see the module docstring.
+    blocked_rolls, contact_tolerance
+        As for :func:`arches`.
 
     Returns
     -------
     ArchStatistics
     """
-    first, second = arch_links(snapshot)
+    first, second = arch_links(snapshot, blocked_rolls=blocked_rolls,
+                               contact_tolerance=contact_tolerance)
     n = snapshot.n
+    if snapshot.lattice:
+        definition = "lattice: diagonal holders"
+    elif blocked_rolls:
+        definition = "discs: mutual stability, blocked rolls"
+    else:
+        definition = "discs: mutual stability, recorded supports"
     if len(first) == 0:
         empty_i = np.zeros(0, dtype=np.int64)
         return ArchStatistics(
             n_grains=n, n_arches=0, sizes=empty_i, spans=np.zeros(0), size_values=empty_i,
             size_counts=empty_i, grains_in_arches=0, fraction_in_arches=0.0,
             mean_size=float("nan"), mean_span=float("nan"), max_size=0,
-            lattice=snapshot.lattice,
+            lattice=snapshot.lattice, definition=definition,
         )
     labels, arch_labels = _components(snapshot, first, second)
     # Order arches as arches() does: by their smallest grain index.
@@ -345,4 +489,5 @@ def arch_statistics(snapshot: Snapshot) -> ArchStatistics:
         mean_span=float(spans.mean()),
         max_size=int(sizes.max()),
         lattice=snapshot.lattice,
+        definition=definition,
     )

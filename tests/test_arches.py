@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from matplotlib.axes import Axes
 
-from comparison.arches import arch_statistics, arches, lattice_holders
+from comparison.arches import arch_statistics, arches, effective_supports, lattice_holders
 from comparison.plots import plot_arches
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Snapshot
 
@@ -243,3 +243,60 @@ def test_plot_arches_draws_discs_and_lattice_sites():
     colours = lattice_ax.collections[0].get_facecolors()
     assert len(colours) == 5
     assert not np.allclose(colours[:, :3], 0.85)
+
+
+def blocked_roll_pair():
+    """Grain 1 rests on grain 0 (below-left) and has no recorded right support.
+
+    Its roll to the right over 0 is blocked by grain 2, touching it 20 degrees
+    above its centre line; grain 2 rests on 1 (below-left) and on 3 (below-right).
+    Positions are at exact contact, so the contacts are found geometrically.
+    """
+    d = 2.0 * R
+    p0 = np.array([0.0, R])
+    p1 = p0 + d * np.array([np.cos(np.pi / 3), np.sin(np.pi / 3)])
+    p2 = p1 + d * np.array([np.cos(np.radians(20)), np.sin(np.radians(20))])
+    p3 = p2 + d * np.array([np.cos(-np.pi / 3), np.sin(-np.pi / 3)])
+    xy = np.array([p0, p1, p2, p3]) + np.array([5.0, 0.0])
+    left = np.array([F, 0, 1, F])
+    right = np.array([F, SUPPORT_NONE, 3, F])
+    return discs(xy[:, 0], xy[:, 1], left, right)
+
+
+def test_blocked_roll_makes_a_mutually_stable_pair():
+    snap = blocked_roll_pair()
+    left, right = effective_supports(snap)
+    assert right.tolist() == [F, 2, 3, F]
+    assert left.tolist() == snap.support_left.tolist()
+    assert as_sets(arches(snap)) == [(1, 2)]
+    stats = arch_statistics(snap)
+    assert stats.definition == "discs: mutual stability, blocked rolls"
+    assert stats.spans.tolist() == pytest.approx([2 * R * np.cos(np.radians(20))])
+    # With the supports as recorded, 2 rests on 1 but not 1 on 2: no arch.
+    assert arches(snap, blocked_rolls=False) == []
+    assert arch_statistics(snap, blocked_rolls=False).definition.endswith("recorded supports")
+
+
+def test_blocked_roll_across_the_periodic_boundary():
+    base = blocked_roll_pair()
+    # Shift so that the pair straddles x = 0 of a bin 8 wide.
+    x = np.mod(base.x - base.x[1] - 0.5, 8.0)
+    snap = discs(x, base.y, base.support_left, base.support_right, width=8.0)
+    assert as_sets(arches(snap)) == [(1, 2)]
+
+
+def test_a_contact_not_in_the_way_of_the_roll_does_not_block():
+    base = blocked_roll_pair()
+    # Move grain 2 to touch 1 along the roll's radius (straight out from 0 through 1):
+    # the roll turns away from it, so it does not block.
+    p0 = np.array([base.x[0], base.y[0]])
+    p1 = np.array([base.x[1], base.y[1]])
+    p2 = p1 + (p1 - p0)
+    x = base.x.copy()
+    y = base.y.copy()
+    x[2], y[2] = p2
+    x[3], y[3] = p2 + np.array([10.0, 0.0])
+    snap = discs(x, y, base.support_left, base.support_right)
+    _, right = effective_supports(snap)
+    assert right[1] == SUPPORT_NONE
+    assert arches(snap) == []
