@@ -72,8 +72,9 @@ key                       type       meaning
 
 Arch statistics: ``snapshot`` (file name), ``n_grains, n_arches,
 grains_in_arches, fraction_in_arches, mean_size, max_size, mean_span,
-size_values, size_counts, lattice`` (see
-:class:`~comparison.arches.ArchStatistics`).
+size_values, size_counts, lattice, definition`` (see
+:class:`~comparison.arches.ArchStatistics`; discs use mutual stability with
+blocked rolls, :func:`comparison.arches.effective_supports`).
 
 *scaling* object: ``engine`` (str), ``widths`` (list), ``runs`` (indices
 into ``runs``), ``size_moments`` and ``lifetime_moments``
