@@ -32,6 +32,9 @@ def _best_time(call: Callable[[], object], repeats: int) -> float:
 def synthetic_disc_snapshot(grains: int, *, width: int = 316, rng=0) -> Snapshot:
     """A disc-like snapshot of ``grains`` grains in rows, with random mutual supports.
 
+    A quarter of the grains with a left grain support have no right support
+    recorded.
+
     Grain ``i`` of a row rests on its left neighbour in the row with
     probability 1/2, otherwise on the grain below-left; likewise on the right.
     Neighbours leaning on each other make arches along the rows, so the arch
@@ -51,12 +54,17 @@ def synthetic_disc_snapshot(grains: int, *, width: int = 316, rng=0) -> Snapshot
     right_neighbour = np.where(right_neighbour < grains, right_neighbour, SUPPORT_NONE)
     lean_left = generator.random(grains) < 0.5
     lean_right = generator.random(grains) < 0.5
+    support_left = np.where(lean_left, left_neighbour, below_left)
+    support_right = np.where(lean_right, right_neighbour, below_right)
+    # A quarter of the grains with a grain on the left have nothing recorded on
+    # the right, as after pseudo-dynamics avalanches (a blocked roll), so that the
+    # contact search of the blocked-roll rule is part of the timing.
+    blank = (generator.random(grains) < 0.25) & (support_left >= 0)
+    support_right = np.where(blank, SUPPORT_NONE, support_right)
     return Snapshot(
         x=col * 2.0 * radius, y=radius + row * 2.0 * radius, radius=radius,
         width=width * 2.0 * radius, boundary="periodic",
-        support_left=np.where(lean_left, left_neighbour, below_left),
-        support_right=np.where(lean_right, right_neighbour, below_right),
-        source="bench",
+        support_left=support_left, support_right=support_right, source="bench",
     )
 
 
