@@ -63,7 +63,8 @@ key                       type       meaning
                                      bootstrap_error, xmin, xmax (null = none),
                                      xmin_fixed, n_tail, n_total, ks_distance,
                                      log_likelihood, cutoff_alpha,
-                                     cutoff_lambda, lr_R, lr_p, discrete``)
+                                     cutoff_lambda, lr_R, lr_p, discrete,
+                                     at_bound``)
                                      plus ``zeros`` (events left out for being
                                      0) and ``error`` (null, or why no fit)
 ``arches_initial``        obj|null   arch statistics of the first snapshot
@@ -364,7 +365,19 @@ def _fit_line(name: str, fit: dict[str, Any] | None) -> str:
         f" range [{_number(fit['xmin'], 0)}, {xmax}], n_tail {fit['n_tail']} of {fit['n_total']},"
         f" KS {_number(fit['ks_distance'], 4)}; vs exp. cutoff: R {_number(fit['lr_R'], 2)},"
         f" p {_number(fit['lr_p'], 3)}; zeros left out {fit['zeros']}"
+        + _fit_warnings(fit)
     )
+
+
+def _fit_warnings(fit: dict[str, Any]) -> str:
+    notes = []
+    if fit.get("at_bound"):
+        notes.append("exponent at the edge of the search range")
+    if fit.get("lr_R") is not None and fit["lr_R"] < 0 and (fit.get("lr_p") or 1.0) < 0.05:
+        notes.append("power law rejected in favour of an exponential cutoff (p < 0.05)")
+    if fit.get("n_tail") and fit.get("n_total") and fit["n_tail"] < 0.1 * fit["n_total"]:
+        notes.append("fitted tail holds under 10% of the events")
+    return "".join(f"\n    [{note}]" for note in notes)
 
 
 def _arch_line(name: str, stats: dict[str, Any] | None) -> str:

@@ -47,6 +47,9 @@ __all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_bin
 #: lies between 1.3 and 2.2.
 ALPHA_BOUNDS = (1.0 + 1e-6, 12.0)
 
+#: An exponent closer than this to an end of ALPHA_BOUNDS counts as at the bound.
+_BOUND_MARGIN = 1e-4
+
 #: Golden-section iterations: the bracket shrinks by 0.618 per step, so 70 steps
 #: take the 11-wide bracket below 1e-13, beyond the precision that matters.
 _GOLDEN_STEPS = 70
@@ -348,6 +351,11 @@ class PowerLawFit:
         CSN sec. 5.1).  Small p means the cutoff is a significantly better fit.
     discrete : bool
         Whether the discrete law was fitted.
+    at_bound : bool
+        True when the likelihood maximum lies at an end of ``ALPHA_BOUNDS``
+        (the data are not a power law with ``1 < alpha < 12`` on this range:
+        a flat or rising distribution, or a near-vertical drop); alpha and
+        its errors then mean little.
     """
 
     alpha: float
@@ -369,6 +377,7 @@ class PowerLawFit:
     lr_R: float
     lr_p: float
     discrete: bool
+    at_bound: bool
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict; non-finite numbers become ``None``."""
@@ -584,6 +593,7 @@ def fit_power_law(
         lr_R=float(lr_R),
         lr_p=lr_p,
         discrete=bool(discrete),
+        at_bound=bool(min(alpha - ALPHA_BOUNDS[0], ALPHA_BOUNDS[1] - alpha) < _BOUND_MARGIN),
     )
 
 

@@ -281,3 +281,14 @@ def test_plot_distribution_has_log_axes_points_and_the_fitted_line():
     expected = fit.n_tail / fit.n_total * fit.xmin ** -fit.alpha / special.zeta(fit.alpha, fit.xmin)
     assert y[0] == pytest.approx(expected)
     assert x[0] == fit.xmin
+
+
+def test_a_rising_distribution_is_flagged_at_the_bound():
+    # On [1, 20] a rising histogram has its likelihood maximum below alpha = 1.
+    rng = np.random.default_rng(14)
+    data = rng.integers(1, 21, 5000)
+    data = np.maximum(data, rng.integers(1, 21, 5000))  # P(x) grows with x
+    fit = fit_power_law(data, xmin=1, xmax=20, bootstrap=0)
+    assert fit.at_bound
+    proper = fit_power_law(discrete_power_law(1.8, 5000, rng), xmin=1, bootstrap=0)
+    assert not proper.at_bound
