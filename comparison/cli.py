@@ -77,6 +77,8 @@ def _build_parser() -> _Parser:
     run.add_argument("--out", required=True, help="run directory (must not exist)")
     run.add_argument("--resume", action="store_true", help="continue the run in --out")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--checkpoint-seconds", type=float, default=30.0,
+                     help="wall time between checkpoints (output does not depend on it)")
 
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -123,6 +125,7 @@ def _run(args: argparse.Namespace) -> int:
     out = run(engine=args.engine, width=args.width, grains=args.grains, events=args.events,
               seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
               resume=args.resume, progress=False if args.quiet else None,
+              checkpoint_seconds=args.checkpoint_seconds,
               **_engine_options(args))
     print(f"run complete: {out}")
     return 0

@@ -22,7 +22,9 @@ import datetime as _dt
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -98,8 +100,8 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
     events : int
         Number of perturbations (removal, avalanche, re-deposition), ``>= 0``.
     out : path
-        Run directory.  It must not exist unless ``resume`` is true; its parent
-        must exist.
+        Run directory.  It must not exist unless ``resume`` is true (missing
+        parent folders are created).
     seed : int, optional
         Root seed (``numpy.random.SeedSequence`` entropy); a fresh one is drawn and
         recorded in ``run.json`` when omitted.
@@ -163,14 +165,14 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
 
     if out.exists():
         raise ValueError(f"run directory {out} already exists (use --resume to continue it)")
-    if not out.parent.is_dir():
-        raise ValueError(f"the folder {out.parent} does not exist")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise ValueError(f"{out.parent} is not a folder")
     seed = _fresh_seed() if seed is None else _check_count(seed, "seed", 0)
     request = RunRequest.build(engine=engine, width=width, grains=grains, events=events,
                                seed=seed, snapshot_every=snapshot_every, options=options)
     # Build the initial pile before creating anything, so bad options write nothing.
     pile = _deposit(request)
-    out.mkdir()
+    out.mkdir(parents=True)
     (out / "snapshots").mkdir()
     write_json(out / "run.json", {
         "format": RUN_FORMAT,
@@ -232,30 +234,31 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     last_checkpoint = time.monotonic()
     bar = _progress_bar(total, done, f"{request['engine']} L={request['width']} "
                         f"N={request['grains']}", progress)
-    try:
-        while done < total:
-            event = pile.avalanche()
-            snapshot = pile.snapshot()
-            columns["event"][done] = done
-            columns["removed"][done] = event.removed
-            columns["size"][done] = event.size
-            columns["grains"][done] = event.grains
-            columns["lifetime"][done] = event.lifetime
-            columns["packing_fraction"][done] = _safe_packing_fraction(snapshot)
-            done += 1
-            if (every is not None and done % every == 0) or done == total:
-                write_snapshot(snapshots / snapshot_name(done), snapshot)
-            bar.update(1)
-            if time.monotonic() - last_checkpoint > checkpoint_seconds and done < total:
-                save_checkpoint()
-                last_checkpoint = time.monotonic()
-            if on_event is not None:
-                on_event(done)
-    except KeyboardInterrupt:
-        save_checkpoint()
-        raise
-    finally:
-        bar.close()
+    with _deferred_interrupt() as interrupted:
+        try:
+            while done < total:
+                event = pile.avalanche()
+                snapshot = pile.snapshot()
+                columns["event"][done] = done
+                columns["removed"][done] = event.removed
+                columns["size"][done] = event.size
+                columns["grains"][done] = event.grains
+                columns["lifetime"][done] = event.lifetime
+                columns["packing_fraction"][done] = _safe_packing_fraction(snapshot)
+                done += 1
+                if (every is not None and done % every == 0) or done == total:
+                    write_snapshot(snapshots / snapshot_name(done), snapshot)
+                bar.update(1)
+                if interrupted():
+                    save_checkpoint()
+                    raise KeyboardInterrupt
+                if time.monotonic() - last_checkpoint > checkpoint_seconds and done < total:
+                    save_checkpoint()
+                    last_checkpoint = time.monotonic()
+                if on_event is not None:
+                    on_event(done)
+        finally:
+            bar.close()
     write_events(out / "avalanches.parquet", columns)
     metadata = read_json(out / "run.json")
     metadata["status"] = "complete"
@@ -263,6 +266,30 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     write_json(out / "run.json", metadata)
     checkpoint_path.unlink(missing_ok=True)
     return out
+
+
+class _deferred_interrupt:
+    """Hold Ctrl-C until the event in progress is complete.
+
+    An interrupt in the middle of an event would leave the pile half-updated (a
+    grain lifted, not yet re-deposited); the driver checks the flag between events,
+    saves a checkpoint of a whole state, and only then stops.
+    """
+
+    def __enter__(self):
+        self._requested = False
+        self._previous = None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handle)
+        return lambda: self._requested
+
+    def _handle(self, signum, frame) -> None:
+        del signum, frame
+        self._requested = True
+
+    def __exit__(self, *exc_info) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
 
 
 def _safe_packing_fraction(snapshot) -> float:

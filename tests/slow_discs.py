@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 FLOOR, WALL, NONE = -1, -2, -3
 TOL = 1e-9
 
@@ -150,3 +152,42 @@ def deposit(x_release, radius, width, periodic):
         lefts.append(left)
         rights.append(right)
     return xs, ys, lefts, rights
+
+
+def relax_full_sweep(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, rng_state):
+    """An avalanche with every disc examined in every step, in the step's random order.
+
+    This is the literal reading of the rule: each time step visits all N discs in a
+    uniformly random order (the order keys of :func:`pseudo._kernels._random_key`),
+    each against the current configuration, and the avalanche ends after a step in
+    which nothing moved.  The kernel visits only discs that can move; it must give
+    the same configuration, size and lifetime.
+    """
+    from pseudo import _kernels
+
+    del hole_x, hole_y  # every disc is visited anyway
+    n_grains = x.shape[0]
+    in_grid = [bool(_in_grid(n, x, y, cell)) for n in range(n_grains)]
+    size = lifetime = 0
+    moved_discs = set()
+    while True:
+        step_seed = np.uint64(_kernels.next_u64(rng_state))
+        order = sorted((n for n in range(n_grains) if in_grid[n]),
+                       key=lambda n: _kernels._random_key(step_seed, n))
+        moved_this_step = False
+        for n in order:
+            moved, x_new, y_new = _kernels.try_move(n, x, y, cell, radius, width, periodic,
+                                                    delta)
+            if moved:
+                _kernels.lift(n, x, y, cell)
+                assert _kernels.place(n, x_new, y_new, x, y, cell)
+                size += 1
+                moved_discs.add(n)
+                moved_this_step = True
+        if not moved_this_step:
+            return size, lifetime, len(moved_discs)
+        lifetime += 1
+
+
+def _in_grid(n, x, y, cell):
+    return cell[int(math.floor(y[n])), min(int(math.floor(x[n])), cell.shape[1] - 1)] == n

@@ -1,0 +1,166 @@
+"""Run directories: same seed same bytes, resume after a kill, bad input refused."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import comparison
+from comparison.cli import main
+from comparison.io import read_events, read_json
+
+RUN = ["--engine", "pseudo", "--width", "15", "--grains", "300", "--seed", "21",
+       "--snapshot-every", "40"]
+
+
+def _tree_bytes(run_dir: Path) -> dict[str, bytes]:
+    """Every file of a run that must be reproducible, by relative path."""
+    files = {"avalanches.parquet": (run_dir / "avalanches.parquet").read_bytes()}
+    for path in sorted((run_dir / "snapshots").iterdir()):
+        files[f"snapshots/{path.name}"] = path.read_bytes()
+    return files
+
+
+def _cli(*args: str, cwd: Path, stderr: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    with open(stderr, "w") as handle:
+        return subprocess.Popen([sys.executable, "-m", "comparison.cli", *args], cwd=cwd,
+                                env=env, stdout=subprocess.DEVNULL, stderr=handle)
+
+
+def test_same_seed_same_bytes_and_the_table_follows_the_contract(tmp_path):
+    a = comparison.run(engine="pseudo", width=15, grains=300, events=60, seed=4,
+                       snapshot_every=25, out=tmp_path / "a", progress=False)
+    b = comparison.run(engine="pseudo", width=15, grains=300, events=60, seed=4,
+                       snapshot_every=25, out=tmp_path / "b", progress=False)
+    c = comparison.run(engine="pseudo", width=15, grains=300, events=60, seed=5,
+                       out=tmp_path / "c", progress=False)
+    assert _tree_bytes(a) == _tree_bytes(b)
+    assert (a / "avalanches.parquet").read_bytes() != (c / "avalanches.parquet").read_bytes()
+    table = read_events(a / "avalanches.parquet")
+    assert list(table.columns) == ["event", "removed", "size", "grains", "lifetime",
+                                   "packing_fraction"]
+    assert table["event"].tolist() == list(range(60))
+    assert [str(t) for t in table.dtypes] == ["int64"] * 5 + ["float64"]
+    assert sorted(p.name for p in (a / "snapshots").iterdir()) == [
+        "event-0000000.npz", "event-0000025.npz", "event-0000050.npz", "event-0000060.npz"]
+    meta = read_json(a / "run.json")
+    assert meta["request"]["seed"] == 4 and meta["status"] == "complete"
+    assert meta["parameters"]["delta"] == pytest.approx(0.1)
+
+
+@pytest.mark.parametrize("how", [signal.SIGKILL, signal.SIGINT])
+def test_killed_run_resumes_to_identical_bytes(tmp_path, how):
+    events = "400"
+    reference = tmp_path / "reference"
+    comparison.run(engine="pseudo", width=15, grains=300, events=400, seed=21,
+                   snapshot_every=40, out=reference, progress=False)
+    out = tmp_path / "killed"
+    log = tmp_path / "stderr.txt"
+    process = _cli("run", *RUN, "--events", events, "--out", str(out), "--quiet",
+                   "--checkpoint-seconds", "0.2", cwd=tmp_path, stderr=log)
+    deadline = time.monotonic() + 120
+    # Kill it once it has checkpointed at least once and is past the first snapshots.
+    while time.monotonic() < deadline:
+        if (out / "checkpoint.npz").exists() and (out / "snapshots" /
+                                                  "event-0000080.npz").exists():
+            break
+        if process.poll() is not None:
+            pytest.fail(f"run ended before it could be killed: {log.read_text()}")
+        time.sleep(0.05)
+    process.send_signal(how)
+    process.wait(timeout=60)
+    assert not (out / "avalanches.parquet").exists(), "an unfinished run wrote its table"
+    assert read_json(out / "run.json")["status"] == "running"
+    if how == signal.SIGINT:
+        assert process.returncode == 130
+        assert "--resume" in log.read_text()
+    resumed = _cli("run", *RUN, "--events", events, "--out", str(out), "--quiet", "--resume",
+                   cwd=tmp_path, stderr=log)
+    assert resumed.wait(timeout=300) == 0, log.read_text()
+    assert _tree_bytes(out) == _tree_bytes(reference)
+    assert not (out / "checkpoint.npz").exists()
+
+
+def _listing(folder: Path) -> dict[str, tuple[int, int]]:
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+            for p in folder.rglob("*")}
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--events", "-1"], "events"),
+    (["--events", "10", "--delta", "0"], "delta"),
+    (["--events", "10", "--delta", "-0.1"], "delta"),
+    (["--events", "10", "--delta", "0.9"], "delta"),
+    (["--events", "10", "--radius", "0.7"], "radius"),
+    (["--events", "10", "--update-order", "sideways"], "update_order"),
+    (["--events", "10", "--friction", "0.5"], "friction"),
+])
+def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, extra, message):
+    out = tmp_path / "run"
+    status = main(["run", *RUN, *extra, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err.count("\n") == 1 and message in err
+    assert not out.exists()
+
+
+def test_existing_directory_and_mismatched_resume_are_refused_untouched(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["run", *RUN, "--events", "5", "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    before = _listing(out)
+    assert main(["run", *RUN, "--events", "5", "--out", str(out), "--quiet"]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert main(["run", *RUN, "--events", "5", "--delta", "0.2", "--out", str(out), "--quiet",
+                 "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "differ" in err and "options" in err and err.count("\n") == 1
+    assert main(["run", *RUN, "--events", "5", "--out", str(tmp_path / "none"), "--resume",
+                 "--quiet"]) == 2
+    assert _listing(out) == before
+
+
+@pytest.mark.parametrize("argv", [
+    ["deposit", "--engine", "sandpile", "--width", "10", "--grains", "5", "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "0", "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "-3", "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "2.5", "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "2", "--grains", "5", "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "5", "--radius", "0.70",
+     "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "5", "--boundary", "open",
+     "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "500", "--max-height", "10",
+     "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "5",
+     "--out", "missing/x.npz"],
+    ["run", "--engine", "pseudo", "--width", "10", "--grains", "5", "--events", "3",
+     "--out", "r", "--colour", "blue"],
+])
+def test_bad_deposit_input_is_one_line_exit_2_and_writes_nothing(tmp_cwd, capsys, argv):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error" in err
+    assert list(tmp_cwd.iterdir()) == []
+
+
+def test_deposit_writes_a_snapshot_with_its_seed(tmp_cwd, capsys):
+    from comparison.io import read_npz, read_snapshot
+
+    assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
+                 "--seed", "3", "--out", "d.npz"]) == 0
+    assert "packing fraction 0.8" in capsys.readouterr().out
+    snapshot = read_snapshot("d.npz")
+    assert snapshot.n == 400 and snapshot.source == "pseudo" and not snapshot.lattice
+    assert str(read_npz("d.npz")["seed"]) == "3"
+    assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
+                 "--seed", "3", "--out", "d.npz"]) == 2  # never overwrite
+    assert np.all(snapshot.y >= snapshot.radius)
