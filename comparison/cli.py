@@ -80,6 +80,10 @@ def _build_parser() -> _Parser:
     run.add_argument("--checkpoint-seconds", type=float, default=30.0,
                      help="wall time between checkpoints (output does not depend on it)")
 
+    analyze = commands.add_parser("analyze", help="measure packing, exponents and arches of runs")
+    analyze.add_argument("paths", nargs="+", help="run directories")
+    analyze.add_argument("--json", action="store_true", help="print the JSON document")
+
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--quick", action="store_true", help="smaller sizes (for a smoke test)")
@@ -131,6 +135,18 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _analyze(args: argparse.Namespace) -> int:
+    from comparison.analyze import analyze, format_text
+
+    for path in args.paths:
+        if not (Path(path) / "run.json").is_file():
+            raise UsageError(f"avalanches analyze: error: {path} is not a run directory "
+                             "(no run.json)")
+    result = analyze([str(p) for p in args.paths])
+    print(json.dumps(result, indent=2, sort_keys=True) if args.json else format_text(result))
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from comparison.bench import format_table, run_benchmarks
 
@@ -139,7 +155,7 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"deposit": _deposit, "run": _run, "bench": _bench}
+_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "bench": _bench}
 
 
 def main(argv: list[str] | None = None) -> int:

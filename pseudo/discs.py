@@ -93,8 +93,10 @@ class DiscParameters:
     grains : int
         Number of discs N.
     width : int
-        Width L of the bin in cells (at least 5, so the 5 x 5 search block never
-        meets itself across the periodic boundary).
+        Width L of the bin in cells, at least 7: a deposition roll searches the 7 x 7
+        cells around its pivot and compares separations up to 4R = 2.83 by the
+        minimum-image rule, which needs both the block's columns to be distinct and
+        L/2 > 4R across the periodic boundary.
     radius : float
         Disc radius R in cells, ``1/sqrt(2) < R < 1``.
     boundary : {"periodic", "walls"}
@@ -114,7 +116,7 @@ class DiscParameters:
 
     def __post_init__(self) -> None:
         _check_integer(self.grains, "grains", 1)
-        _check_integer(self.width, "width", 5)
+        _check_integer(self.width, "width", 7)
         radius = float(self.radius)
         if not radius > 1.0 / math.sqrt(2.0):
             raise ValueError(

@@ -76,7 +76,7 @@ def test_gap_wider_than_two_diameters_lets_the_disc_through_to_the_floor():
 def test_wall_supports_a_disc_rolling_into_it():
     # A floor disc touching the right wall leaves no room: a disc released on its
     # left... rather, a disc falling on it near the wall rolls right into the wall.
-    width = 6
+    width = 8
     x, y, left, right = ballistic_deposit([width - R - 0.05], width=width, boundary="walls",
                                           initial_x=[width - 3 * R + 0.2],
                                           initial_y=[R])
@@ -138,14 +138,10 @@ def _check_packing(pile: DiscPile) -> None:
     np.testing.assert_array_equal(geometric_right, right)
     on_floor = snapshot.y == p.radius
     assert np.all(left[on_floor] == SUPPORT_FLOOR)
-    # Floor discs, two-support discs and jammed discs make up the whole packing.
-    two = (left != SUPPORT_NONE) & (right != SUPPORT_NONE)
-    jammed = ~two
-    assert np.mean(jammed) < 0.05
 
 
 @settings(max_examples=25, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), width=st.integers(5, 24),
+@given(seed=st.integers(0, 2**32 - 1), width=st.integers(7, 24),
        grains=st.integers(1, 300), walls=st.booleans())
 def test_random_packings_have_no_overlap_and_every_disc_at_rest(seed, width, grains, walls):
     pile = DiscPile.deposit(grains=grains, width=width, rng=seed,
@@ -172,7 +168,7 @@ def test_grid_rejects_radii_that_break_one_disc_per_cell(radius):
 
 @pytest.mark.parametrize(("kwargs", "match"), [
     ({"grains": 0}, "grains"), ({"grains": -5}, "grains"), ({"grains": 2.5}, "grains"),
-    ({"grains": True}, "grains"), ({"width": 4}, "width"), ({"boundary": "open"}, "boundary"),
+    ({"grains": True}, "grains"), ({"width": 6}, "width"), ({"boundary": "open"}, "boundary"),
     ({"delta": 0.0}, "delta"), ({"delta": -0.1}, "delta"), ({"delta": 0.6}, "delta"),
     ({"update_order": "backwards"}, "update_order"),
 ])
@@ -187,3 +183,16 @@ def test_more_grains_than_fit_below_max_height_are_refused():
         DiscPile.deposit(grains=200, width=10, max_height=10, rng=0)
     pile = DiscPile.deposit(grains=40, width=10, max_height=20, rng=0)
     assert pile.snapshot().y.max() < 20
+
+
+def test_jammed_discs_are_rare_in_a_deposit():
+    """Discs whose one allowed roll is blocked by a contact above their centre.
+
+    They are at rest (the pseudo-dynamics cannot move them) but have a support on
+    one side only.  In ballistic deposits they need a three-disc coincidence; a
+    deposit of 2000 discs has well under 5% of them.
+    """
+    pile = DiscPile.deposit(grains=2000, width=50, rng=11)
+    left, right = pile.supports()
+    one_sided = (left == SUPPORT_NONE) | (right == SUPPORT_NONE)
+    assert np.mean(one_sided) < 0.05

@@ -133,7 +133,7 @@ def test_existing_directory_and_mismatched_resume_are_refused_untouched(tmp_path
     ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "0", "--out", "x.npz"],
     ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "-3", "--out", "x.npz"],
     ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "2.5", "--out", "x.npz"],
-    ["deposit", "--engine", "pseudo", "--width", "2", "--grains", "5", "--out", "x.npz"],
+    ["deposit", "--engine", "pseudo", "--width", "6", "--grains", "5", "--out", "x.npz"],
     ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "5", "--radius", "0.70",
      "--out", "x.npz"],
     ["deposit", "--engine", "pseudo", "--width", "10", "--grains", "5", "--boundary", "open",
