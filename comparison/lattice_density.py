@@ -1,0 +1,114 @@
+"""Density of sites for the lattice automata (Manna and Khakhar 1998, "average density of sites").
+
+The paper reports the lattice density (initial 0.907 +- 0.005, steady
+0.590 +- 0.005 in model A and 0.618 +- 0.005 in model B) without saying which
+sites it divides by.  Two definitions are offered, and results should be given
+for both:
+
+``"below-surface"``
+    Occupied sites over all sites at or below the top surface.  The surface
+    height of column ``i`` is ``h_i = 1 + (highest occupied row of column i)``
+    (``0`` for an empty column), and the density is ``N / sum_i h_i``.  The
+    vacancies under overhangs of the surface count as inside the pile.
+
+``"band"`` (default)
+    Occupied sites over all sites of a bulk band of whole rows, away from the
+    floor and from the surface, as for the discs: with ``h_mean`` the mean
+    and ``h_min`` the lowest column height, the band holds the rows
+    ``y`` with ``ceil(margin * h_mean) <= y < h_min - ceil(margin * h_mean)``
+    (``margin`` = 0.1 by default), so the dense layers next to the sticky
+    floor and the rough top are left out.  The density is the number of
+    grains in those rows over ``L * (number of rows)``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from engine_api import Snapshot
+
+__all__ = ["DEFINITIONS", "column_heights", "lattice_density"]
+
+DEFINITIONS = ("band", "below-surface")
+
+
+def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
+    if not isinstance(snapshot, Snapshot):
+        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")
+    if not snapshot.lattice:
+        raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
+    if snapshot.n == 0:
+        raise ValueError("the snapshot holds no grains")
+    width = round(snapshot.width)
+    x = np.rint(snapshot.x).astype(np.int64)
+    y = np.rint(snapshot.y).astype(np.int64)
+    if (
+        width != snapshot.width
+        or not np.array_equal(x, snapshot.x)
+        or not np.array_equal(y, snapshot.y)
+        or x.min() < 0
+        or x.max() >= width
+        or y.min() < 0
+    ):
+        raise ValueError("lattice snapshot sites must be integers with 0 <= x < width, y >= 0")
+    return x, y, width
+
+
+def column_heights(snapshot: Snapshot) -> np.ndarray:
+    """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
+
+    ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
+    """
+    x, y, width = _sites(snapshot)
+    heights = np.zeros(width, dtype=np.int64)
+    np.maximum.at(heights, x, y + 1)
+    return heights
+
+
+def lattice_density(
+    snapshot: Snapshot, *, definition: str = "band", margin: float = 0.1
+) -> float:
+    """Fraction of occupied sites, by one of the two definitions of the module docstring.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        A lattice snapshot (``lattice=True``, integer sites, periodic width L).
+    definition : {"band", "below-surface"}
+        Which sites to divide by (see the module docstring).
+    margin : float
+        For ``"band"``: the band leaves out ``ceil(margin * h_mean)`` rows at
+        the floor and below the lowest surface point (0 <= margin < 0.5).
+
+    Returns
+    -------
+    float
+        Occupied sites over counted sites (dimensionless, 0 to 1).
+
+    Raises
+    ------
+    ValueError
+        Not a lattice snapshot, an unknown definition, or a band with no rows.
+    """
+    if definition not in DEFINITIONS:
+        raise ValueError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
+    if not 0 <= margin < 0.5:
+        raise ValueError(f"margin must be in [0, 0.5), got {margin}")
+    x, y, width = _sites(snapshot)
+    heights = np.zeros(width, dtype=np.int64)
+    np.maximum.at(heights, x, y + 1)
+    if definition == "below-surface":
+        return float(x.shape[0] / heights.sum())
+    rows = math.ceil(margin * heights.mean())
+    low = rows
+    high = int(heights.min()) - rows
+    if high <= low:
+        msg = (
+            f"the bulk band is empty (lowest surface at {heights.min()} rows, "
+            f"margin {rows} rows); the pile is too thin or too rough"
+        )
+        raise ValueError(msg)
+    inside = np.count_nonzero((y >= low) & (y < high))
+    return float(inside / (width * (high - low)))

@@ -1,0 +1,535 @@
+"""Numba kernels of the lattice automata A and B (Manna and Khakhar 1998, second half).
+
+The public wrapper is :class:`pseudo.lattice.LatticePile`; these functions
+trust their arguments (shapes, dtypes and ranges are checked there).
+
+Lattice
+-------
+``grid[y, x]`` (int32, shape (H, L)) holds the index of the grain on site
+``(x, y)`` or ``VACANT``.  ``x`` is periodic with period ``L``; row ``y = 0``
+lies on the sticky floor; sites below the floor (``y = -1``) count as
+occupied (the floor is solid) and sites above the top row ``H - 1`` count as
+vacant.  ``gx``, ``gy`` (int64, shape (N,)) are the site of each grain.
+
+A grain at ``C = (i, j)`` sees the seven sites of the paper's Fig. 3::
+
+    LU(i-1, j+1)             RU(i+1, j+1)
+    L (i-1, j  )   C(i, j)   R (i+1, j  )
+    LD(i-1, j-1)   D(i, j-1) RD(i+1, j-1)
+
+Rules, as printed in the paper
+------------------------------
+Fall to ``D`` (only when ``D`` is vacant):
+
+* model A: (i) ``LD, L, LU`` vacant, or (ii) ``RD, R, RU`` vacant, or
+  (iii) ``LD`` and ``RD`` vacant;
+* model B: (i) ``LD, L`` vacant, or (ii) ``RD, R`` vacant, or
+  (iii) ``LD`` and ``RD`` vacant.
+
+Otherwise a grain over a vacant ``D`` stays: in model A it can be held by
+two diagonally opposite occupied sites, which is how arches form.
+
+Roll (only when ``D`` is occupied), both models: to ``LD`` if ``LD, L``
+vacant and one of ``RD, R`` occupied; to ``RD`` if ``RD, R`` vacant and one
+of ``LD, L`` occupied; to ``LD`` or ``RD`` with probability 1/2 each if all
+four of ``LD, L, RD, R`` are vacant.  A floor grain never moves (its ``D``
+and ``LD``/``RD`` are the floor).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from pseudo._random import shuffle, uniform01, uniform_index
+
+VACANT = -1
+
+# Move codes returned by ``decide``.
+STAY = 0
+FALL = 1
+ROLL_LEFT = 2
+ROLL_RIGHT = 3
+
+# Model codes.
+MODEL_A = 0
+MODEL_B = 1
+
+# Update orders inside one time step of an avalanche.
+ORDER_RANDOM = 0  # random sequential: candidates shuffled, each sees the current lattice
+ORDER_SWEEP = 1  # fixed sequential sweep: candidates bottom row first, left to right
+ORDER_PARALLEL = 2  # synchronous: all decide on the lattice at the start of the step
+
+# Deposition rules.
+DEPOSIT_RESTRUCTURING = 0  # fall while D is vacant, then roll down the steepest descent
+DEPOSIT_MODEL = 1  # the deposited grain moves by the fall and roll rules of a model
+
+# Removal rules.
+REMOVE_FLOOR = 0  # a uniformly random occupied bottom-row site
+REMOVE_COLUMN = 1  # the lowest grain of a uniformly random non-empty column
+
+
+@njit(cache=True, inline="always")
+def _occupied(grid, x, y):
+    """Occupation of site (x, y); x already wrapped, y may be -1 (floor) or H (air)."""
+    if y < 0:
+        return True
+    if y >= grid.shape[0]:
+        return False
+    return grid[y, x] != VACANT
+
+
+@njit(cache=True)
+def move_code(grid, x, y, model):
+    """The move the rules allow a grain at (x, y), with a random roll left undecided.
+
+    Returns ``STAY``, ``FALL``, ``ROLL_LEFT``, ``ROLL_RIGHT`` or ``-1`` for the
+    symmetric case (all of ``LD, L, RD, R`` vacant over an occupied ``D``),
+    where the rules toss a fair coin.
+    """
+    if y == 0:
+        return STAY
+    width = grid.shape[1]
+    xl = x - 1 if x > 0 else width - 1
+    xr = x + 1 if x < width - 1 else 0
+    d = _occupied(grid, x, y - 1)
+    ld = _occupied(grid, xl, y - 1)
+    rd = _occupied(grid, xr, y - 1)
+    left = _occupied(grid, xl, y)
+    right = _occupied(grid, xr, y)
+    if not d:
+        if model == MODEL_A:
+            lu = _occupied(grid, xl, y + 1)
+            ru = _occupied(grid, xr, y + 1)
+            fall = (
+                (not ld and not left and not lu)
+                or (not rd and not right and not ru)
+                or (not ld and not rd)
+            )
+        else:
+            fall = (not ld and not left) or (not rd and not right) or (not ld and not rd)
+        return FALL if fall else STAY
+    left_free = not ld and not left
+    right_free = not rd and not right
+    if left_free and right_free:
+        return -1
+    if left_free:
+        return ROLL_LEFT
+    if right_free:
+        return ROLL_RIGHT
+    return STAY
+
+
+@njit(cache=True)
+def decide(grid, x, y, model, state):
+    """``move_code`` with the fair coin of the symmetric roll tossed from ``state``."""
+    code = move_code(grid, x, y, model)
+    if code == -1:
+        return ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+    return code
+
+
+@njit(cache=True)
+def _deposition_code(grid, x, y):
+    """Ballistic deposition with restructuring: fall while D is vacant, else roll down.
+
+    Same roll rules as the automata (a grain on an occupied ``D`` rolls to a
+    side whose ``L``/``LD`` pair is vacant, a fair coin if both are), but a
+    grain over a vacant ``D`` always falls: a lone grain moving over the
+    surface competes with no other grain, so nothing can hold it over a hole
+    (the paper: "no big arch exists" in the initial pattern).
+    """
+    if y == 0:
+        return STAY
+    if not _occupied(grid, x, y - 1):
+        return FALL
+    code = move_code(grid, x, y, MODEL_B)  # D is occupied: only the shared roll rules apply
+    return code
+
+
+@njit(cache=True)
+def target_site(x, y, code, width):
+    """Site reached by move ``code`` from (x, y)."""
+    if code == FALL:
+        return x, y - 1
+    if code == ROLL_LEFT:
+        return (x - 1 if x > 0 else width - 1), y - 1
+    return (x + 1 if x < width - 1 else 0), y - 1
+
+
+@njit(cache=True)
+def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
+    """Drop ``grain`` down ``column`` from above the pile and let it come to rest.
+
+    ``DEPOSIT_RESTRUCTURING``: the grain enters at the first site above the
+    highest occupied site of the column (it falls vertically until the site
+    directly below is occupied or is the floor), then follows
+    ``_deposition_code`` with every other grain fixed until it stays.
+
+    ``DEPOSIT_MODEL``: the grain enters at the lowest row above every grain of
+    its column and both neighbouring columns (higher up all seven neighbours
+    are vacant, so it would fall there under any rule), then moves by the
+    fall and roll rules of ``model`` until it stays; it can be held over a
+    vacant site on the way down.
+
+    Returns the number of moves it made after landing, or -1 if the column is
+    full to the top row (the caller grows the grid before depositing, so this
+    does not happen).
+    """
+    height = grid.shape[0]
+    width = grid.shape[1]
+    if rule == DEPOSIT_RESTRUCTURING:
+        span = 0  # falls until the site directly below is occupied
+    else:
+        span = 1  # enters above its own and both neighbouring columns
+    y = 0
+    for dx in range(-span, span + 1):
+        column_x = (column + dx) % width
+        top = height - 1
+        while top >= 0 and grid[top, column_x] == VACANT:
+            top -= 1
+        y = max(y, top + 1)
+    if y >= height - 1:
+        return -1
+    x = column
+    moves = 0
+    while True:
+        if rule == DEPOSIT_RESTRUCTURING:
+            code = _deposition_code(grid, x, y)
+            if code == -1:
+                code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+        else:
+            code = decide(grid, x, y, model, state)
+        if code == STAY:
+            break
+        x, y = target_site(x, y, code, width)
+        moves += 1
+    grid[y, x] = grain
+    gx[grain] = x
+    gy[grain] = y
+    return moves
+
+
+@njit(cache=True)
+def deposit_all(grid, gx, gy, model, rule, state):
+    """Deposit grains ``0 .. N-1`` one after another at uniformly random columns.
+
+    ``model`` is the model whose rules a ``DEPOSIT_MODEL`` deposition follows.
+    """
+    width = grid.shape[1]
+    for grain in range(gx.shape[0]):
+        column = uniform_index(state, width)
+        if deposit_grain(grid, gx, gy, grain, column, model, rule, state) < 0:
+            return grain
+    return gx.shape[0]
+
+
+@njit(cache=True)
+def _push(grid, x, y, queue, count, queued, stamp):
+    """Put the grain on site (x, y), if any, on the candidate list once per step."""
+    if y < 0 or y >= grid.shape[0]:
+        return count
+    grain = grid[y, x]
+    if grain != VACANT and queued[grain] != stamp:
+        queued[grain] = stamp
+        queue[count] = grain
+        count += 1
+    return count
+
+
+@njit(cache=True)
+def _push_after_move(grid, ox, oy, nx, ny, grain, queue, count, queued, stamp):
+    """Candidates for the next step after ``grain`` moved from (ox, oy) to (nx, ny).
+
+    Vacating a site can only make unstable the grains that have it among
+    their seven neighbours: above it (for which it is D, LD or RD), beside it
+    (L or R) and diagonally below it (LU or RU).  Occupying a site can only
+    add support, except for the grain directly above it, which goes from the
+    fall rules to the roll rules.  The moved grain itself may move on.
+    """
+    width = grid.shape[1]
+    oxl = ox - 1 if ox > 0 else width - 1
+    oxr = ox + 1 if ox < width - 1 else 0
+    count = _push(grid, nx, ny, queue, count, queued, stamp)
+    count = _push(grid, nx, ny + 1, queue, count, queued, stamp)
+    count = _push(grid, ox, oy + 1, queue, count, queued, stamp)
+    count = _push(grid, oxl, oy + 1, queue, count, queued, stamp)
+    count = _push(grid, oxr, oy + 1, queue, count, queued, stamp)
+    count = _push(grid, oxl, oy, queue, count, queued, stamp)
+    count = _push(grid, oxr, oy, queue, count, queued, stamp)
+    count = _push(grid, oxl, oy - 1, queue, count, queued, stamp)
+    count = _push(grid, oxr, oy - 1, queue, count, queued, stamp)
+    return count
+
+
+@njit(cache=True)
+def _apply_move(grid, gx, gy, grain, nx, ny):
+    grid[gy[grain], gx[grain]] = VACANT
+    grid[ny, nx] = grain
+    gx[grain] = nx
+    gy[grain] = ny
+
+
+@njit(cache=True)
+def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved):
+    """Relax the lattice after site (hole_x, hole_y) was vacated; return the avalanche.
+
+    Time steps: the candidates of a step are the grains next to a change
+    made in the previous step (the first step: next to the hole).  Each
+    candidate is examined once per step and moves at most once:
+
+    * ``ORDER_RANDOM``: candidates in a fresh random order, each against the
+      current lattice (moves earlier in the step are seen);
+    * ``ORDER_SWEEP``: the same, in a fixed order, bottom row first and left
+      to right within a row;
+    * ``ORDER_PARALLEL``: every candidate decides against the lattice at the
+      start of the step; two grains aiming at one vacant site are resolved by
+      a uniformly random winner, the losers stay and are candidates again.
+
+    Parameters
+    ----------
+    work : int64 array, shape (6, N)
+        Scratch: current and next candidate lists, per-grain step stamps
+        (queued, examined), per-grain avalanche stamp, move targets.
+    stamps : int64 array, shape (2,)
+        Running step and avalanche counters (only compared for equality, so
+        their values never change results).
+    moved : int64 array, shape (N,)
+        Receives the distinct grains that moved, in order of first move.
+
+    Returns
+    -------
+    size, grains, lifetime : int
+        Total moves, distinct grains moved, steps with at least one move.
+    """
+    current = work[0]
+    queued = work[2]
+    stamps[1] += 1
+    stamps[0] += 1
+    width = grid.shape[1]
+    count = 0
+    # First candidates: every grain that has the hole among its seven neighbours.
+    hxl = hole_x - 1 if hole_x > 0 else width - 1
+    hxr = hole_x + 1 if hole_x < width - 1 else 0
+    count = _push(grid, hole_x, hole_y + 1, current, count, queued, stamps[0])
+    count = _push(grid, hxl, hole_y + 1, current, count, queued, stamps[0])
+    count = _push(grid, hxr, hole_y + 1, current, count, queued, stamps[0])
+    count = _push(grid, hxl, hole_y, current, count, queued, stamps[0])
+    count = _push(grid, hxr, hole_y, current, count, queued, stamps[0])
+    count = _push(grid, hxl, hole_y - 1, current, count, queued, stamps[0])
+    count = _push(grid, hxr, hole_y - 1, current, count, queued, stamps[0])
+    return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
+
+
+@njit(cache=True)
+def relax_from_all(grid, gx, gy, model, order, state, work, stamps, moved):
+    """``relax`` with every grain a candidate in the first step (hand-built lattices)."""
+    current = work[0]
+    queued = work[2]
+    stamps[1] += 1
+    stamps[0] += 1
+    count = 0
+    for grain in range(gx.shape[0]):
+        queued[grain] = stamps[0]
+        current[count] = grain
+        count += 1
+    return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
+
+
+@njit(cache=True)
+def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
+    """The time steps of ``relax`` from the ``count`` first candidates in ``work[0]``."""
+    width = grid.shape[1]
+    current = work[0]
+    upcoming = work[1]
+    queued = work[2]
+    in_avalanche = work[3]
+    target = work[4]
+    keys = work[5]
+    avalanche_stamp = stamps[1]
+    size = 0
+    distinct = 0
+    lifetime = 0
+    while count > 0:
+        stamps[0] += 1
+        next_stamp = stamps[0]
+        next_count = 0
+        moves_this_step = 0
+        if order == ORDER_PARALLEL:
+            shuffle(current, count, state)
+            # Decide every candidate against the lattice at the start of the step.
+            for k in range(count):
+                grain = current[k]
+                target[k] = decide(grid, gx[grain], gy[grain], model, state)
+            for k in range(count):
+                grain = current[k]
+                code = target[k]
+                if code == STAY:
+                    continue
+                ox = gx[grain]
+                oy = gy[grain]
+                nx, ny = target_site(ox, oy, code, width)
+                if grid[ny, nx] != VACANT:
+                    # An earlier grain of this shuffled list won the site.
+                    next_count = _push(grid, ox, oy, upcoming, next_count, queued, next_stamp)
+                    continue
+                _apply_move(grid, gx, gy, grain, nx, ny)
+                moves_this_step += 1
+                if in_avalanche[grain] != avalanche_stamp:
+                    in_avalanche[grain] = avalanche_stamp
+                    moved[distinct] = grain
+                    distinct += 1
+                next_count = _push_after_move(
+                    grid, ox, oy, nx, ny, grain, upcoming, next_count, queued, next_stamp
+                )
+        else:
+            if order == ORDER_RANDOM:
+                shuffle(current, count, state)
+            else:
+                for k in range(count):
+                    keys[k] = gy[current[k]] * width + gx[current[k]]
+                ranks = np.argsort(keys[:count], kind="mergesort")
+                for k in range(count):
+                    target[k] = current[ranks[k]]
+                for k in range(count):
+                    current[k] = target[k]
+            for k in range(count):
+                grain = current[k]
+                ox = gx[grain]
+                oy = gy[grain]
+                code = decide(grid, ox, oy, model, state)
+                if code == STAY:
+                    continue
+                nx, ny = target_site(ox, oy, code, width)
+                _apply_move(grid, gx, gy, grain, nx, ny)
+                moves_this_step += 1
+                if in_avalanche[grain] != avalanche_stamp:
+                    in_avalanche[grain] = avalanche_stamp
+                    moved[distinct] = grain
+                    distinct += 1
+                next_count = _push_after_move(
+                    grid, ox, oy, nx, ny, grain, upcoming, next_count, queued, next_stamp
+                )
+        if moves_this_step > 0:
+            lifetime += 1
+            size += moves_this_step
+        # Swap the lists (copy: numba rows of one array cannot be rebound cheaply).
+        for k in range(next_count):
+            current[k] = upcoming[k]
+        count = next_count
+    return size, distinct, lifetime
+
+
+@njit(cache=True)
+def choose_removal(grid, rule, state):
+    """Site (x, y) of the grain to take out, or (-1, -1) if the lattice is empty.
+
+    ``REMOVE_FLOOR``: uniform over the occupied sites of row 0.
+    ``REMOVE_COLUMN``: a uniformly random column among those holding a grain,
+    and its lowest grain.
+    """
+    width = grid.shape[1]
+    height = grid.shape[0]
+    if rule == REMOVE_FLOOR:
+        occupied = 0
+        for x in range(width):
+            if grid[0, x] != VACANT:
+                occupied += 1
+        if occupied == 0:
+            return -1, -1
+        pick = uniform_index(state, occupied)
+        for x in range(width):
+            if grid[0, x] != VACANT:
+                if pick == 0:
+                    return x, 0
+                pick -= 1
+        return -1, -1
+    lowest = np.full(width, -1, dtype=np.int64)
+    nonempty = 0
+    for x in range(width):
+        for y in range(height):
+            if grid[y, x] != VACANT:
+                lowest[x] = y
+                nonempty += 1
+                break
+    if nonempty == 0:
+        return -1, -1
+    pick = uniform_index(state, nonempty)
+    for x in range(width):
+        if lowest[x] >= 0:
+            if pick == 0:
+                return x, lowest[x]
+            pick -= 1
+    return -1, -1
+
+
+@njit(cache=True)
+def avalanche(
+    grid, gx, gy, model, order, removal, deposition, deposition_model, state, work, stamps, moved, out
+):
+    """One perturbation: remove a bottom grain, relax, re-deposit it at a random column.
+
+    ``out`` (int64, shape (8,)) receives: removed grain, hole x, hole y, size,
+    distinct grains, lifetime, re-deposited x, re-deposited y.  Returns False
+    if nothing could be removed or the grain could not be re-deposited.
+    """
+    hole_x, hole_y = choose_removal(grid, removal, state)
+    if hole_x < 0:
+        return False
+    grain = grid[hole_y, hole_x]
+    grid[hole_y, hole_x] = VACANT
+    size, distinct, lifetime = relax(
+        grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved
+    )
+    column = uniform_index(state, grid.shape[1])
+    if deposit_grain(grid, gx, gy, grain, column, deposition_model, deposition, state) < 0:
+        return False
+    out[0] = grain
+    out[1] = hole_x
+    out[2] = hole_y
+    out[3] = size
+    out[4] = distinct
+    out[5] = lifetime
+    out[6] = gx[grain]
+    out[7] = gy[grain]
+    return True
+
+
+@njit(cache=True)
+def count_unstable(grid, gx, gy, model):
+    """Number of grains the rules of ``model`` would move (the coin aside)."""
+    unstable = 0
+    for grain in range(gx.shape[0]):
+        if move_code(grid, gx[grain], gy[grain], model) != STAY:
+            unstable += 1
+    return unstable
+
+
+@njit(cache=True)
+def supports(grid, gx, gy, out_left, out_right):
+    """Supporting grains on each side (see :meth:`pseudo.lattice.LatticePile.snapshot`)."""
+    width = grid.shape[1]
+    for grain in range(gx.shape[0]):
+        x = gx[grain]
+        y = gy[grain]
+        if y == 0:
+            out_left[grain] = -1
+            out_right[grain] = -1
+            continue
+        below = grid[y - 1, x]
+        if below != VACANT:
+            out_left[grain] = below
+            out_right[grain] = below
+            continue
+        xl = x - 1 if x > 0 else width - 1
+        xr = x + 1 if x < width - 1 else 0
+        left = -3
+        right = -3
+        for dy in (-1, 0, 1):
+            yy = y + dy
+            if left == -3 and 0 <= yy < grid.shape[0] and grid[yy, xl] != VACANT:
+                left = grid[yy, xl]
+            if right == -3 and 0 <= yy < grid.shape[0] and grid[yy, xr] != VACANT:
+                right = grid[yy, xr]
+        out_left[grain] = left
+        out_right[grain] = right

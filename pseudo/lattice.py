@@ -1,0 +1,539 @@
+"""The paper's lattice automata: model A (arches may form) and model B (they may not).
+
+Manna and Khakhar (1998), second half: a square lattice of width ``L``,
+periodic in ``x``, gravity along ``-y``, a sticky floor; a site is occupied by
+one grain or vacant.  A grain at ``C(i, j)`` sees ``LU(i-1, j+1)``,
+``L(i-1, j)``, ``LD(i-1, j-1)``, ``D(i, j-1)``, ``RD(i+1, j-1)``,
+``R(i+1, j)``, ``RU(i+1, j+1)`` and falls to ``D`` or rolls to ``LD``/``RD``
+by the rules printed in the paper (see :mod:`pseudo._lattice_kernels` for
+the rule table, and :func:`site_move` to apply it to one 3x3 neighbourhood).
+
+The engine follows the :class:`engine_api.Pile` protocol, so the run driver,
+the files and the analysis treat it like the disc engine.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+import numpy as np
+
+from engine_api import Event, Snapshot
+from pseudo import _lattice_kernels as kernels
+from pseudo._random import new_state
+
+__all__ = ["DEPOSITIONS", "MODELS", "REMOVALS", "UPDATE_ORDERS", "LatticePile", "site_move"]
+
+MODELS = {"A": kernels.MODEL_A, "B": kernels.MODEL_B}
+UPDATE_ORDERS = {
+    "random": kernels.ORDER_RANDOM,
+    "sweep": kernels.ORDER_SWEEP,
+    "parallel": kernels.ORDER_PARALLEL,
+}
+#: Deposition rules: name -> (kernel rule, model whose rules it follows; None = the pile's own).
+DEPOSITIONS: dict[str, tuple[int, str | None]] = {
+    "restructuring": (kernels.DEPOSIT_RESTRUCTURING, None),
+    "model": (kernels.DEPOSIT_MODEL, None),
+    "rules-a": (kernels.DEPOSIT_MODEL, "A"),
+    "rules-b": (kernels.DEPOSIT_MODEL, "B"),
+}
+
+
+def _deposition_codes(deposition: str, model: str) -> tuple[int, int]:
+    rule, rules_of = DEPOSITIONS[deposition]
+    return rule, MODELS[rules_of or model]
+REMOVALS = {"floor": kernels.REMOVE_FLOOR, "column": kernels.REMOVE_COLUMN}
+
+_MOVE_NAMES = {
+    kernels.STAY: "stay",
+    kernels.FALL: "fall",
+    kernels.ROLL_LEFT: "left",
+    kernels.ROLL_RIGHT: "right",
+}
+
+#: Minimum number of vacant rows kept above the highest grain, so that a
+#: re-deposited grain always finds room and ``LU``/``RU`` of the top grains
+#: lie inside the grid (rows above the grid count as vacant anyway).
+_HEADROOM = 4
+
+
+def _choice(value: Any, table: dict[str, int], name: str) -> str:
+    if not isinstance(value, str) or value not in table:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, table))}, got {value!r}")
+    return value
+
+
+def _positive_int(value: Any, name: str, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def _seed_from(rng: np.random.Generator) -> np.ndarray:
+    """A fresh splitmix64 state drawn from ``rng`` (one draw per kernel call)."""
+    return new_state(int(rng.integers(2**63)))
+
+
+def site_move(neighbourhood: Any, *, model: str, rng: Any = None) -> str:
+    """Apply the rules of ``model`` to the grain at the centre of a 3x3 picture.
+
+    Parameters
+    ----------
+    neighbourhood : array_like of bool, shape (3, 3)
+        Occupation drawn as on the page, top row first::
+
+            [[LU, U, RU],
+             [L,  C, R ],
+             [LD, D, RD]]
+
+        ``C`` must be occupied; ``U`` is ignored by the rules.  The centre is
+        taken to lie above the floor (row 1 of a lattice whose row 0 is the
+        bottom row of the picture).
+    model : {"A", "B"}
+        Which automaton's fall rule applies (the roll rules are shared).
+    rng : seed or numpy Generator, optional
+        Tosses the fair coin when ``LD, L, RD, R`` are all vacant over an
+        occupied ``D`` (paper: "with probability 1/2").
+
+    Returns
+    -------
+    {"stay", "fall", "left", "right"}
+        ``"left"`` is a roll to ``LD``, ``"right"`` a roll to ``RD``.
+    """
+    picture = np.asarray(neighbourhood)
+    if picture.shape != (3, 3):
+        raise ValueError(f"neighbourhood must have shape (3, 3), got {picture.shape}")
+    picture = picture.astype(bool)
+    if not picture[1, 1]:
+        raise ValueError("the centre site C of the neighbourhood must be occupied")
+    model_code = MODELS[_choice(model, MODELS, "model")]
+    generator = np.random.default_rng(rng)
+    # A 5-wide lattice so that the periodic wrap does not fold L onto R.
+    grid = np.full((3, 5), kernels.VACANT, dtype=np.int32)
+    for row in range(3):
+        for column in range(3):
+            if picture[row, column]:
+                grid[2 - row, column + 1] = 3 * row + column
+    code = kernels.decide(grid, 2, 1, model_code, _seed_from(generator))
+    return _MOVE_NAMES[int(code)]
+
+
+class LatticePile:
+    """A pile of grains on the square lattice, relaxed by model A or model B.
+
+    Build one with :meth:`deposit` (random ballistic deposition with
+    restructuring) or :meth:`from_sites` (a hand-built configuration).
+
+    Deposition rule (initial pattern and every re-deposition), ``"restructuring"``:
+    a grain is released above a uniformly random column, falls vertically until
+    the site directly below it is occupied (or it reaches row 0, the floor),
+    then follows the steepest descent: it rolls to ``LD`` if ``LD`` and ``L``
+    are vacant, to ``RD`` if ``RD`` and ``R`` are vacant (a fair coin if both),
+    falls again whenever the site below is vacant, and stops when neither roll
+    is open.  This is the shared roll rule of the automata with an
+    unconditional fall, so no grain is held over a hole and the pattern is
+    the same for models A and B for the same seed (as the paper says).
+    Under these rules every grain rests on the grain below it, so the
+    pattern is a set of solid columns of density exactly 1.
+
+    ``"model"``, ``"rules-a"``, ``"rules-b"``: the grain enters just above
+    the pile (above every grain of its column and both neighbouring columns)
+    and moves down by the automaton's own fall and roll rules (of the pile's
+    model, of A, of B) with every other grain fixed, until it stays.  It can
+    then be held over a vacant site by its side neighbours, which is what
+    leaves holes in the pattern.  With ``"model"`` the initial patterns of A
+    and B differ, against the paper's text; ``"rules-a"``/``"rules-b"`` give
+    both models the same pattern.
+
+    Avalanche (:meth:`avalanche`): a grain is taken from the bottom
+    (``removal="floor"``: a uniformly random occupied site of row 0;
+    ``"column"``: the lowest grain of a uniformly random non-empty column),
+    the lattice relaxes in time steps (see ``update_order``), then the same
+    grain index is re-deposited at a uniformly random column.
+
+    Parameters (keyword, to :meth:`deposit`)
+    ----------------------------------------
+    model : {"A", "B"}
+        Fall rule (A: ``LD, L, LU`` or ``RD, R, RU`` or ``LD, RD`` vacant;
+        B: ``LD, L`` or ``RD, R`` or ``LD, RD`` vacant).
+    update_order : {"random", "sweep", "parallel"}
+        Within one time step every candidate grain (a grain next to a change
+        made in the previous step) is examined once and moves at most once.
+        ``"random"`` (default): random sequential, a fresh random order each
+        step, each grain against the current lattice.  ``"sweep"``: the same
+        in a fixed order, bottom row first, left to right.  ``"parallel"``:
+        synchronous; all candidates decide against the lattice at the start of
+        the step, two grains aiming at one site are resolved by a uniformly
+        random winner and the losers stay (they are candidates again).
+    boundary : {"periodic"}
+        The paper's lattice is periodic in ``x``; walls are not implemented.
+    deposition : {"restructuring", "model", "rules-a", "rules-b"}
+        Deposition rule, as above; ``"rules-a"``/``"rules-b"`` follow the
+        automaton rules of model A/B whatever the pile's model, so that
+        both models start from the same pattern for the same seed.
+    removal : {"floor", "column"}
+        Which bottom grain an avalanche removes, as above.
+
+    Notes
+    -----
+    Site ``(x, y)`` is reported as the float centre ``(x, y)`` with radius 0.5,
+    so neighbouring sites touch.  Avalanche size ``s`` is the total number of
+    moves (one fall or roll moves a grain by one site), ``grains`` the number
+    of distinct grains moved, ``lifetime`` the number of time steps with at
+    least one move.
+    """
+
+    def __init__(
+        self,
+        x: np.ndarray,
+        y: np.ndarray,
+        *,
+        width: int,
+        model: str,
+        update_order: str,
+        deposition: str,
+        removal: str,
+        rng: np.random.Generator,
+        events: int = 0,
+    ) -> None:
+        self.width = width
+        self.model = model
+        self.update_order = update_order
+        self.deposition = deposition
+        self.removal = removal
+        self.boundary = "periodic"
+        self.source = f"lattice-{model.lower()}"
+        self._rng = rng
+        self.events = events
+        self._gx = np.ascontiguousarray(x, dtype=np.int64).copy()
+        self._gy = np.ascontiguousarray(y, dtype=np.int64).copy()
+        n = self._gx.shape[0]
+        self._grid = np.full((0, width), kernels.VACANT, dtype=np.int32)
+        self._ensure_headroom(minimum_height=3 * (n // width + 1) + 16)
+        self._work = np.zeros((6, max(n, 1)), dtype=np.int64)
+        self._stamps = np.zeros(2, dtype=np.int64)
+        self._moved = np.zeros(max(n, 1), dtype=np.int64)
+        self._out = np.zeros(8, dtype=np.int64)
+        self.last_moves = 0
+
+    # ------------------------------------------------------------------ building
+    @classmethod
+    def _check_options(
+        cls,
+        model: Any,
+        update_order: Any,
+        boundary: Any,
+        deposition: Any,
+        removal: Any,
+    ) -> tuple[str, str, str, str]:
+        model = _choice(model, MODELS, "model")
+        update_order = _choice(update_order, UPDATE_ORDERS, "update_order")
+        if boundary != "periodic":
+            raise ValueError(
+                f"boundary must be 'periodic' for the lattice automata, got {boundary!r}"
+            )
+        deposition = _choice(deposition, DEPOSITIONS, "deposition")
+        removal = _choice(removal, REMOVALS, "removal")
+        return model, update_order, deposition, removal
+
+    @classmethod
+    def deposit(
+        cls,
+        *,
+        grains: int,
+        width: int,
+        rng: Any = None,
+        model: str = "A",
+        update_order: str = "random",
+        boundary: str = "periodic",
+        deposition: str = "restructuring",
+        removal: str = "floor",
+    ) -> LatticePile:
+        """Build the initial pattern by random ballistic deposition with restructuring.
+
+        Parameters
+        ----------
+        grains : int
+            Number of grains N (>= 1).
+        width : int
+            Lattice width L in sites (>= 3, so that ``L`` and ``R`` differ).
+        rng : seed or numpy Generator
+            All randomness of the pile (deposition and every later avalanche)
+            comes from this Generator.
+        model, update_order, boundary, deposition, removal
+            See the class docstring.
+        """
+        grains = _positive_int(grains, "grains")
+        width = _positive_int(width, "width", minimum=3)
+        model, update_order, deposition, removal = cls._check_options(
+            model, update_order, boundary, deposition, removal
+        )
+        generator = np.random.default_rng(rng)
+        empty = np.zeros(0, dtype=np.int64)
+        pile = cls(
+            empty,
+            empty,
+            width=width,
+            model=model,
+            update_order=update_order,
+            deposition=deposition,
+            removal=removal,
+            rng=generator,
+        )
+        pile._gx = np.zeros(grains, dtype=np.int64)
+        pile._gy = np.zeros(grains, dtype=np.int64)
+        pile._work = np.zeros((6, grains), dtype=np.int64)
+        pile._moved = np.zeros(grains, dtype=np.int64)
+        # Room for a column holding every grain: deposition cannot run out of rows.
+        pile._grid = np.full((grains + _HEADROOM + 2, width), kernels.VACANT, dtype=np.int32)
+        done = kernels.deposit_all(
+            pile._grid,
+            pile._gx,
+            pile._gy,
+            _deposition_codes(deposition, model)[1],
+            _deposition_codes(deposition, model)[0],
+            _seed_from(generator),
+        )
+        if done != grains:  # pragma: no cover - the grid holds a full column
+            msg = f"deposition ran out of rows after {done} grains"
+            raise RuntimeError(msg)
+        pile._rebuild_grid(3 * (grains // width + 1) + 16)
+        return pile
+
+    @classmethod
+    def from_sites(
+        cls,
+        x: Any,
+        y: Any,
+        *,
+        width: int,
+        rng: Any = None,
+        model: str = "A",
+        update_order: str = "random",
+        boundary: str = "periodic",
+        deposition: str = "restructuring",
+        removal: str = "floor",
+    ) -> LatticePile:
+        """A pile with grain ``k`` on site ``(x[k], y[k])``, as given (not relaxed).
+
+        Raises ``ValueError`` for sites outside ``0 <= x < width``, ``y >= 0``
+        or two grains on one site.
+        """
+        width = _positive_int(width, "width", minimum=3)
+        model, update_order, deposition, removal = cls._check_options(
+            model, update_order, boundary, deposition, removal
+        )
+        xs = np.asarray(x)
+        ys = np.asarray(y)
+        if xs.ndim != 1 or xs.shape != ys.shape or xs.shape[0] == 0:
+            raise ValueError("x and y must be non-empty one-dimensional arrays of one length")
+        if not (np.issubdtype(xs.dtype, np.integer) or np.all(xs == np.round(xs))) or not (
+            np.issubdtype(ys.dtype, np.integer) or np.all(ys == np.round(ys))
+        ):
+            raise ValueError("site coordinates x and y must be integers")
+        xs = xs.astype(np.int64)
+        ys = ys.astype(np.int64)
+        if xs.min() < 0 or xs.max() >= width or ys.min() < 0:
+            raise ValueError(f"sites must have 0 <= x < {width} and y >= 0")
+        if np.unique(ys * width + xs).shape[0] != xs.shape[0]:
+            raise ValueError("two grains on one site")
+        return cls(
+            xs,
+            ys,
+            width=width,
+            model=model,
+            update_order=update_order,
+            deposition=deposition,
+            removal=removal,
+            rng=np.random.default_rng(rng),
+        )
+
+    # ------------------------------------------------------------------ grid upkeep
+    def _rebuild_grid(self, height: int) -> None:
+        height = max(height, int(self._gy.max(initial=0)) + _HEADROOM + 2)
+        self._grid = np.full((height, self.width), kernels.VACANT, dtype=np.int32)
+        self._grid[self._gy, self._gx] = np.arange(self._gx.shape[0], dtype=np.int32)
+
+    def _ensure_headroom(self, minimum_height: int = 0) -> None:
+        """Grow the grid so that vacant rows remain above the highest grain.
+
+        The grid height never changes a result (rows above it count as
+        vacant), so growing it is invisible to the dynamics.
+        """
+        top = int(self._gy.max(initial=0))
+        if self._grid.shape[0] < max(minimum_height, top + _HEADROOM + 2):
+            self._rebuild_grid(max(minimum_height, 2 * self._grid.shape[0], top + 64))
+
+    # ------------------------------------------------------------------ protocol
+    @property
+    def n(self) -> int:
+        """Number of grains."""
+        return int(self._gx.shape[0])
+
+    def sites(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the integer site coordinates ``(x, y)`` of every grain."""
+        return self._gx.copy(), self._gy.copy()
+
+    def occupation(self) -> np.ndarray:
+        """Boolean occupation ``[y, x]`` up to the highest occupied row."""
+        top = int(self._gy.max(initial=0)) + 1
+        return self._grid[:top] != kernels.VACANT
+
+    def snapshot(self) -> Snapshot:
+        """The configuration now, with ``lattice=True`` and radius 0.5.
+
+        Supports: a floor grain (row 0) has ``-1`` (floor) on both sides; a
+        grain over an occupied ``D`` rests on it, and ``D``'s index is given
+        on both sides; a grain over a vacant ``D`` (held in an arch) has on
+        each side the first occupied site of ``LD, L, LU`` (left) and
+        ``RD, R, RU`` (right), or ``-3`` if that side is empty.
+        """
+        left = np.empty(self.n, dtype=np.int64)
+        right = np.empty(self.n, dtype=np.int64)
+        kernels.supports(self._grid, self._gx, self._gy, left, right)
+        return Snapshot(
+            x=self._gx.astype(np.float64),
+            y=self._gy.astype(np.float64),
+            radius=0.5,
+            width=float(self.width),
+            boundary=self.boundary,
+            support_left=left,
+            support_right=right,
+            source=self.source,
+            lattice=True,
+        )
+
+    def unstable_count(self) -> int:
+        """How many grains the rules of the pile's model would move now (0 at rest)."""
+        return int(kernels.count_unstable(self._grid, self._gx, self._gy, MODELS[self.model]))
+
+    def relax(self, hole: tuple[int, int] | None = None) -> Event:
+        """Relax the lattice as it stands (no removal, no re-deposition).
+
+        For hand-built configurations (:meth:`from_sites`): every grain is a
+        candidate in the first step (``hole=None``), or only the neighbours of
+        site ``hole`` as after a removal.
+        """
+        state = _seed_from(self._rng)
+        if hole is None:
+            s, d, t = kernels.relax_from_all(
+                self._grid,
+                self._gx,
+                self._gy,
+                MODELS[self.model],
+                UPDATE_ORDERS[self.update_order],
+                state,
+                self._work,
+                self._stamps,
+                self._moved,
+            )
+            return Event(
+                removed=-1,
+                size=int(s),
+                grains=int(d),
+                lifetime=int(t),
+                moved=self._moved[:d].copy(),
+            )
+        hx, hy = int(hole[0]), int(hole[1])
+        if not (0 <= hx < self.width and 0 <= hy < self._grid.shape[0]):
+            raise ValueError(f"hole {hole} lies outside the lattice")
+        if self._grid[hy, hx] != kernels.VACANT:
+            raise ValueError(f"hole {hole} is occupied")
+        s, d, t = kernels.relax(
+            self._grid,
+            self._gx,
+            self._gy,
+            MODELS[self.model],
+            UPDATE_ORDERS[self.update_order],
+            hx,
+            hy,
+            state,
+            self._work,
+            self._stamps,
+            self._moved,
+        )
+        return Event(
+            removed=-1, size=int(s), grains=int(d), lifetime=int(t), moved=self._moved[:d].copy()
+        )
+
+    def avalanche(self) -> Event:
+        """Remove a bottom grain, relax in time steps, re-deposit it at a random column."""
+        self._ensure_headroom()
+        ok = kernels.avalanche(
+            self._grid,
+            self._gx,
+            self._gy,
+            MODELS[self.model],
+            UPDATE_ORDERS[self.update_order],
+            REMOVALS[self.removal],
+            *_deposition_codes(self.deposition, self.model),
+            _seed_from(self._rng),
+            self._work,
+            self._stamps,
+            self._moved,
+            self._out,
+        )
+        if not ok:  # pragma: no cover - headroom is ensured and row 0 is never empty
+            msg = "no grain could be removed or re-deposited"
+            raise RuntimeError(msg)
+        out = self._out
+        self.events += 1
+        self.last_moves = int(out[3])
+        distinct = int(out[4])
+        return Event(
+            removed=int(out[0]),
+            size=int(out[3]),
+            grains=distinct,
+            lifetime=int(out[5]),
+            moved=self._moved[:distinct].copy(),
+            removed_xy=(float(out[1]), float(out[2])),
+            replaced_xy=(float(out[6]), float(out[7])),
+        )
+
+    def parameters(self) -> dict[str, Any]:
+        """Every parameter that changes results (JSON-able)."""
+        return {
+            "engine": self.source,
+            "model": self.model,
+            "width": self.width,
+            "grains": self.n,
+            "update_order": self.update_order,
+            "boundary": self.boundary,
+            "deposition": self.deposition,
+            "removal": self.removal,
+        }
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """Everything a restored pile needs to continue bit for bit."""
+        return {
+            "x": self._gx.copy(),
+            "y": self._gy.copy(),
+            "parameters": np.array(json.dumps(self.parameters(), sort_keys=True)),
+            "rng": np.array(json.dumps(self._rng.bit_generator.state, sort_keys=True)),
+            "events": np.array(self.events, dtype=np.int64),
+        }
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, np.ndarray]) -> LatticePile:
+        """The pile saved by :meth:`checkpoint`, ready to produce the same future events."""
+        for key in ("x", "y", "parameters", "rng"):
+            if key not in state:
+                raise ValueError(f"checkpoint lacks {key!r}")
+        parameters = json.loads(str(state["parameters"][()]))
+        rng_state = json.loads(str(state["rng"][()]))
+        bit_generator = getattr(np.random, rng_state["bit_generator"])()
+        bit_generator.state = rng_state
+        pile = cls.from_sites(
+            state["x"],
+            state["y"],
+            width=int(parameters["width"]),
+            rng=np.random.Generator(bit_generator),
+            model=parameters["model"],
+            update_order=parameters["update_order"],
+            boundary=parameters["boundary"],
+            deposition=parameters["deposition"],
+            removal=parameters["removal"],
+        )
+        pile.events = int(state["events"][()]) if "events" in state else 0
+        return pile
