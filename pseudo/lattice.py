@@ -125,26 +125,33 @@ class LatticePile:
     Build one with :meth:`deposit` (random ballistic deposition with
     restructuring) or :meth:`from_sites` (a hand-built configuration).
 
-    Deposition rule (initial pattern and every re-deposition), ``"restructuring"``:
-    a grain is released above a uniformly random column, falls vertically until
-    the site directly below it is occupied (or it reaches row 0, the floor),
-    then follows the steepest descent: it rolls to ``LD`` if ``LD`` and ``L``
-    are vacant, to ``RD`` if ``RD`` and ``R`` are vacant (a fair coin if both),
-    falls again whenever the site below is vacant, and stops when neither roll
-    is open.  This is the shared roll rule of the automata with an
-    unconditional fall, so no grain is held over a hole and the pattern is
-    the same for models A and B for the same seed (as the paper says).
-    Under these rules every grain rests on the grain below it, so the
-    pattern is a set of solid columns of density exactly 1.
+    Deposition rule (initial pattern and every re-deposition), ``deposition=``:
 
-    ``"model"``, ``"rules-a"``, ``"rules-b"``: the grain enters just above
-    the pile (above every grain of its column and both neighbouring columns)
-    and moves down by the automaton's own fall and roll rules (of the pile's
-    model, of A, of B) with every other grain fixed, until it stays.  It can
-    then be held over a vacant site by its side neighbours, which is what
-    leaves holes in the pattern.  With ``"model"`` the initial patterns of A
-    and B differ, against the paper's text; ``"rules-a"``/``"rules-b"`` give
-    both models the same pattern.
+    ``"model"`` (default): random ballistic deposition with restructuring by
+    the automaton itself.  A grain is released above a uniformly random
+    column; it enters just above the pile (the lowest row above every grain of
+    its column and both neighbouring columns, since higher up all seven
+    neighbours are vacant and it falls under any rule) and then moves down by
+    its model's fall and roll rules, every other grain fixed, until it stays.
+    On the way down it can be held over a vacant site by its side
+    neighbours, which leaves the holes of the pattern.  For a lone grain
+    the A and B rules give the same path (the rules differ only when ``LU``
+    or ``RU`` is occupied over a vacant ``L``/``R`` pair, which a grain
+    coming down from above does not meet in practice; the tests check the
+    patterns agree), so the initial pattern is the same for both models for
+    one seed, as the paper says, and its density is about 0.91 (paper:
+    0.907 +- 0.005).
+
+    ``"rules-a"``, ``"rules-b"``: the same with the rules of model A or B
+    whatever the pile's model.
+
+    ``"restructuring"``: the grain falls vertically until the site directly
+    below it is occupied (or it reaches row 0), then follows the steepest
+    descent: it rolls to ``LD`` if ``LD`` and ``L`` are vacant, to ``RD`` if
+    ``RD`` and ``R`` are vacant (a fair coin if both), falls whenever the site
+    below is vacant, and stops when neither roll is open.  Every grain then
+    rests on the grain below it, so the pattern is solid columns of density
+    exactly 1; it is kept to measure what the choice does to the plateau.
 
     Avalanche (:meth:`avalanche`): a grain is taken from the bottom
     (``removal="floor"``: a uniformly random occupied site of row 0;
@@ -168,10 +175,8 @@ class LatticePile:
         random winner and the losers stay (they are candidates again).
     boundary : {"periodic"}
         The paper's lattice is periodic in ``x``; walls are not implemented.
-    deposition : {"restructuring", "model", "rules-a", "rules-b"}
-        Deposition rule, as above; ``"rules-a"``/``"rules-b"`` follow the
-        automaton rules of model A/B whatever the pile's model, so that
-        both models start from the same pattern for the same seed.
+    deposition : {"model", "rules-a", "rules-b", "restructuring"}
+        Deposition rule, as above (default ``"model"``).
     removal : {"floor", "column"}
         Which bottom grain an avalanche removes, as above.
 
@@ -247,7 +252,7 @@ class LatticePile:
         model: str = "A",
         update_order: str = "random",
         boundary: str = "periodic",
-        deposition: str = "restructuring",
+        deposition: str = "model",
         removal: str = "floor",
     ) -> LatticePile:
         """Build the initial pattern by random ballistic deposition with restructuring.
@@ -312,7 +317,7 @@ class LatticePile:
         model: str = "A",
         update_order: str = "random",
         boundary: str = "periodic",
-        deposition: str = "restructuring",
+        deposition: str = "model",
         removal: str = "floor",
     ) -> LatticePile:
         """A pile with grain ``k`` on site ``(x[k], y[k])``, as given (not relaxed).
