@@ -238,39 +238,6 @@ def _push(grid, x, y, queue, count, queued, stamp):
 
 
 @njit(cache=True)
-def _push_after_move(grid, ox, oy, nx, ny, grain, queue, count, queued, stamp):
-    """Candidates for the next step after ``grain`` moved from (ox, oy) to (nx, ny).
-
-    Vacating a site can only make unstable the grains that have it among
-    their seven neighbours: above it (for which it is D, LD or RD), beside it
-    (L or R) and diagonally below it (LU or RU).  Occupying a site can only
-    add support, except for the grain directly above it, which goes from the
-    fall rules to the roll rules.  The moved grain itself may move on.
-    """
-    width = grid.shape[1]
-    oxl = ox - 1 if ox > 0 else width - 1
-    oxr = ox + 1 if ox < width - 1 else 0
-    count = _push(grid, nx, ny, queue, count, queued, stamp)
-    count = _push(grid, nx, ny + 1, queue, count, queued, stamp)
-    count = _push(grid, ox, oy + 1, queue, count, queued, stamp)
-    count = _push(grid, oxl, oy + 1, queue, count, queued, stamp)
-    count = _push(grid, oxr, oy + 1, queue, count, queued, stamp)
-    count = _push(grid, oxl, oy, queue, count, queued, stamp)
-    count = _push(grid, oxr, oy, queue, count, queued, stamp)
-    count = _push(grid, oxl, oy - 1, queue, count, queued, stamp)
-    count = _push(grid, oxr, oy - 1, queue, count, queued, stamp)
-    return count
-
-
-@njit(cache=True)
-def _apply_move(grid, gx, gy, grain, nx, ny):
-    grid[gy[grain], gx[grain]] = VACANT
-    grid[ny, nx] = grain
-    gx[grain] = nx
-    gy[grain] = ny
-
-
-@njit(cache=True)
 def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved):
     """Relax the lattice after site (hole_x, hole_y) was vacated; return the avalanche.
 
@@ -291,9 +258,10 @@ def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved
     work : int64 array, shape (6, N)
         Scratch: current and next candidate lists, per-grain step stamps
         (queued, examined), per-grain avalanche stamp, move targets.
-    stamps : int64 array, shape (2,)
+    stamps : int64 array, shape (3,)
         Running step and avalanche counters (only compared for equality, so
-        their values never change results).
+        their values never change results) and the running count of site
+        updates (grains examined), for speed measurements.
     moved : int64 array, shape (N,)
         Receives the distinct grains that moved, in order of first move.
 
@@ -309,15 +277,9 @@ def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved
     width = grid.shape[1]
     count = 0
     # First candidates: every grain that has the hole among its seven neighbours.
-    hxl = hole_x - 1 if hole_x > 0 else width - 1
-    hxr = hole_x + 1 if hole_x < width - 1 else 0
-    count = _push(grid, hole_x, hole_y + 1, current, count, queued, stamps[0])
-    count = _push(grid, hxl, hole_y + 1, current, count, queued, stamps[0])
-    count = _push(grid, hxr, hole_y + 1, current, count, queued, stamps[0])
-    count = _push(grid, hxl, hole_y, current, count, queued, stamps[0])
-    count = _push(grid, hxr, hole_y, current, count, queued, stamps[0])
-    count = _push(grid, hxl, hole_y - 1, current, count, queued, stamps[0])
-    count = _push(grid, hxr, hole_y - 1, current, count, queued, stamps[0])
+    for m in range(7):
+        px = (hole_x + _VACATED_DX[m]) % width
+        count = _push(grid, px, hole_y + _VACATED_DY[m], current, count, queued, stamps[0])
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
@@ -336,9 +298,24 @@ def relax_from_all(grid, gx, gy, model, order, state, work, stamps, moved):
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
+# Sites whose grain may lose its stability when site (x, y) is vacated, as
+# offsets (dx, dy) from it: the grains above it (for which it is D, LD or RD),
+# beside it (L or R) and diagonally below it (LU or RU).  Occupying a site can
+# only add support, except for the grain directly above it, which goes from
+# the fall rules to the roll rules.
+_VACATED_DX = (0, -1, 1, -1, 1, -1, 1)
+_VACATED_DY = (1, 1, 1, 0, 0, -1, -1)
+
+
 @njit(cache=True)
 def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
-    """The time steps of ``relax`` from the ``count`` first candidates in ``work[0]``."""
+    """The time steps of ``relax`` from the ``count`` first candidates in ``work[0]``.
+
+    The candidate bookkeeping is written out in the loop rather than called
+    as helpers: a numba helper that writes to an array argument costs two
+    atomic reference-count updates per call, more than the rest of a move.
+    """
+    height = grid.shape[0]
     width = grid.shape[1]
     current = work[0]
     upcoming = work[1]
@@ -350,73 +327,95 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
     size = 0
     distinct = 0
     lifetime = 0
+    examined = 0
+    parallel = order == ORDER_PARALLEL
     while count > 0:
         stamps[0] += 1
         next_stamp = stamps[0]
         next_count = 0
         moves_this_step = 0
-        if order == ORDER_PARALLEL:
+        examined += count
+        if order == ORDER_RANDOM or parallel:
             shuffle(current, count, state)
-            # Decide every candidate against the lattice at the start of the step.
-            for k in range(count):
-                grain = current[k]
-                target[k] = decide(grid, gx[grain], gy[grain], model, state)
-            for k in range(count):
-                grain = current[k]
-                code = target[k]
-                if code == STAY:
-                    continue
-                ox = gx[grain]
-                oy = gy[grain]
-                nx, ny = target_site(ox, oy, code, width)
-                if grid[ny, nx] != VACANT:
-                    # An earlier grain of this shuffled list won the site.
-                    next_count = _push(grid, ox, oy, upcoming, next_count, queued, next_stamp)
-                    continue
-                _apply_move(grid, gx, gy, grain, nx, ny)
-                moves_this_step += 1
-                if in_avalanche[grain] != avalanche_stamp:
-                    in_avalanche[grain] = avalanche_stamp
-                    moved[distinct] = grain
-                    distinct += 1
-                next_count = _push_after_move(
-                    grid, ox, oy, nx, ny, grain, upcoming, next_count, queued, next_stamp
-                )
         else:
-            if order == ORDER_RANDOM:
-                shuffle(current, count, state)
-            else:
-                for k in range(count):
-                    keys[k] = gy[current[k]] * width + gx[current[k]]
-                ranks = np.argsort(keys[:count], kind="mergesort")
-                for k in range(count):
-                    target[k] = current[ranks[k]]
-                for k in range(count):
-                    current[k] = target[k]
+            for k in range(count):
+                keys[k] = gy[current[k]] * width + gx[current[k]]
+            ranks = np.argsort(keys[:count], kind="mergesort")
+            for k in range(count):
+                target[k] = current[ranks[k]]
+            for k in range(count):
+                current[k] = target[k]
+        if parallel:
+            # Every candidate decides against the lattice at the start of the step.
             for k in range(count):
                 grain = current[k]
-                ox = gx[grain]
-                oy = gy[grain]
-                code = decide(grid, ox, oy, model, state)
-                if code == STAY:
+                code = move_code(grid, gx[grain], gy[grain], model)
+                if code == -1:
+                    code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+                target[k] = code
+        for k in range(count):
+            grain = current[k]
+            ox = gx[grain]
+            oy = gy[grain]
+            if parallel:
+                code = target[k]
+            else:
+                code = move_code(grid, ox, oy, model)
+                if code == -1:
+                    code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+            if code == STAY:
+                continue
+            nx, ny = target_site(ox, oy, code, width)
+            if grid[ny, nx] != VACANT:
+                # Parallel update only: an earlier grain of this shuffled list
+                # won the site; this one stays and tries again next step.
+                if queued[grain] != next_stamp:
+                    queued[grain] = next_stamp
+                    upcoming[next_count] = grain
+                    next_count += 1
+                continue
+            grid[oy, ox] = VACANT
+            grid[ny, nx] = grain
+            gx[grain] = nx
+            gy[grain] = ny
+            moves_this_step += 1
+            if in_avalanche[grain] != avalanche_stamp:
+                in_avalanche[grain] = avalanche_stamp
+                moved[distinct] = grain
+                distinct += 1
+            # Next step's candidates: the moved grain, the grain above its new
+            # site, and the grains around its old site.
+            for m in range(9):
+                if m == 0:
+                    px = nx
+                    py = ny
+                elif m == 1:
+                    px = nx
+                    py = ny + 1
+                else:
+                    # Offsets m - 2 = 0 .. 6 of _VACATED_DX/_VACATED_DY, written
+                    # as arithmetic (numba indexes a global tuple slowly).
+                    j = m - 2
+                    px = ox + (0 if j == 0 else (-1 if j % 2 == 1 else 1))
+                    py = oy + (1 if j <= 2 else (0 if j <= 4 else -1))
+                    if px < 0:
+                        px += width
+                    elif px >= width:
+                        px -= width
+                if py < 0 or py >= height:
                     continue
-                nx, ny = target_site(ox, oy, code, width)
-                _apply_move(grid, gx, gy, grain, nx, ny)
-                moves_this_step += 1
-                if in_avalanche[grain] != avalanche_stamp:
-                    in_avalanche[grain] = avalanche_stamp
-                    moved[distinct] = grain
-                    distinct += 1
-                next_count = _push_after_move(
-                    grid, ox, oy, nx, ny, grain, upcoming, next_count, queued, next_stamp
-                )
+                other = grid[py, px]
+                if other != VACANT and queued[other] != next_stamp:
+                    queued[other] = next_stamp
+                    upcoming[next_count] = other
+                    next_count += 1
         if moves_this_step > 0:
             lifetime += 1
             size += moves_this_step
-        # Swap the lists (copy: numba rows of one array cannot be rebound cheaply).
         for k in range(next_count):
             current[k] = upcoming[k]
         count = next_count
+    stamps[2] += examined
     return size, distinct, lifetime
 
 

@@ -217,7 +217,7 @@ class LatticePile:
         self._grid = np.full((0, width), kernels.VACANT, dtype=np.int32)
         self._ensure_headroom(minimum_height=3 * (n // width + 1) + 16)
         self._work = np.zeros((6, max(n, 1)), dtype=np.int64)
-        self._stamps = np.zeros(2, dtype=np.int64)
+        self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
         self._out = np.zeros(8, dtype=np.int64)
         self.last_moves = 0
