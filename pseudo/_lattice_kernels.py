@@ -57,8 +57,13 @@ MODEL_B = 1
 
 # Update orders inside one time step of an avalanche.
 ORDER_RANDOM = 0  # random sequential: candidates shuffled, each sees the current lattice
-ORDER_SWEEP = 1  # fixed sequential sweep: candidates bottom row first, left to right
+ORDER_SWEEP = 1  # fixed sequential sweep: bottom row first, left to right within a row
 ORDER_PARALLEL = 2  # synchronous: all decide on the lattice at the start of the step
+ORDER_SWEEP_DOWN = 3  # fixed sequential sweep: top row first, left to right within a row
+
+# Which grains a time step examines.
+SCOPE_NEIGHBOURS = 0  # only the grains next to a change made in the previous step
+SCOPE_ALL = 1  # every grain, as a sweep over the whole lattice (emulated, see _relax_steps_all)
 
 # Deposition rules.
 DEPOSIT_RESTRUCTURING = 0  # fall while D is vacant, then roll down the steepest descent
@@ -238,7 +243,7 @@ def _push(grid, x, y, queue, count, queued, stamp):
 
 
 @njit(cache=True)
-def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved):
+def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times, stamps, moved):
     """Relax the lattice after site (hole_x, hole_y) was vacated; return the avalanche.
 
     Time steps: the candidates of a step are the grains next to a change
@@ -247,17 +252,28 @@ def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved
 
     * ``ORDER_RANDOM``: candidates in a fresh random order, each against the
       current lattice (moves earlier in the step are seen);
-    * ``ORDER_SWEEP``: the same, in a fixed order, bottom row first and left
-      to right within a row;
+    * ``ORDER_SWEEP`` / ``ORDER_SWEEP_DOWN``: the same, in a fixed raster
+      order, bottom (top) row first and left to right within a row;
     * ``ORDER_PARALLEL``: every candidate decides against the lattice at the
       start of the step; two grains aiming at one vacant site are resolved by
       a uniformly random winner, the losers stay and are candidates again.
 
+    ``scope`` says which grains a step examines.  ``SCOPE_NEIGHBOURS``: the
+    candidates of a step are the grains next to a change made in the
+    previous step; a grain made unstable during a step waits for the next
+    one.  ``SCOPE_ALL``: the step is a sweep over every grain of the lattice,
+    so a grain made unstable during the step is examined in the same step
+    if its turn comes later (see ``_relax_steps_all``; for the parallel
+    update the two scopes are the same dynamics).
+
     Parameters
     ----------
-    work : int64 array, shape (6, N)
+    work : int64 array, shape (9, N)
         Scratch: current and next candidate lists, per-grain step stamps
-        (queued, examined), per-grain avalanche stamp, move targets.
+        (queued), per-grain avalanche stamp, move targets, sort keys,
+        per-grain scheduling stamps and the heap of ``_relax_steps_all``.
+    times : float64 array, shape (2, N)
+        Scratch for ``_relax_steps_all``: heap times, per-grain turn times.
     stamps : int64 array, shape (3,)
         Running step and avalanche counters (only compared for equality, so
         their values never change results) and the running count of site
@@ -280,11 +296,13 @@ def relax(grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved
     for m in range(7):
         px = (hole_x + _VACATED_DX[m]) % width
         count = _push(grid, px, hole_y + _VACATED_DY[m], current, count, queued, stamps[0])
+    if scope == SCOPE_ALL and order != ORDER_PARALLEL:
+        return _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved)
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
 @njit(cache=True)
-def relax_from_all(grid, gx, gy, model, order, state, work, stamps, moved):
+def relax_from_all(grid, gx, gy, model, order, scope, state, work, times, stamps, moved):
     """``relax`` with every grain a candidate in the first step (hand-built lattices)."""
     current = work[0]
     queued = work[2]
@@ -295,6 +313,8 @@ def relax_from_all(grid, gx, gy, model, order, state, work, stamps, moved):
         queued[grain] = stamps[0]
         current[count] = grain
         count += 1
+    if scope == SCOPE_ALL and order != ORDER_PARALLEL:
+        return _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved)
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
@@ -339,7 +359,8 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
             shuffle(current, count, state)
         else:
             for k in range(count):
-                keys[k] = gy[current[k]] * width + gx[current[k]]
+                row = gy[current[k]] if order == ORDER_SWEEP else height - 1 - gy[current[k]]
+                keys[k] = row * width + gx[current[k]]
             ranks = np.argsort(keys[:count], kind="mergesort")
             for k in range(count):
                 target[k] = current[ranks[k]]
@@ -420,6 +441,168 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
 
 
 @njit(cache=True)
+def _heap_push(heap_time, heap_grain, size, time, grain):
+    """Push (time, grain) on the binary min-heap of the first ``size`` entries."""
+    i = size
+    while i > 0:
+        parent = (i - 1) // 2
+        if heap_time[parent] <= time:
+            break
+        heap_time[i] = heap_time[parent]
+        heap_grain[i] = heap_grain[parent]
+        i = parent
+    heap_time[i] = time
+    heap_grain[i] = grain
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(heap_time, heap_grain, size):
+    """Remove the earliest entry; return (time, grain, new size)."""
+    time = heap_time[0]
+    grain = heap_grain[0]
+    size -= 1
+    last_time = heap_time[size]
+    last_grain = heap_grain[size]
+    i = 0
+    while True:
+        child = 2 * i + 1
+        if child >= size:
+            break
+        if child + 1 < size and heap_time[child + 1] < heap_time[child]:
+            child += 1
+        if heap_time[child] >= last_time:
+            break
+        heap_time[i] = heap_time[child]
+        heap_grain[i] = heap_grain[child]
+        i = child
+    if size > 0:
+        heap_time[i] = last_time
+        heap_grain[i] = last_grain
+    return time, grain, size
+
+
+@njit(cache=True)
+def _turn(order, x, y, height, width, state):
+    """When, within a step in [0, 1), a sweep over the lattice reaches a grain."""
+    if order == ORDER_RANDOM:
+        return uniform01(state)
+    if order == ORDER_SWEEP:
+        return (y * width + x) / (height * width)
+    return ((height - 1 - y) * width + x) / (height * width)
+
+
+@njit(cache=True)
+def _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved):
+    """Time steps that each sweep over every grain, at the cost of the grains that matter.
+
+    A sequential sweep over the whole lattice examines every grain once per
+    step, at its turn: a fresh uniform random time in [0, 1) for the random
+    order, its raster position for a fixed sweep.  A grain that is stable
+    when its turn comes does nothing, so only the turns of unstable grains
+    matter.  They are kept on a heap: the candidates carried over from the
+    previous step get their turns at the start; when a move makes a
+    neighbour possibly unstable, that neighbour is examined later in the
+    same step if its turn is still to come, else (its turn has passed, or it
+    already moved this step) it is a candidate of the next step.  This is
+    exactly the full sweep, with a cost that grows with the avalanche.
+    """
+    height = grid.shape[0]
+    width = grid.shape[1]
+    current = work[0]
+    upcoming = work[1]
+    queued = work[2]
+    in_avalanche = work[3]
+    moved_step = work[8]
+    turn_stamp = work[6]
+    heap_grain = work[7]
+    heap_time = times[0]
+    turn_time = times[1]
+    avalanche_stamp = stamps[1]
+    size = 0
+    distinct = 0
+    lifetime = 0
+    examined = 0
+    while count > 0:
+        stamps[0] += 1
+        step = stamps[0]  # also the stamp of next step's candidate list
+        heap_size = 0
+        for k in range(count):
+            grain = current[k]
+            turn = _turn(order, gx[grain], gy[grain], height, width, state)
+            turn_stamp[grain] = step
+            turn_time[grain] = turn
+            heap_size = _heap_push(heap_time, heap_grain, heap_size, turn, grain)
+        next_count = 0
+        moves_this_step = 0
+        while heap_size > 0:
+            now, grain, heap_size = _heap_pop(heap_time, heap_grain, heap_size)
+            examined += 1
+            ox = gx[grain]
+            oy = gy[grain]
+            code = move_code(grid, ox, oy, model)
+            if code == -1:
+                code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+            if code == STAY:
+                continue
+            nx, ny = target_site(ox, oy, code, width)
+            grid[oy, ox] = VACANT
+            grid[ny, nx] = grain
+            gx[grain] = nx
+            gy[grain] = ny
+            moved_step[grain] = step
+            moves_this_step += 1
+            if in_avalanche[grain] != avalanche_stamp:
+                in_avalanche[grain] = avalanche_stamp
+                moved[distinct] = grain
+                distinct += 1
+            for m in range(9):
+                if m == 0:
+                    px = nx
+                    py = ny
+                elif m == 1:
+                    px = nx
+                    py = ny + 1
+                else:
+                    j = m - 2
+                    px = ox + (0 if j == 0 else (-1 if j % 2 == 1 else 1))
+                    py = oy + (1 if j <= 2 else (0 if j <= 4 else -1))
+                    if px < 0:
+                        px += width
+                    elif px >= width:
+                        px -= width
+                if py < 0 or py >= height:
+                    continue
+                other = grid[py, px]
+                if other == VACANT:
+                    continue
+                if moved_step[other] != step:
+                    if turn_stamp[other] != step:
+                        # Its turn in this step's sweep, drawn now.
+                        turn_stamp[other] = step
+                        turn_time[other] = _turn(order, px, py, height, width, state)
+                        if turn_time[other] > now:
+                            heap_size = _heap_push(
+                                heap_time, heap_grain, heap_size, turn_time[other], other
+                            )
+                            continue
+                    elif turn_time[other] > now:
+                        continue  # already on the heap, examined later this step
+                if queued[other] != step:
+                    queued[other] = step
+                    upcoming[next_count] = other
+                    next_count += 1
+        if moves_this_step > 0:
+            lifetime += 1
+            size += moves_this_step
+        for k in range(next_count):
+            current[k] = upcoming[k]
+        count = next_count
+    stamps[2] += examined
+    return size, distinct, lifetime
+
+
+@njit(cache=True)
 def choose_removal(grid, rule, state):
     """Site (x, y) of the grain to take out, or (-1, -1) if the lattice is empty.
 
@@ -464,7 +647,21 @@ def choose_removal(grid, rule, state):
 
 @njit(cache=True)
 def avalanche(
-    grid, gx, gy, model, order, removal, deposition, deposition_model, state, work, stamps, moved, out
+    grid,
+    gx,
+    gy,
+    model,
+    order,
+    scope,
+    removal,
+    deposition,
+    deposition_model,
+    state,
+    work,
+    times,
+    stamps,
+    moved,
+    out,
 ):
     """One perturbation: remove a bottom grain, relax, re-deposit it at a random column.
 
@@ -478,7 +675,7 @@ def avalanche(
     grain = grid[hole_y, hole_x]
     grid[hole_y, hole_x] = VACANT
     size, distinct, lifetime = relax(
-        grid, gx, gy, model, order, hole_x, hole_y, state, work, stamps, moved
+        grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times, stamps, moved
     )
     column = uniform_index(state, grid.shape[1])
     if deposit_grain(grid, gx, gy, grain, column, deposition_model, deposition, state) < 0:

@@ -23,14 +23,16 @@ from engine_api import Event, Snapshot
 from pseudo import _lattice_kernels as kernels
 from pseudo._random import new_state
 
-__all__ = ["DEPOSITIONS", "MODELS", "REMOVALS", "UPDATE_ORDERS", "LatticePile", "site_move"]
+__all__ = ["DEPOSITIONS", "EXAMINES", "MODELS", "REMOVALS", "UPDATE_ORDERS", "LatticePile", "site_move"]
 
 MODELS = {"A": kernels.MODEL_A, "B": kernels.MODEL_B}
 UPDATE_ORDERS = {
     "random": kernels.ORDER_RANDOM,
     "sweep": kernels.ORDER_SWEEP,
+    "sweep-down": kernels.ORDER_SWEEP_DOWN,
     "parallel": kernels.ORDER_PARALLEL,
 }
+EXAMINES = {"neighbours": kernels.SCOPE_NEIGHBOURS, "all": kernels.SCOPE_ALL}
 #: Deposition rules: name -> (kernel rule, model whose rules it follows; None = the pile's own).
 DEPOSITIONS: dict[str, tuple[int, str | None]] = {
     "restructuring": (kernels.DEPOSIT_RESTRUCTURING, None),
@@ -164,15 +166,25 @@ class LatticePile:
     model : {"A", "B"}
         Fall rule (A: ``LD, L, LU`` or ``RD, R, RU`` or ``LD, RD`` vacant;
         B: ``LD, L`` or ``RD, R`` or ``LD, RD`` vacant).
-    update_order : {"random", "sweep", "parallel"}
-        Within one time step every candidate grain (a grain next to a change
-        made in the previous step) is examined once and moves at most once.
-        ``"random"`` (default): random sequential, a fresh random order each
-        step, each grain against the current lattice.  ``"sweep"``: the same
-        in a fixed order, bottom row first, left to right.  ``"parallel"``:
-        synchronous; all candidates decide against the lattice at the start of
-        the step, two grains aiming at one site are resolved by a uniformly
-        random winner and the losers stay (they are candidates again).
+    update_order : {"random", "sweep", "sweep-down", "parallel"}
+        Within one time step every examined grain is examined once and moves
+        at most once.  ``"random"`` (default): random sequential, a fresh
+        random order each step, each grain against the current lattice.
+        ``"sweep"`` / ``"sweep-down"``: the same in a fixed raster order,
+        bottom (top) row first, left to right within a row.  ``"parallel"``:
+        synchronous; all examined grains decide against the lattice at the
+        start of the step, two grains aiming at one site are resolved by a
+        uniformly random winner and the losers stay (they try again next step).
+    examine : {"neighbours", "all"}
+        Which grains a time step examines.  ``"neighbours"`` (default): the
+        grains next to a change made in the previous step (the first step:
+        next to the removed grain); a grain made unstable during a step waits
+        for the next step.  ``"all"``: each step is a sweep over every grain of
+        the lattice, so a grain made unstable during the step moves in the
+        same step if its turn in the sweep is still to come (emulated exactly
+        at the cost of the grains near changes; see
+        ``pseudo._lattice_kernels._relax_steps_all``).  With
+        ``update_order="parallel"`` the two are the same dynamics.
     boundary : {"periodic"}
         The paper's lattice is periodic in ``x``; walls are not implemented.
     deposition : {"model", "rules-a", "rules-b", "restructuring"}
@@ -200,11 +212,13 @@ class LatticePile:
         deposition: str,
         removal: str,
         rng: np.random.Generator,
+        examine: str = "neighbours",
         events: int = 0,
     ) -> None:
         self.width = width
         self.model = model
         self.update_order = update_order
+        self.examine = examine
         self.deposition = deposition
         self.removal = removal
         self.boundary = "periodic"
@@ -216,7 +230,8 @@ class LatticePile:
         n = self._gx.shape[0]
         self._grid = np.full((0, width), kernels.VACANT, dtype=np.int32)
         self._ensure_headroom(minimum_height=3 * (n // width + 1) + 16)
-        self._work = np.zeros((6, max(n, 1)), dtype=np.int64)
+        self._work = np.zeros((9, max(n, 1)), dtype=np.int64)
+        self._times = np.zeros((2, max(n, 1)), dtype=np.float64)
         self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
         self._out = np.zeros(8, dtype=np.int64)
@@ -231,7 +246,8 @@ class LatticePile:
         boundary: Any,
         deposition: Any,
         removal: Any,
-    ) -> tuple[str, str, str, str]:
+        examine: Any,
+    ) -> tuple[str, str, str, str, str]:
         model = _choice(model, MODELS, "model")
         update_order = _choice(update_order, UPDATE_ORDERS, "update_order")
         if boundary != "periodic":
@@ -240,7 +256,8 @@ class LatticePile:
             )
         deposition = _choice(deposition, DEPOSITIONS, "deposition")
         removal = _choice(removal, REMOVALS, "removal")
-        return model, update_order, deposition, removal
+        examine = _choice(examine, EXAMINES, "examine")
+        return model, update_order, deposition, removal, examine
 
     @classmethod
     def deposit(
@@ -254,6 +271,7 @@ class LatticePile:
         boundary: str = "periodic",
         deposition: str = "model",
         removal: str = "floor",
+        examine: str = "neighbours",
     ) -> LatticePile:
         """Build the initial pattern by random ballistic deposition with restructuring.
 
@@ -271,8 +289,8 @@ class LatticePile:
         """
         grains = _positive_int(grains, "grains")
         width = _positive_int(width, "width", minimum=3)
-        model, update_order, deposition, removal = cls._check_options(
-            model, update_order, boundary, deposition, removal
+        model, update_order, deposition, removal, examine = cls._check_options(
+            model, update_order, boundary, deposition, removal, examine
         )
         generator = np.random.default_rng(rng)
         empty = np.zeros(0, dtype=np.int64)
@@ -285,10 +303,12 @@ class LatticePile:
             deposition=deposition,
             removal=removal,
             rng=generator,
+            examine=examine,
         )
         pile._gx = np.zeros(grains, dtype=np.int64)
         pile._gy = np.zeros(grains, dtype=np.int64)
-        pile._work = np.zeros((6, grains), dtype=np.int64)
+        pile._work = np.zeros((9, grains), dtype=np.int64)
+        pile._times = np.zeros((2, grains), dtype=np.float64)
         pile._moved = np.zeros(grains, dtype=np.int64)
         # Room for a column holding every grain: deposition cannot run out of rows.
         pile._grid = np.full((grains + _HEADROOM + 2, width), kernels.VACANT, dtype=np.int32)
@@ -319,6 +339,7 @@ class LatticePile:
         boundary: str = "periodic",
         deposition: str = "model",
         removal: str = "floor",
+        examine: str = "neighbours",
     ) -> LatticePile:
         """A pile with grain ``k`` on site ``(x[k], y[k])``, as given (not relaxed).
 
@@ -326,8 +347,8 @@ class LatticePile:
         or two grains on one site.
         """
         width = _positive_int(width, "width", minimum=3)
-        model, update_order, deposition, removal = cls._check_options(
-            model, update_order, boundary, deposition, removal
+        model, update_order, deposition, removal, examine = cls._check_options(
+            model, update_order, boundary, deposition, removal, examine
         )
         xs = np.asarray(x)
         ys = np.asarray(y)
@@ -352,6 +373,7 @@ class LatticePile:
             deposition=deposition,
             removal=removal,
             rng=np.random.default_rng(rng),
+            examine=examine,
         )
 
     # ------------------------------------------------------------------ grid upkeep
@@ -428,8 +450,10 @@ class LatticePile:
                 self._gy,
                 MODELS[self.model],
                 UPDATE_ORDERS[self.update_order],
+                EXAMINES[self.examine],
                 state,
                 self._work,
+                self._times,
                 self._stamps,
                 self._moved,
             )
@@ -451,10 +475,12 @@ class LatticePile:
             self._gy,
             MODELS[self.model],
             UPDATE_ORDERS[self.update_order],
+            EXAMINES[self.examine],
             hx,
             hy,
             state,
             self._work,
+            self._times,
             self._stamps,
             self._moved,
         )
@@ -471,10 +497,12 @@ class LatticePile:
             self._gy,
             MODELS[self.model],
             UPDATE_ORDERS[self.update_order],
+            EXAMINES[self.examine],
             REMOVALS[self.removal],
             *_deposition_codes(self.deposition, self.model),
             _seed_from(self._rng),
             self._work,
+            self._times,
             self._stamps,
             self._moved,
             self._out,
@@ -507,6 +535,7 @@ class LatticePile:
             "boundary": self.boundary,
             "deposition": self.deposition,
             "removal": self.removal,
+            "examine": self.examine,
         }
 
     def checkpoint(self) -> dict[str, np.ndarray]:
@@ -539,6 +568,7 @@ class LatticePile:
             boundary=parameters["boundary"],
             deposition=parameters["deposition"],
             removal=parameters["removal"],
+            examine=parameters["examine"],
         )
         pile.events = int(state["events"][()]) if "events" in state else 0
         return pile

@@ -9,7 +9,13 @@ from comparison import io
 from engine_api import Event, Pile, Snapshot
 from pseudo.lattice import LatticePile
 
-ORDERS = ["random", "sweep", "parallel"]
+ORDERS = ["random", "sweep", "sweep-down", "parallel"]
+#: (update_order, examine) pairs exercised by the engine tests.
+DYNAMICS = [(order, "neighbours") for order in ORDERS] + [
+    ("random", "all"),
+    ("sweep", "all"),
+    ("sweep-down", "all"),
+]
 
 
 def small_pile(model: str = "A", seed: int = 3, **options) -> LatticePile:
@@ -83,10 +89,10 @@ def check_supports(pile: LatticePile, snapshot: Snapshot) -> None:
                     assert abs(y[k] - y[side]) <= 1
 
 
-@pytest.mark.parametrize("order", ORDERS)
+@pytest.mark.parametrize(("order", "examine"), DYNAMICS)
 @pytest.mark.parametrize("model", ["A", "B"])
-def test_invariants_after_every_event(model: str, order: str) -> None:
-    pile = small_pile(model, update_order=order)
+def test_invariants_after_every_event(model: str, order: str, examine: str) -> None:
+    pile = small_pile(model, update_order=order, examine=examine)
     for _ in range(150):
         x_before, y_before = pile.sites()
         event = pile.avalanche()
@@ -154,10 +160,12 @@ def test_same_seed_same_bytes_and_different_seeds_differ(order: str) -> None:
     assert events_of(other, 100) != events_of(small_pile("A", 11, update_order=order), 100)
 
 
-@pytest.mark.parametrize("order", ORDERS)
+@pytest.mark.parametrize(("order", "examine"), DYNAMICS)
 @pytest.mark.parametrize("model", ["A", "B"])
-def test_checkpoint_restores_bit_identical_future(tmp_path, model: str, order: str) -> None:
-    pile = small_pile(model, 21, update_order=order, removal="floor")
+def test_checkpoint_restores_bit_identical_future(
+    tmp_path, model: str, order: str, examine: str
+) -> None:
+    pile = small_pile(model, 21, update_order=order, examine=examine)
     events_of(pile, 40)
     path = tmp_path / "state.npz"
     io.write_npz(path, pile.checkpoint())
@@ -182,6 +190,8 @@ def test_bad_input_raises_value_error() -> None:
         LatticePile.deposit(grains=0, width=5)
     with pytest.raises(ValueError, match="deposition"):
         LatticePile.deposit(grains=10, width=5, deposition="glue")
+    with pytest.raises(ValueError, match="examine"):
+        LatticePile.deposit(grains=10, width=5, examine="some")
     with pytest.raises(ValueError, match="removal"):
         LatticePile.deposit(grains=10, width=5, removal="top")
     with pytest.raises(ValueError, match="one site"):

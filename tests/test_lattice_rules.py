@@ -353,3 +353,70 @@ def test_floor_grain_never_moves_and_row_one_rolls_into_row_zero() -> None:
     assert event.lifetime == 1
     assert x_after[:4].tolist() == xs[:4]
     assert y_after[:4].tolist() == ys[:4]
+
+
+# ---------------------------------------------------------------- full-lattice sweeps
+def brute_force_sweep(xs, ys, width, model, order, seed):
+    """Plain-Python raster sweep over every site, every step, until nothing moves.
+
+    The reference for ``examine="all"`` with a fixed sweep: rows bottom-up
+    (``"sweep"``) or top-down (``"sweep-down"``), left to right within a row,
+    each grain examined against the current lattice and moving at most once
+    per step.  The fair coin comes from the same splitmix64 stream as the
+    kernel's (seeded the same way), drawn at the same examinations.
+    """
+    from pseudo import _lattice_kernels as kernels
+    from pseudo.lattice import MODELS, _seed_from
+
+    height = max(ys) + 8
+    grid = np.full((height, width), -1, dtype=np.int32)
+    for k, (x, y) in enumerate(zip(xs, ys, strict=True)):
+        grid[y, x] = k
+    state = _seed_from(np.random.default_rng(seed))
+    rows = range(height) if order == "sweep" else range(height - 1, -1, -1)
+    size = lifetime = 0
+    while True:
+        moved_now = set()
+        for y in rows:
+            for x in range(width):
+                grain = int(grid[y, x])
+                if grain < 0 or grain in moved_now:
+                    continue
+                code = kernels.move_code(grid, x, y, MODELS[model])
+                if code == -1:
+                    code = kernels.ROLL_LEFT if kernels.uniform01(state) < 0.5 else kernels.ROLL_RIGHT
+                if code == kernels.STAY:
+                    continue
+                nx, ny = kernels.target_site(x, y, code, width)
+                grid[y, x] = -1
+                grid[ny, nx] = grain
+                moved_now.add(grain)
+        if not moved_now:
+            break
+        lifetime += 1
+        size += len(moved_now)
+    return grid, size, lifetime
+
+
+@pytest.mark.parametrize("order", ["sweep", "sweep-down"])
+@pytest.mark.parametrize("model", ["A", "B"])
+def test_examine_all_equals_a_sweep_over_the_whole_lattice(model: str, order: str) -> None:
+    rng = np.random.default_rng(99)
+    for trial in range(6):
+        width, height = 9, 9
+        occupied = rng.random((height, width)) < 0.55
+        ys, xs = np.nonzero(occupied)
+        seed = 1000 + trial
+        expected_grid, expected_size, expected_lifetime = brute_force_sweep(
+            xs.tolist(), ys.tolist(), width, model, order, seed
+        )
+        pile = LatticePile.from_sites(
+            xs, ys, width=width, model=model, update_order=order, examine="all", rng=seed
+        )
+        event = pile.relax()
+        x_after, y_after = pile.sites()
+        grid = np.full_like(expected_grid, -1)
+        grid[y_after, x_after] = np.arange(x_after.size)
+        assert np.array_equal(grid, expected_grid), trial
+        assert (event.size, event.lifetime) == (expected_size, expected_lifetime)
+        assert pile.unstable_count() == 0
