@@ -158,8 +158,14 @@ class LatticePile:
     Avalanche (:meth:`avalanche`): a grain is taken from the bottom
     (``removal="floor"``: a uniformly random occupied site of row 0;
     ``"column"``: the lowest grain of a uniformly random non-empty column),
-    the lattice relaxes in time steps (see ``update_order``), then the same
-    grain index is re-deposited at a uniformly random column.
+    the lattice relaxes in time steps (see ``update_order`` and ``examine``),
+    then the same grain index is re-deposited at a uniformly random column.
+
+    Randomness: every kernel call (the whole initial deposition, each
+    avalanche) runs on its own splitmix64 stream (:mod:`pseudo._random`)
+    seeded by one ``rng.integers(2**63)`` draw from the pile's Generator, so
+    the Generator's state is the whole random state of the pile and a
+    checkpoint of it makes the future exact.
 
     Parameters (keyword, to :meth:`deposit`)
     ----------------------------------------
@@ -229,13 +235,13 @@ class LatticePile:
         self._gy = np.ascontiguousarray(y, dtype=np.int64).copy()
         n = self._gx.shape[0]
         self._grid = np.full((0, width), kernels.VACANT, dtype=np.int32)
+        self._top = int(self._gy.max(initial=0))
         self._ensure_headroom(minimum_height=3 * (n // width + 1) + 16)
         self._work = np.zeros((9, max(n, 1)), dtype=np.int64)
         self._times = np.zeros((2, max(n, 1)), dtype=np.float64)
         self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
         self._out = np.zeros(8, dtype=np.int64)
-        self.last_moves = 0
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -378,7 +384,8 @@ class LatticePile:
 
     # ------------------------------------------------------------------ grid upkeep
     def _rebuild_grid(self, height: int) -> None:
-        height = max(height, int(self._gy.max(initial=0)) + _HEADROOM + 2)
+        self._top = int(self._gy.max(initial=0))
+        height = max(height, self._top + _HEADROOM + 2)
         self._grid = np.full((height, self.width), kernels.VACANT, dtype=np.int32)
         self._grid[self._gy, self._gx] = np.arange(self._gx.shape[0], dtype=np.int32)
 
@@ -388,7 +395,9 @@ class LatticePile:
         The grid height never changes a result (rows above it count as
         vacant), so growing it is invisible to the dynamics.
         """
-        top = int(self._gy.max(initial=0))
+        # Grains only move down in an avalanche; only a re-deposited grain can
+        # rise above the previous top, so the caller raises ``_top`` after it.
+        top = self._top
         if self._grid.shape[0] < max(minimum_height, top + _HEADROOM + 2):
             self._rebuild_grid(max(minimum_height, 2 * self._grid.shape[0], top + 64))
 
@@ -512,7 +521,7 @@ class LatticePile:
             raise RuntimeError(msg)
         out = self._out
         self.events += 1
-        self.last_moves = int(out[3])
+        self._top = max(self._top, int(out[7]))
         distinct = int(out[4])
         return Event(
             removed=int(out[0]),
