@@ -40,14 +40,21 @@ Fig. 3; "the only possible shape of an arch consists of two sides of a
 triangle", Fig. 4).  The supports stored in the snapshot are not used: the
 arch is read from the occupancy implied by the integer sites ``(x, y)``.
 
-Here a grain meeting that condition is *held*; it is joined to the grains
-of every occupied diagonal pair holding it.  An arch is a connected set of
+Here a grain is *held* by the pair ``LD``-``RU`` when ``D`` is vacant,
+``LD`` and ``RU`` are occupied, and ``R`` and ``RD`` are vacant, so that on
+its right it touches nothing but the grain above it (and the mirror image
+for ``RD``-``LU``).  This is the configuration the paper's model A keeps and
+its model B does not (B drops a grain whose ``R`` and ``RD`` are vacant), so
+a model B packing at rest has no arches, as the paper intends.  A grain over
+a vacant ``D`` resting on both lower diagonals, or leaning on ``L`` or
+``R``, is stable in both models and is not counted.  A held grain is joined
+to its two holders.  An arch is a connected set of
 such links: the held grains together with their holders, and its size is its
 number of grains.  A triangular arch over a void, say sites (0,0), (1,1),
 (2,2), (3,1), (4,0) with (1,0), (2,1), (3,0) vacant, is one arch of five
 grains: (1,1) is held by (0,0) and (2,2), (3,1) by (2,2) and (4,0); the apex
-(2,2) itself sits on two grains below, not across a void, so it is a holder,
-not held.  Sites with ``y < 0`` are the floor, which is never vacant, so a
+(2,2) itself sits on the two grains below it (``LD`` and ``RD``), so it is
+a holder, not held.  Sites with ``y < 0`` are the floor, which is never vacant, so a
 grain on the bottom row is never held.  Sites beyond a side wall are empty
 (a wall holds no arch), and with periodic boundaries ``x`` wraps modulo the
 width.
@@ -257,10 +264,14 @@ def lattice_holders(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
 
     below_vacant = (row >= 1) & (grain_at(0, -1) < 0)
     held_parts, holder_parts = [], []
-    for first, second in (((-1, -1), (1, 1)), ((-1, 1), (1, -1))):
-        a = grain_at(*first)
-        b = grain_at(*second)
-        held = below_vacant & (a >= 0) & (b >= 0)
+    # (lower diagonal, upper diagonal, the two sites that must be empty on the
+    # upper diagonal's side): LD + RU with R, RD vacant; RD + LU with L, LD vacant.
+    for lower, upper, empty in (((-1, -1), (1, 1), ((1, 0), (1, -1))),
+                                ((1, -1), (-1, 1), ((-1, 0), (-1, -1)))):
+        a = grain_at(*lower)
+        b = grain_at(*upper)
+        side_empty = (grain_at(*empty[0]) < 0) & (grain_at(*empty[1]) < 0)
+        held = below_vacant & (a >= 0) & (b >= 0) & side_empty
         index = np.flatnonzero(held)
         held_parts += [index, index]
         holder_parts += [a[held], b[held]]

@@ -161,12 +161,22 @@ def test_lattice_triangular_arch_over_a_void():
 
 
 def test_lattice_three_grain_arch():
-    # (1,1) over the vacant (1,0), held by LD (0,0) and RU (2,2).
-    snap = lattice([(0, 0), (1, 1), (2, 2), (2, 1), (2, 0)], width=10)
+    # (1,1) over the vacant (1,0), held by LD (0,0) and RU (2,2), with R (2,1)
+    # and RD (2,0) vacant.  (2,2) rests on (1,1) and (3,1): a holder, not held.
+    snap = lattice([(0, 0), (1, 1), (2, 2), (3, 2), (3, 1), (3, 0)], width=10)
     assert as_sets(arches(snap)) == [(0, 1, 2)]
     stats = arch_statistics(snap)
-    assert stats.fraction_in_arches == pytest.approx(3 / 5)
+    assert stats.fraction_in_arches == pytest.approx(3 / 6)
     assert stats.spans.tolist() == [2.0]
+    assert stats.definition == "lattice: diagonal holders"
+
+
+def test_lattice_grain_resting_on_a_side_neighbour_or_both_lower_diagonals_is_no_arch():
+    # Stable in model B as well, so not an arch: (1,1) over a vacant (1,0) with
+    # LD and RU occupied but also R (2,1) ...
+    assert arches(lattice([(0, 0), (1, 1), (2, 2), (2, 1), (2, 0)], width=10)) == []
+    # ... or also RD (2,0): it sits on both lower diagonals over a one-site hole.
+    assert arches(lattice([(0, 0), (2, 0), (1, 1), (2, 2), (2, 1)], width=10)) == []
 
 
 def test_lattice_two_separate_arches():
@@ -191,8 +201,8 @@ def test_lattice_dense_block_and_diagonal_without_holders_have_no_arch():
 
 
 def test_lattice_arch_across_the_periodic_boundary():
-    # Width 6: (0,1) held by LD (5,0) (wrapped) and RU (1,2).
-    sites = [(5, 0), (0, 1), (1, 2), (1, 1), (1, 0)]
+    # Width 6: (0,1) held by LD (5,0) (wrapped) and RU (1,2); R (1,1), RD (1,0) vacant.
+    sites = [(5, 0), (0, 1), (1, 2), (2, 1), (2, 0)]
     snap = lattice(sites, width=6)
     assert as_sets(arches(snap)) == [(0, 1, 2)]
     assert arch_statistics(snap).spans.tolist() == [2.0]
