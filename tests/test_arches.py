@@ -310,3 +310,22 @@ def test_a_contact_not_in_the_way_of_the_roll_does_not_block():
     _, right = effective_supports(snap)
     assert right[1] == SUPPORT_NONE
     assert arches(snap) == []
+
+
+def test_lattice_model_b_piles_have_no_arches_and_model_a_piles_do():
+    # Model B drops every grain whose upper diagonal alone holds one side, so by
+    # the definition here its piles at rest never hold an arch; model A keeps them.
+    from pseudo.lattice import LatticePile  # noqa: PLC0415 (engine imported only here)
+
+    found = {}
+    for model in ("A", "B"):
+        pile = LatticePile.deposit(grains=150, width=12, rng=3, model=model)
+        assert arch_statistics(pile.snapshot()).n_arches == 0  # deposits: no arches
+        total = 0
+        for _ in range(6):
+            for _ in range(50):
+                pile.avalanche()
+            total += arch_statistics(pile.snapshot()).n_arches
+        found[model] = total
+    assert found["B"] == 0
+    assert found["A"] > 0
