@@ -415,11 +415,13 @@ def _check_values(values: Any, discrete: bool) -> np.ndarray:
     return data
 
 
-def _candidate_indices(tail_counts_ge: np.ndarray, min_tail: int, max_candidates: int) -> np.ndarray:
-    """Indices of unique values usable as ``xmin``: enough events above, log-thinned."""
+def _candidate_indices(tail_counts_ge: np.ndarray, min_tail: int, max_candidates: int,
+                       min_distinct: int) -> np.ndarray:
+    """Indices of unique values usable as ``xmin``: enough events and values above, log-thinned."""
     usable = np.flatnonzero(tail_counts_ge >= min_tail)
-    # A cutoff at the largest value leaves a one-point tail, with no slope.
-    usable = usable[usable < len(tail_counts_ge) - 1]
+    # A tail of a few distinct values fits some exponent perfectly (KS -> 0)
+    # whatever the distribution, so the scan would end up there.
+    usable = usable[usable <= len(tail_counts_ge) - min_distinct]
     if len(usable) > max_candidates:
         # Keep every small value (where xmin usually lies), thin the large ones geometrically.
         picks = np.unique(np.round(np.geomspace(1, len(usable), max_candidates)).astype(int) - 1)
@@ -427,13 +429,14 @@ def _candidate_indices(tail_counts_ge: np.ndarray, min_tail: int, max_candidates
     return usable
 
 
-def _select_xmin(values, counts, xmax, discrete, min_tail, max_candidates):
+def _select_xmin(values, counts, xmax, discrete, min_tail, max_candidates, min_distinct):
     """CSN scan: (xmin index, alpha, ks distance) over all candidates."""
     tail_counts_ge = np.cumsum(counts[::-1])[::-1]
-    candidates = _candidate_indices(tail_counts_ge, min_tail, max_candidates)
+    candidates = _candidate_indices(tail_counts_ge, min_tail, max_candidates, min_distinct)
     if len(candidates) == 0:
         raise ValueError(
-            f"no candidate xmin leaves at least {min_tail} events and two distinct values in the tail"
+            f"no candidate xmin leaves at least {min_tail} events and {min_distinct} distinct "
+            "values in the tail"
         )
     log_values = np.log(values)
     tail_sum_log = np.cumsum((counts * log_values)[::-1])[::-1]
@@ -453,6 +456,7 @@ def fit_power_law(
     bootstrap: int = 200,
     rng: Any = None,
     min_tail: int = 50,
+    min_distinct: int = 10,
     max_candidates: int = 200,
     ci_level: float = 0.95,
     bootstrap_xmin: bool = False,
@@ -480,6 +484,10 @@ def fit_power_law(
         Randomness of the bootstrap.
     min_tail : int
         Fewest events a candidate tail may have.
+    min_distinct : int
+        Fewest distinct values a candidate tail may have (a tail of two or
+        three values fits some exponent with a KS distance near 0, so
+        without this floor the scan drifts to the last few values).
     max_candidates : int
         Most ``xmin`` candidates scanned.
     ci_level : float
@@ -508,6 +516,8 @@ def fit_power_law(
         raise ValueError(f"ci_level must lie in (0, 1), got {ci_level}")
     if min_tail < 2:
         raise ValueError(f"min_tail must be at least 2, got {min_tail}")
+    if min_distinct < 2:
+        raise ValueError(f"min_distinct must be at least 2, got {min_distinct}")
     upper = math.inf if xmax is None else float(xmax)
     if xmin is not None and not float(xmin) > 0:
         raise ValueError(f"xmin must be positive, got {xmin}")
@@ -524,7 +534,8 @@ def fit_power_law(
         raise ValueError("need at least two distinct values below xmax to fit a power law")
 
     if xmin is None:
-        xmin_index, alpha, ks = _select_xmin(values_u, counts, upper, discrete, min_tail, max_candidates)
+        xmin_index, alpha, ks = _select_xmin(values_u, counts, upper, discrete, min_tail,
+                                             max_candidates, min_distinct)
         xmin_value = float(values_u[xmin_index])
     else:
         xmin_value = float(xmin)
@@ -564,7 +575,7 @@ def fit_power_law(
 
     boot_alphas = _bootstrap_alphas(
         data, upper, discrete, xmin_value, bootstrap, generator, bootstrap_xmin,
-        min_tail, max_candidates, xmin is None,
+        (min_tail, max_candidates, min_distinct), xmin is None,
     )
     if len(boot_alphas):
         tail_prob = (1.0 - ci_level) / 2.0
@@ -598,7 +609,7 @@ def fit_power_law(
 
 
 def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, rescan,
-                      min_tail, max_candidates, xmin_free) -> np.ndarray:
+                      scan_limits, xmin_free) -> np.ndarray:
     """Exponents of ``bootstrap`` resamples of the whole sample (see ``fit_power_law``)."""
     if bootstrap == 0:
         return np.zeros(0)
@@ -614,7 +625,7 @@ def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, r
             resampled = generator.multinomial(n_total, probabilities)[inside_mask]
             keep = resampled > 0
             _, alphas[b], _ = _select_xmin(all_values[inside_mask][keep], resampled[keep], upper,
-                                           discrete, min_tail, max_candidates)
+                                           discrete, *scan_limits)
         return alphas
     # Resampling n_total events and keeping the tail is the same as drawing the
     # tail's size from a binomial and its content from a multinomial.

@@ -292,3 +292,15 @@ def test_a_rising_distribution_is_flagged_at_the_bound():
     assert fit.at_bound
     proper = fit_power_law(discrete_power_law(1.8, 5000, rng), xmin=1, bootstrap=0)
     assert not proper.at_bound
+
+
+def test_scan_does_not_drift_to_a_tail_of_a_few_values():
+    # A truncated range [1, 30] of a law that is not a power law near 30: without
+    # a floor on distinct values the scan would pick xmin = 29 (two values, KS ~ 0).
+    rng = np.random.default_rng(15)
+    data = np.minimum(rng.geometric(0.08, 50_000), 10_000)
+    fit = fit_power_law(data, xmax=30, bootstrap=0)
+    assert fit.xmin <= 30 - 9
+    assert len(np.unique(data[(data >= fit.xmin) & (data <= 30)])) >= 10
+    with pytest.raises(ValueError, match="min_distinct"):
+        fit_power_law(data, min_distinct=1)
