@@ -392,7 +392,7 @@ def _arch_line(name: str, stats: dict[str, Any] | None) -> str:
 
 
 def format_text(result: dict[str, Any]) -> str:
-    """Plain-text report of an :func:`analyze` result."""
+    """Plain-text report of an :func:`analyze` result (no trailing newline, for ``print``)."""
     lines = []
     for run in result["runs"]:
         lines.append(
@@ -433,4 +433,4 @@ def format_text(result: dict[str, Any]) -> str:
         for key, name in (("direct_tau_s", "tau_s"), ("direct_tau_t", "tau_t")):
             pairs = "; ".join(f"L={w:g}: {_value_error(a, e)}" for w, a, e in group[key])
             lines.append(f"  direct {name}: {pairs}")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines)
