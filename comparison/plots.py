@@ -29,7 +29,7 @@ __all__ = ["plot_arches", "plot_collapse", "plot_distribution", "plot_packing_se
 def _new_axes(ax: Axes | None, size: tuple[float, float] = (5.0, 4.0)) -> Axes:
     if ax is not None:
         return ax
-    figure = Figure(figsize=size)
+    figure = Figure(figsize=size, layout="constrained")
     FigureCanvasAgg(figure)
     return figure.add_subplot()
 
