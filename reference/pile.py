@@ -1,0 +1,741 @@
+"""The rigid-body reference: frictional discs poured under gravity, undermined from the floor.
+
+Physics
+-------
+Discs of radius ``R`` (cell units, default ``R = 1/sqrt(2) + 1e-6`` as in the
+disc engine) and equal mass ``m = 1`` move under gravity ``g`` along ``-y``
+with rigid contacts (Chipmunk2D 7 through pymunk 7): elasticity 0 and
+Coulomb friction ``mu`` in every disc-disc and disc-wall contact.  Side walls
+stand at ``x = 0`` and ``x = L``; the floor ``y = 0`` is sticky as in Manna and
+Khakhar (1998): a disc that touches it is frozen there (made static, centre
+at ``y = R``) and never moves again.
+
+Units: lengths in cell units; gravity is fixed at ``g = 2R`` cell units per
+time unit squared, so that the time unit is ``tau = sqrt(2R/g) = 1`` and the
+velocity unit is ``sqrt(2Rg) = 2R / tau`` (one diameter per time unit).
+Every time option is in units of ``tau``, every speed in units of
+``sqrt(2Rg)``.
+
+Time stepping: a fixed time step ``time_step`` (one time step of the
+lifetime), made of ``substeps`` Chipmunk steps of ``time_step / substeps``,
+``iterations`` solver iterations per Chipmunk step, one thread, Chipmunk's
+``collision_slop = slop * 2R``.
+
+Rest criterion: the bin is at rest when, for ``rest_time`` consecutive (time
+units, rounded up to whole time steps), every disc's kinetic speed
+``sqrt(2E/m) = sqrt(v**2 + (R omega)**2 / 2)`` stays at or below
+``rest_speed * sqrt(2Rg)``.  (Chipmunk's resting contacts jitter at about
+``g * time_step``, i.e. 0.01 to 0.03 ``sqrt(2Rg)`` for the default step; the
+default ``rest_speed = 0.05`` is above that noise.)  A relaxation that has
+not come to rest after ``max_settle_time`` ends there; ``last_relaxation``
+records it.
+
+Pouring (the initial packing), mirroring ballistic deposition with
+restructuring (paper, paragraph on the initial pattern):
+
+* ``pour="sequential"`` (default): one disc at a time is released at rest at
+  ``x`` uniform in ``[R, L - R]``, ``drop_gap * 2R`` above the first disc (or
+  the floor) it would touch falling vertically, and the bin is relaxed to
+  rest before the next disc.
+* ``pour="rain"``: ``rain_batch`` discs at a time (default ``L / (4R)``,
+  about half a row), at distinct ``x`` at least ``2R (1 + drop_gap)`` apart,
+  each released the same way above the pile; the bin is relaxed to rest
+  after each batch.  Much faster for large ``N``; the packing is not the
+  same.
+
+Undermining (one :meth:`RigidPile.avalanche`, paper, paragraph on the
+perturbation):
+
+1. a disc is chosen uniformly among the frozen (floor) discs and removed;
+2. the bin is relaxed to rest;
+3. size = grains = number of discs whose centre moved by more than
+   ``move_threshold * 2R`` between before and after (the reference has no
+   discrete moves, so the count of displaced discs stands for both);
+   lifetime = number of time steps in which at least one disc moved faster
+   than the rest speed (physical time: lifetime x ``time_step`` in ``tau``,
+   kept in ``last_relaxation``);
+4. the removed disc (same index) is released at a random ``x`` above the
+   pile as in the sequential pour and the bin is relaxed to rest again;
+   motion during this re-deposition is not part of the avalanche.
+
+Exact resume: Chipmunk keeps state that cannot be saved (contact caches,
+warm-start impulses).  Every avalanche therefore starts from a Space rebuilt
+from the stored positions, frozen flags and zero velocities, in the
+uninterrupted run too, so that an event is a function of what
+:meth:`RigidPile.checkpoint` holds.  Step 4 continues in the space of step 2
+(no checkpoint can fall between them).
+
+Supports (after every relaxation to rest) come from the contact network of
+the last time step: for each mobile disc the candidate supports on the left
+are the contacts with a disc whose centre is lower and to the left
+(``dy < 0``, ``dx < 0``) and the left wall; on the right those with a lower
+disc with ``dx >= 0`` and the right wall.  Of the candidates that carried a
+positive normal impulse in the last step, the one with the largest normal
+impulse is the support on that side (the contact carrying most of the
+weight); none gives ``SUPPORT_NONE``.  Walls are ``SUPPORT_WALL``; frozen
+floor discs have ``SUPPORT_FLOOR`` on both sides.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar
+
+import numpy as np
+
+from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Event, Snapshot
+from reference._chipmunk import PARTNER_FLOOR, PARTNER_WALL_LEFT, PARTNER_WALL_RIGHT, Bin
+
+__all__ = ["DEFAULT_RADIUS", "POURS", "Relaxation", "RigidParameters", "RigidPile"]
+
+#: Disc radius of the disc engine (paper: ``R = 1/sqrt(2) +``), cell units.
+DEFAULT_RADIUS = 1.0 / math.sqrt(2.0) + 1.0e-6
+
+POURS = ("sequential", "rain")
+
+
+def _check_int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be at least {minimum}, got {value}")
+    return int(value)
+
+
+def _check_float(name: str, value: Any, *, positive: bool) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    if positive and not number > 0:
+        raise ValueError(f"{name} must be positive, got {value!r}")
+    if not positive and number < 0:
+        raise ValueError(f"{name} must be non-negative, got {value!r}")
+    return number
+
+
+@dataclass(frozen=True)
+class RigidParameters:
+    """Every parameter that changes the reference's results.
+
+    Parameters
+    ----------
+    grains : int
+        Number of discs N.
+    width : float
+        Bin width L between the walls (cell units).
+    friction : float
+        Coulomb friction coefficient mu of disc-disc and disc-wall contacts.
+    radius : float
+        Disc radius R (cell units).
+    pour : {"sequential", "rain"}
+        How the initial packing is made (module docstring).
+    rain_batch : int
+        Discs per batch for ``pour="rain"``; 0 means ``max(1, int(L / (4R)))``.
+    time_step : float
+        Time step (units of tau = sqrt(2R/g)); the unit of the lifetime.
+    substeps : int
+        Chipmunk steps per time step.
+    iterations : int
+        Chipmunk solver iterations per Chipmunk step.
+    slop : float
+        Chipmunk collision slop as a fraction of the diameter 2R.
+    rest_speed : float
+        Rest speed threshold (units of sqrt(2Rg)); also the speed above which
+        a disc counts as moving for the lifetime.
+    rest_time : float
+        How long every disc must stay below the rest speed (units of tau).
+    move_threshold : float
+        Displacement (fraction of the diameter) above which a disc counts as
+        displaced by an avalanche.
+    drop_gap : float
+        Release height above the first contact below, as a fraction of the
+        diameter.
+    max_settle_time : float
+        Longest relaxation (units of tau) before giving up on rest.
+    boundary : str
+        Always ``"walls"`` (pymunk has no periodic boundary).
+    """
+
+    grains: int
+    width: float
+    friction: float = 0.5
+    radius: float = DEFAULT_RADIUS
+    pour: str = "sequential"
+    rain_batch: int = 0
+    time_step: float = 0.01
+    substeps: int = 1
+    iterations: int = 20
+    slop: float = 1.0e-3
+    rest_speed: float = 0.05
+    rest_time: float = 0.5
+    move_threshold: float = 0.1
+    drop_gap: float = 0.1
+    max_settle_time: float = 500.0
+    boundary: str = "walls"
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "grains", _check_int("grains", self.grains, 1))
+        set_(self, "width", _check_float("width", self.width, positive=True))
+        set_(self, "friction", _check_float("friction", self.friction, positive=False))
+        set_(self, "radius", _check_float("radius", self.radius, positive=True))
+        if self.pour not in POURS:
+            raise ValueError(f"pour must be one of {POURS}, got {self.pour!r}")
+        set_(self, "rain_batch", _check_int("rain_batch", self.rain_batch, 0))
+        set_(self, "time_step", _check_float("time_step", self.time_step, positive=True))
+        set_(self, "substeps", _check_int("substeps", self.substeps, 1))
+        set_(self, "iterations", _check_int("iterations", self.iterations, 1))
+        set_(self, "slop", _check_float("slop", self.slop, positive=False))
+        set_(self, "rest_speed", _check_float("rest_speed", self.rest_speed, positive=True))
+        set_(self, "rest_time", _check_float("rest_time", self.rest_time, positive=True))
+        set_(
+            self,
+            "move_threshold",
+            _check_float("move_threshold", self.move_threshold, positive=True),
+        )
+        set_(self, "drop_gap", _check_float("drop_gap", self.drop_gap, positive=False))
+        set_(
+            self,
+            "max_settle_time",
+            _check_float("max_settle_time", self.max_settle_time, positive=True),
+        )
+        if self.boundary != "walls":
+            raise ValueError(
+                f"the reference engine has side walls only (pymunk has no periodic "
+                f"boundary): boundary must be 'walls', got {self.boundary!r}"
+            )
+        if not self.width > 2.0 * self.radius:
+            raise ValueError(
+                f"width must exceed the diameter 2R = {2.0 * self.radius}, got {self.width}"
+            )
+        if not self.max_settle_time > self.rest_time:
+            raise ValueError(
+                f"max_settle_time ({self.max_settle_time}) must exceed rest_time "
+                f"({self.rest_time})"
+            )
+
+    @property
+    def gravity(self) -> float:
+        """g = 2R (cell units per tau squared), so that tau = sqrt(2R/g) = 1."""
+        return 2.0 * self.radius
+
+    @property
+    def batch(self) -> int:
+        """Discs per rain batch."""
+        return self.rain_batch or max(1, int(self.width / (4.0 * self.radius)))
+
+
+@dataclass(frozen=True)
+class Relaxation:
+    """What one relaxation to rest took.
+
+    Parameters
+    ----------
+    steps : int
+        Time steps until rest (including the final ``rest_time`` at rest).
+    moving_steps : int
+        Time steps in which at least one disc moved faster than the rest speed.
+    at_rest : bool
+        False if ``max_settle_time`` ran out first.
+    time_step : float
+        Time step (tau).
+    """
+
+    steps: int
+    moving_steps: int
+    at_rest: bool
+    time_step: float
+
+    @property
+    def moving_time(self) -> float:
+        """Physical time of the moving steps (units of tau)."""
+        return self.moving_steps * self.time_step
+
+
+def _top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float) -> float:
+    """Height of a disc centre falling vertically at ``x0`` at its first contact.
+
+    The highest ``y_j + sqrt(4R^2 - (x0 - x_j)^2)`` over discs with
+    ``|x0 - x_j| < 2R``, or ``R`` (the floor) if there are none.
+    """
+    diameter = 2.0 * radius
+    dx = x - x0
+    near = np.abs(dx) < diameter
+    if not near.any():
+        return radius
+    return float(np.max(y[near] + np.sqrt(diameter * diameter - dx[near] ** 2)))
+
+
+def _generator_state(rng: np.random.Generator) -> np.ndarray:
+    return np.array(json.dumps(rng.bit_generator.state, sort_keys=True))
+
+
+def _generator_from_state(text: str) -> np.random.Generator:
+    state = json.loads(text)
+    name = state.get("bit_generator")
+    bit_generator_class = getattr(np.random, str(name), None)
+    if bit_generator_class is None:
+        raise ValueError(f"unknown bit generator {name!r} in checkpoint")
+    bit_generator = bit_generator_class()
+    bit_generator.state = state
+    return np.random.Generator(bit_generator)
+
+
+class RigidPile:
+    """Frictional rigid discs in a walled bin with a sticky floor (pymunk 7).
+
+    Build one with :meth:`deposit` (or :meth:`from_checkpoint`); see the module
+    docstring for the physics, units and rules.
+
+    Attributes
+    ----------
+    source : str
+        ``"reference"``.
+    last_relaxation : dict
+        For the last :meth:`avalanche`: ``avalanche`` and ``redeposit``
+        :class:`Relaxation` records (time steps, moving steps, at rest).
+    steps_total : int
+        Time steps simulated since the deposit started (all phases).
+    """
+
+    source: ClassVar[str] = "reference"
+
+    def __init__(
+        self,
+        params: RigidParameters,
+        *,
+        x: np.ndarray,
+        y: np.ndarray,
+        frozen: np.ndarray,
+        support_left: np.ndarray,
+        support_right: np.ndarray,
+        rng: np.random.Generator,
+        events: int = 0,
+        steps_total: int = 0,
+    ) -> None:
+        n = params.grains
+        self.params = params
+        self._x = np.array(x, dtype=np.float64)
+        self._y = np.array(y, dtype=np.float64)
+        self._frozen = np.array(frozen, dtype=bool)
+        self._support_left = np.array(support_left, dtype=np.int64)
+        self._support_right = np.array(support_right, dtype=np.int64)
+        for name, array in (
+            ("x", self._x),
+            ("y", self._y),
+            ("frozen", self._frozen),
+            ("support_left", self._support_left),
+            ("support_right", self._support_right),
+        ):
+            if array.shape != (n,):
+                raise ValueError(f"{name} must have shape ({n},), got {array.shape}")
+        self._rng = rng
+        self.events = int(events)
+        self.steps_total = int(steps_total)
+        self.last_relaxation: dict[str, Relaxation] = {}
+
+    # -- construction ---------------------------------------------------------------
+
+    @classmethod
+    def deposit(
+        cls,
+        *,
+        grains: int,
+        width: float,
+        rng: Any = None,
+        friction: float = 0.5,
+        boundary: str = "walls",
+        pour: str = "sequential",
+        radius: float = DEFAULT_RADIUS,
+        rain_batch: int = 0,
+        time_step: float = 0.01,
+        substeps: int = 1,
+        iterations: int = 20,
+        slop: float = 1.0e-3,
+        rest_speed: float = 0.05,
+        rest_time: float = 0.5,
+        move_threshold: float = 0.1,
+        drop_gap: float = 0.1,
+        max_settle_time: float = 500.0,
+        **unknown: Any,
+    ) -> RigidPile:
+        """Pour ``grains`` discs into a bin of width ``width`` and let them settle.
+
+        Parameters
+        ----------
+        grains : int
+            Number of discs N.
+        width : float
+            Bin width L (cell units).
+        rng : None, int, SeedSequence or Generator
+            Source of randomness (``np.random.default_rng(rng)``).
+        friction, boundary, pour, radius, rain_batch, time_step, substeps, iterations, \
+slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
+            See :class:`RigidParameters`.
+
+        Returns
+        -------
+        RigidPile
+            The poured packing at rest, with supports.
+
+        Raises
+        ------
+        ValueError
+            For an unknown option or a value out of range.
+        """
+        if unknown:
+            raise ValueError(
+                f"unknown option(s) for the reference engine: {', '.join(sorted(unknown))}"
+            )
+        params = RigidParameters(
+            grains=grains,
+            width=width,
+            friction=friction,
+            radius=radius,
+            pour=pour,
+            rain_batch=rain_batch,
+            time_step=time_step,
+            substeps=substeps,
+            iterations=iterations,
+            slop=slop,
+            rest_speed=rest_speed,
+            rest_time=rest_time,
+            move_threshold=move_threshold,
+            drop_gap=drop_gap,
+            max_settle_time=max_settle_time,
+            boundary=boundary,
+        )
+        generator = np.random.default_rng(rng)
+        n = params.grains
+        pile = cls(
+            params,
+            x=np.full(n, np.nan),
+            y=np.full(n, np.nan),
+            frozen=np.zeros(n, dtype=bool),
+            support_left=np.full(n, SUPPORT_NONE, dtype=np.int64),
+            support_right=np.full(n, SUPPORT_NONE, dtype=np.int64),
+            rng=generator,
+        )
+        pile._pour()
+        return pile
+
+    @classmethod
+    def from_positions(
+        cls,
+        x: Any,
+        y: Any,
+        *,
+        width: float,
+        frozen: Any = None,
+        rng: Any = None,
+        **options: Any,
+    ) -> RigidPile:
+        """A pile with discs placed by hand (not yet relaxed; call :meth:`settle`).
+
+        Parameters
+        ----------
+        x, y : array_like of float, shape (N,)
+            Centres (cell units), inside the walls and above the floor.
+        width : float
+            Bin width L (cell units).
+        frozen : array_like of bool, shape (N,), optional
+            Discs stuck on the floor (their ``y`` is set to ``R``).  Default:
+            none.
+        rng : None, int, SeedSequence or Generator
+            Source of randomness for later avalanches.
+        **options
+            Any :class:`RigidParameters` field except ``grains`` and ``width``.
+        """
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64).copy()
+        if x.ndim != 1 or y.shape != x.shape:
+            raise ValueError(f"x and y must be 1-d of equal length, got {x.shape}, {y.shape}")
+        names = {f.name for f in fields(RigidParameters)} - {"grains", "width"}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise ValueError(f"unknown option(s) for the reference engine: {', '.join(unknown)}")
+        params = RigidParameters(grains=x.size, width=width, **options)
+        frozen = np.zeros(x.size, dtype=bool) if frozen is None else np.asarray(frozen, bool)
+        if frozen.shape != x.shape:
+            raise ValueError(f"frozen must have shape {x.shape}, got {frozen.shape}")
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+            raise ValueError("x and y must be finite")
+        r = params.radius
+        if np.any(x < r) or np.any(x > params.width - r) or np.any(y < r):
+            raise ValueError("every disc must lie inside the walls and above the floor")
+        y[frozen] = r
+        n = x.size
+        return cls(
+            params,
+            x=x,
+            y=y,
+            frozen=frozen,
+            support_left=np.full(n, SUPPORT_NONE, dtype=np.int64),
+            support_right=np.full(n, SUPPORT_NONE, dtype=np.int64),
+            rng=np.random.default_rng(rng),
+        )
+
+    def settle(self) -> Relaxation:
+        """Rebuild the space from the stored state at rest and relax it to rest.
+
+        Positions, frozen flags and supports are updated; no random number is
+        drawn.  On a pile already at rest this measures what the rebuild
+        alone does (the loss of Chipmunk's warm-start impulses).
+
+        Returns
+        -------
+        Relaxation
+            Time steps, moving steps and whether rest was reached.
+        """
+        space_bin = self._build_bin(exclude=-1)
+        relaxation = self._relax(space_bin)
+        self._read_positions(space_bin)
+        self._read_supports(space_bin)
+        return relaxation
+
+    def _new_bin(self) -> Bin:
+        p = self.params
+        return Bin(
+            width=p.width,
+            radius=p.radius,
+            friction=p.friction,
+            gravity=p.gravity,
+            time_step=p.time_step / p.substeps,
+            iterations=p.iterations,
+            slop=p.slop * 2.0 * p.radius,
+            grains=p.grains,
+        )
+
+    def _build_bin(self, exclude: int) -> Bin:
+        """A fresh space from the stored positions, all at rest, without ``exclude``."""
+        space_bin = self._new_bin()
+        for index in range(self.params.grains):
+            if index != exclude:
+                space_bin.add_disc(index, self._x[index], self._y[index], self._frozen[index])
+        return space_bin
+
+    def _pour(self) -> None:
+        p = self.params
+        space_bin = self._new_bin()
+        placed = np.zeros(p.grains, dtype=bool)
+        batch = 1 if p.pour == "sequential" else p.batch
+        spacing = 2.0 * p.radius * (1.0 + p.drop_gap)
+        next_index = 0
+        # The pour is one call: no checkpoint falls inside it, so one space
+        # (with its warm-started contacts) serves the whole pour.
+        while next_index < p.grains:
+            count = min(batch, p.grains - next_index)
+            xs: list[float] = []
+            for _ in range(100 * count):
+                if len(xs) == count:
+                    break
+                x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
+                if all(abs(x0 - other) >= spacing for other in xs):
+                    xs.append(x0)
+            px, py = self._x[placed], self._y[placed]
+            for x0 in xs:
+                y0 = _top_contact_height(px, py, x0, p.radius) + p.drop_gap * 2.0 * p.radius
+                space_bin.add_disc(next_index, x0, y0, False)
+                placed[next_index] = True
+                next_index += 1
+            self._relax(space_bin)
+            self._read_positions(space_bin)
+        self._read_supports(space_bin)
+
+    # -- relaxation ------------------------------------------------------------------
+
+    def _relax(self, space_bin: Bin) -> Relaxation:
+        """Step until rest (module docstring) or ``max_settle_time``."""
+        p = self.params
+        rest_speed = p.rest_speed * 2.0 * p.radius  # sqrt(2Rg) = 2R / tau with g = 2R
+        rest_speed_squared = rest_speed * rest_speed
+        steps_needed = math.ceil(p.rest_time / p.time_step - 1e-9)
+        max_steps = math.ceil(p.max_settle_time / p.time_step - 1e-9)
+        steps = moving_steps = quiet_steps = 0
+        while steps < max_steps and quiet_steps < steps_needed:
+            for _ in range(p.substeps):
+                space_bin.step()
+            steps += 1
+            speeds_squared = space_bin.dynamic_speeds_squared()
+            if speeds_squared.size and speeds_squared.max() > rest_speed_squared:
+                moving_steps += 1
+                quiet_steps = 0
+            else:
+                quiet_steps += 1
+        self.steps_total += steps
+        return Relaxation(steps, moving_steps, quiet_steps >= steps_needed, p.time_step)
+
+    def _read_positions(self, space_bin: Bin) -> None:
+        index, state = space_bin.body_states()
+        self._x[index] = state[:, 0]
+        self._y[index] = state[:, 1]
+        self._frozen[index] = space_bin.frozen[index]
+
+    def _read_supports(self, space_bin: Bin) -> None:
+        """Supports from the last step's contacts (rule in the module docstring)."""
+        n = self.params.grains
+        left = np.full(n, SUPPORT_NONE, dtype=np.int64)
+        right = np.full(n, SUPPORT_NONE, dtype=np.int64)
+        disc, partner, impulse = space_bin.contacts()
+        side = np.full(disc.shape, -1, dtype=np.int64)  # 0 left, 1 right, -1 not a support
+        code = partner.copy()
+        is_disc = partner >= 0
+        safe = np.where(is_disc, partner, 0)
+        below = self._y[safe] < self._y[disc]
+        side[is_disc & below] = np.where(self._x[safe] < self._x[disc], 0, 1)[is_disc & below]
+        side[partner == PARTNER_WALL_LEFT] = 0
+        side[partner == PARTNER_WALL_RIGHT] = 1
+        code[(partner == PARTNER_WALL_LEFT) | (partner == PARTNER_WALL_RIGHT)] = SUPPORT_WALL
+        # A mobile disc on the floor segment exists only within the step it
+        # freezes in; it is held by the floor on both sides.
+        on_floor = partner == PARTNER_FLOOR
+        left[disc[on_floor]] = SUPPORT_FLOOR
+        right[disc[on_floor]] = SUPPORT_FLOOR
+        keep = (side >= 0) & (impulse > 0)
+        disc, side, code, impulse = disc[keep], side[keep], code[keep], impulse[keep]
+        # Largest normal impulse first within each (disc, side).
+        order = np.lexsort((-impulse, side, disc))
+        disc, side, code = disc[order], side[order], code[order]
+        first = np.ones(disc.shape, dtype=bool)
+        first[1:] = (disc[1:] != disc[:-1]) | (side[1:] != side[:-1])
+        for target, which in ((left, 0), (right, 1)):
+            chosen = first & (side == which)
+            target[disc[chosen]] = code[chosen]
+        left[self._frozen] = SUPPORT_FLOOR
+        right[self._frozen] = SUPPORT_FLOOR
+        self._support_left = left
+        self._support_right = right
+
+    # -- the Pile protocol ---------------------------------------------------------
+
+    def snapshot(self) -> Snapshot:
+        """The configuration at rest: centres, supports, geometry (cell units)."""
+        return Snapshot(
+            x=self._x.copy(),
+            y=self._y.copy(),
+            radius=self.params.radius,
+            width=self.params.width,
+            boundary="walls",
+            support_left=self._support_left.copy(),
+            support_right=self._support_right.copy(),
+            source=self.source,
+            lattice=False,
+        )
+
+    @property
+    def frozen(self) -> np.ndarray:
+        """Which discs are stuck on the floor (bool, shape (N,)); a copy."""
+        return self._frozen.copy()
+
+    def avalanche(self) -> Event:
+        """Remove a random floor disc, relax to rest, re-deposit it on top.
+
+        Returns
+        -------
+        Event
+            ``size = grains`` = discs displaced by more than
+            ``move_threshold * 2R``; ``lifetime`` = time steps with a disc
+            faster than the rest speed; ``moved`` their indices;
+            ``removed_xy`` where the disc was taken from, ``replaced_xy``
+            where it came to rest after re-deposition.
+        """
+        p = self.params
+        floor = np.flatnonzero(self._frozen)
+        if floor.size == 0:
+            raise RuntimeError("no disc on the floor to remove")
+        removed = int(floor[self._rng.integers(floor.size)])
+        removed_xy = (float(self._x[removed]), float(self._y[removed]))
+        x_before = self._x.copy()
+        y_before = self._y.copy()
+
+        space_bin = self._build_bin(exclude=removed)
+        self._frozen[removed] = False
+        avalanche = self._relax(space_bin)
+        self._read_positions(space_bin)
+        self._x[removed] = np.nan
+        self._y[removed] = np.nan
+        displacement = np.hypot(self._x - x_before, self._y - y_before)
+        displacement[removed] = 0.0
+        moved = np.flatnonzero(displacement > p.move_threshold * 2.0 * p.radius)
+
+        present = np.ones(p.grains, dtype=bool)
+        present[removed] = False
+        x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
+        y0 = _top_contact_height(self._x[present], self._y[present], x0, p.radius)
+        space_bin.add_disc(removed, x0, y0 + p.drop_gap * 2.0 * p.radius, False)
+        redeposit = self._relax(space_bin)
+        self._read_positions(space_bin)
+        self._read_supports(space_bin)
+        self.last_relaxation = {"avalanche": avalanche, "redeposit": redeposit}
+        self.events += 1
+        return Event(
+            removed=removed,
+            size=int(moved.size),
+            grains=int(moved.size),
+            lifetime=int(avalanche.moving_steps),
+            moved=moved.astype(np.int64),
+            removed_xy=removed_xy,
+            replaced_xy=(float(self._x[removed]), float(self._y[removed])),
+        )
+
+    _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (
+        "x",
+        "y",
+        "frozen",
+        "support_left",
+        "support_right",
+        "rng_state",
+        "parameters",
+        "events",
+        "steps_total",
+    )
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """Everything the future events depend on, as numpy arrays.
+
+        The generator state and the parameters are JSON strings in 0-d str
+        arrays.
+        """
+        return {
+            "x": self._x.copy(),
+            "y": self._y.copy(),
+            "frozen": self._frozen.copy(),
+            "support_left": self._support_left.copy(),
+            "support_right": self._support_right.copy(),
+            "rng_state": _generator_state(self._rng),
+            "parameters": np.array(json.dumps(self.parameters(), sort_keys=True)),
+            "events": np.array(self.events, dtype=np.int64),
+            "steps_total": np.array(self.steps_total, dtype=np.int64),
+        }
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, np.ndarray]) -> RigidPile:
+        """The pile saved by :meth:`checkpoint`; it continues bit for bit."""
+        missing = [key for key in cls._CHECKPOINT_KEYS if key not in state]
+        if missing:
+            raise ValueError(f"reference checkpoint lacks {', '.join(missing)}")
+        params_dict = json.loads(str(np.asarray(state["parameters"])[()]))
+        names = {f.name for f in fields(RigidParameters)}
+        unknown = sorted(set(params_dict) - names)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) in reference checkpoint: {', '.join(unknown)}")
+        params = RigidParameters(**params_dict)
+        return cls(
+            params,
+            x=np.asarray(state["x"], dtype=np.float64),
+            y=np.asarray(state["y"], dtype=np.float64),
+            frozen=np.asarray(state["frozen"], dtype=bool),
+            support_left=np.asarray(state["support_left"], dtype=np.int64),
+            support_right=np.asarray(state["support_right"], dtype=np.int64),
+            rng=_generator_from_state(str(np.asarray(state["rng_state"])[()])),
+            events=int(np.asarray(state["events"])[()]),
+            steps_total=int(np.asarray(state["steps_total"])[()]),
+        )
+
+    def parameters(self) -> dict[str, Any]:
+        """Every parameter that changes results (JSON-able; valid ``deposit`` keywords)."""
+        return asdict(self.params)
