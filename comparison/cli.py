@@ -84,6 +84,12 @@ def _build_parser() -> _Parser:
     analyze.add_argument("paths", nargs="+", help="run directories")
     analyze.add_argument("--json", action="store_true", help="print the JSON document")
 
+    validate = commands.add_parser("validate", help="run every engine and write the report")
+    validate.add_argument("--quick", action="store_true",
+                          help="small systems: a few minutes on 2 cores")
+    validate.add_argument("--out", default="reports/validation", help="report folder")
+    validate.add_argument("--jobs", type=int, default=1, help="runs executed at once")
+
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--quick", action="store_true", help="smaller sizes (for a smoke test)")
@@ -147,6 +153,13 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _validate(args: argparse.Namespace) -> int:
+    from comparison.validate import validate
+
+    validate(args.out, quick=args.quick, jobs=args.jobs)
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from comparison.bench import format_table, run_benchmarks
 
@@ -155,7 +168,8 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "bench": _bench}
+_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "validate": _validate,
+             "bench": _bench}
 
 
 def main(argv: list[str] | None = None) -> int:

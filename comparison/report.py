@@ -1,0 +1,459 @@
+"""The validation report: every number from the runs, every figure from the data.
+
+Only this module writes figures to files (``plot_*`` functions elsewhere return
+Axes).  Every value in the tables is read from the runs of the plan through
+:func:`comparison.analyze.analyze_run`; nothing is typed in but the paper's own
+numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle
+
+from comparison import __version__
+from comparison.analyze import analyze_run
+from comparison.arches import arch_statistics
+from comparison.fits import fit_power_law
+from comparison.packing import packing_fraction
+from comparison.plots import plot_arches, plot_collapse, plot_distribution, plot_packing_series
+from comparison.validate import (
+    PAPER_EXPONENT_ERROR,
+    Plan,
+    first_snapshot,
+    last_snapshot,
+    load_series,
+    today,
+    verdict,
+)
+
+__all__ = ["write_report"]
+
+DPI = 110
+
+
+def _figure(width: float = 6.0, height: float = 4.5) -> Figure:
+    figure = Figure(figsize=(width, height))
+    FigureCanvasAgg(figure)
+    return figure
+
+
+def _save(figure: Figure, path: Path) -> str:
+    figure.tight_layout()
+    figure.savefig(path, dpi=DPI)
+    return path.name
+
+
+def _fmt(value: Any, error: Any = None, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    if error is None or not math.isfinite(error):
+        return f"{value:.{digits}f}"
+    return f"{value:.{digits}f} +- {error:.{digits}f}"
+
+
+def _steady(result: dict) -> tuple[float | None, float | None]:
+    steady = result["packing"]["steady"]
+    if not steady:
+        return None, None
+    return steady["mean"], steady["error"]
+
+
+def _tau(result: dict, key: str) -> tuple[float | None, float | None]:
+    fit = result.get(key)
+    if not fit or fit.get("alpha") is None:
+        return None, None
+    return fit["alpha"], fit["alpha_error"]
+
+
+def _initial_packings(plan: Plan) -> tuple[float, float, int]:
+    from pseudo.discs import DEFAULT_RADIUS, DiscPile
+
+    width = plan.initial_width
+    grains = int(round(0.82 * width * width / (math.pi * DEFAULT_RADIUS**2)))
+    values = [packing_fraction(DiscPile.deposit(grains=grains, width=width, rng=seed).snapshot())
+              for seed in range(plan.initial_seeds)]
+    return float(np.mean(values)), float(np.std(values, ddof=1) / np.sqrt(len(values))), grains
+
+
+def _figure1(plan: Plan, path: Path) -> tuple[str, str]:
+    """The paper's Fig. 1: a typical avalanche (undisturbed, displaced, removed, replaced)."""
+    from pseudo.discs import DiscPile
+
+    width, grains, warmup = plan.figure1
+    seed = 1
+    pile = DiscPile.deposit(grains=grains, width=width, rng=seed)
+    sizes = [pile.avalanche().grains for _ in range(warmup)]
+    typical = float(np.median([s for s in sizes if s > 0]))
+    extra = 0
+    while True:
+        before = pile.snapshot()
+        event = pile.avalanche()
+        extra += 1
+        if 0.5 * typical <= event.grains <= 1.5 * typical or extra > 500:
+            break
+    after = pile.snapshot()
+    figure = _figure(6.0, 5.5)
+    ax = figure.add_subplot()
+    moved = np.zeros(after.n, dtype=bool)
+    moved[event.moved] = True
+    moved[event.removed] = False
+    radius = after.radius
+    for k in range(after.n):
+        if k == event.removed:
+            continue
+        ax.add_patch(Circle((after.x[k], after.y[k]), radius, fill=bool(moved[k]),
+                            facecolor="tab:blue" if moved[k] else "none",
+                            edgecolor="black" if not moved[k] else "tab:blue", lw=0.5))
+    ax.add_patch(Circle(event.removed_xy, radius, facecolor="black", edgecolor="black",
+                        label="removed"))
+    ax.add_patch(Circle(event.replaced_xy, radius, facecolor="tab:orange", edgecolor="black",
+                        hatch="///", label="replaced"))
+    ax.plot([], [], "o", mfc="none", mec="black", label="undisturbed")
+    ax.plot([], [], "o", color="tab:blue", label="displaced")
+    ax.set_xlim(0, after.width)
+    ax.set_ylim(0, max(after.y.max(), before.y.max()) + 2 * radius)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (cells)")
+    ax.set_ylabel("y (cells)")
+    ax.set_title(f"L = {width}, N = {grains}: {event.grains} grains displaced, "
+                 f"{event.size} moves, lifetime {event.lifetime}")
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.9)
+    _save(figure, path)
+    how = (f"`DiscPile.deposit(grains={grains}, width={width}, rng={seed})`, {warmup} avalanches, "
+           f"then the next avalanche within half of the median size ({extra} more)")
+    return path.name, how
+
+
+def _write_distribution_figure(run_dir: Path, result: dict, path: Path, title: str) -> str:
+    table = _events(run_dir, result)
+    figure = _figure(10.0, 4.0)
+    for index, (column, key, variable) in enumerate((("size", "tau_s", "s"),
+                                                     ("lifetime", "tau_t", "t"))):
+        ax = figure.add_subplot(1, 2, index + 1)
+        values = table[column]
+        values = values[values > 0]
+        fit = _refit(values, result, key)
+        plot_distribution(values, fit=fit, ax=ax, variable=variable, label=title)
+        ax.set_title(f"{title}: D({variable})")
+    return _save(figure, path)
+
+
+def _events(run_dir: Path, result: dict) -> dict[str, np.ndarray]:
+    from comparison.io import read_events
+
+    table = read_events(run_dir / "avalanches.parquet")
+    start = result["packing"]["steady"]["start_event"] if result["packing"]["steady"] else 0
+    return {name: table[name].to_numpy()[start:] for name in ("size", "grains", "lifetime")}
+
+
+def _refit(values: np.ndarray, result: dict, key: str):
+    fit = result.get(key)
+    if not fit or fit.get("xmin") is None or values.size == 0:
+        return None
+    return fit_power_law(values, xmin=fit["xmin"], bootstrap=0)
+
+
+def write_report(out: Path, plan: Plan, *, command: str) -> Path:
+    """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures."""
+    runs = out / "runs"
+    results = {spec.name: analyze_run(runs / spec.name) for spec in plan.runs()}
+    main = plan.main
+    r = {role: results[spec.name] for role, spec in main.items()}
+    initial, initial_error, initial_grains = _initial_packings(plan)
+
+    rows: list[tuple[str, str, str, str, str]] = []
+
+    def row(quantity, paper, paper_error, measured, error, where):
+        rows.append((quantity, f"{paper}" if paper_error is None else f"{paper} +- {paper_error}",
+                     _fmt(measured, error), where,
+                     verdict(measured, error, paper, paper_error or PAPER_EXPONENT_ERROR)))
+
+    def size(role):
+        spec = main[role]
+        return f"L = {spec.width}, N = {spec.grains}, {spec.events} events"
+
+    row("initial packing fraction (discs)", 0.822, 0.005, initial, initial_error,
+        f"L = {plan.initial_width}, N = {initial_grains}, {plan.initial_seeds} deposits")
+    row("initial packing fraction, literature (large systems)", 0.8180, 0.0002, initial,
+        initial_error, f"L = {plan.initial_width}, {plan.initial_seeds} deposits")
+    row("steady packing fraction (discs)", 0.748, 0.005, *_steady(r["discs"]), size("discs"))
+    row("tau_s (discs)", 1.7, None, *_tau(r["discs"], "tau_s"), size("discs"))
+    row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"))
+    lattice_initial = r["lattice-a"]["packing"]["initial"]
+    row("initial density (lattice)", 0.907, 0.005, lattice_initial, None, size("lattice-a"))
+    row("steady density, model A", 0.590, 0.005, *_steady(r["lattice-a"]), size("lattice-a"))
+    row("steady density, model B", 0.618, 0.005, *_steady(r["lattice-b"]), size("lattice-b"))
+    row("tau_s, model A", 1.48, None, *_tau(r["lattice-a"], "tau_s"), size("lattice-a"))
+    row("tau_t, model A", 1.99, None, *_tau(r["lattice-a"], "tau_t"), size("lattice-a"))
+    row("tau_s, model B", 1.34, None, *_tau(r["lattice-b"], "tau_s"), size("lattice-b"))
+    row("tau_t, model B", 1.50, None, *_tau(r["lattice-b"], "tau_t"), size("lattice-b"))
+
+    # The reference against the disc engine with walls at the same L and N.
+    ref, walls = r["reference"], r["discs-walls-reference-size"]
+    reference_rows = []
+    for label, get in (("poured / deposited packing fraction",
+                        lambda x: (x["packing"]["initial"], None)),
+                       ("steady packing fraction", _steady),
+                       ("tau_s", lambda x: _tau(x, "tau_s")),
+                       ("tau_t", lambda x: _tau(x, "tau_t"))):
+        reference_rows.append((label, _fmt(*get(ref)), _fmt(*get(walls))))
+
+    figures: dict[str, str] = {}
+    figures["fig1"], fig1_how = _figure1(plan, out / "fig1-avalanche.png")
+    figures["fig2"] = _write_distribution_figure(runs / main["discs"].name, r["discs"],
+                                                 out / "fig2-distributions-discs.png",
+                                                 "discs")
+    figures["fig2-lattice"] = _lattice_distributions(runs, main, r,
+                                                     out / "fig2-distributions-lattice.png")
+    figure = _figure(6.5, 6.5)
+    plot_arches(last_snapshot(runs / main["lattice-a"].name), ax=figure.add_subplot())
+    figures["fig4"] = _save(figure, out / "fig4-lattice-a-arches.png")
+    figure = _figure(7.0, 6.0)
+    plot_arches(last_snapshot(runs / main["discs"].name), ax=figure.add_subplot())
+    figures["arches-discs"] = _save(figure, out / "arches-discs-steady.png")
+    figures["packing"] = _packing_figure(runs, main, r, out / "packing-series.png")
+    figures["arch-sizes"] = _arch_size_figure(runs, main, out / "arch-sizes.png")
+    figures["collapse"], collapse_text = _collapse_figure(runs, plan, results,
+                                                          out / "fss-collapse.png")
+    choices_rows, figures["choices"] = _choices(runs, plan, results, out / "dynamics-choices.png")
+
+    lines = [
+        "# Validation report: internal avalanches (Manna and Khakhar 1998)",
+        "",
+        f"Produced by `{command}` with internal-avalanches {__version__} on {today()} "
+        f"({os.cpu_count()} cores, Python {platform.python_version()}), plan `{plan.label}`.",
+        "Every number below is read from the runs listed under *Provenance*; each run is "
+        "reproduced by the command printed beside it.",
+        "",
+        "Verdict: *agrees* when the measured value lies within two combined standard errors "
+        "of the paper's (the paper's +- 0.005 on densities; +- 0.05 assumed on exponents, "
+        "which it quotes as 'approximately').",
+        "",
+        "## Summary",
+        "",
+        "| quantity | paper | measured | system | verdict |",
+        "|---|---|---|---|---|",
+        *[f"| {q} | {p} | {m} | {w} | {v} |" for q, p, m, w, v in rows],
+        "",
+        "### Rigid-body reference beside the disc engine with walls (same L and N)",
+        "",
+        f"Reference: L = {main['reference'].width}, N = {main['reference'].grains}, "
+        f"{main['reference'].events} events; disc engine with walls: "
+        f"{main['discs-walls-reference-size'].events} events.",
+        "",
+        "| quantity | reference (pymunk) | disc pseudo-dynamics, walls |",
+        "|---|---|---|",
+        *[f"| {q} | {a} | {b} |" for q, a, b in reference_rows],
+        "",
+        "## Figures",
+        "",
+        "### Fig. 1 of the paper: a typical avalanche",
+        "",
+        f"![a typical avalanche]({figures['fig1']})",
+        "",
+        f"Open circles: undisturbed grains; blue: displaced; black: the removed grain (at the "
+        f"floor); hatched orange: where it was re-deposited.  Made from {fig1_how}.",
+        "",
+        "### Fig. 2 of the paper: avalanche size and lifetime distributions",
+        "",
+        f"![D(s) and D(t), discs]({figures['fig2']})",
+        "",
+        f"![D(s) and D(t), lattice A and B]({figures['fig2-lattice']})",
+        "",
+        "Log-binned distributions of the steady-state events with the fitted power law "
+        "(discrete maximum likelihood, lower cutoff by the Kolmogorov-Smirnov distance).",
+        "",
+        "### Fig. 4 of the paper: a steady configuration of model A, arches highlighted",
+        "",
+        f"![model A arches]({figures['fig4']})",
+        "",
+        f"![disc arches]({figures['arches-discs']})",
+        "",
+        "### Packing fraction against avalanches per grain",
+        "",
+        f"![packing fraction series]({figures['packing']})",
+        "",
+        "### Arch size distributions",
+        "",
+        f"![arch sizes]({figures['arch-sizes']})",
+        "",
+        "### Finite-size scaling",
+        "",
+        f"![collapse]({figures['collapse']})",
+        "",
+        collapse_text,
+        "",
+        "## Dynamics choices (disc engine, one choice at a time, same L, N, events, seed)",
+        "",
+        "| choice | value | steady packing fraction | tau_s | tau_t |",
+        "|---|---|---|---|---|",
+        *[f"| {c} | {v} | {p} | {s} | {t} |" for c, v, p, s, t in choices_rows],
+        "",
+        f"![dynamics choices]({figures['choices']})",
+        "",
+        "## Where the code differs from the paper",
+        "",
+        *_differences(rows),
+        "",
+        "## Provenance",
+        "",
+        "| run | command | seed | events |",
+        "|---|---|---|---|",
+        *[f"| {spec.name} | `{spec.command(out)}` | {spec.seed} | {spec.events} |"
+          for spec in plan.runs()],
+        "",
+        f"Initial packing fraction: `DiscPile.deposit(grains={initial_grains}, "
+        f"width={plan.initial_width}, rng=seed)` for seeds 0 to {plan.initial_seeds - 1}.",
+        "Figures and tables: the command at the top, which reuses these runs.",
+        "",
+    ]
+    (out / "report.md").write_text("\n".join(lines))
+    return out / "report.md"
+
+
+def _differences(rows) -> list[str]:
+    lines = []
+    for quantity, paper, measured, where, result in rows:
+        if result.startswith("differs"):
+            lines.append(f"- **{quantity}**: paper {paper}, measured {measured} ({where}); "
+                         f"{result}.")
+    if not lines:
+        return ["Every quantity agrees within the verdict rule."]
+    lines += [
+        "",
+        "What moves these numbers is recorded in the *Dynamics choices* table above "
+        "(delta, update order, boundary, definition of size) and in the closing notes of the "
+        "engine issues (band of the packing fraction, floor layer, system size).  For the "
+        "disc engine the exact-geometry pseudo-dynamics propagates every displacement, "
+        "however small, to the grains resting on the grain that moved, so most avalanches "
+        "reach the surface: the size distribution is a peak at the system's scale plus "
+        "a small-avalanche part, not the single power law of the paper's Fig. 2, and the "
+        "fitted tail exponent describes that peak.",
+    ]
+    return lines
+
+
+def _lattice_distributions(runs: Path, main: dict, r: dict, path: Path) -> str:
+    figure = _figure(10.0, 4.0)
+    for index, (column, key, variable) in enumerate((("size", "tau_s", "s"),
+                                                     ("lifetime", "tau_t", "t"))):
+        ax = figure.add_subplot(1, 2, index + 1)
+        for role in ("lattice-a", "lattice-b"):
+            values = _events(runs / main[role].name, r[role])[column]
+            values = values[values > 0]
+            if values.size:
+                plot_distribution(values, fit=_refit(values, r[role], key), ax=ax,
+                                  variable=variable, label=f"model {role[-1].upper()}")
+        ax.set_title(f"lattice A and B: D({variable})")
+    return _save(figure, path)
+
+
+def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
+    from comparison.plateau import SteadyState
+
+    figure = _figure(7.0, 4.5)
+    ax = figure.add_subplot()
+    for role in ("discs", "discs-walls", "lattice-a", "lattice-b", "reference"):
+        series = load_series(runs / main[role].name)
+        steady = r[role]["packing"]["steady"]
+        state = SteadyState(**steady) if steady else None
+        plot_packing_series(series, main[role].grains, steady=state, ax=ax,
+                            label=f"{role} (L = {main[role].width})")
+    ax.set_ylabel("packing fraction (discs) / density (lattice)")
+    ax.legend(fontsize=7)
+    return _save(figure, path)
+
+
+def _arch_size_figure(runs: Path, main: dict, path: Path) -> str:
+    figure = _figure(6.0, 4.5)
+    ax = figure.add_subplot()
+    for role in ("discs", "lattice-a", "reference"):
+        stats = arch_statistics(last_snapshot(runs / main[role].name))
+        if stats.n_arches:
+            values = np.asarray(stats.size_values)
+            counts = np.asarray(stats.size_counts, dtype=float)
+            ax.plot(values, counts / counts.sum(), "o-",
+                    label=f"{role}: {stats.fraction_in_arches:.0%} of grains in arches")
+    first = arch_statistics(first_snapshot(runs / main["discs"].name))
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("arch size (grains)")
+    ax.set_ylabel("fraction of arches")
+    ax.set_title(f"steady states (disc deposit: {first.n_arches} arches)")
+    ax.legend(fontsize=7)
+    return _save(figure, path)
+
+
+def _collapse_figure(runs: Path, plan: Plan, results: dict, path: Path) -> tuple[str, str]:
+    from comparison.scaling import collapse, moment_analysis
+
+    widths, samples = [], []
+    for spec in plan.scaling:
+        table = _events(runs / spec.name, results[spec.name])["size"]
+        widths.append(spec.width)
+        samples.append(table[table > 0])
+    figure = _figure(6.0, 4.5)
+    ax = figure.add_subplot()
+    try:
+        moments = moment_analysis(widths, samples)
+        tau, dimension = moments.tau, moments.D
+        text = (f"Moment analysis of model A at L = {', '.join(map(str, widths))}: "
+                f"D = {_fmt(moments.D, moments.D_error)}, tau_s = "
+                f"{_fmt(moments.tau, moments.tau_error)}; direct fits at the same sizes: "
+                + ", ".join(f"L = {s.width}: {_fmt(*_tau(results[s.name], 'tau_s'))}"
+                            for s in plan.scaling) + ".")
+    except ValueError as error:
+        tau, dimension = 1.5, 2.0
+        text = f"Moment analysis failed ({error}); the collapse uses tau = 1.5, D = 2."
+    plot_collapse(collapse(widths, samples, tau=tau, D=dimension), ax=ax, tau=tau, D=dimension)
+    ax.set_title("model A: D(s, L) s^tau against s / L^D")
+    return _save(figure, path), text
+
+
+def _choices(runs: Path, plan: Plan, results: dict, path: Path):
+    rows = []
+    labels, phis, phi_errors, taus, tau_errors = [], [], [], [], []
+    for choice, value, spec in plan.choices:
+        result = results[spec.name]
+        phi, phi_error = _steady(result)
+        tau_s, tau_s_error = _tau(result, "tau_s")
+        rows.append((choice, value, _fmt(phi, phi_error), _fmt(tau_s, tau_s_error),
+                     _fmt(*_tau(result, "tau_t"))))
+        labels.append(f"{choice}: {value}")
+        phis.append(phi if phi is not None else np.nan)
+        phi_errors.append(phi_error or 0.0)
+        taus.append(tau_s if tau_s is not None else np.nan)
+        tau_errors.append(tau_s_error or 0.0)
+    # Size defined as distinct grains instead of moves, on the default run.
+    base = plan.main["discs"]
+    grains = _events(runs / base.name, results[base.name])["grains"]
+    grains = grains[grains > 0]
+    fit = fit_power_law(grains, bootstrap=0) if grains.size > 10 else None
+    rows.append(("size definition", "moves (default)", "same run",
+                 _fmt(*_tau(results[base.name], "tau_s")), "-"))
+    rows.append(("size definition", "distinct grains", "same run",
+                 _fmt(fit.alpha, fit.alpha_error) if fit else "n/a", "-"))
+    figure = _figure(9.0, 4.0)
+    positions = np.arange(len(labels))
+    ax = figure.add_subplot(1, 2, 1)
+    ax.errorbar(phis, positions, xerr=phi_errors, fmt="o")
+    ax.axvline(0.748, color="grey", ls="--", label="paper 0.748")
+    ax.set_yticks(positions, labels, fontsize=7)
+    ax.set_xlabel("steady packing fraction")
+    ax.legend(fontsize=7)
+    ax = figure.add_subplot(1, 2, 2)
+    ax.errorbar(taus, positions, xerr=tau_errors, fmt="o")
+    ax.axvline(1.7, color="grey", ls="--", label="paper 1.7")
+    ax.set_yticks(positions, [])
+    ax.set_xlabel("tau_s (moves)")
+    ax.legend(fontsize=7)
+    return rows, _save(figure, path)

@@ -1,0 +1,238 @@
+"""``avalanches validate``: run every engine, measure, and write the validation report.
+
+The report (``report.md`` beside its PNG figures) sets each of the paper's
+numbers beside the value this code measures, with its error, the system size,
+the number of events and a verdict.  Runs are kept under ``OUT/runs/NAME`` and
+reused when their parameters match (a second ``validate`` only redoes what
+changed; an interrupted one resumes from the checkpoints).
+
+Verdict rule: a measured value *agrees* with the paper when it lies within two
+combined standard errors, ``|m - p| <= 2 sqrt(sigma_m^2 + sigma_p^2)``.  The
+paper quotes its packing fractions with +- 0.005 and its exponents as
+"approximately"; for the exponents sigma_p = 0.05 (half a unit of the last
+digit printed) is assumed.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import shutil
+import sys
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from comparison import __version__
+from comparison.io import read_events, read_json, read_snapshot, write_json
+
+__all__ = ["PLANS", "Plan", "RunSpec", "validate"]
+
+PAPER_EXPONENT_ERROR = 0.05
+MARKER = "validation.json"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the validation: a name and everything ``comparison.run`` needs."""
+
+    name: str
+    engine: str
+    width: int
+    grains: int
+    events: int
+    seed: int
+    options: dict[str, Any] = field(default_factory=dict)
+    snapshot_every: int | None = None
+
+    def command(self, root: Path) -> str:
+        parts = [f"avalanches run --engine {self.engine} --width {self.width}",
+                 f"--grains {self.grains} --events {self.events} --seed {self.seed}"]
+        parts += [f"--{k.replace('_', '-')} {v}" for k, v in sorted(self.options.items())]
+        if self.snapshot_every:
+            parts.append(f"--snapshot-every {self.snapshot_every}")
+        parts.append(f"--out {root / 'runs' / self.name}")
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The runs of one validation, by role."""
+
+    label: str
+    main: dict[str, RunSpec]              # role -> run (discs, walls, lattice A/B, reference)
+    choices: list[tuple[str, str, RunSpec]]  # (choice, value, run) for the dynamics table
+    scaling: list[RunSpec]                # one engine at several widths
+    initial_width: int = 80
+    initial_seeds: int = 10
+    figure1: tuple[int, int, int] = (30, 340, 200)  # width, grains, avalanches before the picture
+
+    def runs(self) -> list[RunSpec]:
+        unique: dict[str, RunSpec] = {}
+        for spec in [*self.main.values(), *(c[2] for c in self.choices), *self.scaling]:
+            unique[spec.name] = spec
+        return list(unique.values())
+
+
+def _disc(name, width, grains, events, seed=1, **options) -> RunSpec:
+    return RunSpec(name, "pseudo", width, grains, events, seed, options, events // 3)
+
+
+def _lattice(name, model, width, events, seed=1) -> RunSpec:
+    grains = int(0.9 * width * width)
+    return RunSpec(name, f"lattice-{model}", width, grains, events, seed, {}, events // 3)
+
+
+def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
+          reference: tuple[int, int, int], scaling_widths: tuple[int, ...],
+          scaling_events: int) -> Plan:
+    width, grains, events = disc
+    base = _disc("discs", width, grains, events)
+    walls = _disc("discs-walls", width, grains, events, boundary="walls")
+    ref_width, ref_grains, ref_events = reference
+    main = {
+        "discs": base,
+        "discs-walls": walls,
+        "lattice-a": _lattice("lattice-a", "a", *lattice),
+        "lattice-b": _lattice("lattice-b", "b", *lattice),
+        "reference": RunSpec("reference", "reference", ref_width, ref_grains, ref_events, 1, {},
+                             ref_events),
+        "discs-walls-reference-size": _disc("discs-walls-small", ref_width, ref_grains,
+                                            max(ref_events, 300), boundary="walls"),
+    }
+    choices = [
+        ("delta", "0.05", _disc("discs-delta-0.05", width, grains, events, delta=0.05)),
+        ("delta", "0.1 (default)", base),
+        ("delta", "0.2", _disc("discs-delta-0.2", width, grains, events, delta=0.2)),
+        ("update order", "random (default)", base),
+        ("update order", "sweep", _disc("discs-sweep", width, grains, events,
+                                        update_order="sweep")),
+        ("boundary", "periodic (default)", base),
+        ("boundary", "walls", walls),
+    ]
+    scaling = [_lattice(f"lattice-a-L{w}", "a", w, scaling_events) for w in scaling_widths]
+    return Plan(label, main, choices, scaling)
+
+
+#: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
+#: checked-in report comes from (see its header for the exact command).
+PLANS: dict[str, Callable[[], Plan]] = {
+    "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
+                           3000),
+    "full": lambda: _plan("full", (50, 1600, 8000), (64, 30000), (14, 120, 150),
+                          (32, 48, 64, 96), 20000),
+}
+
+
+def _run_one(spec: RunSpec, root: str, progress: bool | None) -> str:
+    from comparison.driver import run
+
+    out = Path(root) / "runs" / spec.name
+    request = {"engine": spec.engine, "width": spec.width, "grains": spec.grains,
+               "events": spec.events, "seed": spec.seed, "snapshot_every": spec.snapshot_every,
+               "options": dict(sorted(spec.options.items()))}
+    if (out / "run.json").is_file():
+        if read_json(out / "run.json")["request"] == request:
+            run(out=out, resume=True, progress=progress, engine=spec.engine, width=spec.width,
+                grains=spec.grains, events=spec.events, seed=spec.seed,
+                snapshot_every=spec.snapshot_every, **spec.options)
+            return spec.name
+        shutil.rmtree(out)  # a cached run with other parameters: ours to redo
+    run(out=out, progress=progress, engine=spec.engine, width=spec.width, grains=spec.grains,
+        events=spec.events, seed=spec.seed, snapshot_every=spec.snapshot_every, **spec.options)
+    return spec.name
+
+
+def _check_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
+        raise ValueError(f"{out} holds something other than a validation report; "
+                         "choose an empty or new folder")
+
+
+def validate(out: str | Path = "reports/validation", *, quick: bool = False, jobs: int = 1,
+             plan: Plan | None = None, progress: bool | None = None) -> Path:
+    """Run the plan, analyse every run, write ``report.md`` and its figures into ``out``.
+
+    Parameters
+    ----------
+    out : path
+        Output folder: new, empty, or a previous validation's (its runs are reused).
+    quick : bool
+        The small plan (a few minutes on 2 cores) instead of the full one.
+    jobs : int
+        Runs executed at once (processes).
+    plan : Plan, optional
+        Override the plan (tests use a tiny one).
+    progress : bool, optional
+        Progress bars for the runs (default: when standard error is a terminal).
+    """
+    out = Path(out)
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    _check_out(out)
+    plan = plan or PLANS["quick" if quick else "full"]()
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / MARKER, {"plan": plan.label, "package_version": __version__,
+                              "runs": [asdict(s) for s in plan.runs()]})
+    specs = plan.runs()
+    _say(f"validate ({plan.label}): {len(specs)} runs into {out / 'runs'}")
+    if jobs == 1:
+        for index, spec in enumerate(specs, 1):
+            _say(f"[{index}/{len(specs)}] {spec.name}: {spec.engine} L={spec.width} "
+                 f"N={spec.grains}, {spec.events} events")
+            _run_one(spec, str(out), progress)
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            futures = [pool.submit(_run_one, spec, str(out), False) for spec in specs]
+            for index, future in enumerate(futures, 1):
+                _say(f"[{index}/{len(specs)}] {future.result()} done")
+    _say("measuring and drawing the report")
+    from comparison.report import write_report
+
+    write_report(out, plan, command=_validate_command(out, plan.label))
+    _say(f"report: {out / 'report.md'}")
+    return out / "report.md"
+
+
+def _validate_command(out: Path, label: str) -> str:
+    return f"avalanches validate{' --quick' if label == 'quick' else ''} --out {out}"
+
+
+def _say(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def verdict(measured: float | None, error: float | None, paper: float,
+            paper_error: float) -> str:
+    """``agrees`` within two combined standard errors, else by how much it differs."""
+    if measured is None or not math.isfinite(measured):
+        return "not measured"
+    error = error if error is not None and math.isfinite(error) else 0.0
+    combined = math.hypot(error, paper_error)
+    difference = measured - paper
+    if abs(difference) <= 2 * combined:
+        return "agrees"
+    sigmas = abs(difference) / combined if combined > 0 else math.inf
+    return f"differs by {difference:+.3g} ({sigmas:.1f} sigma)"
+
+
+def load_series(run_dir: Path) -> np.ndarray:
+    return read_events(run_dir / "avalanches.parquet")["packing_fraction"].to_numpy()
+
+
+def last_snapshot(run_dir: Path):
+    return read_snapshot(sorted((run_dir / "snapshots").glob("event-*.npz"))[-1])
+
+
+def first_snapshot(run_dir: Path):
+    return read_snapshot(sorted((run_dir / "snapshots").glob("event-*.npz"))[0])
+
+
+def today() -> str:
+    return _dt.date.today().isoformat()

@@ -1,0 +1,73 @@
+"""The validation report on a tiny plan: every section, every figure, numbers from runs."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from comparison.analyze import analyze_run
+from comparison.cli import main
+from comparison.validate import _plan, validate
+
+SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
+            "### Packing fraction against avalanches per grain", "### Arch size distributions",
+            "### Finite-size scaling", "## Dynamics choices", "## Where the code differs",
+            "## Provenance"]
+
+QUANTITIES = ["initial packing fraction (discs)", "steady packing fraction (discs)",
+              "tau_s (discs)", "tau_t (discs)", "initial density (lattice)",
+              "steady density, model A", "steady density, model B", "tau_s, model A",
+              "tau_t, model A", "tau_s, model B", "tau_t, model B"]
+
+
+@pytest.fixture(scope="module")
+def tiny_report(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validation")
+    plan = _plan("tiny", (12, 150, 120), (10, 250), (8, 24, 4), (8, 10), 250)
+    validate(out, plan=plan, progress=False)
+    return out, plan
+
+
+def test_report_has_every_section_and_non_empty_figures(tiny_report):
+    out, _ = tiny_report
+    text = (out / "report.md").read_text()
+    for section in SECTIONS:
+        assert section in text
+    figures = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", text)
+    assert len(figures) >= 9
+    for name in figures:
+        assert (out / name).stat().st_size > 5_000, f"{name} looks empty"
+
+
+def test_summary_table_is_complete_and_its_numbers_come_from_the_runs(tiny_report):
+    out, plan = tiny_report
+    text = (out / "report.md").read_text()
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[1:-1]]
+            for line in text.splitlines() if line.startswith("| ") and "|" in line[2:]}
+    for quantity in QUANTITIES:
+        assert quantity in rows, quantity
+        assert rows[quantity][4], f"no verdict for {quantity}"
+    steady = analyze_run(out / "runs" / plan.main["discs"].name)["packing"]["steady"]
+    assert rows["steady packing fraction (discs)"][2].startswith(f"{steady['mean']:.3f}")
+    lattice = analyze_run(out / "runs" / plan.main["lattice-b"].name)
+    assert rows["tau_s, model B"][2].startswith(f"{lattice['tau_s']['alpha']:.3f}")
+
+
+def test_second_validate_reuses_the_runs(tiny_report):
+    out, plan = tiny_report
+    table = out / "runs" / plan.main["discs"].name / "avalanches.parquet"
+    stamp = table.stat().st_mtime_ns
+    validate(out, plan=plan, progress=False)
+    assert table.stat().st_mtime_ns == stamp
+
+
+def test_validate_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("mine")
+    assert main(["validate", "--quick", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "something other" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
+    assert main(["validate", "--quick", "--jobs", "0", "--out", str(tmp_path / "new")]) == 2
+    assert not (tmp_path / "new").exists()
+    assert main(["validate", "--fast"]) == 2
