@@ -13,7 +13,11 @@ import importlib
 import os
 import platform
 
-BENCHMARK_MODULES = ("comparison.bench_discs",)
+BENCHMARK_MODULES = (
+    "comparison.bench_discs",
+    "comparison.bench_lattice",
+    "comparison.bench_analysis",
+)
 
 
 def run_benchmarks(quick: bool = False) -> dict:

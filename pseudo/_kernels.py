@@ -27,7 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
-from pseudo._random import next_u64, uniform01
+from pseudo._random import counter_uniform01, next_u64
 
 FLOOR = -1
 WALL = -2
@@ -572,9 +572,7 @@ def _random_key(step_seed, n):
     drawn without touching the discs that do not matter (counter-based: splitmix64
     of ``step_seed + (n + 1) * golden``).
     """
-    state = np.empty(1, dtype=np.uint64)
-    state[0] = step_seed + np.uint64(n + 1) * _KEY_MIX
-    return uniform01(state)
+    return counter_uniform01(step_seed + np.uint64(n + 1) * _KEY_MIX)
 
 
 @njit(cache=True)

@@ -33,13 +33,24 @@ def new_state(seed: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def next_u64(state):
-    """Advance ``state`` and return 64 random bits."""
-    state[0] += _GOLDEN
-    z = state[0]
+def mix64(z):
+    """The splitmix64 output function: 64 well-mixed bits from a 64-bit counter."""
     z = (z ^ (z >> _S30)) * _MIX1
     z = (z ^ (z >> _S27)) * _MIX2
     return z ^ (z >> _S31)
+
+
+@njit(cache=True)
+def next_u64(state):
+    """Advance ``state`` and return 64 random bits."""
+    state[0] += _GOLDEN
+    return mix64(state[0])
+
+
+@njit(cache=True)
+def counter_uniform01(key):
+    """A float64 uniform on [0, 1) from the counter ``key`` (no state; same key, same value)."""
+    return float(mix64(key) >> _S11) * _TWO_POW_M53
 
 
 @njit(cache=True)
