@@ -50,12 +50,15 @@ def _add_engine_options(parser: argparse.ArgumentParser) -> None:
                         help="pseudo-dynamics step length delta in cells")
     parser.add_argument("--update-order", default=None,
                         help="order of updates within a time step (e.g. random, sweep)")
+    parser.add_argument("--support-gap", type=float, default=None,
+                        help="largest gap (cells) at which a disc still supports another "
+                             "during avalanches (disc engine; default exact contact)")
     parser.add_argument("--friction", type=float, default=None,
                         help="Coulomb friction coefficient (reference engine)")
 
 
 def _engine_options(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("boundary", "radius", "delta", "update_order", "friction")
+    names = ("boundary", "radius", "delta", "update_order", "support_gap", "friction")
     return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
 

@@ -97,10 +97,11 @@ def neighbour_column(col, offset, width, periodic):
 
 
 @njit(cache=True)
-def find_supports(n, xn, yn, x, y, cell, radius, width, periodic):
+def find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap=CONTACT_TOL):
     """The left and right supports of disc ``n`` placed at ``(xn, yn)``.
 
-    A *support* is a disc in contact (centre distance at most ``2R + CONTACT_TOL``)
+    A *support* is a disc in contact (centre distance at most ``2R + support_gap``,
+    by default ``CONTACT_TOL``, i.e. exact contact up to rounding)
     whose centre lies strictly below the centre of ``n``.  It is on the left when
     its centre is at or left of ``xn`` and on the right otherwise; where a side has
     several, the one nearest the vertical (smallest horizontal offset) is the
@@ -118,7 +119,7 @@ def find_supports(n, xn, yn, x, y, cell, radius, width, periodic):
     """
     if yn <= radius + CONTACT_TOL:
         return FLOOR, FLOOR
-    reach = 2.0 * radius + CONTACT_TOL
+    reach = 2.0 * radius + support_gap
     reach2 = reach * reach
     col = cell_column(xn, width)
     row = int(math.floor(yn))
@@ -487,7 +488,7 @@ def deposit_many(first, x_release, top, x, y, cell, support_left, support_right,
 
 
 @njit(cache=True)
-def try_move(n, x, y, cell, radius, width, periodic, delta):
+def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL):
     """One pseudo-dynamics update of disc ``n`` (Manna and Khakhar 1998).
 
     With ``n_L``, ``n_R`` its supports (:func:`find_supports`):
@@ -501,7 +502,7 @@ def try_move(n, x, y, cell, radius, width, periodic, delta):
     """
     xn = x[n]
     yn = y[n]
-    left, right = find_supports(n, xn, yn, x, y, cell, radius, width, periodic)
+    left, right = find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap)
     if left == FLOOR:
         return False, xn, yn
     left_disc = left >= 0
@@ -526,14 +527,15 @@ def try_move(n, x, y, cell, radius, width, periodic, delta):
 
 
 @njit(cache=True)
-def list_contacts(xc, yc, x, y, cell, radius, width, periodic, out, count):
+def list_contacts(xc, yc, x, y, cell, radius, width, periodic, out, count,
+                  gap=AGENDA_TOL):
     """Append to ``out`` every disc touching a disc placed at ``(xc, yc)``.
 
     Only contacts can feel a move: a disc's supports and the discs that block its
     roll all touch it, and a disc at rest is not disturbed by discs it does not touch.
-    "Touching" here means a gap below ``AGENDA_TOL``.
+    "Touching" here means a gap below ``gap`` (``AGENDA_TOL`` by default).
     """
-    reach = 2.0 * radius + AGENDA_TOL
+    reach = 2.0 * radius + gap
     reach2 = reach * reach
     col = cell_column(xc, width)
     row = int(math.floor(yc))
@@ -623,7 +625,7 @@ def _heap_pop(keys, items, size):
 
 @njit(cache=True)
 def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng_state,
-          mark, token, moved_once, moved_list):
+          mark, token, moved_once, moved_list, support_gap=CONTACT_TOL):
     """Relax the pile after the disc at ``(hole_x, hole_y)`` was taken away.
 
     Time proceeds in steps.  Within a step every disc is examined once, against
@@ -659,8 +661,9 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     heap_items = np.empty(n_grains, dtype=np.int64)
     token += 1
     avalanche_token = token
+    agenda_gap = AGENDA_TOL + support_gap
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
-                               following, 0)
+                               following, 0, agenda_gap)
     size = 0
     lifetime = 0
     distinct = 0
@@ -682,7 +685,8 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         while heap_size > 0:
             key, n, heap_size = _heap_pop(heap_keys, heap_items, heap_size)
             mark[n] = examined
-            moved, x_new, y_new = try_move(n, x, y, cell, radius, width, periodic, delta)
+            moved, x_new, y_new = try_move(n, x, y, cell, radius, width, periodic, delta,
+                                           support_gap)
             if not moved:
                 continue
             x_old = x[n]
@@ -700,9 +704,9 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             following[next_count] = n
             next_count += 1
             count = list_contacts(x_old, y_old, x, y, cell, radius, width, periodic,
-                                  contacts, 0)
+                                  contacts, 0, agenda_gap)
             count = list_contacts(x_new, y_new, x, y, cell, radius, width, periodic,
-                                  contacts, count)
+                                  contacts, count, agenda_gap)
             for i in range(count):
                 k = contacts[i]
                 if mark[k] == in_agenda or mark[k] == in_next:
@@ -724,10 +728,12 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
 
 
 @njit(cache=True)
-def all_supports(x, y, cell, radius, width, periodic, support_left, support_right):
+def all_supports(x, y, cell, radius, width, periodic, support_left, support_right,
+                 support_gap=CONTACT_TOL):
     """:func:`find_supports` for every disc, into the two output arrays."""
     for n in range(x.shape[0]):
-        left, right = find_supports(n, x[n], y[n], x, y, cell, radius, width, periodic)
+        left, right = find_supports(n, x[n], y[n], x, y, cell, radius, width, periodic,
+                                    support_gap)
         support_left[n] = left
         support_right[n] = right
 
@@ -756,12 +762,12 @@ def build_grid(x, y, cell):
 
 
 @njit(cache=True)
-def movable_grains(x, y, cell, radius, width, periodic, delta):
+def movable_grains(x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL):
     """Indices of the discs that :func:`try_move` would move now (empty at rest)."""
     out = np.empty(x.shape[0], dtype=np.int64)
     count = 0
     for n in range(x.shape[0]):
-        moved, _, _ = try_move(n, x, y, cell, radius, width, periodic, delta)
+        moved, _, _ = try_move(n, x, y, cell, radius, width, periodic, delta, support_gap)
         if moved:
             out[count] = n
             count += 1

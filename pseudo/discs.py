@@ -105,6 +105,13 @@ class DiscParameters:
         Fall step, and roll arc ``2R theta``, per time step: ``0 < delta <= 2 - 2R``.
     update_order : {"random", "sweep"}
         Order in which the candidates of a time step are examined.
+    support_gap : float
+        Largest gap (cells) at which a disc below still counts as a support during
+        avalanches.  The default, 1e-9, is exact contact up to rounding: every
+        displacement of a support, however small, sets the discs it carries moving.
+        A finite gap (say 1e-3 to 1e-2 of a diameter) lets displacements smaller
+        than it die out, as contact detection with a finite tolerance does; it is a
+        dynamics choice to compare, not a correction.  At most 0.1 cells.
     """
 
     grains: int
@@ -113,6 +120,7 @@ class DiscParameters:
     boundary: str = "periodic"
     delta: float = DEFAULT_DELTA
     update_order: str = "random"
+    support_gap: float = _kernels.CONTACT_TOL
 
     def __post_init__(self) -> None:
         _check_integer(self.grains, "grains", 1)
@@ -144,6 +152,11 @@ class DiscParameters:
                 f"update_order must be one of {', '.join(UPDATE_ORDERS)}; "
                 f"got {self.update_order!r}"
             )
+        support_gap = float(self.support_gap)
+        if not (_kernels.CONTACT_TOL <= support_gap <= 0.1):
+            raise ValueError(f"support_gap must lie in [{_kernels.CONTACT_TOL:g}, 0.1] cells; "
+                             f"got {self.support_gap}")
+        object.__setattr__(self, "support_gap", support_gap)
         object.__setattr__(self, "grains", int(self.grains))
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "radius", radius)
@@ -274,6 +287,7 @@ class DiscPile:
     def deposit(cls, *, grains: int, width: int, rng: Any = None,
                 radius: float = DEFAULT_RADIUS, boundary: str = "periodic",
                 delta: float = DEFAULT_DELTA, update_order: str = "random",
+                support_gap: float = _kernels.CONTACT_TOL,
                 max_height: float | None = None) -> DiscPile:
         """Build the initial packing by random ballistic deposition with restructuring.
 
@@ -291,7 +305,8 @@ class DiscPile:
             it even at the densest packing, or if the deposit ends above it.
         """
         params = DiscParameters(grains=grains, width=width, radius=radius, boundary=boundary,
-                                delta=delta, update_order=update_order)
+                                delta=delta, update_order=update_order,
+                                support_gap=support_gap)
         if max_height is not None:
             max_height = float(max_height)
             capacity = _HEXAGONAL_FRACTION * params.width * max_height / (math.pi * radius**2)
@@ -376,7 +391,7 @@ class DiscPile:
         left = np.empty(p.grains, dtype=np.int64)
         right = np.empty(p.grains, dtype=np.int64)
         _kernels.all_supports(self._x, self._y, self._cell, p.radius, p.width, p.periodic,
-                              left, right)
+                              left, right, p.support_gap)
         return left, right
 
     def deposition_supports(self) -> tuple[np.ndarray, np.ndarray]:
@@ -413,7 +428,7 @@ class DiscPile:
         status, size, lifetime, distinct, self._token = _kernels.relax(
             hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
             p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
-            self._token, self._moved_once, self._moved_list,
+            self._token, self._moved_once, self._moved_list, p.support_gap,
         )
         _raise_for_status(status, "avalanche")
         moved = np.sort(self._moved_list[:distinct])

@@ -19,17 +19,18 @@ OVERLAP = 1e-9 * 2 * (1 / np.sqrt(2))
 def _movable(pile: DiscPile) -> np.ndarray:
     p = pile.params
     return _kernels.movable_grains(pile._x, pile._y, pile._cell, p.radius, p.width,
-                                   p.periodic, p.delta)
+                                   p.periodic, p.delta, p.support_gap)
 
 
-@pytest.mark.parametrize(("boundary", "order", "delta"), [
-    ("periodic", "random", 0.1), ("walls", "random", 0.1), ("periodic", "sweep", 0.1),
-    ("periodic", "random", 0.4),
+@pytest.mark.parametrize(("boundary", "order", "delta", "gap"), [
+    ("periodic", "random", 0.1, 1e-9), ("walls", "random", 0.1, 1e-9),
+    ("periodic", "sweep", 0.1, 1e-9), ("periodic", "random", 0.4, 1e-9),
+    ("periodic", "random", 0.1, 0.01),
 ])
 @pytest.mark.parametrize("seed", [1, 2, 3])
-def test_invariants_after_every_event(boundary, order, delta, seed):
+def test_invariants_after_every_event(boundary, order, delta, gap, seed):
     pile = DiscPile.deposit(grains=220, width=14, rng=seed, boundary=boundary,
-                            update_order=order, delta=delta)
+                            update_order=order, delta=delta, support_gap=gap)
     radius = pile.params.radius
     for _ in range(25):
         before = pile.snapshot()
@@ -54,8 +55,8 @@ def test_invariants_after_every_event(boundary, order, delta, seed):
             dx = after.x[k] - after.x[discs]
             if after.periodic:
                 dx = (dx + 0.5 * after.width) % after.width - 0.5 * after.width
-            np.testing.assert_allclose(np.hypot(dx, after.y[k] - after.y[discs]),
-                                       2 * radius, atol=1e-9)
+            gaps = np.hypot(dx, after.y[k] - after.y[discs]) - 2 * radius
+            assert np.all(gaps > -OVERLAP) and np.all(gaps <= gap + 1e-12)
         assert np.all(after.support_left[after.y == radius] == SUPPORT_FLOOR)
 
 

@@ -170,7 +170,8 @@ def test_grid_rejects_radii_that_break_one_disc_per_cell(radius):
     ({"grains": 0}, "grains"), ({"grains": -5}, "grains"), ({"grains": 2.5}, "grains"),
     ({"grains": True}, "grains"), ({"width": 6}, "width"), ({"boundary": "open"}, "boundary"),
     ({"delta": 0.0}, "delta"), ({"delta": -0.1}, "delta"), ({"delta": 0.6}, "delta"),
-    ({"update_order": "backwards"}, "update_order"),
+    ({"update_order": "backwards"}, "update_order"), ({"support_gap": -1e-3}, "support_gap"),
+    ({"support_gap": 0.5}, "support_gap"),
 ])
 def test_bad_parameters_are_refused(kwargs, match):
     arguments = {"grains": 10, "width": 10, **kwargs}
