@@ -381,7 +381,8 @@ def lift(n, x, y, cell):
 
 
 @njit(cache=True)
-def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, width, periodic):
+def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, width, periodic,
+                max_steps=MAX_DEPOSITION_STEPS):
     """Random ballistic deposition with restructuring of disc ``n`` released at ``x0``.
 
     Visscher and Bolsterli (1972); Jullien, Meakin and Pavlovitch (1993).  The disc
@@ -403,7 +404,8 @@ def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, wid
     -------
     status : int
         ``OK``, ``ERROR_CELL_OCCUPIED`` (would overlap: a bug), ``ERROR_CYCLING``
-        (more than ``MAX_DEPOSITION_STEPS`` rolls and falls), ``ERROR_GRID_FULL``.
+        (more than ``max_steps`` rolls, by default ``MAX_DEPOSITION_STEPS``: degenerate
+        contacts handing the pivot back and forth), ``ERROR_GRID_FULL``.
     """
     diameter = 2.0 * radius
     xn = x0
@@ -424,7 +426,7 @@ def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, wid
                 break
             pivot = hit
         steps += 1
-        if steps > MAX_DEPOSITION_STEPS:
+        if steps > max_steps:
             return ERROR_CYCLING
         offset = wrap_dx(xn - x[pivot], width, periodic)
         direction = 1 if offset >= 0.0 else -1
@@ -469,7 +471,7 @@ def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, wid
 
 @njit(cache=True)
 def deposit_many(first, x_release, top, x, y, cell, support_left, support_right, radius,
-                 width, periodic):
+                 width, periodic, max_steps=MAX_DEPOSITION_STEPS):
     """Deposit discs ``first, first+1, ...`` released at ``x_release``, in order.
 
     Returns ``(status, count_deposited, top)``.
@@ -478,7 +480,7 @@ def deposit_many(first, x_release, top, x, y, cell, support_left, support_right,
         n = first + i
         status = deposit_one(
             n, x_release[i], top, x, y, cell, support_left, support_right, radius, width,
-            periodic,
+            periodic, max_steps,
         )
         if status != OK:
             return status, i, top

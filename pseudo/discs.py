@@ -178,8 +178,8 @@ def _raise_for_status(status: int, where: str) -> None:
         raise RuntimeError(f"{where}: a disc would share a grid cell with another (overlap)")
     if status == _kernels.ERROR_CYCLING:
         raise RuntimeError(
-            f"{where}: a disc rolled and fell more than {_kernels.MAX_DEPOSITION_STEPS} "
-            "times without coming to rest (degenerate contacts)"
+            f"{where}: a disc rolled more times than allowed without coming to rest "
+            "(degenerate contacts handing the pivot back and forth)"
         )
     if status != _kernels.OK:
         raise RuntimeError(f"{where}: kernel status {status}")
@@ -187,7 +187,8 @@ def _raise_for_status(status: int, where: str) -> None:
 
 def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFAULT_RADIUS,
                       boundary: str = "periodic", initial_x: np.ndarray | None = None,
-                      initial_y: np.ndarray | None = None):
+                      initial_y: np.ndarray | None = None,
+                      max_steps: int = _kernels.MAX_DEPOSITION_STEPS):
     """Deposit discs released at the given x, in order, onto an optional initial set.
 
     The rule is :func:`pseudo._kernels.deposit_one` (random ballistic deposition with
@@ -202,6 +203,9 @@ def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFA
         See :class:`DiscParameters`.
     initial_x, initial_y : arrays of float, shape (K,), optional
         Discs already in the bin (not moved; for example a floor layer).
+    max_steps : int
+        Rolls allowed to one disc before deposition gives up with ``RuntimeError``
+        (the guard against endless cycling between degenerate contacts).
 
     Returns
     -------
@@ -224,7 +228,7 @@ def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFA
     on_floor = initial_y <= radius + _kernels.CONTACT_TOL
     pile._support_left[:first] = np.where(on_floor, _kernels.FLOOR, _kernels.NONE)
     pile._support_right[:first] = pile._support_left[:first]
-    pile._deposit_sequence(first, x_release)
+    pile._deposit_sequence(first, x_release, max_steps)
     return pile._x.copy(), pile._y.copy(), pile._support_left.copy(), pile._support_right.copy()
 
 
@@ -356,7 +360,8 @@ class DiscPile:
         grown[: self._cell.shape[0]] = self._cell
         self._cell = grown
 
-    def _deposit_sequence(self, first: int, x_release: np.ndarray) -> None:
+    def _deposit_sequence(self, first: int, x_release: np.ndarray,
+                          max_steps: int = _kernels.MAX_DEPOSITION_STEPS) -> None:
         p = self.params
         top = float(self._y[:first].max()) if first > 0 else 0.0
         done = 0
@@ -369,7 +374,7 @@ class DiscPile:
             status, count, top = _kernels.deposit_many(
                 first + done, x_release[done : done + chunk], top, self._x, self._y,
                 self._cell, self._support_left, self._support_right, p.radius, p.width,
-                p.periodic,
+                p.periodic, max_steps,
             )
             done += count
             if status == _kernels.ERROR_GRID_FULL:

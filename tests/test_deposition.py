@@ -197,3 +197,14 @@ def test_jammed_discs_are_rare_in_a_deposit():
     left, right = pile.supports()
     one_sided = (left == SUPPORT_NONE) | (right == SUPPORT_NONE)
     assert np.mean(one_sided) < 0.05
+
+
+def test_cycling_guard_raises_instead_of_looping():
+    # The disc of the equilateral case above needs two rolls (over disc 2, then over
+    # disc 1 as the new pivot); allowing one must raise, not hang or misplace it.
+    floor_x = [4.0, 6.0]
+    ballistic_deposit([5.0, 5.2], width=12, boundary="walls", initial_x=floor_x,
+                      initial_y=[R, R], max_steps=2)
+    with pytest.raises(RuntimeError, match="rolled more times than allowed"):
+        ballistic_deposit([5.0, 5.2], width=12, boundary="walls", initial_x=floor_x,
+                          initial_y=[R, R], max_steps=1)
