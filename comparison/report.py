@@ -162,6 +162,47 @@ def _refit(values: np.ndarray, result: dict, key: str):
     return fit_power_law(values, xmin=fit["xmin"], bootstrap=0)
 
 
+def straight_part_cutoff(values: np.ndarray) -> float | None:
+    """Upper end of the power-law part of a distribution that ends in a bump.
+
+    Rule: log-bin ``D(s)`` (10 bins per decade) and walk up from ``s = 10``
+    keeping the least non-zero density seen so far.  A power law only falls; the
+    first bin whose density is more than twice that running minimum, by more than
+    the Poisson errors of both (so that a noisy bin is not a bump), starts a bump
+    (as the disc engine's system-spanning avalanches make), and the cutoff is the
+    lower edge of the minimum's bin.  Returns None when no bin rises so.
+    """
+    from comparison.fits import log_binned
+
+    values = values[values > 0]
+    if values.size < 100:
+        return None
+    binned = log_binned(values)
+    trough = None
+    for index in np.flatnonzero((binned.centres >= 10) & (binned.density > 0)):
+        if trough is None or binned.density[index] < binned.density[trough]:
+            trough = index
+        elif (binned.density[index] - binned.error[index]
+              > 2.0 * (binned.density[trough] + binned.error[trough])):
+            return float(binned.lower[trough])
+    return None
+
+
+def _straight_fit(run_dir: Path, result: dict, column: str):
+    values = _events(run_dir, result)[column]
+    values = values[values > 0]
+    cutoff = straight_part_cutoff(values)
+    if cutoff is None:
+        return None, None, None
+    try:
+        fit = fit_power_law(values, xmax=cutoff, bootstrap=100, rng=0)
+    except ValueError:  # too few events below the cutoff for a fit
+        return None, None, None
+    if cutoff < 10 * fit.xmin:  # less than a decade is no straight part
+        return None, None, None
+    return fit.alpha, fit.alpha_error, (fit.xmin, cutoff)
+
+
 def write_report(out: Path, plan: Plan, *, command: str) -> Path:
     """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures."""
     runs = out / "runs"
@@ -188,6 +229,13 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
     row("steady packing fraction (discs)", 0.748, 0.005, *_steady(r["discs"]), size("discs"))
     row("tau_s (discs)", 1.7, None, *_tau(r["discs"], "tau_s"), size("discs"))
     row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"))
+    for column, key, paper in (("size", "tau_s", 1.7),):
+        alpha, alpha_error, window = _straight_fit(runs / main["discs"].name, r["discs"],
+                                                   column)
+        if window is not None:
+            row(f"{key} (discs), straight part below the system-spanning peak", paper, None,
+                alpha, alpha_error,
+                f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}")
     lattice_initial = r["lattice-a"]["packing"]["initial"]
     row("initial density (lattice)", 0.907, 0.005, lattice_initial, None, size("lattice-a"))
     row("steady density, model A", 0.590, 0.005, *_steady(r["lattice-a"]), size("lattice-a"))

@@ -71,3 +71,17 @@ def test_validate_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
     assert main(["validate", "--quick", "--jobs", "0", "--out", str(tmp_path / "new")]) == 2
     assert not (tmp_path / "new").exists()
     assert main(["validate", "--fast"]) == 2
+
+
+def test_straight_part_cutoff_finds_the_trough_before_a_bump_and_nothing_without_one():
+    import numpy as np
+
+    from comparison.report import straight_part_cutoff
+
+    rng = np.random.default_rng(0)
+    power = np.floor(rng.pareto(0.8, 20_000) + 1).astype(np.int64)  # tau = 1.8
+    power = power[power < 300]
+    bump = rng.integers(3_000, 6_000, 6_000)
+    cutoff = straight_part_cutoff(np.concatenate([power, bump]))
+    assert cutoff is not None and 100 <= cutoff <= 3_000
+    assert straight_part_cutoff(np.floor(rng.pareto(0.8, 20_000) + 1).astype(np.int64)) is None
