@@ -36,7 +36,8 @@ DEFINITIONS = ("band", "below-surface")
 
 def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     if not isinstance(snapshot, Snapshot):
-        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")
+        # The project turns every bad input into one ValueError (CLI exit 2).
+        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")  # noqa: TRY004
     if not snapshot.lattice:
         raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
     if snapshot.n == 0:
@@ -67,9 +68,7 @@ def column_heights(snapshot: Snapshot) -> np.ndarray:
     return heights
 
 
-def lattice_density(
-    snapshot: Snapshot, *, definition: str = "band", margin: float = 0.1
-) -> float:
+def lattice_density(snapshot: Snapshot, *, definition: str = "band", margin: float = 0.1) -> float:
     """Fraction of occupied sites, by one of the two definitions of the module docstring.
 
     Parameters

@@ -183,10 +183,9 @@ def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
     """
     height = grid.shape[0]
     width = grid.shape[1]
-    if rule == DEPOSIT_RESTRUCTURING:
-        span = 0  # falls until the site directly below is occupied
-    else:
-        span = 1  # enters above its own and both neighbouring columns
+    # Restructuring: falls until the site directly below is occupied.  Model
+    # rules: enters above its own and both neighbouring columns.
+    span = 0 if rule == DEPOSIT_RESTRUCTURING else 1
     y = 0
     for dx in range(-span, span + 1):
         column_x = (column + dx) % width
@@ -297,7 +296,9 @@ def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times,
         px = (hole_x + _VACATED_DX[m]) % width
         count = _push(grid, px, hole_y + _VACATED_DY[m], current, count, queued, stamps[0])
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
-        return _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved)
+        return _relax_steps_all(
+            grid, gx, gy, model, order, count, state, work, times, stamps, moved
+        )
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
@@ -314,7 +315,9 @@ def relax_from_all(grid, gx, gy, model, order, scope, state, work, times, stamps
         current[count] = grain
         count += 1
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
-        return _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved)
+        return _relax_steps_all(
+            grid, gx, gy, model, order, count, state, work, times, stamps, moved
+        )
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 

@@ -23,7 +23,15 @@ from engine_api import Event, Snapshot
 from pseudo import _lattice_kernels as kernels
 from pseudo._random import new_state
 
-__all__ = ["DEPOSITIONS", "EXAMINES", "MODELS", "REMOVALS", "UPDATE_ORDERS", "LatticePile", "site_move"]
+__all__ = [
+    "DEPOSITIONS",
+    "EXAMINES",
+    "MODELS",
+    "REMOVALS",
+    "UPDATE_ORDERS",
+    "LatticePile",
+    "site_move",
+]
 
 MODELS = {"A": kernels.MODEL_A, "B": kernels.MODEL_B}
 UPDATE_ORDERS = {
@@ -45,6 +53,8 @@ DEPOSITIONS: dict[str, tuple[int, str | None]] = {
 def _deposition_codes(deposition: str, model: str) -> tuple[int, int]:
     rule, rules_of = DEPOSITIONS[deposition]
     return rule, MODELS[rules_of or model]
+
+
 REMOVALS = {"floor": kernels.REMOVE_FLOOR, "column": kernels.REMOVE_COLUMN}
 
 _MOVE_NAMES = {

@@ -62,8 +62,14 @@ def test_bad_input() -> None:
     with pytest.raises(ValueError, match="margin"):
         lattice_density(thin, margin=0.6)
     discs = Snapshot(
-        x=np.array([0.5]), y=np.array([0.7]), radius=0.7, width=3.0, boundary="periodic",
-        support_left=np.array([-1]), support_right=np.array([-1]), source="pseudo",
+        x=np.array([0.5]),
+        y=np.array([0.7]),
+        radius=0.7,
+        width=3.0,
+        boundary="periodic",
+        support_left=np.array([-1]),
+        support_right=np.array([-1]),
+        source="pseudo",
     )
     with pytest.raises(ValueError, match="lattice snapshot"):
         lattice_density(discs)

@@ -17,7 +17,8 @@ import itertools
 import numpy as np
 import pytest
 
-from pseudo.lattice import LatticePile, site_move
+from pseudo import _lattice_kernels as kernels
+from pseudo.lattice import MODELS, LatticePile, _seed_from, site_move
 
 
 def picture(text: str) -> np.ndarray:
@@ -292,7 +293,9 @@ def test_all_128_neighbourhoods_match_the_paper(model: str) -> None:
             ]
         )
         allowed = paper_rule(sites, model)
-        seen = {site_move(drawing, model=model, rng=rng) for _ in range(8 if len(allowed) > 1 else 1)}
+        seen = {
+            site_move(drawing, model=model, rng=rng) for _ in range(8 if len(allowed) > 1 else 1)
+        }
         assert seen == allowed, sites
 
 
@@ -313,7 +316,7 @@ def triangular_arch() -> tuple[list[int], list[int]]:
     inside the triangle is vacant.  Each leg grain is held by its diagonal
     neighbours LD and RU (or LU and RD) over a vacant D.
     """
-    xs = list(range(9)) + [1, 2, 3, 4, 5, 6, 7]
+    xs = [*range(9), 1, 2, 3, 4, 5, 6, 7]
     ys = [0] * 9 + [1, 2, 3, 4, 3, 2, 1]
     return xs, ys
 
@@ -365,9 +368,6 @@ def brute_force_sweep(xs, ys, width, model, order, seed):
     per step.  The fair coin comes from the same splitmix64 stream as the
     kernel's (seeded the same way), drawn at the same examinations.
     """
-    from pseudo import _lattice_kernels as kernels
-    from pseudo.lattice import MODELS, _seed_from
-
     height = max(ys) + 8
     grid = np.full((height, width), -1, dtype=np.int32)
     for k, (x, y) in enumerate(zip(xs, ys, strict=True)):
@@ -384,7 +384,9 @@ def brute_force_sweep(xs, ys, width, model, order, seed):
                     continue
                 code = kernels.move_code(grid, x, y, MODELS[model])
                 if code == -1:
-                    code = kernels.ROLL_LEFT if kernels.uniform01(state) < 0.5 else kernels.ROLL_RIGHT
+                    code = (
+                        kernels.ROLL_LEFT if kernels.uniform01(state) < 0.5 else kernels.ROLL_RIGHT
+                    )
                 if code == kernels.STAY:
                     continue
                 nx, ny = kernels.target_site(x, y, code, width)
