@@ -31,6 +31,11 @@ def _avalanche_loop(model: str, width: int, grains: int, events: int, seed: int)
         moves += pile.avalanche().size
     seconds = time.perf_counter() - start
     updates = int(pile._stamps[2]) - updates_before
+    # The same steady pile, the same number of events in one kernel call.
+    batch_start = time.perf_counter()
+    table = pile.avalanches(events)
+    batch_seconds = time.perf_counter() - batch_start
+    batch_moves = int(table["size"].sum())
     detail: dict[str, Any] = {
         "model": model,
         "width": width,
@@ -52,6 +57,24 @@ def _avalanche_loop(model: str, width: int, grains: int, events: int, seed: int)
             **detail,
         },
         {"name": f"{name} avalanches", "value": events / seconds, "unit": "avalanches/s", **detail},
+        {
+            "name": f"{name} grain moves (batch)",
+            "value": batch_moves / batch_seconds,
+            "unit": "moves/s",
+            **detail,
+            "moves": batch_moves,
+            "seconds": batch_seconds,
+            "loop": "one LatticePile.avalanches(events) call",
+        },
+        {
+            "name": f"{name} avalanches (batch)",
+            "value": events / batch_seconds,
+            "unit": "avalanches/s",
+            **detail,
+            "moves": batch_moves,
+            "seconds": batch_seconds,
+            "loop": "one LatticePile.avalanches(events) call",
+        },
     ]
 
 
@@ -98,7 +121,7 @@ def benchmarks(quick: bool = False) -> list[dict]:
     if quick:
         width, events, fall = 32, 2000, (256, 64)
     else:
-        width, events, fall = 64, 20000, (1024, 256)
+        width, events, fall = 64, 20000, (512, 256)
     grains = int(0.6 * width * width)
     results: list[dict] = []
     for model in ("A", "B"):

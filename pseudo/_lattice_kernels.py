@@ -695,6 +695,56 @@ def avalanche(
 
 
 @njit(cache=True)
+def avalanche_batch(
+    grid,
+    gx,
+    gy,
+    model,
+    order,
+    scope,
+    removal,
+    deposition,
+    deposition_model,
+    seeds,
+    work,
+    times,
+    stamps,
+    moved,
+    table,
+):
+    """``avalanche`` once per entry of ``seeds``, each on its own splitmix64 stream.
+
+    Event ``k`` runs on the stream seeded by ``seeds[k]`` and writes the eight
+    numbers of ``avalanche``'s ``out`` to ``table[k]``; the results are the
+    same as ``len(seeds)`` calls of ``avalanche``.  The caller leaves at least
+    ``len(seeds) + 2`` vacant rows above the highest grain (each event can
+    raise the top by one row).  Returns the number of events done.
+    """
+    state = np.zeros(1, dtype=np.uint64)
+    for k in range(seeds.shape[0]):
+        state[0] = np.uint64(seeds[k])
+        if not avalanche(
+            grid,
+            gx,
+            gy,
+            model,
+            order,
+            scope,
+            removal,
+            deposition,
+            deposition_model,
+            state,
+            work,
+            times,
+            stamps,
+            moved,
+            table[k],
+        ):
+            return k
+    return seeds.shape[0]
+
+
+@njit(cache=True)
 def count_unstable(grid, gx, gy, model):
     """Number of grains the rules of ``model`` would move (the coin aside)."""
     unstable = 0

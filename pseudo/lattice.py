@@ -543,6 +543,66 @@ class LatticePile:
             replaced_xy=(float(out[6]), float(out[7])),
         )
 
+    def avalanches(self, count: int) -> dict[str, np.ndarray]:
+        """``count`` avalanches in one kernel call: the same events as ``count`` calls of
+        :meth:`avalanche`, without the per-event Python cost.
+
+        The per-event seeds are drawn as ``rng.integers(2**63, size=count)``,
+        which consumes the Generator exactly as ``count`` single draws do, so
+        the events, the final pile and the Generator state are bit-identical
+        to a loop over :meth:`avalanche` (the tests check it).
+
+        Returns
+        -------
+        dict of int64 arrays, shape (count,)
+            ``removed``, ``size``, ``grains``, ``lifetime``, and the sites
+            ``removed_x``, ``removed_y``, ``replaced_x``, ``replaced_y``.
+            The moved grains of each event are not kept.
+        """
+        count = _positive_int(count, "count", minimum=0)
+        table = np.zeros((count, 8), dtype=np.int64)
+        # Chunks bound the rows the grid must hold above the pile: each event
+        # raises the top by one row at most.
+        chunk = 256
+        done = 0
+        while done < count:
+            todo = min(chunk, count - done)
+            seeds = self._rng.integers(2**63, size=todo)
+            self._ensure_headroom(minimum_height=self._top + todo + _HEADROOM + 2)
+            finished = kernels.avalanche_batch(
+                self._grid,
+                self._gx,
+                self._gy,
+                MODELS[self.model],
+                UPDATE_ORDERS[self.update_order],
+                EXAMINES[self.examine],
+                REMOVALS[self.removal],
+                *_deposition_codes(self.deposition, self.model),
+                seeds,
+                self._work,
+                self._times,
+                self._stamps,
+                self._moved,
+                table[done : done + todo],
+            )
+            if finished != todo:  # pragma: no cover - headroom is ensured
+                msg = "no grain could be removed or re-deposited"
+                raise RuntimeError(msg)
+            self._top = max(self._top, int(table[done : done + todo, 7].max()))
+            self.events += todo
+            done += todo
+        names = (
+            "removed",
+            "removed_x",
+            "removed_y",
+            "size",
+            "grains",
+            "lifetime",
+            "replaced_x",
+            "replaced_y",
+        )
+        return {name: table[:, column].copy() for column, name in enumerate(names)}
+
     def parameters(self) -> dict[str, Any]:
         """Every parameter that changes results (JSON-able)."""
         return {

@@ -10,7 +10,7 @@ from comparison.bench_lattice import benchmarks
 def test_quick_benchmarks_have_names_values_units() -> None:
     results = benchmarks(quick=True)
     names = [r["name"] for r in results]
-    assert len(set(names)) == len(names) == 7
+    assert len(set(names)) == len(names) == 11
     for result in results:
         assert {"name", "value", "unit"} <= set(result)
         assert math.isfinite(result["value"])

@@ -209,3 +209,23 @@ def test_grid_grows_without_changing_results() -> None:
     twin = LatticePile.from_checkpoint(pile.checkpoint())
     twin._rebuild_grid(4 * pile._grid.shape[0])
     assert events_of(pile, 200) == events_of(twin, 200)
+
+
+@pytest.mark.parametrize(("order", "examine"), [("random", "neighbours"), ("sweep", "all")])
+@pytest.mark.parametrize("model", ["A", "B"])
+def test_batch_of_avalanches_equals_the_event_loop(model: str, order: str, examine: str) -> None:
+    looped = small_pile(model, 31, update_order=order, examine=examine)
+    batched = small_pile(model, 31, update_order=order, examine=examine)
+    events = [looped.avalanche() for _ in range(600)]
+    table = batched.avalanches(600)
+    assert table["size"].tolist() == [e.size for e in events]
+    assert table["grains"].tolist() == [e.grains for e in events]
+    assert table["lifetime"].tolist() == [e.lifetime for e in events]
+    assert table["removed"].tolist() == [e.removed for e in events]
+    assert [
+        (float(x), float(y)) for x, y in zip(table["replaced_x"], table["replaced_y"], strict=True)
+    ] == [e.replaced_xy for e in events]
+    assert np.array_equal(looped.sites()[0], batched.sites()[0])
+    assert np.array_equal(looped.sites()[1], batched.sites()[1])
+    assert io.npz_bytes(looped.checkpoint()) == io.npz_bytes(batched.checkpoint())
+    assert batched.unstable_count() == 0
