@@ -43,8 +43,8 @@ def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     if snapshot.n == 0:
         raise ValueError("the snapshot holds no grains")
     width = round(snapshot.width)
-    x = np.rint(snapshot.x).astype(np.int64)
-    y = np.rint(snapshot.y).astype(np.int64)
+    x = snapshot.x.astype(np.int64)
+    y = snapshot.y.astype(np.int64)
     if (
         width != snapshot.width
         or not np.array_equal(x, snapshot.x)
@@ -57,15 +57,20 @@ def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     return x, y, width
 
 
+def _heights(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
+    """Column heights ``1 + max y`` per column from integer sites (0 if empty)."""
+    heights = np.zeros(width, dtype=np.int64)
+    np.maximum.at(heights, x, y + 1)
+    return heights
+
+
 def column_heights(snapshot: Snapshot) -> np.ndarray:
     """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
 
     ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
     """
     x, y, width = _sites(snapshot)
-    heights = np.zeros(width, dtype=np.int64)
-    np.maximum.at(heights, x, y + 1)
-    return heights
+    return _heights(x, y, width)
 
 
 def lattice_density(snapshot: Snapshot, *, definition: str = "band", margin: float = 0.1) -> float:
@@ -96,8 +101,7 @@ def lattice_density(snapshot: Snapshot, *, definition: str = "band", margin: flo
     if not 0 <= margin < 0.5:
         raise ValueError(f"margin must be in [0, 0.5), got {margin}")
     x, y, width = _sites(snapshot)
-    heights = np.zeros(width, dtype=np.int64)
-    np.maximum.at(heights, x, y + 1)
+    heights = _heights(x, y, width)
     if definition == "below-surface":
         return float(x.shape[0] / heights.sum())
     rows = math.ceil(margin * heights.mean())
