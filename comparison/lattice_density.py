@@ -24,6 +24,7 @@ for both:
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -73,7 +74,13 @@ def column_heights(snapshot: Snapshot) -> np.ndarray:
     return _heights(x, y, width)
 
 
-def lattice_density(snapshot: Snapshot, *, definition: str = "band", margin: float = 0.1) -> float:
+def lattice_density(
+    snapshot: Snapshot,
+    *,
+    definition: str = "band",
+    margin: float = 0.1,
+    band: Any = None,
+) -> float:
     """Fraction of occupied sites, by one of the two definitions of the module docstring.
 
     Parameters
@@ -85,6 +92,14 @@ def lattice_density(snapshot: Snapshot, *, definition: str = "band", margin: flo
     margin : float
         For ``"band"``: the band leaves out ``ceil(margin * h_mean)`` rows at
         the floor and below the lowest surface point (0 <= margin < 0.5).
+    band : (bottom, top) or object with ``bottom`` and ``top``, optional
+        An explicit band ``bottom <= y < top`` in site units instead of the
+        default rows (only with ``definition="band"``).  Each site is the unit
+        square centred on it, and the density is the covered fraction of the
+        band's area, as :func:`comparison.packing.packing_fraction` does for
+        discs: ``sum_k |square_k ∩ band| / (L * (top - bottom))``.  The
+        default band of rows ``low .. high - 1`` is the band
+        ``(low - 0.5, high - 0.5)``.
 
     Returns
     -------
@@ -101,6 +116,15 @@ def lattice_density(snapshot: Snapshot, *, definition: str = "band", margin: flo
     if not 0 <= margin < 0.5:
         raise ValueError(f"margin must be in [0, 0.5), got {margin}")
     x, y, width = _sites(snapshot)
+    if band is not None:
+        if definition != "band":
+            raise ValueError("an explicit band goes with definition='band' only")
+        bottom, top = (band.bottom, band.top) if hasattr(band, "bottom") else band
+        bottom, top = float(bottom), float(top)
+        if not top > bottom:
+            raise ValueError(f"band top must lie above its bottom, got ({bottom}, {top})")
+        overlap = np.clip(np.minimum(top, y + 0.5) - np.maximum(bottom, y - 0.5), 0.0, 1.0)
+        return float(overlap.sum() / (width * (top - bottom)))
     heights = _heights(x, y, width)
     if definition == "below-surface":
         return float(x.shape[0] / heights.sum())

@@ -53,6 +53,25 @@ def test_band_leaves_out_floor_and_surface_rows() -> None:
     assert lattice_density(snapshot) == pytest.approx((5 * 15 - 2) / (5 * 15))
 
 
+def test_explicit_band_is_the_covered_area_fraction() -> None:
+    holes = {(0, 0), (1, 1), (2, 18), (3, 18), (4, 19), (1, 5), (3, 12)}
+    snapshot = block_with_holes(5, 20, holes)
+    # Rows 2 .. 16 as the band (1.5, 16.5): the default band of the test above.
+    assert lattice_density(snapshot, band=(1.5, 16.5)) == pytest.approx(lattice_density(snapshot))
+    # Half rows count half: band (4.0, 6.0) covers half of row 4, row 5, half of row 6;
+    # row 5 has one hole, so (2.5 + 4 + 2.5) / 10 of the area is covered.
+    assert lattice_density(snapshot, band=(4.0, 6.0)) == pytest.approx(9 / 10)
+
+    class Band:
+        bottom, top = 4.0, 6.0
+
+    assert lattice_density(snapshot, band=Band()) == pytest.approx(9 / 10)
+    with pytest.raises(ValueError, match="above its bottom"):
+        lattice_density(snapshot, band=(6.0, 4.0))
+    with pytest.raises(ValueError, match="explicit band"):
+        lattice_density(snapshot, definition="below-surface", band=(4.0, 6.0))
+
+
 def test_bad_input() -> None:
     thin = lattice_snapshot([0, 1, 2], [0, 0, 0], 3)
     with pytest.raises(ValueError, match="band is empty"):
