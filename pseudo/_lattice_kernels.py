@@ -60,6 +60,7 @@ ORDER_RANDOM = 0  # random sequential: candidates shuffled, each sees the curren
 ORDER_SWEEP = 1  # fixed sequential sweep: bottom row first, left to right within a row
 ORDER_PARALLEL = 2  # synchronous: all decide on the lattice at the start of the step
 ORDER_SWEEP_DOWN = 3  # fixed sequential sweep: top row first, left to right within a row
+ORDER_QUEUE = 4  # sequential in the order the candidates were found (first found, first examined)
 
 # Which grains a time step examines.
 SCOPE_NEIGHBOURS = 0  # only the grains next to a change made in the previous step
@@ -253,6 +254,10 @@ def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times,
       current lattice (moves earlier in the step are seen);
     * ``ORDER_SWEEP`` / ``ORDER_SWEEP_DOWN``: the same, in a fixed raster
       order, bottom (top) row first and left to right within a row;
+    * ``ORDER_QUEUE``: the same, in the order the candidates were found (a
+      moved grain first, then the grain above its new site, then the grains
+      around its old site: above, above-left, above-right, left, right,
+      below-left, below-right), with no randomness in the order;
     * ``ORDER_PARALLEL``: every candidate decides against the lattice at the
       start of the step; two grains aiming at one vacant site are resolved by
       a uniformly random winner, the losers stay and are candidates again.
@@ -360,6 +365,8 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
         examined += count
         if order == ORDER_RANDOM or parallel:
             shuffle(current, count, state)
+        elif order == ORDER_QUEUE:
+            pass  # the list is already in the order the candidates were found
         else:
             for k in range(count):
                 row = gy[current[k]] if order == ORDER_SWEEP else height - 1 - gy[current[k]]

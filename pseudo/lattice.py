@@ -39,6 +39,7 @@ UPDATE_ORDERS = {
     "sweep": kernels.ORDER_SWEEP,
     "sweep-down": kernels.ORDER_SWEEP_DOWN,
     "parallel": kernels.ORDER_PARALLEL,
+    "queue": kernels.ORDER_QUEUE,
 }
 EXAMINES = {"neighbours": kernels.SCOPE_NEIGHBOURS, "all": kernels.SCOPE_ALL}
 #: Deposition rules: name -> (kernel rule, model whose rules it follows; None = the pile's own).
@@ -182,7 +183,7 @@ class LatticePile:
     model : {"A", "B"}
         Fall rule (A: ``LD, L, LU`` or ``RD, R, RU`` or ``LD, RD`` vacant;
         B: ``LD, L`` or ``RD, R`` or ``LD, RD`` vacant).
-    update_order : {"random", "sweep", "sweep-down", "parallel"}
+    update_order : {"random", "sweep", "sweep-down", "parallel", "queue"}
         Within one time step every examined grain is examined once and moves
         at most once.  ``"random"`` (default): random sequential, a fresh
         random order each step, each grain against the current lattice.
@@ -191,6 +192,8 @@ class LatticePile:
         synchronous; all examined grains decide against the lattice at the
         start of the step, two grains aiming at one site are resolved by a
         uniformly random winner and the losers stay (they try again next step).
+        ``"queue"``: sequential in the order the candidates were found (first
+        found, first examined; only with ``examine="neighbours"``).
     examine : {"neighbours", "all"}
         Which grains a time step examines.  ``"neighbours"`` (default): the
         grains next to a change made in the previous step (the first step:
@@ -273,6 +276,10 @@ class LatticePile:
         deposition = _choice(deposition, DEPOSITIONS, "deposition")
         removal = _choice(removal, REMOVALS, "removal")
         examine = _choice(examine, EXAMINES, "examine")
+        if update_order == "queue" and examine != "neighbours":
+            raise ValueError(
+                "update_order='queue' needs examine='neighbours' (a sweep has no queue)"
+            )
         return model, update_order, deposition, removal, examine
 
     @classmethod

@@ -9,7 +9,7 @@ from comparison import io
 from engine_api import Event, Pile, Snapshot
 from pseudo.lattice import LatticePile
 
-ORDERS = ["random", "sweep", "sweep-down", "parallel"]
+ORDERS = ["random", "sweep", "sweep-down", "parallel", "queue"]
 #: (update_order, examine) pairs exercised by the engine tests.
 DYNAMICS = [(order, "neighbours") for order in ORDERS] + [
     ("random", "all"),
@@ -192,6 +192,8 @@ def test_bad_input_raises_value_error() -> None:
         LatticePile.deposit(grains=10, width=5, deposition="glue")
     with pytest.raises(ValueError, match="examine"):
         LatticePile.deposit(grains=10, width=5, examine="some")
+    with pytest.raises(ValueError, match="queue"):
+        LatticePile.deposit(grains=10, width=5, update_order="queue", examine="all")
     with pytest.raises(ValueError, match="removal"):
         LatticePile.deposit(grains=10, width=5, removal="top")
     with pytest.raises(ValueError, match="one site"):
