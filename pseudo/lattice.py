@@ -295,6 +295,7 @@ class LatticePile:
         deposition: str = "model",
         removal: str = "floor",
         examine: str = "neighbours",
+        **unknown: Any,
     ) -> LatticePile:
         """Build the initial pattern by random ballistic deposition with restructuring.
 
@@ -307,9 +308,13 @@ class LatticePile:
         rng : seed or numpy Generator
             All randomness of the pile (deposition and every later avalanche)
             comes from this Generator.
-        model, update_order, boundary, deposition, removal
-            See the class docstring.
+        model, update_order, boundary, deposition, removal, examine
+            See the class docstring.  Any other option (for example the disc
+            engine's ``delta`` or ``radius``) is a ``ValueError``.
         """
+        if unknown:
+            names = ", ".join(sorted(unknown))
+            raise ValueError(f"the lattice engine has no option {names}")
         grains = _positive_int(grains, "grains")
         width = _positive_int(width, "width", minimum=3)
         model, update_order, deposition, removal, examine = cls._check_options(

@@ -194,6 +194,8 @@ def test_bad_input_raises_value_error() -> None:
         LatticePile.deposit(grains=10, width=5, examine="some")
     with pytest.raises(ValueError, match="queue"):
         LatticePile.deposit(grains=10, width=5, update_order="queue", examine="all")
+    with pytest.raises(ValueError, match="no option delta"):
+        LatticePile.deposit(grains=10, width=5, delta=0.1)
     with pytest.raises(ValueError, match="removal"):
         LatticePile.deposit(grains=10, width=5, removal="top")
     with pytest.raises(ValueError, match="one site"):
