@@ -170,7 +170,8 @@ def test_grid_rejects_radii_that_break_one_disc_per_cell(radius):
     ({"grains": 0}, "grains"), ({"grains": -5}, "grains"), ({"grains": 2.5}, "grains"),
     ({"grains": True}, "grains"), ({"width": 6}, "width"), ({"boundary": "open"}, "boundary"),
     ({"delta": 0.0}, "delta"), ({"delta": -0.1}, "delta"), ({"delta": 0.6}, "delta"),
-    ({"update_order": "backwards"}, "update_order"),
+    ({"update_order": "backwards"}, "update_order"), ({"support_gap": -1e-3}, "support_gap"),
+    ({"support_gap": 0.5}, "support_gap"),
 ])
 def test_bad_parameters_are_refused(kwargs, match):
     arguments = {"grains": 10, "width": 10, **kwargs}
@@ -196,3 +197,14 @@ def test_jammed_discs_are_rare_in_a_deposit():
     left, right = pile.supports()
     one_sided = (left == SUPPORT_NONE) | (right == SUPPORT_NONE)
     assert np.mean(one_sided) < 0.05
+
+
+def test_cycling_guard_raises_instead_of_looping():
+    # The disc of the equilateral case above needs two rolls (over disc 2, then over
+    # disc 1 as the new pivot); allowing one must raise, not hang or misplace it.
+    floor_x = [4.0, 6.0]
+    ballistic_deposit([5.0, 5.2], width=12, boundary="walls", initial_x=floor_x,
+                      initial_y=[R, R], max_steps=2)
+    with pytest.raises(RuntimeError, match="rolled more times than allowed"):
+        ballistic_deposit([5.0, 5.2], width=12, boundary="walls", initial_x=floor_x,
+                          initial_y=[R, R], max_steps=1)
