@@ -129,6 +129,10 @@ class Bin:
         self.bodies: list[pymunk.Body | None] = [None] * int(grains)
         self.frozen = np.zeros(int(grains), dtype=bool)
         self._index_of_id: dict[int, int] = {}
+        # Sorted body ids and their grain indices (-1 for the floor and wall
+        # bodies), rebuilt after a disc is added or removed, so that each
+        # step maps Chipmunk's body order to grain indices in numpy.
+        self._lookup: tuple[np.ndarray, np.ndarray] | None = None
         self._body_buffer = pymunk.batch.Buffer()
         self._arbiter_buffer = pymunk.batch.Buffer()
         self.space.on_collision(_DISC, _FLOOR, begin=self._touch_floor)
@@ -151,6 +155,7 @@ class Bin:
         self.bodies[index] = body
         self.frozen[index] = frozen
         self._index_of_id[body.id] = index
+        self._lookup = None
 
     def remove_disc(self, index: int) -> None:
         """Take grain ``index`` out of the space."""
@@ -159,6 +164,7 @@ class Bin:
             raise ValueError(f"grain {index} is not in the bin")
         self.space.remove(body, *body.shapes)
         del self._index_of_id[body.id]
+        self._lookup = None
         self.bodies[index] = None
         self.frozen[index] = False
 
@@ -203,6 +209,28 @@ class Bin:
         rows = rows[keep]
         order = np.argsort(index, kind="stable")
         return index[order], rows[order].copy()
+
+    def positions(self) -> np.ndarray:
+        """Centres of all grain slots, shape (grains, 2); NaN for a slot not in the bin."""
+        if self._lookup is None:
+            ids = list(self._index_of_id)
+            indices = [self._index_of_id[i] for i in ids]
+            ids += [self.space.static_body.id, self.left_wall_body.id, self.right_wall_body.id]
+            indices += [-1, -1, -1]
+            keys = np.array(ids, dtype=np.uint64)
+            order = np.argsort(keys)
+            self._lookup = (keys[order], np.array(indices, dtype=np.int64)[order])
+        keys, indices = self._lookup
+        buffer = self._body_buffer
+        buffer.clear()
+        pymunk.batch.get_space_bodies(self.space, _BODY_FIELDS, buffer)
+        ids = np.frombuffer(buffer.int_buf(), dtype=np.uintp).astype(np.uint64)
+        rows = np.frombuffer(buffer.float_buf(), dtype=np.float64).reshape(-1, 5)
+        index = indices[np.searchsorted(keys, ids)]
+        keep = index >= 0
+        result = np.full((self.frozen.size, 2), np.nan)
+        result[index[keep]] = rows[keep, :2]
+        return result
 
     def dynamic_speeds_squared(self) -> np.ndarray:
         """``2 E / m`` of every body in the space (static ones give 0).

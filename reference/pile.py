@@ -21,14 +21,17 @@ lifetime), made of ``substeps`` Chipmunk steps of ``time_step / substeps``,
 ``iterations`` solver iterations per Chipmunk step, one thread, Chipmunk's
 ``collision_slop = slop * 2R``.
 
-Rest criterion: the bin is at rest when, for ``rest_time`` consecutive (time
-units, rounded up to whole time steps), every disc's kinetic speed
-``sqrt(2E/m) = sqrt(v**2 + (R omega)**2 / 2)`` stays at or below
-``rest_speed * sqrt(2Rg)``.  (Chipmunk's resting contacts jitter at about
-``g * time_step``, i.e. 0.01 to 0.03 ``sqrt(2Rg)`` for the default step; the
-default ``rest_speed = 0.05`` is above that noise.)  A relaxation that has
-not come to rest after ``max_settle_time`` ends there; ``last_relaxation``
-records it.
+Rest criterion: with ``W = rest_time / time_step`` (rounded up), the bin is
+at rest from time step ``t0`` on if for every ``t`` in ``[t0 + W, t0 + 2W]``
+no disc centre moved by more than ``rest_speed * sqrt(2Rg) * rest_time``
+between ``t - W`` and ``t`` (the path of a disc at the rest speed; default
+0.05 x 0.5 = 0.025 diameters).  Requiring every window of a span ``2W``
+(not just one) rejects a disc rocking in a notch at its turning point.
+The criterion is on displacements, not on instantaneous speeds, because
+Chipmunk's resting contacts jitter at about ``g * time_step`` with spikes of
+several times that in large piles, while their positions stay put (creep
+below 0.01 diameter per tau).  A relaxation that has not come to rest after
+``max_settle_time`` ends there; ``last_relaxation`` records it.
 
 Pouring (the initial packing), mirroring ballistic deposition with
 restructuring (paper, paragraph on the initial pattern):
@@ -51,9 +54,8 @@ perturbation):
 3. size = grains = number of discs whose centre moved by more than
    ``move_threshold * 2R`` between before and after (the reference has no
    discrete moves, so the count of displaced discs stands for both);
-   lifetime = number of time steps in which at least one disc moved faster
-   than the rest speed (physical time: lifetime x ``time_step`` in ``tau``,
-   kept in ``last_relaxation``);
+   lifetime = time steps until rest (rest criterion above; physical time:
+   lifetime x ``time_step`` in ``tau``, kept in ``last_relaxation``);
 4. the removed disc (same index) is released at a random ``x`` above the
    pile as in the sequential pour and the bin is relaxed to rest again;
    motion during this re-deposition is not part of the avalanche.
@@ -144,10 +146,10 @@ class RigidParameters:
     slop : float
         Chipmunk collision slop as a fraction of the diameter 2R.
     rest_speed : float
-        Rest speed threshold (units of sqrt(2Rg)); also the speed above which
-        a disc counts as moving for the lifetime.
+        Rest speed (units of sqrt(2Rg)): at rest, no disc moves farther than
+        ``rest_speed * sqrt(2Rg) * rest_time`` within ``rest_time``.
     rest_time : float
-        How long every disc must stay below the rest speed (units of tau).
+        Length of the quiet window of the rest criterion (units of tau).
     move_threshold : float
         Displacement (fraction of the diameter) above which a disc counts as
         displaced by an avalanche.
@@ -236,9 +238,10 @@ class Relaxation:
     Parameters
     ----------
     steps : int
-        Time steps until rest (including the final ``rest_time`` at rest).
-    moving_steps : int
-        Time steps in which at least one disc moved faster than the rest speed.
+        Time steps simulated, including the final quiet span ``2 rest_time``.
+    lifetime : int
+        Time steps until rest, ``t0`` of the rest criterion (``steps`` minus
+        the quiet span; all of ``steps`` if rest was not reached).
     at_rest : bool
         False if ``max_settle_time`` ran out first.
     time_step : float
@@ -246,14 +249,14 @@ class Relaxation:
     """
 
     steps: int
-    moving_steps: int
+    lifetime: int
     at_rest: bool
     time_step: float
 
     @property
-    def moving_time(self) -> float:
-        """Physical time of the moving steps (units of tau)."""
-        return self.moving_steps * self.time_step
+    def lifetime_time(self) -> float:
+        """Physical time until rest (units of tau)."""
+        return self.lifetime * self.time_step
 
 
 def _top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float) -> float:
@@ -297,7 +300,7 @@ class RigidPile:
         ``"reference"``.
     last_relaxation : dict
         For the last :meth:`avalanche`: ``avalanche`` and ``redeposit``
-        :class:`Relaxation` records (time steps, moving steps, at rest).
+        :class:`Relaxation` records (time steps, lifetime, at rest).
     steps_total : int
         Time steps simulated since the deposit started (all phases).
     """
@@ -489,7 +492,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         Returns
         -------
         Relaxation
-            Time steps, moving steps and whether rest was reached.
+            Time steps, lifetime and whether rest was reached.
         """
         space_bin = self._build_bin(exclude=-1)
         relaxation = self._relax(space_bin)
@@ -551,23 +554,37 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
     def _relax(self, space_bin: Bin) -> Relaxation:
         """Step until rest (module docstring) or ``max_settle_time``."""
         p = self.params
-        rest_speed = p.rest_speed * 2.0 * p.radius  # sqrt(2Rg) = 2R / tau with g = 2R
-        rest_speed_squared = rest_speed * rest_speed
-        steps_needed = math.ceil(p.rest_time / p.time_step - 1e-9)
+        window = max(1, math.ceil(p.rest_time / p.time_step - 1e-9))
+        # sqrt(2Rg) = 2R / tau with g = 2R: the rest distance is the path of
+        # a disc at the rest speed during rest_time.
+        rest_distance = p.rest_speed * 2.0 * p.radius * (window * p.time_step)
         max_steps = math.ceil(p.max_settle_time / p.time_step - 1e-9)
-        steps = moving_steps = quiet_steps = 0
-        while steps < max_steps and quiet_steps < steps_needed:
+        history = np.empty((window + 1, p.grains, 2))
+        history[0] = space_bin.positions()
+        steps = quiet_steps = 0
+        at_rest = False
+        while steps < max_steps:
             for _ in range(p.substeps):
                 space_bin.step()
             steps += 1
-            speeds_squared = space_bin.dynamic_speeds_squared()
-            if speeds_squared.size and speeds_squared.max() > rest_speed_squared:
-                moving_steps += 1
-                quiet_steps = 0
-            else:
-                quiet_steps += 1
+            now = space_bin.positions()
+            history[steps % (window + 1)] = now
+            if steps >= window:
+                before = history[(steps - window) % (window + 1)]
+                shift = np.hypot(now[:, 0] - before[:, 0], now[:, 1] - before[:, 1])
+                present = np.isfinite(shift)
+                if not present.any() or shift[present].max() <= rest_distance:
+                    quiet_steps += 1
+                else:
+                    quiet_steps = 0
+                # Quiet at every lag-window ending in [t0 + W, t0 + 2W]: a disc
+                # rocking in a notch passes a single check at a turning point.
+                if quiet_steps > window:
+                    at_rest = True
+                    break
         self.steps_total += steps
-        return Relaxation(steps, moving_steps, quiet_steps >= steps_needed, p.time_step)
+        lifetime = steps - 2 * window if at_rest else steps
+        return Relaxation(steps, lifetime, at_rest, p.time_step)
 
     def _read_positions(self, space_bin: Bin) -> None:
         index, state = space_bin.body_states()
@@ -638,8 +655,8 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         -------
         Event
             ``size = grains`` = discs displaced by more than
-            ``move_threshold * 2R``; ``lifetime`` = time steps with a disc
-            faster than the rest speed; ``moved`` their indices;
+            ``move_threshold * 2R``; ``lifetime`` = time steps until rest;
+            ``moved`` the displaced discs;
             ``removed_xy`` where the disc was taken from, ``replaced_xy``
             where it came to rest after re-deposition.
         """
@@ -676,7 +693,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             removed=removed,
             size=int(moved.size),
             grains=int(moved.size),
-            lifetime=int(avalanche.moving_steps),
+            lifetime=int(avalanche.lifetime),
             moved=moved.astype(np.int64),
             removed_xy=removed_xy,
             replaced_xy=(float(self._x[removed]), float(self._y[removed])),

@@ -108,13 +108,13 @@ def test_disc_dropped_between_two_floor_discs_rests_on_both() -> None:
 def test_settling_a_pile_at_rest_moves_nothing(small_pile: RigidPile) -> None:
     # Rebuilding the space loses Chipmunk's warm-start impulses; the pile
     # must still stay where it is (no disc moves a move threshold, no step
-    # has a disc above the rest speed).
+    # has a disc above the rest speed): the lifetime is zero.
     pile = RigidPile.from_checkpoint(small_pile.checkpoint())
     before = pile.snapshot()
     relaxation = pile.settle()
     after = pile.snapshot()
     assert relaxation.at_rest
-    assert relaxation.moving_steps == 0
+    assert relaxation.lifetime == 0
     shift = np.hypot(after.x - before.x, after.y - before.y)
     assert shift.max() < pile.params.move_threshold * D
 
