@@ -8,6 +8,12 @@ clock (``time_step`` = 0.01 tau by default, one Chipmunk step per time step
 with 20 solver iterations), and the step count includes every step of the
 avalanche and of the re-deposition.  Wall-clock times depend on the machine
 and its load; they are measured here, never asserted by a test.
+
+In the same run, the disc pseudo-dynamics (:class:`pseudo.discs.DiscPile`,
+``boundary="walls"``, same N and L) is timed on its own poured packing, and
+the ratio of avalanches per second, discs over reference, is reported: the
+two numbers come from one invocation, so the ratio is meaningful on a
+shared machine even when the absolute rates are not.
 """
 
 from __future__ import annotations
@@ -17,6 +23,7 @@ import sys
 import time
 from typing import Any
 
+from pseudo.discs import DiscPile
 from reference.pile import RigidPile
 
 __all__ = ["benchmarks"]
@@ -26,6 +33,16 @@ __all__ = ["benchmarks"]
 _FULL_SIZES = ((1000, 40.0), (3000, 60.0))
 _QUICK_SIZES = ((150, 15.0), (300, 20.0))
 _SEED = 20261213
+#: Disc-engine avalanches timed per size (its avalanches take milliseconds).
+_DISC_EVENTS = 200
+
+
+def _disc_avalanches_per_second(grains: int, width: float, events: int, seed: int) -> float:
+    pile = DiscPile.deposit(grains=grains, width=round(width), rng=seed, boundary="walls")
+    start = time.perf_counter()
+    for _ in range(events):
+        pile.avalanche()
+    return events / (time.perf_counter() - start)
 
 
 def _measure(grains: int, width: float, events: int, seed: int) -> list[dict[str, Any]]:
@@ -51,6 +68,8 @@ def _measure(grains: int, width: float, events: int, seed: int) -> list[dict[str
         "seed": seed,
         "mean_size": sum(sizes) / len(sizes),
     }
+    disc_rate = _disc_avalanches_per_second(grains, width, _DISC_EVENTS, seed)
+    reference_rate = events / seconds
     return [
         {
             "name": f"reference steps per second, N={grains}",
@@ -60,9 +79,17 @@ def _measure(grains: int, width: float, events: int, seed: int) -> list[dict[str
         },
         {
             "name": f"reference avalanches per second, N={grains}",
-            "value": events / seconds,
+            "value": reference_rate,
             "unit": "avalanches/s",
             **details,
+        },
+        {
+            "name": f"disc (walls) over reference avalanches per second, N={grains}",
+            "value": disc_rate / reference_rate,
+            "unit": "ratio",
+            **details,
+            "disc_avalanches_per_second": disc_rate,
+            "disc_events": _DISC_EVENTS,
         },
     ]
 
@@ -80,13 +107,16 @@ def benchmarks(quick: bool = False) -> list[dict[str, Any]]:
     Returns
     -------
     list of dict
-        Two records per size with keys ``name``, ``value``, ``unit``
-        (``"steps/s"`` or ``"avalanches/s"``) and the details ``engine``,
+        Three records per size with keys ``name``, ``value``, ``unit``
+        (``"steps/s"``, ``"avalanches/s"``, and ``"ratio"`` for the disc
+        engine's avalanches per second over the reference's, with
+        ``disc_avalanches_per_second``) and the details ``engine``,
         ``grains``, ``width``, ``events``, ``steps``, ``seconds`` (timed
         avalanches), ``deposit_seconds``, ``pour``, ``seed``, ``mean_size``.
     """
     sizes = _QUICK_SIZES if quick else _FULL_SIZES
     events = 3 if quick else 5
+    DiscPile.deposit(grains=50, width=10, rng=0, boundary="walls").avalanche()  # compile first
     results: list[dict[str, Any]] = []
     for grains, width in sizes:
         results.extend(_measure(grains, width, events, _SEED))

@@ -364,6 +364,7 @@ class RigidPile:
         move_threshold: float = 0.1,
         drop_gap: float = 0.1,
         max_settle_time: float = 500.0,
+        max_height: float | None = None,
         **unknown: Any,
     ) -> RigidPile:
         """Pour ``grains`` discs into a bin of width ``width`` and let them settle.
@@ -379,6 +380,9 @@ class RigidPile:
         friction, boundary, pour, radius, rain_batch, time_step, substeps, iterations, \
 slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             See :class:`RigidParameters`.
+        max_height : float, optional
+            Height of the bin (cell units): ``ValueError`` if N discs cannot fit
+            below it even at hexagonal packing, or if the pour ends above it.
 
         Returns
         -------
@@ -412,6 +416,16 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             max_settle_time=max_settle_time,
             boundary=boundary,
         )
+        if max_height is not None:
+            max_height = _check_float("max_height", max_height, positive=True)
+            hexagonal = math.pi / (2.0 * math.sqrt(3.0))
+            capacity = hexagonal * params.width * max_height / (math.pi * params.radius**2)
+            if not max_height > 2.0 * params.radius or params.grains > capacity:
+                raise ValueError(
+                    f"{params.grains} discs of radius {params.radius:.6g} cannot fit in a bin "
+                    f"{params.width:g} wide and {max_height:g} high (at most {int(capacity)} "
+                    "even at hexagonal packing)"
+                )
         generator = np.random.default_rng(rng)
         n = params.grains
         pile = cls(
@@ -424,6 +438,11 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             rng=generator,
         )
         pile._pour()
+        if max_height is not None and float(np.max(pile._y)) + params.radius > max_height:
+            raise ValueError(
+                f"the poured pile reaches {float(np.max(pile._y)) + params.radius:.4g}, "
+                f"above max_height {max_height:g}"
+            )
         return pile
 
     @classmethod

@@ -235,6 +235,8 @@ def test_a_mobile_disc_without_support_below_is_marked_none() -> None:
         ({"substeps": 1.5}, "substeps"),
         ({"delta": 0.1}, "unknown option"),
         ({"friction": float("nan")}, "friction"),
+        ({"max_height": 2.0, "grains": 20}, "cannot fit"),
+        ({"max_height": 2.0}, "above max_height"),
     ],
 )
 def test_bad_input_raises_value_error(options: dict, message: str) -> None:
