@@ -250,3 +250,24 @@ def test_bad_checkpoint_raises_value_error(small_pile: RigidPile) -> None:
     del state["frozen"]
     with pytest.raises(ValueError, match="frozen"):
         RigidPile.from_checkpoint(state)
+
+
+@pytest.mark.slow
+def test_poured_pile_overlaps_below_one_percent_of_a_diameter() -> None:
+    # 150 discs about 13 layers deep: the deepest contacts carry the most
+    # load and overlap the most; the aim is below 1% of a diameter.
+    pile = RigidPile.deposit(grains=150, width=12.0, rng=31, friction=0.3)
+    _assert_valid_packing(pile)
+    snap = pile.snapshot()
+    assert _pair_distances(snap.x, snap.y).min() > 0.99 * D
+
+
+@pytest.mark.slow
+def test_undermining_a_poured_pile_keeps_it_valid() -> None:
+    pile = RigidPile.deposit(grains=80, width=10.0, rng=41, pour="rain")
+    sizes = []
+    for _ in range(15):
+        sizes.append(pile.avalanche().size)
+        _assert_valid_packing(pile)
+    # Undermining a pile of this height must set some discs moving.
+    assert max(sizes) > 0
