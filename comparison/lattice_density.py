@@ -24,6 +24,7 @@ for both:
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -36,14 +37,15 @@ DEFINITIONS = ("band", "below-surface")
 
 def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     if not isinstance(snapshot, Snapshot):
-        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")
+        # The project turns every bad input into one ValueError (CLI exit 2).
+        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")  # noqa: TRY004
     if not snapshot.lattice:
         raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
     if snapshot.n == 0:
         raise ValueError("the snapshot holds no grains")
     width = round(snapshot.width)
-    x = np.rint(snapshot.x).astype(np.int64)
-    y = np.rint(snapshot.y).astype(np.int64)
+    x = snapshot.x.astype(np.int64)
+    y = snapshot.y.astype(np.int64)
     if (
         width != snapshot.width
         or not np.array_equal(x, snapshot.x)
@@ -56,19 +58,28 @@ def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     return x, y, width
 
 
+def _heights(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
+    """Column heights ``1 + max y`` per column from integer sites (0 if empty)."""
+    heights = np.zeros(width, dtype=np.int64)
+    np.maximum.at(heights, x, y + 1)
+    return heights
+
+
 def column_heights(snapshot: Snapshot) -> np.ndarray:
     """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
 
     ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
     """
     x, y, width = _sites(snapshot)
-    heights = np.zeros(width, dtype=np.int64)
-    np.maximum.at(heights, x, y + 1)
-    return heights
+    return _heights(x, y, width)
 
 
 def lattice_density(
-    snapshot: Snapshot, *, definition: str = "band", margin: float = 0.1
+    snapshot: Snapshot,
+    *,
+    definition: str = "band",
+    margin: float = 0.1,
+    band: Any = None,
 ) -> float:
     """Fraction of occupied sites, by one of the two definitions of the module docstring.
 
@@ -81,6 +92,14 @@ def lattice_density(
     margin : float
         For ``"band"``: the band leaves out ``ceil(margin * h_mean)`` rows at
         the floor and below the lowest surface point (0 <= margin < 0.5).
+    band : (bottom, top) or object with ``bottom`` and ``top``, optional
+        An explicit band ``bottom <= y < top`` in site units instead of the
+        default rows (only with ``definition="band"``).  Each site is the unit
+        square centred on it, and the density is the covered fraction of the
+        band's area, as :func:`comparison.packing.packing_fraction` does for
+        discs: ``sum_k |square_k ∩ band| / (L * (top - bottom))``.  The
+        default band of rows ``low .. high - 1`` is the band
+        ``(low - 0.5, high - 0.5)``.
 
     Returns
     -------
@@ -97,8 +116,16 @@ def lattice_density(
     if not 0 <= margin < 0.5:
         raise ValueError(f"margin must be in [0, 0.5), got {margin}")
     x, y, width = _sites(snapshot)
-    heights = np.zeros(width, dtype=np.int64)
-    np.maximum.at(heights, x, y + 1)
+    if band is not None:
+        if definition != "band":
+            raise ValueError("an explicit band goes with definition='band' only")
+        bottom, top = (band.bottom, band.top) if hasattr(band, "bottom") else band
+        bottom, top = float(bottom), float(top)
+        if not top > bottom:
+            raise ValueError(f"band top must lie above its bottom, got ({bottom}, {top})")
+        overlap = np.clip(np.minimum(top, y + 0.5) - np.maximum(bottom, y - 0.5), 0.0, 1.0)
+        return float(overlap.sum() / (width * (top - bottom)))
+    heights = _heights(x, y, width)
     if definition == "below-surface":
         return float(x.shape[0] / heights.sum())
     rows = math.ceil(margin * heights.mean())

@@ -60,6 +60,7 @@ ORDER_RANDOM = 0  # random sequential: candidates shuffled, each sees the curren
 ORDER_SWEEP = 1  # fixed sequential sweep: bottom row first, left to right within a row
 ORDER_PARALLEL = 2  # synchronous: all decide on the lattice at the start of the step
 ORDER_SWEEP_DOWN = 3  # fixed sequential sweep: top row first, left to right within a row
+ORDER_QUEUE = 4  # sequential in the order the candidates were found (first found, first examined)
 
 # Which grains a time step examines.
 SCOPE_NEIGHBOURS = 0  # only the grains next to a change made in the previous step
@@ -183,10 +184,9 @@ def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
     """
     height = grid.shape[0]
     width = grid.shape[1]
-    if rule == DEPOSIT_RESTRUCTURING:
-        span = 0  # falls until the site directly below is occupied
-    else:
-        span = 1  # enters above its own and both neighbouring columns
+    # Restructuring: falls until the site directly below is occupied.  Model
+    # rules: enters above its own and both neighbouring columns.
+    span = 0 if rule == DEPOSIT_RESTRUCTURING else 1
     y = 0
     for dx in range(-span, span + 1):
         column_x = (column + dx) % width
@@ -254,6 +254,10 @@ def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times,
       current lattice (moves earlier in the step are seen);
     * ``ORDER_SWEEP`` / ``ORDER_SWEEP_DOWN``: the same, in a fixed raster
       order, bottom (top) row first and left to right within a row;
+    * ``ORDER_QUEUE``: the same, in the order the candidates were found (a
+      moved grain first, then the grain above its new site, then the grains
+      around its old site: above, above-left, above-right, left, right,
+      below-left, below-right), with no randomness in the order;
     * ``ORDER_PARALLEL``: every candidate decides against the lattice at the
       start of the step; two grains aiming at one vacant site are resolved by
       a uniformly random winner, the losers stay and are candidates again.
@@ -297,7 +301,9 @@ def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times,
         px = (hole_x + _VACATED_DX[m]) % width
         count = _push(grid, px, hole_y + _VACATED_DY[m], current, count, queued, stamps[0])
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
-        return _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved)
+        return _relax_steps_all(
+            grid, gx, gy, model, order, count, state, work, times, stamps, moved
+        )
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
@@ -314,7 +320,9 @@ def relax_from_all(grid, gx, gy, model, order, scope, state, work, times, stamps
         current[count] = grain
         count += 1
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
-        return _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved)
+        return _relax_steps_all(
+            grid, gx, gy, model, order, count, state, work, times, stamps, moved
+        )
     return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
 
 
@@ -357,6 +365,8 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
         examined += count
         if order == ORDER_RANDOM or parallel:
             shuffle(current, count, state)
+        elif order == ORDER_QUEUE:
+            pass  # the list is already in the order the candidates were found
         else:
             for k in range(count):
                 row = gy[current[k]] if order == ORDER_SWEEP else height - 1 - gy[current[k]]
@@ -689,6 +699,56 @@ def avalanche(
     out[6] = gx[grain]
     out[7] = gy[grain]
     return True
+
+
+@njit(cache=True)
+def avalanche_batch(
+    grid,
+    gx,
+    gy,
+    model,
+    order,
+    scope,
+    removal,
+    deposition,
+    deposition_model,
+    seeds,
+    work,
+    times,
+    stamps,
+    moved,
+    table,
+):
+    """``avalanche`` once per entry of ``seeds``, each on its own splitmix64 stream.
+
+    Event ``k`` runs on the stream seeded by ``seeds[k]`` and writes the eight
+    numbers of ``avalanche``'s ``out`` to ``table[k]``; the results are the
+    same as ``len(seeds)`` calls of ``avalanche``.  The caller leaves at least
+    ``len(seeds) + 2`` vacant rows above the highest grain (each event can
+    raise the top by one row).  Returns the number of events done.
+    """
+    state = np.zeros(1, dtype=np.uint64)
+    for k in range(seeds.shape[0]):
+        state[0] = np.uint64(seeds[k])
+        if not avalanche(
+            grid,
+            gx,
+            gy,
+            model,
+            order,
+            scope,
+            removal,
+            deposition,
+            deposition_model,
+            state,
+            work,
+            times,
+            stamps,
+            moved,
+            table[k],
+        ):
+            return k
+    return seeds.shape[0]
 
 
 @njit(cache=True)

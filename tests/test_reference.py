@@ -108,13 +108,13 @@ def test_disc_dropped_between_two_floor_discs_rests_on_both() -> None:
 def test_settling_a_pile_at_rest_moves_nothing(small_pile: RigidPile) -> None:
     # Rebuilding the space loses Chipmunk's warm-start impulses; the pile
     # must still stay where it is (no disc moves a move threshold, no step
-    # has a disc above the rest speed).
+    # has a disc above the rest speed): the lifetime is zero.
     pile = RigidPile.from_checkpoint(small_pile.checkpoint())
     before = pile.snapshot()
     relaxation = pile.settle()
     after = pile.snapshot()
     assert relaxation.at_rest
-    assert relaxation.moving_steps == 0
+    assert relaxation.lifetime == 0
     shift = np.hypot(after.x - before.x, after.y - before.y)
     assert shift.max() < pile.params.move_threshold * D
 
@@ -235,6 +235,8 @@ def test_a_mobile_disc_without_support_below_is_marked_none() -> None:
         ({"substeps": 1.5}, "substeps"),
         ({"delta": 0.1}, "unknown option"),
         ({"friction": float("nan")}, "friction"),
+        ({"max_height": 2.0, "grains": 20}, "cannot fit"),
+        ({"max_height": 2.0}, "above max_height"),
     ],
 )
 def test_bad_input_raises_value_error(options: dict, message: str) -> None:
@@ -248,3 +250,24 @@ def test_bad_checkpoint_raises_value_error(small_pile: RigidPile) -> None:
     del state["frozen"]
     with pytest.raises(ValueError, match="frozen"):
         RigidPile.from_checkpoint(state)
+
+
+@pytest.mark.slow
+def test_poured_pile_overlaps_below_one_percent_of_a_diameter() -> None:
+    # 150 discs about 13 layers deep: the deepest contacts carry the most
+    # load and overlap the most; the aim is below 1% of a diameter.
+    pile = RigidPile.deposit(grains=150, width=12.0, rng=31, friction=0.3)
+    _assert_valid_packing(pile)
+    snap = pile.snapshot()
+    assert _pair_distances(snap.x, snap.y).min() > 0.99 * D
+
+
+@pytest.mark.slow
+def test_undermining_a_poured_pile_keeps_it_valid() -> None:
+    pile = RigidPile.deposit(grains=80, width=10.0, rng=41, pour="rain")
+    sizes = []
+    for _ in range(15):
+        sizes.append(pile.avalanche().size)
+        _assert_valid_packing(pile)
+    # Undermining a pile of this height must set some discs moving.
+    assert max(sizes) > 0
