@@ -50,12 +50,15 @@ def _add_engine_options(parser: argparse.ArgumentParser) -> None:
                         help="pseudo-dynamics step length delta in cells")
     parser.add_argument("--update-order", default=None,
                         help="order of updates within a time step (e.g. random, sweep)")
+    parser.add_argument("--support-gap", type=float, default=None,
+                        help="largest gap (cells) at which a disc still supports another "
+                             "during avalanches (disc engine; default exact contact)")
     parser.add_argument("--friction", type=float, default=None,
                         help="Coulomb friction coefficient (reference engine)")
 
 
 def _engine_options(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("boundary", "radius", "delta", "update_order", "friction")
+    names = ("boundary", "radius", "delta", "update_order", "support_gap", "friction")
     return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
 
@@ -83,6 +86,12 @@ def _build_parser() -> _Parser:
     analyze = commands.add_parser("analyze", help="measure packing, exponents and arches of runs")
     analyze.add_argument("paths", nargs="+", help="run directories")
     analyze.add_argument("--json", action="store_true", help="print the JSON document")
+
+    validate = commands.add_parser("validate", help="run every engine and write the report")
+    validate.add_argument("--quick", action="store_true",
+                          help="small systems: a few minutes on 2 cores")
+    validate.add_argument("--out", default="reports/validation", help="report folder")
+    validate.add_argument("--jobs", type=int, default=1, help="runs executed at once")
 
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -147,6 +156,13 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _validate(args: argparse.Namespace) -> int:
+    from comparison.validate import validate
+
+    validate(args.out, quick=args.quick, jobs=args.jobs)
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from comparison.bench import format_table, run_benchmarks
 
@@ -155,7 +171,8 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "bench": _bench}
+_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "validate": _validate,
+             "bench": _bench}
 
 
 def main(argv: list[str] | None = None) -> int:

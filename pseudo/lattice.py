@@ -23,7 +23,15 @@ from engine_api import Event, Snapshot
 from pseudo import _lattice_kernels as kernels
 from pseudo._random import new_state
 
-__all__ = ["DEPOSITIONS", "EXAMINES", "MODELS", "REMOVALS", "UPDATE_ORDERS", "LatticePile", "site_move"]
+__all__ = [
+    "DEPOSITIONS",
+    "EXAMINES",
+    "MODELS",
+    "REMOVALS",
+    "UPDATE_ORDERS",
+    "LatticePile",
+    "site_move",
+]
 
 MODELS = {"A": kernels.MODEL_A, "B": kernels.MODEL_B}
 UPDATE_ORDERS = {
@@ -31,6 +39,7 @@ UPDATE_ORDERS = {
     "sweep": kernels.ORDER_SWEEP,
     "sweep-down": kernels.ORDER_SWEEP_DOWN,
     "parallel": kernels.ORDER_PARALLEL,
+    "queue": kernels.ORDER_QUEUE,
 }
 EXAMINES = {"neighbours": kernels.SCOPE_NEIGHBOURS, "all": kernels.SCOPE_ALL}
 #: Deposition rules: name -> (kernel rule, model whose rules it follows; None = the pile's own).
@@ -45,6 +54,8 @@ DEPOSITIONS: dict[str, tuple[int, str | None]] = {
 def _deposition_codes(deposition: str, model: str) -> tuple[int, int]:
     rule, rules_of = DEPOSITIONS[deposition]
     return rule, MODELS[rules_of or model]
+
+
 REMOVALS = {"floor": kernels.REMOVE_FLOOR, "column": kernels.REMOVE_COLUMN}
 
 _MOVE_NAMES = {
@@ -172,7 +183,7 @@ class LatticePile:
     model : {"A", "B"}
         Fall rule (A: ``LD, L, LU`` or ``RD, R, RU`` or ``LD, RD`` vacant;
         B: ``LD, L`` or ``RD, R`` or ``LD, RD`` vacant).
-    update_order : {"random", "sweep", "sweep-down", "parallel"}
+    update_order : {"random", "sweep", "sweep-down", "parallel", "queue"}
         Within one time step every examined grain is examined once and moves
         at most once.  ``"random"`` (default): random sequential, a fresh
         random order each step, each grain against the current lattice.
@@ -181,6 +192,8 @@ class LatticePile:
         synchronous; all examined grains decide against the lattice at the
         start of the step, two grains aiming at one site are resolved by a
         uniformly random winner and the losers stay (they try again next step).
+        ``"queue"``: sequential in the order the candidates were found (first
+        found, first examined; only with ``examine="neighbours"``).
     examine : {"neighbours", "all"}
         Which grains a time step examines.  ``"neighbours"`` (default): the
         grains next to a change made in the previous step (the first step:
@@ -263,6 +276,10 @@ class LatticePile:
         deposition = _choice(deposition, DEPOSITIONS, "deposition")
         removal = _choice(removal, REMOVALS, "removal")
         examine = _choice(examine, EXAMINES, "examine")
+        if update_order == "queue" and examine != "neighbours":
+            raise ValueError(
+                "update_order='queue' needs examine='neighbours' (a sweep has no queue)"
+            )
         return model, update_order, deposition, removal, examine
 
     @classmethod
@@ -278,6 +295,7 @@ class LatticePile:
         deposition: str = "model",
         removal: str = "floor",
         examine: str = "neighbours",
+        **unknown: Any,
     ) -> LatticePile:
         """Build the initial pattern by random ballistic deposition with restructuring.
 
@@ -290,9 +308,13 @@ class LatticePile:
         rng : seed or numpy Generator
             All randomness of the pile (deposition and every later avalanche)
             comes from this Generator.
-        model, update_order, boundary, deposition, removal
-            See the class docstring.
+        model, update_order, boundary, deposition, removal, examine
+            See the class docstring.  Any other option (for example the disc
+            engine's ``delta`` or ``radius``) is a ``ValueError``.
         """
+        if unknown:
+            names = ", ".join(sorted(unknown))
+            raise ValueError(f"the lattice engine has no option {names}")
         grains = _positive_int(grains, "grains")
         width = _positive_int(width, "width", minimum=3)
         model, update_order, deposition, removal, examine = cls._check_options(
@@ -532,6 +554,66 @@ class LatticePile:
             removed_xy=(float(out[1]), float(out[2])),
             replaced_xy=(float(out[6]), float(out[7])),
         )
+
+    def avalanches(self, count: int) -> dict[str, np.ndarray]:
+        """``count`` avalanches in one kernel call: the same events as ``count`` calls of
+        :meth:`avalanche`, without the per-event Python cost.
+
+        The per-event seeds are drawn as ``rng.integers(2**63, size=count)``,
+        which consumes the Generator exactly as ``count`` single draws do, so
+        the events, the final pile and the Generator state are bit-identical
+        to a loop over :meth:`avalanche` (the tests check it).
+
+        Returns
+        -------
+        dict of int64 arrays, shape (count,)
+            ``removed``, ``size``, ``grains``, ``lifetime``, and the sites
+            ``removed_x``, ``removed_y``, ``replaced_x``, ``replaced_y``.
+            The moved grains of each event are not kept.
+        """
+        count = _positive_int(count, "count", minimum=0)
+        table = np.zeros((count, 8), dtype=np.int64)
+        # Chunks bound the rows the grid must hold above the pile: each event
+        # raises the top by one row at most.
+        chunk = 256
+        done = 0
+        while done < count:
+            todo = min(chunk, count - done)
+            seeds = self._rng.integers(2**63, size=todo)
+            self._ensure_headroom(minimum_height=self._top + todo + _HEADROOM + 2)
+            finished = kernels.avalanche_batch(
+                self._grid,
+                self._gx,
+                self._gy,
+                MODELS[self.model],
+                UPDATE_ORDERS[self.update_order],
+                EXAMINES[self.examine],
+                REMOVALS[self.removal],
+                *_deposition_codes(self.deposition, self.model),
+                seeds,
+                self._work,
+                self._times,
+                self._stamps,
+                self._moved,
+                table[done : done + todo],
+            )
+            if finished != todo:  # pragma: no cover - headroom is ensured
+                msg = "no grain could be removed or re-deposited"
+                raise RuntimeError(msg)
+            self._top = max(self._top, int(table[done : done + todo, 7].max()))
+            self.events += todo
+            done += todo
+        names = (
+            "removed",
+            "removed_x",
+            "removed_y",
+            "size",
+            "grains",
+            "lifetime",
+            "replaced_x",
+            "replaced_y",
+        )
+        return {name: table[:, column].copy() for column, name in enumerate(names)}
 
     def parameters(self) -> dict[str, Any]:
         """Every parameter that changes results (JSON-able)."""

@@ -9,7 +9,7 @@ from comparison import io
 from engine_api import Event, Pile, Snapshot
 from pseudo.lattice import LatticePile
 
-ORDERS = ["random", "sweep", "sweep-down", "parallel"]
+ORDERS = ["random", "sweep", "sweep-down", "parallel", "queue"]
 #: (update_order, examine) pairs exercised by the engine tests.
 DYNAMICS = [(order, "neighbours") for order in ORDERS] + [
     ("random", "all"),
@@ -192,6 +192,10 @@ def test_bad_input_raises_value_error() -> None:
         LatticePile.deposit(grains=10, width=5, deposition="glue")
     with pytest.raises(ValueError, match="examine"):
         LatticePile.deposit(grains=10, width=5, examine="some")
+    with pytest.raises(ValueError, match="queue"):
+        LatticePile.deposit(grains=10, width=5, update_order="queue", examine="all")
+    with pytest.raises(ValueError, match="no option delta"):
+        LatticePile.deposit(grains=10, width=5, delta=0.1)
     with pytest.raises(ValueError, match="removal"):
         LatticePile.deposit(grains=10, width=5, removal="top")
     with pytest.raises(ValueError, match="one site"):
@@ -209,3 +213,23 @@ def test_grid_grows_without_changing_results() -> None:
     twin = LatticePile.from_checkpoint(pile.checkpoint())
     twin._rebuild_grid(4 * pile._grid.shape[0])
     assert events_of(pile, 200) == events_of(twin, 200)
+
+
+@pytest.mark.parametrize(("order", "examine"), [("random", "neighbours"), ("sweep", "all")])
+@pytest.mark.parametrize("model", ["A", "B"])
+def test_batch_of_avalanches_equals_the_event_loop(model: str, order: str, examine: str) -> None:
+    looped = small_pile(model, 31, update_order=order, examine=examine)
+    batched = small_pile(model, 31, update_order=order, examine=examine)
+    events = [looped.avalanche() for _ in range(600)]
+    table = batched.avalanches(600)
+    assert table["size"].tolist() == [e.size for e in events]
+    assert table["grains"].tolist() == [e.grains for e in events]
+    assert table["lifetime"].tolist() == [e.lifetime for e in events]
+    assert table["removed"].tolist() == [e.removed for e in events]
+    assert [
+        (float(x), float(y)) for x, y in zip(table["replaced_x"], table["replaced_y"], strict=True)
+    ] == [e.replaced_xy for e in events]
+    assert np.array_equal(looped.sites()[0], batched.sites()[0])
+    assert np.array_equal(looped.sites()[1], batched.sites()[1])
+    assert io.npz_bytes(looped.checkpoint()) == io.npz_bytes(batched.checkpoint())
+    assert batched.unstable_count() == 0
