@@ -22,10 +22,12 @@ has is blocked by a contact on the other side, at or above its centre (the
 disc pseudo-dynamics records only contacts strictly below the centre as
 supports, so with its supports as stored no two grains can ever be mutually
 stable: each would have to lie below the other).  With ``blocked_rolls=True``
-(the default) that blocking contact takes the empty side's place: it is the
-contact on that side (centre distance at most ``2R + contact_tolerance``)
-lying furthest along the direction of the blocked roll, that is the tangent
-of the circle around the one support, turning towards the empty side.  This
+(the default) that blocking contact takes the empty side's place: among the
+contacts on that side (centre distance at most ``2R + contact_tolerance``)
+that lie ahead along the blocked roll (the tangent of the circle around the
+one support, turning towards the empty side), the one with the smallest
+surface gap (overlaps count as gap 0), and among equals the one furthest
+along the roll.  This
 is the off-lattice form of the lattice's diagonal pair (``LD`` below, ``RU``
 above) and of Pugnaloni's supports, which may lie at any height so long as
 the two bracket the grain.  Supports that a source does record are never
@@ -182,8 +184,11 @@ def effective_supports(
         g, o, along = g[blocking], o[blocking], along[blocking]
         if len(g) == 0:
             continue
-        # Per grain, the contact furthest along the roll: sort by (grain, -along).
-        order = np.lexsort((-along, g))
+        # Surface gap, overlaps counted as 0: the disc actually touching blocks,
+        # not a near neighbour within the tolerance.
+        gap = np.maximum(np.hypot(dx[rows][blocking], dy[rows][blocking]) - 2.0 * snapshot.radius, 0.0)
+        # Per grain: the closest contact, then the one furthest along the roll.
+        order = np.lexsort((-along, gap, g))
         g, o = g[order], o[order]
         first = np.ones(len(g), dtype=bool)
         first[1:] = g[1:] != g[:-1]

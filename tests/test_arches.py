@@ -329,3 +329,19 @@ def test_lattice_model_b_piles_have_no_arches_and_model_a_piles_do():
         found[model] = total
     assert found["B"] == 0
     assert found["A"] > 0
+
+
+def test_the_touching_disc_blocks_not_a_near_one_further_along_the_roll():
+    base = blocked_roll_pair()
+    p0 = np.array([base.x[0], base.y[0]])
+    p1 = np.array([base.x[1], base.y[1]])
+    radial = (p1 - p0) / np.linalg.norm(p1 - p0)
+    tangent = np.array([radial[1], -radial[0]])  # the roll to the right over grain 0
+    # Grain 4 sits straight ahead of the roll, 0.01 beyond contact.
+    p4 = p1 + (2 * R + 0.01) * tangent
+    snap = discs(np.append(base.x, p4[0]), np.append(base.y, p4[1]),
+                 np.append(base.support_left, F), np.append(base.support_right, F))
+    _, right = effective_supports(snap, contact_tolerance=0.05)
+    assert right[1] == 2
+    _, right_tight = effective_supports(snap)
+    assert right_tight[1] == 2
