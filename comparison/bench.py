@@ -16,6 +16,7 @@ import platform
 BENCHMARK_MODULES = (
     "comparison.bench_discs",
     "comparison.bench_lattice",
+    "comparison.bench_reference",
     "comparison.bench_analysis",
 )
 

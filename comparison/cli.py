@@ -53,12 +53,20 @@ def _add_engine_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--support-gap", type=float, default=None,
                         help="largest gap (cells) at which a disc still supports another "
                              "during avalanches (disc engine; default exact contact)")
+    parser.add_argument("--examine", default=None,
+                        help="lattice engines: which grains a step examines (neighbours, all)")
+    parser.add_argument("--deposition", default=None,
+                        help="lattice engines: deposition rule (model, rules-a, rules-b, "
+                             "restructuring)")
+    parser.add_argument("--removal", default=None,
+                        help="lattice engines: removal rule (floor, column)")
     parser.add_argument("--friction", type=float, default=None,
                         help="Coulomb friction coefficient (reference engine)")
 
 
 def _engine_options(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("boundary", "radius", "delta", "update_order", "support_gap", "friction")
+    names = ("boundary", "radius", "delta", "update_order", "support_gap", "examine",
+             "deposition", "removal", "friction")
     return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
 
 

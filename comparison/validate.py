@@ -123,8 +123,8 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
 PLANS: dict[str, Callable[[], Plan]] = {
     "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
                            3000),
-    "full": lambda: _plan("full", (50, 1600, 8000), (64, 30000), (14, 120, 150),
-                          (32, 48, 64, 96), 20000),
+    "full": lambda: _plan("full", (40, 1070, 4000), (64, 20000), (12, 80, 150),
+                          (24, 32, 48, 64), 10000),
 }
 
 
