@@ -1,0 +1,625 @@
+"""Ensembles of runs over sizes and seeds, on a Dask cluster, resumable and fault tolerant.
+
+A *sweep* is a folder of ordinary run directories (see :mod:`comparison.driver`),
+one per bin width L and seed index i::
+
+    DIR/sweep.json            what was asked, the root seed, every run's seed
+    DIR/L010/seed-00/ ...     a run directory (run.json, avalanches.parquet, snapshots/)
+    DIR/.locks/               one lock file per run (held while a process writes the run)
+
+Seeds.  One root seed (``numpy.random.SeedSequence`` entropy) determines the
+whole sweep.  Run (L, i) takes the child ``SeedSequence(root, spawn_key=(L, i))``,
+which is child i of child L of the root (exactly what
+``SeedSequence(root).spawn(L + 1)[L].spawn(n)[i]`` returns), so every run has
+an independent stream, and adding a width or more seeds leaves the existing
+runs' seeds unchanged.  The run's integer seed, passed to the driver, is
+``child.generate_state(1, numpy.uint64)[0] % 2**63``.
+
+Default number of grains.  For width L, a pile about as tall as wide at the
+packing of ballistic deposition: for discs of radius R (paper: packing 0.82),
+``N = round(0.82 L**2 / (pi R**2))``; for the lattice automata (paper: initial
+site density 0.907), ``N = round(0.907 L**2)``.
+
+Execution.  Each run is one Dask task, a pure function of its parameters
+(:func:`run_one`) that writes its own run directory; tasks carry unique keys,
+so Dask never merges two runs.  By default the sweep starts a
+``dask.distributed.LocalCluster`` with one single-threaded worker process per
+core (``OMP_NUM_THREADS``, ``NUMBA_NUM_THREADS``, ``MKL_NUM_THREADS`` and
+``OPENBLAS_NUM_THREADS`` set to 1 in the workers, so that W workers use W
+cores); with ``scheduler=ADDRESS`` the same tasks go to an existing scheduler.
+The sweep folder must then be on a file system that the client and every
+worker see under the same path.
+
+Resume and faults.  A task whose run directory is complete returns at once; a
+half-finished one continues from its checkpoint (``resume=True``), so a sweep
+interrupted at any moment continues with the same call, and a task whose
+worker process died is run again (the scheduler reschedules it; if it gives up
+with ``KilledWorker`` the sweep resubmits it) and ends byte-identical to an
+undisturbed run.  A per-run file lock keeps two processes from ever writing the
+same run at once (e.g. a task still running on a cluster while a resumed sweep
+submits it again).
+
+Numba kernels carry ``cache=True``: the sweep deposits a small pile and runs one
+avalanche in the client before submitting, which fills the on-disk cache, so
+each worker process loads the compiled kernels instead of compiling them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import datetime as _dt
+import fcntl
+import hashlib
+import inspect
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from comparison import __version__, engines
+from comparison.io import read_json, write_json
+
+__all__ = [
+    "DISC_PACKING",
+    "LATTICE_DENSITY",
+    "WORKER_ENVIRONMENT",
+    "SweepProgress",
+    "add_sweep_arguments",
+    "default_grains",
+    "run_one",
+    "run_seed",
+    "run_sweep_command",
+    "sweep",
+]
+
+SWEEP_FORMAT = 1
+
+#: Area fraction of a fresh disc deposit (paper: 0.822 +- 0.005 at L = 80).
+DISC_PACKING = 0.82
+#: Site density of a fresh lattice deposit (paper: 0.907 +- 0.005).
+LATTICE_DENSITY = 0.907
+
+#: Environment of every worker process started by the sweep: one thread each.
+WORKER_ENVIRONMENT: dict[str, str] = {
+    "OMP_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+}
+
+#: How many times the sweep resubmits a run whose workers kept dying
+#: (each submission is itself retried by the scheduler up to its
+#: ``distributed.scheduler.allowed-failures``).
+KILLED_WORKER_RESUBMISSIONS = 3
+
+#: Seconds between two progress updates.
+PROGRESS_INTERVAL = 1.0
+
+
+@dataclass(frozen=True)
+class SweepProgress:
+    """How many runs of a sweep are done, running on a worker, and left to start."""
+
+    done: int
+    running: int
+    left: int
+
+    def __str__(self) -> str:
+        return f"{self.done} done, {self.running} running, {self.left} left"
+
+
+# --------------------------------------------------------------------------- seeds, sizes
+
+
+def run_seed(root: int, width: int, index: int) -> int:
+    """Integer seed of run (width, index) of a sweep with root seed ``root``.
+
+    Parameters
+    ----------
+    root : int
+        Root entropy of the sweep (``numpy.random.SeedSequence`` entropy, >= 0).
+    width : int
+        Bin width L in cells.
+    index : int
+        Seed index i, ``0 <= i < seeds``.
+
+    Returns
+    -------
+    int
+        ``SeedSequence(root, spawn_key=(width, index)).generate_state(1, uint64)[0] % 2**63``,
+        in ``[0, 2**63)``; the driver seeds the run's generator with it.
+    """
+    child = np.random.SeedSequence(root, spawn_key=(width, index))
+    return int(child.generate_state(1, np.uint64)[0] % np.uint64(2**63))
+
+
+def _disc_radius(engine: str, options: Mapping[str, Any]) -> float | None:
+    """Disc radius the engine will use, or None for an engine without discs (lattice)."""
+    if "radius" in options:
+        return float(options["radius"])
+    parameters = inspect.signature(engines.engine_class(engine).deposit).parameters
+    if "radius" not in parameters:
+        return None
+    default = parameters["radius"].default
+    if default is inspect.Parameter.empty:
+        return None
+    return float(default)
+
+
+def default_grains(engine: str, width: int, **options: Any) -> int:
+    """Grains for a pile about as tall as it is wide, as freshly deposited.
+
+    Parameters
+    ----------
+    engine : str
+        Engine name (:data:`comparison.engines.ENGINES`).
+    width : int
+        Bin width L in cells.
+    **options
+        Engine options; ``radius`` (cells) changes the disc count.
+
+    Returns
+    -------
+    int
+        ``round(0.82 L**2 / (pi R**2))`` for discs of radius R (the packing fraction
+        of ballistic deposition with restructuring, paper: 0.822), or
+        ``round(0.907 L**2)`` for the lattice automata (paper: initial site density
+        0.907); at least 1.
+    """
+    radius = _disc_radius(engine, options)
+    if radius is None:
+        return max(1, round(LATTICE_DENSITY * width**2))
+    return max(1, round(DISC_PACKING * width**2 / (math.pi * radius**2)))
+
+
+def run_name(width: int, index: int) -> str:
+    """Relative path of run (width, index) inside a sweep folder, e.g. ``L040/seed-03``."""
+    return f"L{width:03d}/seed-{index:02d}"
+
+
+# --------------------------------------------------------------------------- the plan
+
+
+def _check_int(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be at least {minimum}, got {value}")
+    return int(value)
+
+
+def _check_widths(widths: Any) -> list[int]:
+    if isinstance(widths, (str, bytes)) or not isinstance(widths, Sequence):
+        raise ValueError(f"widths must be a sequence of integers, got {widths!r}")
+    if len(widths) == 0:
+        raise ValueError("widths is empty: give at least one bin width")
+    checked = [_check_int(width, "each width", 1) for width in widths]
+    if len(set(checked)) != len(checked):
+        raise ValueError(f"widths repeat a value: {checked}")
+    return checked
+
+
+def _resolve_grains(grains: Any, engine: str, widths: list[int],
+                    options: Mapping[str, Any]) -> dict[int, int]:
+    if grains is None:
+        return {width: default_grains(engine, width, **options) for width in widths}
+    if isinstance(grains, Mapping):
+        keys = {_check_int(key, "each width in grains", 1) for key in grains}
+        if keys != set(widths):
+            raise ValueError(f"grains gives widths {sorted(keys)} but the sweep has "
+                             f"widths {sorted(widths)}")
+        lookup = {int(key): value for key, value in grains.items()}
+        return {width: _check_int(lookup[width], f"grains for width {width}", 1)
+                for width in widths}
+    if callable(grains):
+        return {width: _check_int(grains(width), f"grains({width})", 1) for width in widths}
+    value = _check_int(grains, "grains", 1)
+    return {width: value for width in widths}
+
+
+def _fresh_root() -> int:
+    return int(np.random.SeedSequence().entropy % (2**63))
+
+
+def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
+          snapshot_every: Any, seed: Any, options: dict[str, Any]) -> dict[str, Any]:
+    """The request part of ``sweep.json``: everything that determines the sweep's files."""
+    engines.engine_class(engine)
+    widths = _check_widths(widths)
+    seeds = _check_int(seeds, "seeds", 1)
+    events = _check_int(events, "events", 0)
+    if snapshot_every is not None:
+        snapshot_every = _check_int(snapshot_every, "snapshot_every", 1)
+    root = _check_int(seed, "seed", 0)
+    per_width = _resolve_grains(grains, engine, widths, options)
+    return {
+        "engine": engine,
+        "widths": widths,
+        "seeds": seeds,
+        "events": events,
+        "grains": {str(width): per_width[width] for width in widths},
+        "snapshot_every": snapshot_every,
+        "options": dict(sorted(options.items())),
+        "root_seed": root,
+    }
+
+
+def _runs(request: Mapping[str, Any]) -> list[dict[str, Any]]:
+    return [
+        {"width": width, "index": index, "path": run_name(width, index),
+         "grains": request["grains"][str(width)],
+         "seed": run_seed(request["root_seed"], width, index)}
+        for width in request["widths"] for index in range(request["seeds"])
+    ]
+
+
+def _differences(expected: Mapping[str, Any], recorded: Mapping[str, Any]) -> list[str]:
+    return sorted(key for key in set(expected) | set(recorded)
+                  if expected.get(key) != recorded.get(key))
+
+
+def _check_engine_accepts(request: Mapping[str, Any]) -> None:
+    """Deposit a small pile at every width and run one avalanche, before writing anything.
+
+    This raises the engine's own ``ValueError`` for a width or option it refuses
+    (e.g. a disc bin narrower than 7 cells), and fills the numba cache so that
+    worker processes load compiled kernels instead of compiling them.
+    """
+    for width in request["widths"]:
+        grains = min(request["grains"][str(width)], 2 * width)
+        pile = engines.deposit(request["engine"], grains=grains, width=width,
+                               rng=np.random.default_rng(0), **request["options"])
+    pile.avalanche()
+
+
+# --------------------------------------------------------------------------- one task
+
+
+@contextlib.contextmanager
+def _exclusive(lock_path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``lock_path`` (released when the process dies)."""
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "a") as handle:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+
+
+def _remove_partial_writes(run_dir: Path) -> None:
+    """Delete temporary files a killed writer left (``.NAME.tmp-PID``, see comparison.io)."""
+    for folder in (run_dir, run_dir / "snapshots"):
+        if folder.is_dir():
+            for path in folder.glob(".*.tmp-*"):
+                path.unlink()
+
+
+def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
+    """Run, continue or skip one run of a sweep: the Dask task.
+
+    A pure function of ``spec``: it writes the run directory ``spec["out"]`` and
+    nothing else (besides its lock file), and the directory's final bytes depend on
+    ``spec`` alone, however often the task is interrupted and run again.
+
+    Parameters
+    ----------
+    spec : mapping
+        ``out`` (run directory), ``lock`` (lock file), ``engine``, ``width``,
+        ``grains``, ``events``, ``seed``, ``snapshot_every``, ``options``,
+        ``checkpoint_seconds``.
+
+    Returns
+    -------
+    dict
+        ``out``, ``started_as`` (``"new"``, ``"resumed"`` or ``"complete"``), ``pid``.
+    """
+    from comparison.driver import run
+
+    out = Path(spec["out"])
+    arguments = {
+        "engine": spec["engine"], "width": spec["width"], "grains": spec["grains"],
+        "events": spec["events"], "seed": spec["seed"], "out": out,
+        "snapshot_every": spec["snapshot_every"], "progress": False,
+        "checkpoint_seconds": spec["checkpoint_seconds"], **spec["options"],
+    }
+    with _exclusive(Path(spec["lock"])):
+        if (out / "run.json").is_file():
+            started_as = ("complete" if read_json(out / "run.json").get("status") == "complete"
+                          else "resumed")
+            _remove_partial_writes(out)
+            run(resume=True, **arguments)
+        else:
+            # A writer killed between creating the folder and writing run.json left
+            # at most empty folders and temporary files: start the run afresh.
+            if out.exists():
+                shutil.rmtree(out)
+            started_as = "new"
+            run(resume=False, **arguments)
+    return {"out": str(out), "started_as": started_as, "pid": os.getpid()}
+
+
+def _executing_keys(dask_worker) -> list[str]:
+    """Keys of the tasks a worker is executing right now (run on each worker)."""
+    return [str(task.key) for task in dask_worker.state.executing]
+
+
+# --------------------------------------------------------------------------- the sweep
+
+
+def _default_workers() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def _client(scheduler: str | None, workers: int) -> Iterator[Any]:
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        with Client(scheduler) as client:
+            yield client
+        return
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None, env=dict(WORKER_ENVIRONMENT)) as cluster, \
+            Client(cluster) as client:
+        yield client
+
+
+def _reporter(progress: bool | Callable[[SweepProgress], Any] | None,
+              out: Path) -> Callable[[SweepProgress], None]:
+    if callable(progress):
+        return progress
+    enabled = sys.stderr.isatty() if progress is None else bool(progress)
+    last: list[SweepProgress] = []
+
+    def report(state: SweepProgress) -> None:
+        if enabled and (not last or state != last[0]):
+            print(f"sweep {out}: {state}", file=sys.stderr, flush=True)
+            last[:] = [state]
+
+    return report
+
+
+def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
+          out: str | os.PathLike[str], grains: int | Mapping[int, int] | Callable[[int], int]
+          | None = None, seed: int | None = None, scheduler: str | None = None,
+          workers: int | None = None, snapshot_every: int | None = None,
+          progress: bool | Callable[[SweepProgress], Any] | None = None,
+          checkpoint_seconds: float = 30.0, **engine_options: Any) -> Path:
+    """Run ``seeds`` independent runs at every width, on Dask, into one sweep folder.
+
+    Parameters
+    ----------
+    engine : str
+        Engine name (:data:`comparison.engines.ENGINES`).
+    widths : sequence of int
+        Bin widths L in cells, distinct, at least one.
+    seeds : int
+        Runs per width, ``>= 1``.
+    events : int
+        Perturbations per run, ``>= 0``.
+    out : path
+        Sweep folder.  A new (or empty) folder starts a sweep; a folder holding the
+        ``sweep.json`` of the same request continues it (finished runs are skipped,
+        half-finished ones resume from their checkpoints).
+    grains : int, mapping or callable, optional
+        Grains per run: one number for every width, ``{width: grains}``, or a
+        function of the width.  Default :func:`default_grains` (a pile about as
+        tall as wide).
+    seed : int, optional
+        Root seed (``SeedSequence`` entropy, ``>= 0``).  Default: the one recorded in
+        ``out/sweep.json`` when continuing, else a fresh one (then recorded).
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:8786``).  Default: a
+        ``LocalCluster`` of ``workers`` single-threaded worker processes.
+    workers : int, optional
+        Worker processes of the local cluster (default: one per core, at most one
+        per run).  Not allowed with ``scheduler``, whose workers are its own.
+    snapshot_every : int, optional
+        Each run also keeps a snapshot every this many events.
+    progress : bool or callable, optional
+        Print "done, running, left" to standard error when it changes (default:
+        when standard error is a terminal), or call this function with a
+        :class:`SweepProgress` about once a second.
+    checkpoint_seconds : float
+        Wall time between a run's checkpoints.  Output does not depend on it.
+    **engine_options
+        Engine options, as for :func:`comparison.driver.run` (``delta``, ...).
+
+    Returns
+    -------
+    Path
+        The sweep folder, with every run complete.
+
+    Raises
+    ------
+    ValueError
+        Unknown engine, empty or repeated widths, a count below its minimum, an
+        option or width the engine refuses, ``workers`` with ``scheduler``, or an
+        ``out`` that is not a sweep folder of this request.  Nothing is written.
+    """
+    out = Path(out).absolute()
+    engine_options = {key: value for key, value in engine_options.items() if value is not None}
+    if scheduler is not None and workers is not None:
+        raise ValueError("workers applies to the local cluster only; an existing scheduler "
+                         "(--scheduler) brings its own workers")
+    if workers is not None:
+        workers = _check_int(workers, "workers", 1)
+    if not (isinstance(checkpoint_seconds, (int, float)) and checkpoint_seconds > 0):
+        raise ValueError(f"checkpoint_seconds must be positive, got {checkpoint_seconds!r}")
+
+    recorded = None
+    if out.exists():
+        if not out.is_dir():
+            raise ValueError(f"{out} exists and is not a folder")
+        if (out / "sweep.json").is_file():
+            recorded = read_json(out / "sweep.json")
+        elif any(out.iterdir()):
+            raise ValueError(f"{out} exists, is not empty and holds no sweep.json: "
+                             "not a sweep folder")
+    if seed is None:
+        seed = recorded["request"]["root_seed"] if recorded is not None else _fresh_root()
+    request = _plan(engine=engine, widths=widths, seeds=seeds, events=events, grains=grains,
+                    snapshot_every=snapshot_every, seed=seed, options=engine_options)
+    request = json.loads(json.dumps(request))
+    if recorded is not None and recorded.get("request") != request:
+        differing = _differences(request, recorded.get("request", {}))
+        raise ValueError(f"{out} holds a different sweep (sweep.json differs in "
+                         f"{', '.join(differing)}); choose another folder")
+    _check_engine_accepts(request)
+
+    runs = _runs(request)
+    if recorded is None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "sweep.json", {
+            "format": SWEEP_FORMAT,
+            "request": request,
+            "runs": runs,
+            "seeding": "run (L, i) uses SeedSequence(root_seed, spawn_key=(L, i)), i.e. "
+                       "SeedSequence(root_seed).spawn(L + 1)[L].spawn(seeds)[i]; its integer "
+                       "seed is generate_state(1, uint64)[0] % 2**63",
+            "package_version": __version__,
+            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        })
+
+    specs = [{
+        "out": str(out / item["path"]),
+        "lock": str(out / ".locks" / (item["path"].replace("/", "-") + ".lock")),
+        "engine": request["engine"], "width": item["width"], "grains": item["grains"],
+        "events": request["events"], "seed": item["seed"],
+        "snapshot_every": request["snapshot_every"], "options": request["options"],
+        "checkpoint_seconds": float(checkpoint_seconds),
+    } for item in runs]
+    token = hashlib.sha256(json.dumps([str(out), request], sort_keys=True).encode()).hexdigest()
+    keys = [f"avalanches-run-{token[:12]}-{item['path'].replace('/', '-')}" for item in runs]
+    if workers is None:
+        workers = min(_default_workers(), len(specs))
+    with _client(scheduler, workers) as client:
+        _execute(client, specs, keys, _reporter(progress, out))
+    return out
+
+
+def _execute(client, specs: list[dict[str, Any]], keys: list[str],
+             report: Callable[[SweepProgress], None]) -> None:
+    """Submit every run, wait for all of them, resubmit those whose workers died."""
+    from distributed import TimeoutError as DaskTimeoutError
+    from distributed import wait
+    from distributed.scheduler import KilledWorker
+
+    def submit(index: int, attempt: int):
+        key = keys[index] if attempt == 0 else f"{keys[index]}-again-{attempt}"
+        return client.submit(run_one, specs[index], key=key, pure=False)
+
+    pending = {submit(index, 0): (index, 0) for index in range(len(specs))}
+    done = 0
+    try:
+        while pending:
+            try:
+                finished, _ = wait(list(pending), timeout=PROGRESS_INTERVAL,
+                                   return_when="FIRST_COMPLETED")
+            except DaskTimeoutError:
+                finished = set()
+            for future in finished:
+                index, attempt = pending.pop(future)
+                if future.status == "finished":
+                    done += 1
+                    continue
+                error = future.exception()
+                if isinstance(error, KilledWorker) and attempt < KILLED_WORKER_RESUBMISSIONS:
+                    pending[submit(index, attempt + 1)] = (index, attempt + 1)
+                    continue
+                raise RuntimeError(f"run {specs[index]['out']} failed: {error!r}") from error
+            ours = {future.key for future in pending}
+            executing = client.run(_executing_keys, on_error="ignore")
+            running = sum(key in ours for keys_on in executing.values() for key in keys_on)
+            report(SweepProgress(done=done, running=running, left=len(pending) - running))
+    finally:
+        for future in pending:
+            future.cancel()
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _parse_widths(text: str) -> list[int]:
+    try:
+        return [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(f"--widths must be integers separated by commas, got {text!r}") \
+            from None
+
+
+def _parse_grains(text: str | None) -> int | dict[int, int] | None:
+    if text is None:
+        return None
+    try:
+        if ":" in text:
+            pairs = (part.split(":") for part in text.split(",") if part.strip())
+            return {int(width): int(count) for width, count in pairs}
+        return int(text)
+    except ValueError:
+        raise ValueError(f"--grains must be N or WIDTH:N,WIDTH:N,..., got {text!r}") from None
+
+
+def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the options of ``avalanches sweep`` to ``parser`` (its engine options too)."""
+    parser.add_argument("--engine", required=True, help="engine name")
+    parser.add_argument("--widths", required=True,
+                        help="bin widths L in cells, separated by commas (e.g. 20,40,80)")
+    parser.add_argument("--seeds", type=int, required=True, help="runs per width")
+    parser.add_argument("--events", type=int, required=True, help="perturbations per run")
+    parser.add_argument("--grains", default=None,
+                        help="grains per run: N, or WIDTH:N,... (default: a pile about as "
+                             "tall as wide, round(0.82 L^2 / (pi R^2)) discs)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="root seed (default: the one in DIR/sweep.json, else fresh)")
+    parser.add_argument("--out", required=True, help="sweep folder (new, or a sweep to continue)")
+    parser.add_argument("--scheduler", default=None,
+                        help="address of a running Dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local cluster (default: one per core)")
+    parser.add_argument("--snapshot-every", type=int, default=None,
+                        help="keep a snapshot every M events in each run")
+    parser.add_argument("--checkpoint-seconds", type=float, default=30.0,
+                        help="wall time between a run's checkpoints (output does not depend on it)")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument("--boundary", choices=["periodic", "walls"], default=None,
+                        help="side boundary (engine default if omitted)")
+    parser.add_argument("--radius", type=float, default=None, help="disc radius in cells")
+    parser.add_argument("--delta", type=float, default=None,
+                        help="pseudo-dynamics step length delta in cells")
+    parser.add_argument("--update-order", default=None,
+                        help="order of updates within a time step (e.g. random, sweep)")
+    parser.add_argument("--friction", type=float, default=None,
+                        help="Coulomb friction coefficient (reference engine)")
+
+
+def run_sweep_command(args: argparse.Namespace) -> int:
+    """Run ``avalanches sweep`` from parsed arguments; returns the exit status (0).
+
+    Bad input raises ``ValueError`` (the CLI prints it as one line, status 2).
+    """
+    options = {name: getattr(args, name, None)
+               for name in ("boundary", "radius", "delta", "update_order", "friction")}
+    started = time.monotonic()
+    out = sweep(engine=args.engine, widths=_parse_widths(args.widths), seeds=args.seeds,
+                events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
+                out=args.out, scheduler=args.scheduler, workers=args.workers,
+                snapshot_every=args.snapshot_every,
+                progress=False if args.quiet else True,
+                checkpoint_seconds=args.checkpoint_seconds, **options)
+    runs = len(read_json(out / "sweep.json")["runs"])
+    print(f"sweep complete: {runs} runs in {out} ({time.monotonic() - started:.1f} s)")
+    return 0

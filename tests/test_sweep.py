@@ -1,0 +1,238 @@
+"""Sweeps on Dask: a killed worker, a killed sweep, bad input, seeds and sizes."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import comparison
+from comparison.sweep import (
+    _executing_keys,
+    add_sweep_arguments,
+    default_grains,
+    run_seed,
+    run_sweep_command,
+    sweep,
+)
+
+# A small sweep: 4 runs of about a second each on one core, long enough to be
+# caught in the middle (checkpoints every 0.2 s) and short enough for the default suite.
+SWEEP = {"engine": "pseudo", "widths": [8, 10], "seeds": 2, "events": 150, "grains": 120,
+         "seed": 11}
+CHECKPOINT_SECONDS = 0.2
+
+
+def _tree_bytes(run_dir: Path) -> dict[str, bytes]:
+    """The files of a run that must be reproducible, by relative path."""
+    files = {"avalanches.parquet": (run_dir / "avalanches.parquet").read_bytes()}
+    for path in sorted((run_dir / "snapshots").glob("*.npz")):
+        files[f"snapshots/{path.name}"] = path.read_bytes()
+    return files
+
+
+def _run_dirs(root: Path) -> list[Path]:
+    return sorted(root.glob("L*/seed-*"))
+
+
+@pytest.fixture(scope="module")
+def serial_reference(tmp_path_factory) -> Path:
+    """The same runs one after another with the driver, seeds derived by hand."""
+    root = tmp_path_factory.mktemp("serial")
+    for width in SWEEP["widths"]:
+        for index in range(SWEEP["seeds"]):
+            child = np.random.SeedSequence(SWEEP["seed"]).spawn(width + 1)[width].spawn(
+                SWEEP["seeds"])[index]
+            seed = int(child.generate_state(1, np.uint64)[0] % np.uint64(2**63))
+            comparison.run(engine=SWEEP["engine"], width=width, grains=SWEEP["grains"],
+                           events=SWEEP["events"], seed=seed,
+                           out=root / f"L{width:03d}" / f"seed-{index:02d}", progress=False)
+    return root
+
+
+def _assert_same_as_serial(out: Path, reference: Path) -> None:
+    expected = [path.relative_to(reference) for path in _run_dirs(reference)]
+    assert [path.relative_to(out) for path in _run_dirs(out)] == expected
+    for relative in expected:
+        run_dir = out / relative
+        meta = json.loads((run_dir / "run.json").read_text())
+        assert meta["status"] == "complete", relative
+        assert not (run_dir / "checkpoint.npz").exists(), relative
+        assert _tree_bytes(run_dir) == _tree_bytes(reference / relative), relative
+
+
+def test_run_seeds_are_spawned_children_of_the_root():
+    for width, index in [(8, 0), (8, 1), (40, 7)]:
+        child = np.random.SeedSequence(123).spawn(width + 1)[width].spawn(index + 1)[index]
+        expected = int(child.generate_state(1, np.uint64)[0] % np.uint64(2**63))
+        assert run_seed(123, width, index) == expected
+    seeds = {run_seed(123, width, index) for width in (8, 10) for index in range(4)}
+    assert len(seeds) == 8, "runs share a seed"
+
+
+def test_default_grains_make_a_pile_as_tall_as_wide():
+    # round(0.82 L^2 / (pi R^2)) with R = 1/sqrt(2) + 1e-6: 0.82 * 1600 / 1.570800 = 835.2
+    assert default_grains("pseudo", 40) == 835
+    assert default_grains("pseudo", 10) == 52
+    # R = 0.9: 0.82 * 1600 / (pi * 0.81) = 515.58
+    assert default_grains("pseudo", 40, radius=0.9) == 516
+
+
+def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
+    from distributed import Client, LocalCluster
+
+    out = tmp_path / "sweep"
+    killed: dict[str, object] = {}
+    states = []
+    stop = threading.Event()
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+
+        def kill_a_worker_in_the_middle_of_a_run() -> None:
+            # Wait for a run that has checkpointed but not finished, find the worker
+            # executing it, and kill that worker process outright.
+            while not stop.is_set():
+                for run_dir in _run_dirs(out):
+                    if not (run_dir / "checkpoint.npz").exists() or \
+                            (run_dir / "avalanches.parquet").exists():
+                        continue
+                    suffix = f"{run_dir.parent.name}-{run_dir.name}"
+                    executing = client.run(_executing_keys, on_error="ignore")
+                    pids = client.run(os.getpid, on_error="ignore")
+                    for address, keys in executing.items():
+                        if any(key.endswith(suffix) for key in keys) and address in pids:
+                            os.kill(pids[address], signal.SIGKILL)
+                            killed.update(run=run_dir, pid=pids[address])
+                            return
+                time.sleep(0.02)
+
+        killer = threading.Thread(target=kill_a_worker_in_the_middle_of_a_run)
+        killer.start()
+        try:
+            sweep(**SWEEP, out=out, scheduler=cluster.scheduler_address,
+                  checkpoint_seconds=CHECKPOINT_SECONDS, progress=states.append)
+        finally:
+            stop.set()
+            killer.join()
+
+    assert killed, "no worker was caught in the middle of a run"
+    _assert_same_as_serial(out, serial_reference)
+    assert states[-1].done == 4 and states[-1].running == 0 and states[-1].left == 0
+    assert max(state.running for state in states) >= 1
+    assert all(state.done + state.running + state.left == 4 for state in states)
+    recorded = json.loads((out / "sweep.json").read_text())
+    assert recorded["request"]["root_seed"] == SWEEP["seed"]
+    assert [run["seed"] for run in recorded["runs"]] == [
+        run_seed(SWEEP["seed"], width, index) for width in (8, 10) for index in range(2)]
+
+
+def test_a_killed_sweep_resumes_to_identical_runs(tmp_path, serial_reference):
+    out = tmp_path / "sweep"
+    script = (
+        "from comparison.sweep import sweep\n"
+        f"sweep(**{SWEEP!r}, out={str(out)!r}, workers=1, progress=False, "
+        f"checkpoint_seconds={CHECKPOINT_SECONDS})\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    # Its own session, so that killing its process group kills the sweep and its
+    # cluster (scheduler, nannies, workers) together, as a crash of the machine would.
+    process = subprocess.Popen([sys.executable, "-c", script], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            runs = _run_dirs(out)
+            complete = [r for r in runs if (r / "avalanches.parquet").exists()]
+            half = [r for r in runs if (r / "checkpoint.npz").exists()]
+            if complete and half:
+                break
+            if process.poll() is not None:
+                pytest.fail("the sweep ended before it could be killed")
+            time.sleep(0.02)
+        else:
+            pytest.fail("the sweep made no progress in 120 s")
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=60)
+
+    unfinished = [r for r in _run_dirs(out) if not (r / "avalanches.parquet").exists()]
+    assert unfinished, "every run finished before the kill"
+    assert any((r / "checkpoint.npz").exists() for r in unfinished)
+    finished = {r: (r / "avalanches.parquet").stat().st_mtime_ns
+                for r in _run_dirs(out) if (r / "avalanches.parquet").exists()}
+
+    sweep(**SWEEP, out=out, workers=1, progress=False, checkpoint_seconds=CHECKPOINT_SECONDS)
+
+    _assert_same_as_serial(out, serial_reference)
+    for run_dir, mtime in finished.items():
+        assert (run_dir / "avalanches.parquet").stat().st_mtime_ns == mtime, \
+            f"finished run {run_dir} was run again"
+
+
+@pytest.mark.parametrize(("changes", "message"), [
+    ({"engine": "sand"}, "unknown engine 'sand'"),
+    ({"widths": []}, "widths is empty"),
+    ({"widths": [8, 8]}, "widths repeat"),
+    ({"seeds": 0}, "seeds must be at least 1"),
+    ({"events": -1}, "events must be at least 0"),
+    ({"grains": {8: 100}}, "grains gives widths [8]"),
+    ({"widths": [5]}, "width"),
+    ({"delta": 5.0}, "delta"),
+    ({"scheduler": "tcp://127.0.0.1:1", "workers": 2}, "workers applies to the local cluster"),
+])
+def test_bad_input_writes_nothing(tmp_path, changes, message):
+    arguments = {**SWEEP, **changes}
+    out = tmp_path / "sweep"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        sweep(**arguments, out=out, progress=False)
+    assert not out.exists()
+
+
+def test_a_different_sweep_in_the_folder_is_refused(tmp_path):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    other = {"format": 1, "request": {**SWEEP, "events": 999, "root_seed": 11}}
+    (out / "sweep.json").write_text(json.dumps(other))
+    before = (out / "sweep.json").read_bytes()
+    with pytest.raises(ValueError, match="holds a different sweep") as error:
+        sweep(**SWEEP, out=out, progress=False)
+    assert "events" in str(error.value)
+    assert sorted(p.name for p in out.iterdir()) == ["sweep.json"]
+    assert (out / "sweep.json").read_bytes() == before
+
+
+def test_a_folder_that_is_not_a_sweep_is_refused(tmp_path):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="holds no sweep.json"):
+        sweep(**SWEEP, out=out, progress=False)
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+
+
+def test_command_line_arguments_reach_the_sweep(tmp_path):
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    add_sweep_arguments(parser)
+    args = parser.parse_args(["--engine", "pseudo", "--widths", "8,x", "--seeds", "2",
+                              "--events", "10", "--out", str(tmp_path / "s")])
+    with pytest.raises(ValueError, match="--widths must be integers"):
+        run_sweep_command(args)
+    args = parser.parse_args(["--engine", "pseudo", "--widths", "8,10", "--seeds", "0",
+                              "--events", "10", "--grains", "8:90,10:120",
+                              "--out", str(tmp_path / "s")])
+    with pytest.raises(ValueError, match="seeds must be at least 1"):
+        run_sweep_command(args)
+    assert not (tmp_path / "s").exists()
