@@ -39,6 +39,10 @@ undisturbed run.  A per-run file lock keeps two processes from ever writing the
 same run at once (e.g. a task still running on a cluster while a resumed sweep
 submits it again).
 
+Worker processes are started with the ``spawn`` method, which imports the
+caller's main module again: a script that calls :func:`sweep` must do so under
+``if __name__ == "__main__":``.
+
 Numba kernels carry ``cache=True``: the sweep deposits a small pile and runs one
 avalanche in the client before submitting, which fills the on-disk cache, so
 each worker process loads the compiled kernels instead of compiling them.
@@ -278,7 +282,10 @@ def _check_engine_accepts(request: Mapping[str, Any]) -> None:
         grains = min(request["grains"][str(width)], 2 * width)
         pile = engines.deposit(request["engine"], grains=grains, width=width,
                                rng=np.random.default_rng(0), **request["options"])
+    # What the driver calls for every event: compiles (and caches) every kernel.
     pile.avalanche()
+    pile.snapshot()
+    pile.checkpoint()
 
 
 # --------------------------------------------------------------------------- one task
@@ -371,8 +378,11 @@ def _client(scheduler: str | None, workers: int) -> Iterator[Any]:
         with Client(scheduler) as client:
             yield client
         return
+    # No dashboard; the scheduler's HTTP server (health checks) still starts, so
+    # give it a free port rather than 8787, which another cluster may hold.
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, env=dict(WORKER_ENVIRONMENT)) as cluster, \
+                      dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                      env=dict(WORKER_ENVIRONMENT)) as cluster, \
             Client(cluster) as client:
         yield client
 

@@ -96,7 +96,8 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
     stop = threading.Event()
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster, Client(cluster) as client:
+                      dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                      ) as cluster, Client(cluster) as client:
 
         def kill_a_worker_in_the_middle_of_a_run() -> None:
             # Wait for a run that has checkpointed but not finished, find the worker
