@@ -355,9 +355,21 @@ def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
     return {"out": str(out), "started_as": started_as, "pid": os.getpid()}
 
 
-def _executing_keys(dask_worker) -> list[str]:
-    """Keys of the tasks a worker is executing right now (run on each worker)."""
-    return [str(task.key) for task in dask_worker.state.executing]
+def _running(client, keys: list[str]) -> int | None:
+    """How many of ``keys`` a worker thread is executing now (None if not known).
+
+    ``Client.call_stack`` asks only the workers holding these tasks, and lists
+    the tasks in a worker thread, not those queued behind them.
+    """
+    if not keys:
+        return 0
+    try:
+        stacks = client.call_stack(keys=keys)
+    except (OSError, KeyError):
+        # A worker that died while asked, or a task the scheduler just forgot:
+        # the next update will know.
+        return None
+    return sum(len(tasks) for tasks in stacks.values())
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -534,6 +546,7 @@ def _execute(client, specs: list[dict[str, Any]], keys: list[str],
 
     pending = {submit(index, 0): (index, 0) for index in range(len(specs))}
     done = 0
+    last_running = 0
     try:
         while pending:
             try:
@@ -551,10 +564,11 @@ def _execute(client, specs: list[dict[str, Any]], keys: list[str],
                     pending[submit(index, attempt + 1)] = (index, attempt + 1)
                     continue
                 raise RuntimeError(f"run {specs[index]['out']} failed: {error!r}") from error
-            ours = {future.key for future in pending}
-            executing = client.run(_executing_keys, on_error="ignore")
-            running = sum(key in ours for keys_on in executing.values() for key in keys_on)
-            report(SweepProgress(done=done, running=running, left=len(pending) - running))
+            counted = _running(client, [future.key for future in pending])
+            running = last_running if counted is None else counted
+            last_running = min(running, len(pending))
+            report(SweepProgress(done=done, running=last_running,
+                                 left=len(pending) - last_running))
     finally:
         for future in pending:
             future.cancel()

@@ -17,7 +17,6 @@ import pytest
 
 import comparison
 from comparison.sweep import (
-    _executing_keys,
     add_sweep_arguments,
     default_grains,
     run_seed,
@@ -108,7 +107,7 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
                             (run_dir / "avalanches.parquet").exists():
                         continue
                     suffix = f"{run_dir.parent.name}-{run_dir.name}"
-                    executing = client.run(_executing_keys, on_error="ignore")
+                    executing = client.call_stack()
                     pids = client.run(os.getpid, on_error="ignore")
                     for address, keys in executing.items():
                         if any(key.endswith(suffix) for key in keys) and address in pids:
