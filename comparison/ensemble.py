@@ -324,8 +324,8 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
             pooled_tau_t=_pooled_fit(pooled["lifetime"], bootstrap=bootstrap, rng=generator),
             notes=notes,
         ))
-        for column in samples:
-            samples[column].append(pooled[column][pooled[column] > 0])
+        for column, pooled_values in pooled.items():
+            samples[column].append(pooled_values[pooled_values > 0])
         scaling_widths.append(width)
     if not sizes:
         raise ValueError(f"{path}: no run of the sweep is complete yet")
@@ -427,7 +427,8 @@ def plot_ensemble_collapse(result: EnsembleAnalysis, quantity: str = "size", ax=
     ValueError
         For another quantity, or when the moment analysis gave no exponents.
     """
-    from comparison.plots import plot_collapse
+    # matplotlib is imported only when a figure is asked for.
+    from comparison.plots import plot_collapse  # noqa: PLC0415
 
     if quantity not in ("size", "lifetime"):
         raise ValueError(f"quantity must be 'size' or 'lifetime', got {quantity!r}")

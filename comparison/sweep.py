@@ -52,7 +52,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime as _dt
+import datetime as dt
 import fcntl
 import hashlib
 import inspect
@@ -195,7 +195,7 @@ def run_name(width: int, index: int) -> str:
 
 def _check_int(value: Any, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
+        raise ValueError(f"{name} must be an integer, got {value!r}")  # noqa: TRY004 (bad input)
     if value < minimum:
         raise ValueError(f"{name} must be at least {minimum}, got {value}")
     return int(value)
@@ -203,7 +203,7 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
 
 def _check_widths(widths: Any) -> list[int]:
     if isinstance(widths, (str, bytes)) or not isinstance(widths, Sequence):
-        raise ValueError(f"widths must be a sequence of integers, got {widths!r}")
+        raise ValueError(f"widths must be a sequence of integers, got {widths!r}")  # noqa: TRY004
     if len(widths) == 0:
         raise ValueError("widths is empty: give at least one bin width")
     checked = [_check_int(width, "each width", 1) for width in widths]
@@ -226,8 +226,7 @@ def _resolve_grains(grains: Any, engine: str, widths: list[int],
                 for width in widths}
     if callable(grains):
         return {width: _check_int(grains(width), f"grains({width})", 1) for width in widths}
-    value = _check_int(grains, "grains", 1)
-    return {width: value for width in widths}
+    return dict.fromkeys(widths, _check_int(grains, "grains", 1))
 
 
 def _fresh_root() -> int:
@@ -330,7 +329,7 @@ def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
     dict
         ``out``, ``started_as`` (``"new"``, ``"resumed"`` or ``"complete"``), ``pid``.
     """
-    from comparison.driver import run
+    from comparison.driver import run  # noqa: PLC0415 (workers import it on first use)
 
     out = Path(spec["out"])
     arguments = {
@@ -384,7 +383,8 @@ def _default_workers() -> int:
 
 @contextlib.contextmanager
 def _client(scheduler: str | None, workers: int) -> Iterator[Any]:
-    from distributed import Client, LocalCluster
+    # Dask is imported when a sweep runs, not when the CLI builds its parser.
+    from distributed import Client, LocalCluster  # noqa: PLC0415
 
     if scheduler is not None:
         with Client(scheduler) as client:
@@ -513,7 +513,7 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
                        "SeedSequence(root_seed).spawn(L + 1)[L].spawn(seeds)[i]; its integer "
                        "seed is generate_state(1, uint64)[0] % 2**63",
             "package_version": __version__,
-            "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+            "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         })
 
     specs = [{
@@ -536,9 +536,9 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
 def _execute(client, specs: list[dict[str, Any]], keys: list[str],
              report: Callable[[SweepProgress], None]) -> None:
     """Submit every run, wait for all of them, resubmit those whose workers died."""
-    from distributed import TimeoutError as DaskTimeoutError
-    from distributed import wait
-    from distributed.scheduler import KilledWorker
+    from distributed import TimeoutError as DaskTimeoutError  # noqa: PLC0415
+    from distributed import wait  # noqa: PLC0415
+    from distributed.scheduler import KilledWorker  # noqa: PLC0415
 
     def submit(index: int, attempt: int):
         key = keys[index] if attempt == 0 else f"{keys[index]}-again-{attempt}"
@@ -642,7 +642,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
                 events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
                 out=args.out, scheduler=args.scheduler, workers=args.workers,
                 snapshot_every=args.snapshot_every,
-                progress=False if args.quiet else True,
+                progress=not args.quiet,
                 checkpoint_seconds=args.checkpoint_seconds, **options)
     runs = len(read_json(out / "sweep.json")["runs"])
     print(f"sweep complete: {runs} runs in {out} ({time.monotonic() - started:.1f} s)")

@@ -106,7 +106,7 @@ def test_plateau_is_the_mean_over_seeds_with_its_standard_error(result):
 
 def test_an_unfinished_run_is_left_out_and_counted(result):
     by_width = {size.width: size for size in result.sizes}
-    assert by_width[10].runs == 2 and by_width[10].missing == 1
+    assert (by_width[10].runs, by_width[10].missing) == (2, 1)
     assert by_width[20].missing == 0
 
 
@@ -127,7 +127,8 @@ def test_exponents_per_seed_pooled_and_by_moments(result):
     assert moments["sizes"] == [float(w) for w in WIDTHS]
     assert moments["D"] == pytest.approx(D_S, abs=EXPONENT_TOLERANCE)
     assert moments["tau"] == pytest.approx(TAU_S, abs=EXPONENT_TOLERANCE)
-    assert moments["D_error"] > 0 and moments["tau_error"] > 0
+    assert moments["D_error"] > 0
+    assert moments["tau_error"] > 0
 
 
 def test_same_sweep_same_numbers_and_a_readable_report(sweep_folder, result):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
@@ -14,8 +15,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from distributed import Client, LocalCluster
 
 import comparison
+from comparison.io import read_npz
 from comparison.sweep import (
     add_sweep_arguments,
     default_grains,
@@ -41,6 +44,23 @@ def _tree_bytes(run_dir: Path) -> dict[str, bytes]:
 
 def _run_dirs(root: Path) -> list[Path]:
     return sorted(root.glob("L*/seed-*"))
+
+
+#: A run counts as caught in the middle when its checkpoint holds at most this many
+#: events: a third of the run (about 0.2 s here) is still ahead, so a kill lands
+#: before it ends.
+MIDDLE = 100
+
+
+def _in_the_middle(run_dir: Path) -> bool:
+    """Whether a run has checkpointed at most MIDDLE events and not finished."""
+    if (run_dir / "avalanches.parquet").exists():
+        return False
+    try:
+        done = int(read_npz(run_dir / "checkpoint.npz")["driver_events_done"])
+    except FileNotFoundError:  # no checkpoint yet, or the run just finished
+        return False
+    return done <= MIDDLE
 
 
 @pytest.fixture(scope="module")
@@ -87,8 +107,6 @@ def test_default_grains_make_a_pile_as_tall_as_wide():
 
 
 def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
-    from distributed import Client, LocalCluster
-
     out = tmp_path / "sweep"
     killed: dict[str, object] = {}
     states = []
@@ -103,8 +121,7 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
             # executing it, and kill that worker process outright.
             while not stop.is_set():
                 for run_dir in _run_dirs(out):
-                    if not (run_dir / "checkpoint.npz").exists() or \
-                            (run_dir / "avalanches.parquet").exists():
+                    if not _in_the_middle(run_dir):
                         continue
                     suffix = f"{run_dir.parent.name}-{run_dir.name}"
                     executing = client.call_stack()
@@ -127,7 +144,7 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
 
     assert killed, "no worker was caught in the middle of a run"
     _assert_same_as_serial(out, serial_reference)
-    assert states[-1].done == 4 and states[-1].running == 0 and states[-1].left == 0
+    assert (states[-1].done, states[-1].running, states[-1].left) == (4, 0, 0)
     assert max(state.running for state in states) >= 1
     assert all(state.done + state.running + state.left == 4 for state in states)
     recorded = json.loads((out / "sweep.json").read_text())
@@ -154,8 +171,7 @@ def test_a_killed_sweep_resumes_to_identical_runs(tmp_path, serial_reference):
         while time.monotonic() < deadline:
             runs = _run_dirs(out)
             complete = [r for r in runs if (r / "avalanches.parquet").exists()]
-            half = [r for r in runs if (r / "checkpoint.npz").exists()]
-            if complete and half:
+            if complete and any(_in_the_middle(r) for r in runs):
                 break
             if process.poll() is not None:
                 pytest.fail("the sweep ended before it could be killed")
@@ -187,6 +203,8 @@ def test_a_killed_sweep_resumes_to_identical_runs(tmp_path, serial_reference):
     ({"seeds": 0}, "seeds must be at least 1"),
     ({"events": -1}, "events must be at least 0"),
     ({"grains": {8: 100}}, "grains gives widths [8]"),
+    ({"grains": lambda width: width - 8}, "grains(8) must be at least 1"),
+    ({"grains": 2.5}, "grains must be an integer"),
     ({"widths": [5]}, "width"),
     ({"delta": 5.0}, "delta"),
     ({"scheduler": "tcp://127.0.0.1:1", "workers": 2}, "workers applies to the local cluster"),
@@ -216,14 +234,12 @@ def test_a_folder_that_is_not_a_sweep_is_refused(tmp_path):
     out = tmp_path / "sweep"
     out.mkdir()
     (out / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="holds no sweep.json"):
+    with pytest.raises(ValueError, match=r"holds no sweep\.json"):
         sweep(**SWEEP, out=out, progress=False)
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
 
 
 def test_command_line_arguments_reach_the_sweep(tmp_path):
-    import argparse
-
     parser = argparse.ArgumentParser()
     add_sweep_arguments(parser)
     args = parser.parse_args(["--engine", "pseudo", "--widths", "8,x", "--seeds", "2",
