@@ -105,6 +105,13 @@ class DiscParameters:
         Fall step, and roll arc ``2R theta``, per time step: ``0 < delta <= 2 - 2R``.
     update_order : {"random", "sweep"}
         Order in which the candidates of a time step are examined.
+    support_gap : float
+        Largest gap (cells) at which a disc below still counts as a support during
+        avalanches.  The default, 1e-9, is exact contact up to rounding: every
+        displacement of a support, however small, sets the discs it carries moving.
+        A finite gap (say 1e-3 to 1e-2 of a diameter) lets displacements smaller
+        than it die out, as contact detection with a finite tolerance does; it is a
+        dynamics choice to compare, not a correction.  At most 0.1 cells.
     """
 
     grains: int
@@ -113,6 +120,7 @@ class DiscParameters:
     boundary: str = "periodic"
     delta: float = DEFAULT_DELTA
     update_order: str = "random"
+    support_gap: float = _kernels.CONTACT_TOL
 
     def __post_init__(self) -> None:
         _check_integer(self.grains, "grains", 1)
@@ -144,6 +152,11 @@ class DiscParameters:
                 f"update_order must be one of {', '.join(UPDATE_ORDERS)}; "
                 f"got {self.update_order!r}"
             )
+        support_gap = float(self.support_gap)
+        if not (_kernels.CONTACT_TOL <= support_gap <= 0.1):
+            raise ValueError(f"support_gap must lie in [{_kernels.CONTACT_TOL:g}, 0.1] cells; "
+                             f"got {self.support_gap}")
+        object.__setattr__(self, "support_gap", support_gap)
         object.__setattr__(self, "grains", int(self.grains))
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "radius", radius)
@@ -165,8 +178,8 @@ def _raise_for_status(status: int, where: str) -> None:
         raise RuntimeError(f"{where}: a disc would share a grid cell with another (overlap)")
     if status == _kernels.ERROR_CYCLING:
         raise RuntimeError(
-            f"{where}: a disc rolled and fell more than {_kernels.MAX_DEPOSITION_STEPS} "
-            "times without coming to rest (degenerate contacts)"
+            f"{where}: a disc rolled more times than allowed without coming to rest "
+            "(degenerate contacts handing the pivot back and forth)"
         )
     if status != _kernels.OK:
         raise RuntimeError(f"{where}: kernel status {status}")
@@ -174,7 +187,8 @@ def _raise_for_status(status: int, where: str) -> None:
 
 def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFAULT_RADIUS,
                       boundary: str = "periodic", initial_x: np.ndarray | None = None,
-                      initial_y: np.ndarray | None = None):
+                      initial_y: np.ndarray | None = None,
+                      max_steps: int = _kernels.MAX_DEPOSITION_STEPS):
     """Deposit discs released at the given x, in order, onto an optional initial set.
 
     The rule is :func:`pseudo._kernels.deposit_one` (random ballistic deposition with
@@ -189,6 +203,9 @@ def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFA
         See :class:`DiscParameters`.
     initial_x, initial_y : arrays of float, shape (K,), optional
         Discs already in the bin (not moved; for example a floor layer).
+    max_steps : int
+        Rolls allowed to one disc before deposition gives up with ``RuntimeError``
+        (the guard against endless cycling between degenerate contacts).
 
     Returns
     -------
@@ -211,7 +228,7 @@ def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFA
     on_floor = initial_y <= radius + _kernels.CONTACT_TOL
     pile._support_left[:first] = np.where(on_floor, _kernels.FLOOR, _kernels.NONE)
     pile._support_right[:first] = pile._support_left[:first]
-    pile._deposit_sequence(first, x_release)
+    pile._deposit_sequence(first, x_release, max_steps)
     return pile._x.copy(), pile._y.copy(), pile._support_left.copy(), pile._support_right.copy()
 
 
@@ -274,6 +291,7 @@ class DiscPile:
     def deposit(cls, *, grains: int, width: int, rng: Any = None,
                 radius: float = DEFAULT_RADIUS, boundary: str = "periodic",
                 delta: float = DEFAULT_DELTA, update_order: str = "random",
+                support_gap: float = _kernels.CONTACT_TOL,
                 max_height: float | None = None) -> DiscPile:
         """Build the initial packing by random ballistic deposition with restructuring.
 
@@ -291,7 +309,8 @@ class DiscPile:
             it even at the densest packing, or if the deposit ends above it.
         """
         params = DiscParameters(grains=grains, width=width, radius=radius, boundary=boundary,
-                                delta=delta, update_order=update_order)
+                                delta=delta, update_order=update_order,
+                                support_gap=support_gap)
         if max_height is not None:
             max_height = float(max_height)
             capacity = _HEXAGONAL_FRACTION * params.width * max_height / (math.pi * radius**2)
@@ -341,7 +360,8 @@ class DiscPile:
         grown[: self._cell.shape[0]] = self._cell
         self._cell = grown
 
-    def _deposit_sequence(self, first: int, x_release: np.ndarray) -> None:
+    def _deposit_sequence(self, first: int, x_release: np.ndarray,
+                          max_steps: int = _kernels.MAX_DEPOSITION_STEPS) -> None:
         p = self.params
         top = float(self._y[:first].max()) if first > 0 else 0.0
         done = 0
@@ -354,7 +374,7 @@ class DiscPile:
             status, count, top = _kernels.deposit_many(
                 first + done, x_release[done : done + chunk], top, self._x, self._y,
                 self._cell, self._support_left, self._support_right, p.radius, p.width,
-                p.periodic,
+                p.periodic, max_steps,
             )
             done += count
             if status == _kernels.ERROR_GRID_FULL:
@@ -376,7 +396,7 @@ class DiscPile:
         left = np.empty(p.grains, dtype=np.int64)
         right = np.empty(p.grains, dtype=np.int64)
         _kernels.all_supports(self._x, self._y, self._cell, p.radius, p.width, p.periodic,
-                              left, right)
+                              left, right, p.support_gap)
         return left, right
 
     def deposition_supports(self) -> tuple[np.ndarray, np.ndarray]:
@@ -413,7 +433,7 @@ class DiscPile:
         status, size, lifetime, distinct, self._token = _kernels.relax(
             hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
             p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
-            self._token, self._moved_once, self._moved_list,
+            self._token, self._moved_once, self._moved_list, p.support_gap,
         )
         _raise_for_status(status, "avalanche")
         moved = np.sort(self._moved_list[:distinct])
