@@ -202,6 +202,8 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
 
 
 def _check_widths(widths: Any) -> list[int]:
+    if isinstance(widths, np.ndarray) and widths.ndim == 1:
+        widths = widths.tolist()
     if isinstance(widths, (str, bytes)) or not isinstance(widths, Sequence):
         raise ValueError(f"widths must be a sequence of integers, got {widths!r}")  # noqa: TRY004
     if len(widths) == 0:
@@ -626,8 +628,15 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
                         help="pseudo-dynamics step length delta in cells")
     parser.add_argument("--update-order", default=None,
                         help="order of updates within a time step (e.g. random, sweep)")
+    parser.add_argument("--support-gap", type=float, default=None,
+                        help="largest gap (cells) at which a disc still supports another "
+                             "during avalanches (disc engine; default exact contact)")
     parser.add_argument("--friction", type=float, default=None,
                         help="Coulomb friction coefficient (reference engine)")
+
+
+#: Engine options of ``avalanches sweep``, as attribute names of the parsed arguments.
+ENGINE_OPTION_NAMES = ("boundary", "radius", "delta", "update_order", "support_gap", "friction")
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
@@ -635,8 +644,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 
     Bad input raises ``ValueError`` (the CLI prints it as one line, status 2).
     """
-    options = {name: getattr(args, name, None)
-               for name in ("boundary", "radius", "delta", "update_order", "friction")}
+    options = {name: getattr(args, name, None) for name in ENGINE_OPTION_NAMES}
     started = time.monotonic()
     out = sweep(engine=args.engine, widths=_parse_widths(args.widths), seeds=args.seeds,
                 events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
