@@ -153,6 +153,8 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
         run_seed(SWEEP["seed"], width, index) for width in (8, 10) for index in range(2)]
 
 
+# Two cluster start-ups and a Python start-up: 15-30 s on 2 shared cores.
+@pytest.mark.slow
 def test_a_killed_sweep_resumes_to_identical_runs(tmp_path, serial_reference):
     out = tmp_path / "sweep"
     script = (
