@@ -101,6 +101,11 @@ def _build_parser() -> _Parser:
     validate.add_argument("--out", default="reports/validation", help="report folder")
     validate.add_argument("--jobs", type=int, default=1, help="runs executed at once")
 
+    sweep = commands.add_parser("sweep", help="runs over sizes and seeds on Dask, resumable")
+    from comparison.sweep import add_sweep_arguments
+
+    add_sweep_arguments(sweep)
+
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--quick", action="store_true", help="smaller sizes (for a smoke test)")
@@ -154,7 +159,14 @@ def _run(args: argparse.Namespace) -> int:
 
 def _analyze(args: argparse.Namespace) -> int:
     from comparison.analyze import analyze, format_text
+    from comparison.ensemble import analyze_sweep, is_sweep
+    from comparison.ensemble import format_text as format_sweep
 
+    if len(args.paths) == 1 and is_sweep(args.paths[0]):
+        result = analyze_sweep(args.paths[0])
+        print(json.dumps(result.to_dict(), indent=2, sort_keys=True) if args.json
+              else format_sweep(result))
+        return 0
     for path in args.paths:
         if not (Path(path) / "run.json").is_file():
             raise UsageError(f"avalanches analyze: error: {path} is not a run directory "
@@ -171,6 +183,12 @@ def _validate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from comparison.sweep import run_sweep_command
+
+    return run_sweep_command(args)
+
+
 def _bench(args: argparse.Namespace) -> int:
     from comparison.bench import format_table, run_benchmarks
 
@@ -179,7 +197,7 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "validate": _validate,
+_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "validate": _validate, "sweep": _sweep,
              "bench": _bench}
 
 
@@ -197,7 +215,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{command}: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("avalanches: interrupted; a run continues with --resume", file=sys.stderr)
+        if "args" in locals() and args.command == "sweep":
+            print("avalanches: interrupted; rerun the same command to continue the sweep",
+                  file=sys.stderr)
+        else:
+            print("avalanches: interrupted; a run continues with --resume", file=sys.stderr)
         return EXIT_INTERRUPTED
 
 
