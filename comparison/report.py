@@ -24,7 +24,7 @@ from comparison.analyze import analyze_run
 from comparison.arches import arch_statistics
 from comparison.fits import fit_power_law
 from comparison.packing import packing_fraction
-from comparison.plots import plot_arches, plot_collapse, plot_distribution, plot_packing_series
+from comparison.plots import plot_arches, plot_collapse, plot_distribution
 from comparison.validate import (
     PAPER_EXPONENT_ERROR,
     Plan,
@@ -268,7 +268,7 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
     figure = _figure(7.0, 6.0)
     plot_arches(last_snapshot(runs / main["discs"].name), ax=figure.add_subplot())
     figures["arches-discs"] = _save(figure, out / "arches-discs-steady.png")
-    figures["packing"] = _packing_figure(runs, main, r, out / "packing-series.png")
+    figures["packing"] = _packing_figure(runs, main, r, out / "packing-series.png")  # dashed: plateau
     figures["arch-sizes"] = _arch_size_figure(runs, main, out / "arch-sizes.png")
     figures["collapse"], collapse_text = _collapse_figure(runs, plan, results,
                                                           out / "fss-collapse.png")
@@ -406,18 +406,34 @@ def _lattice_distributions(runs: Path, main: dict, r: dict, path: Path) -> str:
 
 
 def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
-    from comparison.plateau import SteadyState
+    """Packing fraction (discs) and density (lattice) against avalanches per grain.
 
-    figure = _figure(7.0, 4.5)
-    ax = figure.add_subplot()
-    for role in ("discs", "discs-walls", "lattice-a", "lattice-b", "reference"):
-        series = load_series(runs / main[role].name)
-        steady = r[role]["packing"]["steady"]
-        state = SteadyState(**steady) if steady else None
-        plot_packing_series(series, main[role].grains, steady=state, ax=ax,
-                            label=f"{role} (L = {main[role].width})")
-    ax.set_ylabel("packing fraction (discs) / density (lattice)")
-    ax.legend(fontsize=7)
+    One colour per engine; the dashed line of the same colour is the plateau mean
+    from :func:`comparison.plateau.steady_state`, drawn from the plateau start on.
+    """
+    figure = _figure(9.0, 4.5)
+    panels = ((("discs", "discs-walls", "reference"), "packing fraction (discs)"),
+              (("lattice-a", "lattice-b"), "site density (lattice)"))
+    colours = iter(("tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:red"))
+    for index, (roles, ylabel) in enumerate(panels):
+        ax = figure.add_subplot(1, 2, index + 1)
+        for role in roles:
+            colour = next(colours)
+            spec = main[role]
+            series = load_series(runs / spec.name)
+            per_grain = np.arange(1, series.size + 1) / spec.grains
+            steady = r[role]["packing"]["steady"]
+            label = f"{role} (L = {spec.width}, N = {spec.grains})"
+            if steady:
+                label += f": {steady['mean']:.3f} +- {steady['error']:.3f}"
+            ax.plot(per_grain, series, lw=0.6, color=colour, label=label)
+            if steady:
+                start = steady["start_event"] / spec.grains
+                ax.plot([start, per_grain[-1]], [steady["mean"]] * 2, ls="--", lw=1.2,
+                        color=colour)
+        ax.set_xlabel("avalanches per grain")
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7)
     return _save(figure, path)
 
 
