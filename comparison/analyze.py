@@ -141,7 +141,7 @@ def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[f
         try:
             # comparison.packing belongs to the run driver's side; without it the
             # first event's value stands in for the deposit's.
-            from comparison.packing import packing_fraction  # noqa: PLC0415
+            from comparison.packing import packing_fraction
         except ImportError:
             packing_fraction = None
         if packing_fraction is not None:
@@ -191,7 +191,7 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     generator = np.random.default_rng(rng)
     meta = read_json(directory / "run.json")
     if not isinstance(meta, dict):
-        raise ValueError(f"{path}: run.json is not a JSON object")  # noqa: TRY004 (bad input)
+        raise ValueError(f"{path}: run.json is not a JSON object")
     events = read_events(directory / "avalanches.parquet")
     for column in ("size", "lifetime", "packing_fraction"):
         if column not in events.columns:

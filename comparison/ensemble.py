@@ -428,7 +428,7 @@ def plot_ensemble_collapse(result: EnsembleAnalysis, quantity: str = "size", ax=
         For another quantity, or when the moment analysis gave no exponents.
     """
     # matplotlib is imported only when a figure is asked for.
-    from comparison.plots import plot_collapse  # noqa: PLC0415
+    from comparison.plots import plot_collapse
 
     if quantity not in ("size", "lifetime"):
         raise ValueError(f"quantity must be 'size' or 'lifetime', got {quantity!r}")

@@ -38,7 +38,7 @@ DEFINITIONS = ("band", "below-surface")
 def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     if not isinstance(snapshot, Snapshot):
         # The project turns every bad input into one ValueError (CLI exit 2).
-        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")  # noqa: TRY004
+        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")
     if not snapshot.lattice:
         raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
     if snapshot.n == 0:

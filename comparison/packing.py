@@ -80,7 +80,6 @@ def top_surface(snapshot: Snapshot) -> np.ndarray:
     """
     width = snapshot.width
     columns = int(np.ceil(width))
-    x_centres = np.arange(columns) + 0.5
     radius = snapshot.radius
     heights = np.zeros(columns)
     # Each disc covers the column centres within R of its own centre: at most

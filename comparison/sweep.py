@@ -195,7 +195,7 @@ def run_name(width: int, index: int) -> str:
 
 def _check_int(value: Any, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")  # noqa: TRY004 (bad input)
+        raise ValueError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
         raise ValueError(f"{name} must be at least {minimum}, got {value}")
     return int(value)
@@ -205,7 +205,7 @@ def _check_widths(widths: Any) -> list[int]:
     if isinstance(widths, np.ndarray) and widths.ndim == 1:
         widths = widths.tolist()
     if isinstance(widths, (str, bytes)) or not isinstance(widths, Sequence):
-        raise ValueError(f"widths must be a sequence of integers, got {widths!r}")  # noqa: TRY004
+        raise ValueError(f"widths must be a sequence of integers, got {widths!r}")
     if len(widths) == 0:
         raise ValueError("widths is empty: give at least one bin width")
     checked = [_check_int(width, "each width", 1) for width in widths]
@@ -331,7 +331,7 @@ def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
     dict
         ``out``, ``started_as`` (``"new"``, ``"resumed"`` or ``"complete"``), ``pid``.
     """
-    from comparison.driver import run  # noqa: PLC0415 (workers import it on first use)
+    from comparison.driver import run
 
     out = Path(spec["out"])
     arguments = {
@@ -386,7 +386,7 @@ def _default_workers() -> int:
 @contextlib.contextmanager
 def _client(scheduler: str | None, workers: int) -> Iterator[Any]:
     # Dask is imported when a sweep runs, not when the CLI builds its parser.
-    from distributed import Client, LocalCluster  # noqa: PLC0415
+    from distributed import Client, LocalCluster
 
     if scheduler is not None:
         with Client(scheduler) as client:
@@ -538,9 +538,9 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
 def _execute(client, specs: list[dict[str, Any]], keys: list[str],
              report: Callable[[SweepProgress], None]) -> None:
     """Submit every run, wait for all of them, resubmit those whose workers died."""
-    from distributed import TimeoutError as DaskTimeoutError  # noqa: PLC0415
-    from distributed import wait  # noqa: PLC0415
-    from distributed.scheduler import KilledWorker  # noqa: PLC0415
+    from distributed import TimeoutError as DaskTimeoutError
+    from distributed import wait
+    from distributed.scheduler import KilledWorker
 
     def submit(index: int, attempt: int):
         key = keys[index] if attempt == 0 else f"{keys[index]}-again-{attempt}"

@@ -512,16 +512,16 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     if left != NONE and right != NONE and (left_disc or right_disc):
         return False, xn, yn
     if not left_disc and not right_disc:
-        y_new, hit = fall_height(n, xn, yn, delta, x, y, cell, radius, width, periodic)
+        y_new, _hit = fall_height(n, xn, yn, delta, x, y, cell, radius, width, periodic)
         if y_new <= radius + CONTACT_TOL:
             y_new = radius
         return y_new < yn, xn, y_new
     theta = delta / (2.0 * radius)
     if left_disc:
-        x_new, y_new, blocker = roll(n, xn, yn, left, 1, theta, x, y, cell, radius, width,
+        x_new, y_new, _blocker = roll(n, xn, yn, left, 1, theta, x, y, cell, radius, width,
                                      periodic)
     else:
-        x_new, y_new, blocker = roll(n, xn, yn, right, -1, theta, x, y, cell, radius, width,
+        x_new, y_new, _blocker = roll(n, xn, yn, right, -1, theta, x, y, cell, radius, width,
                                      periodic)
     if y_new <= radius + CONTACT_TOL:
         y_new = radius
@@ -741,7 +741,7 @@ def all_supports(x, y, cell, radius, width, periodic, support_left, support_righ
 
 
 @njit(cache=True)
-def floor_grains(x, y, cell, radius):
+def floor_grains(y, cell, radius):
     """Indices of the discs touching the floor, in column order (they all lie in row 0)."""
     width = cell.shape[1]
     out = np.empty(width, dtype=np.int64)

@@ -412,7 +412,7 @@ class DiscPile:
 
     def floor_grains(self) -> np.ndarray:
         """Indices of the discs touching the floor."""
-        return _kernels.floor_grains(self._x, self._y, self._cell, self.params.radius)
+        return _kernels.floor_grains(self._y, self._cell, self.params.radius)
 
     def avalanche(self) -> Event:
         """Remove a random floor disc, relax the avalanche, re-deposit the disc on top.

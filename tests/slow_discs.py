@@ -64,7 +64,7 @@ def _roll(xn, yn, pivot, direction, xs, ys, radius, width, periodic):
         if gap <= TOL:
             # Already touching: blocked if the motion points into t.
             if tangent[0] * (tx - rel_x) + tangent[1] * (ty - (yn - py)) > 1e-12:
-                if 0.0 < best_sweep:
+                if best_sweep > 0.0:
                     best_sweep, blocker = 0.0, t
             continue
         root = math.sqrt(4 * radius**2 / d**2 - 0.25)

@@ -315,7 +315,7 @@ def test_a_contact_not_in_the_way_of_the_roll_does_not_block():
 def test_lattice_model_b_piles_have_no_arches_and_model_a_piles_do():
     # Model B drops every grain whose upper diagonal alone holds one side, so by
     # the definition here its piles at rest never hold an arch; model A keeps them.
-    from pseudo.lattice import LatticePile  # noqa: PLC0415 (engine imported only here)
+    from pseudo.lattice import LatticePile
 
     found = {}
     for model in ("A", "B"):

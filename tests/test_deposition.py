@@ -37,7 +37,7 @@ def test_disc_dropped_onto_a_raised_disc_lands_where_the_fall_formula_says():
     # One disc resting on two floor discs; a disc released right of its top falls
     # onto it: y' = y_r + sqrt(4R^2 - (x_n - x_r)^2) is the first contact.
     floor_x = [4.0, 6.0]
-    x, y, _, _ = ballistic_deposit([5.0], width=12, boundary="walls",
+    _, y, _, _ = ballistic_deposit([5.0], width=12, boundary="walls",
                                    initial_x=floor_x, initial_y=[R, R])
     top = y[2]
     assert top == pytest.approx(R + math.sqrt(4 * R**2 - 1.0), abs=EXACT)
@@ -88,7 +88,7 @@ def test_wall_supports_a_disc_rolling_into_it():
 
 def test_periodic_boundary_carries_a_roll_across_the_seam():
     width = 8
-    x, y, left, right = ballistic_deposit([0.05], width=width,
+    x, y, _left, _right = ballistic_deposit([0.05], width=width,
                                           initial_x=[width - 0.5], initial_y=[R])
     # Released just right of the seam, it lands on the disc just left of it and
     # rolls away from it to the right, onto the floor at x = -0.5 + 2R.

@@ -152,7 +152,8 @@ def test_bad_deposit_input_is_one_line_exit_2_and_writes_nothing(tmp_cwd, capsys
     assert list(tmp_cwd.iterdir()) == []
 
 
-def test_deposit_writes_a_snapshot_with_its_seed(tmp_cwd, capsys):
+@pytest.mark.usefixtures("tmp_cwd")
+def test_deposit_writes_a_snapshot_with_its_seed(capsys):
     from comparison.io import read_npz, read_snapshot
 
     assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
