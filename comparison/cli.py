@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from comparison.options import add_engine_options, engine_options
+
 __all__ = ["main"]
 
 EXIT_BAD_INPUT = 2
@@ -36,38 +38,13 @@ def _engine_names() -> list[str]:
     return list(ENGINES)
 
 
-def _add_engine_options(parser: argparse.ArgumentParser) -> None:
+def _add_pile_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--engine", required=True, help=f"one of {', '.join(_engine_names())}")
     parser.add_argument("--width", type=int, required=True, help="bin width L in grid cells")
     parser.add_argument("--grains", type=int, required=True, help="number of grains N")
     parser.add_argument("--seed", type=int, default=None,
                         help="root seed (a fresh one is drawn and recorded if omitted)")
-    parser.add_argument("--boundary", choices=["periodic", "walls"], default=None,
-                        help="side boundary (engine default if omitted)")
-    parser.add_argument("--radius", type=float, default=None,
-                        help="disc radius in cells (must exceed 1/sqrt(2))")
-    parser.add_argument("--delta", type=float, default=None,
-                        help="pseudo-dynamics step length delta in cells")
-    parser.add_argument("--update-order", default=None,
-                        help="order of updates within a time step (e.g. random, sweep)")
-    parser.add_argument("--support-gap", type=float, default=None,
-                        help="largest gap (cells) at which a disc still supports another "
-                             "during avalanches (disc engine; default exact contact)")
-    parser.add_argument("--examine", default=None,
-                        help="lattice engines: which grains a step examines (neighbours, all)")
-    parser.add_argument("--deposition", default=None,
-                        help="lattice engines: deposition rule (model, rules-a, rules-b, "
-                             "restructuring)")
-    parser.add_argument("--removal", default=None,
-                        help="lattice engines: removal rule (floor, column)")
-    parser.add_argument("--friction", type=float, default=None,
-                        help="Coulomb friction coefficient (reference engine)")
-
-
-def _engine_options(args: argparse.Namespace) -> dict[str, Any]:
-    names = ("boundary", "radius", "delta", "update_order", "support_gap", "examine",
-             "deposition", "removal", "friction")
-    return {name: getattr(args, name) for name in names if getattr(args, name) is not None}
+    add_engine_options(parser)
 
 
 def _build_parser() -> _Parser:
@@ -75,13 +52,13 @@ def _build_parser() -> _Parser:
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     deposit = commands.add_parser("deposit", help="build an initial packing and save a snapshot")
-    _add_engine_options(deposit)
+    _add_pile_arguments(deposit)
     deposit.add_argument("--max-height", type=float, default=None,
                          help="bin height; refuse more grains than fit below it")
     deposit.add_argument("--out", required=True, help="snapshot file to write (.npz)")
 
     run = commands.add_parser("run", help="perturb a packing K times, keeping every event")
-    _add_engine_options(run)
+    _add_pile_arguments(run)
     run.add_argument("--events", type=int, required=True, help="number of perturbations K")
     run.add_argument("--snapshot-every", type=int, default=None,
                      help="keep a snapshot every M events")
@@ -129,7 +106,7 @@ def _deposit(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**63)
     if seed < 0:
         raise UsageError("avalanches deposit: error: --seed must be non-negative")
-    options = _engine_options(args)
+    options = engine_options(args)
     if args.max_height is not None:
         options["max_height"] = args.max_height
     pile = engines.deposit(args.engine, grains=args.grains, width=args.width,
@@ -152,7 +129,7 @@ def _run(args: argparse.Namespace) -> int:
               seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
               resume=args.resume, progress=False if args.quiet else None,
               checkpoint_seconds=args.checkpoint_seconds,
-              **_engine_options(args))
+              **engine_options(args))
     print(f"run complete: {out}")
     return 0
 

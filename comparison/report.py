@@ -342,6 +342,9 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
         "",
         "## Dynamics choices (disc engine, one choice at a time, same L, N, events, seed)",
         "",
+        "The support gap is the largest gap at which a disc still counts as supported during "
+        "avalanches (`--support-gap`); the default is exact contact up to rounding.",
+        "",
         "| choice | value | steady packing fraction | tau_s | tau_t |",
         "|---|---|---|---|---|",
         *[f"| {c} | {v} | {p} | {s} | {t} |" for c, v, p, s, t in choices_rows],

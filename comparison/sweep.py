@@ -71,6 +71,7 @@ import numpy as np
 
 from comparison import __version__, engines
 from comparison.io import read_json, write_json
+from comparison.options import add_engine_options, engine_options
 
 __all__ = [
     "DISC_PACKING",
@@ -621,22 +622,7 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint-seconds", type=float, default=30.0,
                         help="wall time between a run's checkpoints (output does not depend on it)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
-    parser.add_argument("--boundary", choices=["periodic", "walls"], default=None,
-                        help="side boundary (engine default if omitted)")
-    parser.add_argument("--radius", type=float, default=None, help="disc radius in cells")
-    parser.add_argument("--delta", type=float, default=None,
-                        help="pseudo-dynamics step length delta in cells")
-    parser.add_argument("--update-order", default=None,
-                        help="order of updates within a time step (e.g. random, sweep)")
-    parser.add_argument("--support-gap", type=float, default=None,
-                        help="largest gap (cells) at which a disc still supports another "
-                             "during avalanches (disc engine; default exact contact)")
-    parser.add_argument("--friction", type=float, default=None,
-                        help="Coulomb friction coefficient (reference engine)")
-
-
-#: Engine options of ``avalanches sweep``, as attribute names of the parsed arguments.
-ENGINE_OPTION_NAMES = ("boundary", "radius", "delta", "update_order", "support_gap", "friction")
+    add_engine_options(parser)
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
@@ -644,7 +630,7 @@ def run_sweep_command(args: argparse.Namespace) -> int:
 
     Bad input raises ``ValueError`` (the CLI prints it as one line, status 2).
     """
-    options = {name: getattr(args, name, None) for name in ENGINE_OPTION_NAMES}
+    options = engine_options(args)
     started = time.monotonic()
     out = sweep(engine=args.engine, widths=_parse_widths(args.widths), seeds=args.seeds,
                 events=args.events, grains=_parse_grains(args.grains), seed=args.seed,

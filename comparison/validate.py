@@ -113,6 +113,9 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
                                         update_order="sweep")),
         ("boundary", "periodic (default)", base),
         ("boundary", "walls", walls),
+        ("support gap", "exact contact (default)", base),
+        ("support gap", "0.01", _disc("discs-gap-0.01", width, grains, events, support_gap=0.01)),
+        ("support gap", "0.05", _disc("discs-gap-0.05", width, grains, events, support_gap=0.05)),
     ]
     scaling = [_lattice(f"lattice-a-L{w}", "a", w, scaling_events) for w in scaling_widths]
     return Plan(label, main, choices, scaling)
