@@ -74,6 +74,13 @@ def _tau(result: dict, key: str) -> tuple[float | None, float | None]:
     return fit["alpha"], fit["alpha_error"]
 
 
+def _tau_text(result: dict, key: str) -> str:
+    """The fitted exponent for a table, marked when it sits at the edge of the search range."""
+    text = _fmt(*_tau(result, key))
+    fit = result.get(key) or {}
+    return f"{text} (at the search bound)" if fit.get("at_bound") else text
+
+
 def _initial_packings(plan: Plan) -> tuple[float, float, int]:
     from pseudo.discs import DEFAULT_RADIUS, DiscPile
 
@@ -213,10 +220,13 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
 
     rows: list[tuple[str, str, str, str, str]] = []
 
-    def row(quantity, paper, paper_error, measured, error, where):
+    def row(quantity, paper, paper_error, measured, error, where, note=""):
         rows.append((quantity, f"{paper}" if paper_error is None else f"{paper} +- {paper_error}",
-                     _fmt(measured, error), where,
+                     _fmt(measured, error) + note, where,
                      verdict(measured, error, paper, paper_error or PAPER_EXPONENT_ERROR)))
+
+    def bound(result, key):
+        return " (at the search bound)" if (result.get(key) or {}).get("at_bound") else ""
 
     def size(role):
         spec = main[role]
@@ -227,8 +237,10 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
     row("initial packing fraction, literature (large systems)", 0.8180, 0.0002, initial,
         initial_error, f"L = {plan.initial_width}, {plan.initial_seeds} deposits")
     row("steady packing fraction (discs)", 0.748, 0.005, *_steady(r["discs"]), size("discs"))
-    row("tau_s (discs)", 1.7, None, *_tau(r["discs"], "tau_s"), size("discs"))
-    row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"))
+    row("tau_s (discs)", 1.7, None, *_tau(r["discs"], "tau_s"), size("discs"),
+        bound(r["discs"], "tau_s"))
+    row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"),
+        bound(r["discs"], "tau_t"))
     for column, key, paper in (("size", "tau_s", 1.7),):
         alpha, alpha_error, window = _straight_fit(runs / main["discs"].name, r["discs"],
                                                    column)
@@ -388,7 +400,9 @@ def _differences(rows) -> list[str]:
         "however small, to the grains resting on the grain that moved, so most avalanches "
         "reach the surface: the size distribution is a peak at the system's scale plus "
         "a small-avalanche part, not the single power law of the paper's Fig. 2, and the "
-        "fitted tail exponent describes that peak.",
+        "fitted tail exponent describes that peak.  The support-gap rows of the dynamics "
+        "table show how much of this rests on exact contacts: a disc that stays supported "
+        "across a small gap stops the cascade of tiny displacements.",
     ]
     return lines
 
@@ -493,8 +507,8 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
         result = results[spec.name]
         phi, phi_error = _steady(result)
         tau_s, tau_s_error = _tau(result, "tau_s")
-        rows.append((choice, value, _fmt(phi, phi_error), _fmt(tau_s, tau_s_error),
-                     _fmt(*_tau(result, "tau_t"))))
+        rows.append((choice, value, _fmt(phi, phi_error), _tau_text(result, "tau_s"),
+                     _tau_text(result, "tau_t")))
         labels.append(f"{choice}: {value}")
         phis.append(phi if phi is not None else np.nan)
         phi_errors.append(phi_error or 0.0)
@@ -506,7 +520,7 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
     grains = grains[grains > 0]
     fit = fit_power_law(grains, bootstrap=0) if grains.size > 10 else None
     rows.append(("size definition", "moves (default)", "same run",
-                 _fmt(*_tau(results[base.name], "tau_s")), "-"))
+                 _tau_text(results[base.name], "tau_s"), "-"))
     rows.append(("size definition", "distinct grains", "same run",
                  _fmt(fit.alpha, fit.alpha_error) if fit else "n/a", "-"))
     figure = _figure(9.0, 4.0)
