@@ -1,7 +1,7 @@
 """Speed of the rigid-body reference: time steps and avalanches per second.
 
-Each benchmark pours a packing with the batch ``pour="rain"`` (the
-sequential pour is too slow at these sizes), then times ``events``
+Each benchmark pours a packing with the batch ``pour="rain"`` in about 15
+batches (the sequential pour is too slow at these sizes), then times ``events``
 avalanches (undermining, relaxation to rest and re-deposition of the removed
 disc, all included).  A time step is one step of the reference's lifetime
 clock (``time_step`` = 0.01 tau by default, one Chipmunk step per time step
@@ -37,6 +37,11 @@ _SEED = 20261213
 _DISC_EVENTS = 200
 
 
+def _rain_batch(grains: int) -> int:
+    """About 15 batches per pour: the pour is set-up, not what is timed."""
+    return max(1, grains // 15)
+
+
 def _disc_avalanches_per_second(grains: int, width: float, events: int, seed: int) -> float:
     pile = DiscPile.deposit(grains=grains, width=round(width), rng=seed, boundary="walls")
     start = time.perf_counter()
@@ -47,7 +52,9 @@ def _disc_avalanches_per_second(grains: int, width: float, events: int, seed: in
 
 def _measure(grains: int, width: float, events: int, seed: int) -> list[dict[str, Any]]:
     start = time.perf_counter()
-    pile = RigidPile.deposit(grains=grains, width=width, rng=seed, pour="rain")
+    pile = RigidPile.deposit(
+        grains=grains, width=width, rng=seed, pour="rain", rain_batch=_rain_batch(grains)
+    )
     deposit_seconds = time.perf_counter() - start
     steps_before = pile.steps_total
     sizes = []
@@ -65,6 +72,7 @@ def _measure(grains: int, width: float, events: int, seed: int) -> list[dict[str
         "seconds": seconds,
         "deposit_seconds": deposit_seconds,
         "pour": "rain",
+        "rain_batch": _rain_batch(grains),
         "seed": seed,
         "mean_size": sum(sizes) / len(sizes),
     }
@@ -112,7 +120,8 @@ def benchmarks(quick: bool = False) -> list[dict[str, Any]]:
         engine's avalanches per second over the reference's, with
         ``disc_avalanches_per_second``) and the details ``engine``,
         ``grains``, ``width``, ``events``, ``steps``, ``seconds`` (timed
-        avalanches), ``deposit_seconds``, ``pour``, ``seed``, ``mean_size``.
+        avalanches), ``deposit_seconds``, ``pour``, ``rain_batch``, ``seed``,
+        ``mean_size``.
     """
     sizes = _QUICK_SIZES if quick else _FULL_SIZES
     events = 3 if quick else 5

@@ -41,10 +41,11 @@ restructuring (paper, paragraph on the initial pattern):
   the floor) it would touch falling vertically, and the bin is relaxed to
   rest before the next disc.
 * ``pour="rain"``: ``rain_batch`` discs at a time (default ``L / (4R)``,
-  about half a row), at distinct ``x`` at least ``2R (1 + drop_gap)`` apart,
-  each released the same way above the pile; the bin is relaxed to rest
-  after each batch.  Much faster for large ``N``; the packing is not the
-  same.
+  about half a row), each at a uniform ``x``, released ``drop_gap * 2R``
+  above the first disc it would touch falling vertically among the pile and
+  the discs released before it in the same batch (a loose cloud when the
+  batch is larger than a row); the bin is relaxed to rest after each batch.
+  Much faster for large ``N``; the packing is not the same.
 
 Undermining (one :meth:`RigidPile.avalanche`, paper, paragraph on the
 perturbation):
@@ -71,11 +72,15 @@ Supports (after every relaxation to rest) come from the contact network of
 the last time step: for each mobile disc the candidate supports on the left
 are the contacts with a disc whose centre is lower and to the left
 (``dy < 0``, ``dx < 0``) and the left wall; on the right those with a lower
-disc with ``dx >= 0`` and the right wall.  Of the candidates that carried a
-positive normal impulse in the last step, the one with the largest normal
-impulse is the support on that side (the contact carrying most of the
-weight); none gives ``SUPPORT_NONE``.  Walls are ``SUPPORT_WALL``; frozen
-floor discs have ``SUPPORT_FLOOR`` on both sides.
+disc with ``dx >= 0`` and the right wall.  A contact is a Chipmunk arbiter of
+the last time step (the shapes overlap, by at most the slop plus solver
+error).  Of the candidates on a side, the one that carried the largest
+normal impulse in the last step is the support (the contact carrying most of
+the weight; ties, in practice unloaded contacts in a statically
+indeterminate crystal where the solver puts the load on one side, go to a
+wall first, then to the lower grain index); no candidate gives
+``SUPPORT_NONE``.  Walls are
+``SUPPORT_WALL``; frozen floor discs have ``SUPPORT_FLOOR`` on both sides.
 """
 
 from __future__ import annotations
@@ -545,23 +550,20 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         space_bin = self._new_bin()
         placed = np.zeros(p.grains, dtype=bool)
         batch = 1 if p.pour == "sequential" else p.batch
-        spacing = 2.0 * p.radius * (1.0 + p.drop_gap)
+        gap = p.drop_gap * 2.0 * p.radius
         next_index = 0
         # The pour is one call: no checkpoint falls inside it, so one space
         # (with its warm-started contacts) serves the whole pour.
         while next_index < p.grains:
             count = min(batch, p.grains - next_index)
-            xs: list[float] = []
-            for _ in range(100 * count):
-                if len(xs) == count:
-                    break
+            for _ in range(count):
                 x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
-                if all(abs(x0 - other) >= spacing for other in xs):
-                    xs.append(x0)
-            px, py = self._x[placed], self._y[placed]
-            for x0 in xs:
-                y0 = _top_contact_height(px, py, x0, p.radius) + p.drop_gap * 2.0 * p.radius
+                # Above the pile and above the discs already released in this
+                # batch, so that no two discs start in contact.
+                y0 = _top_contact_height(self._x[placed], self._y[placed], x0, p.radius) + gap
                 space_bin.add_disc(next_index, x0, y0, False)
+                self._x[next_index] = x0
+                self._y[next_index] = y0
                 placed[next_index] = True
                 next_index += 1
             self._relax(space_bin)
@@ -631,10 +633,12 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         on_floor = partner == PARTNER_FLOOR
         left[disc[on_floor]] = SUPPORT_FLOOR
         right[disc[on_floor]] = SUPPORT_FLOOR
-        keep = (side >= 0) & (impulse > 0)
+        keep = side >= 0
         disc, side, code, impulse = disc[keep], side[keep], code[keep], impulse[keep]
-        # Largest normal impulse first within each (disc, side).
-        order = np.lexsort((-impulse, side, disc))
+        # Largest normal impulse first within each (disc, side); ties (in
+        # practice unloaded contacts, impulse 0) go to the lower partner code:
+        # the wall (SUPPORT_WALL < 0), then the lower grain index.
+        order = np.lexsort((code, -impulse, side, disc))
         disc, side, code = disc[order], side[order], code[order]
         first = np.ones(disc.shape, dtype=bool)
         first[1:] = (disc[1:] != disc[:-1]) | (side[1:] != side[:-1])
