@@ -437,16 +437,17 @@ class DiscPile:
         )
         _raise_for_status(status, "avalanche")
         moved = np.sort(self._moved_list[:distinct])
-        self._deposit_sequence_one(removed, float(x_release[0]))
+        self._redeposit(removed, float(x_release[0]))
         return Event(removed=removed, size=int(size), grains=int(distinct),
                      lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))
 
-    def _deposit_sequence_one(self, n: int, x_release: float) -> None:
+    def _redeposit(self, n: int, x_release: float) -> None:
+        """Drop disc ``n`` (already out of the grid) from above the pile at ``x_release``."""
         p = self.params
-        mask_top = float(self._y.max())
-        self._ensure_rows(mask_top)
-        status = _kernels.deposit_one(n, x_release, mask_top, self._x, self._y, self._cell,
+        top = float(self._y.max())
+        self._ensure_rows(top)
+        status = _kernels.deposit_one(n, x_release, top, self._x, self._y, self._cell,
                                       self._support_left, self._support_right, p.radius,
                                       p.width, p.periodic)
         _raise_for_status(status, "re-deposition")
