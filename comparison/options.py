@@ -27,6 +27,7 @@ ENGINE_OPTIONS: tuple[tuple[str, dict[str, Any]], ...] = (
                             "restructuring)"}),
     ("removal", {"help": "lattice engines: removal rule (floor, column)"}),
     ("friction", {"type": float, "help": "Coulomb friction coefficient (reference engine)"}),
+    ("pour", {"help": "reference engine: sequential (one disc at a time) or rain (batches)"}),
 )
 
 
