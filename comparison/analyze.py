@@ -97,7 +97,7 @@ import numpy as np
 
 from comparison.arches import arch_statistics
 from comparison.fits import fit_power_law
-from comparison.io import read_events, read_json, read_snapshot
+from comparison.io import json_ready, read_events, read_json, read_snapshot
 from comparison.plateau import MIN_EVENTS, steady_state
 from comparison.scaling import moment_analysis
 
@@ -110,23 +110,6 @@ SCHEMA_VERSION = 1
 #: model; runs differing only in these belong to one finite-size-scaling group.
 _NOT_MODEL_KEYS = {"width", "grains", "events", "seed", "snapshot_every", "started", "start_time",
                    "version", "package_version", "out", "resume", "elapsed", "finished"}
-
-
-def _json_clean(value: Any) -> Any:
-    """Replace non-finite floats by None and numpy scalars by Python ones, recursively."""
-    if isinstance(value, dict):
-        return {str(k): _json_clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_json_clean(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [_json_clean(v) for v in value.tolist()]
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def _snapshot_paths(directory: Path) -> list[Path]:
@@ -230,7 +213,7 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
         steady = state.to_dict()
         start = state.start_event
     kept = events.iloc[start:]
-    return _json_clean({
+    return json_ready({
         "path": str(path),
         "engine": recorded("engine"),
         "width": width,

@@ -40,6 +40,8 @@ from typing import Any
 import numpy as np
 from scipy import integrate, optimize, special, stats
 
+from comparison.io import json_ready
+
 __all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned"]
 
 #: Smallest and largest exponent the search considers.  A power law without an
@@ -381,17 +383,7 @@ class PowerLawFit:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict; non-finite numbers become ``None``."""
-        return {key: _json_number(value) for key, value in asdict(self).items()}
-
-
-def _json_number(value: Any) -> Any:
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value
+        return {key: json_ready(value) for key, value in asdict(self).items()}
 
 
 def _check_values(values: Any, discrete: bool) -> np.ndarray:

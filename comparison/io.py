@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import os
 import zipfile
 from collections.abc import Mapping
@@ -24,6 +25,7 @@ from engine_api import Snapshot
 __all__ = [
     "EVENT_COLUMNS",
     "atomic_write_bytes",
+    "json_ready",
     "read_events",
     "read_json",
     "read_npz",
@@ -141,6 +143,27 @@ def read_events(path: str | os.PathLike[str]):
     import pandas as pd
 
     return pd.read_parquet(path)
+
+
+def json_ready(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays made Python, non-finite floats made None.
+
+    Recursive through dicts, lists and tuples; the result always passes
+    ``json.dumps(..., allow_nan=False)``.
+    """
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return [json_ready(v) for v in value.tolist()]
+    if isinstance(value, bool | np.bool_):
+        return bool(value)
+    if isinstance(value, int | np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    return value
 
 
 def write_json(path: str | os.PathLike[str], payload: Any) -> None:
