@@ -352,10 +352,11 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
         "",
         collapse_text,
         "",
-        "## Dynamics choices (disc engine, one choice at a time, same L, N, events, seed)",
+        "## Dynamics choices (one choice at a time, same L, N, events, seed)",
         "",
         "The support gap is the largest gap at which a disc still counts as supported during "
-        "avalanches (`--support-gap`); the default is exact contact up to rounding.",
+        "avalanches (`--support-gap`); the default is exact contact up to rounding.  The "
+        "friction rows are the rigid-body reference (its own, smaller L and N; see Provenance).",
         "",
         "| choice | value | steady packing fraction | tau_s | tau_t |",
         "|---|---|---|---|---|",
@@ -522,7 +523,8 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
     rows.append(("size definition", "moves (default)", "same run",
                  _tau_text(results[base.name], "tau_s"), "-"))
     rows.append(("size definition", "distinct grains", "same run",
-                 _fmt(fit.alpha, fit.alpha_error) if fit else "n/a", "-"))
+                 (_fmt(fit.alpha, fit.alpha_error)
+                  + (" (at the search bound)" if fit.at_bound else "")) if fit else "n/a", "-"))
     figure = _figure(9.0, 4.0)
     positions = np.arange(len(labels))
     ax = figure.add_subplot(1, 2, 1)

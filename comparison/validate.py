@@ -87,6 +87,12 @@ def _lattice(name, model, width, events, seed=1) -> RunSpec:
     return RunSpec(name, f"lattice-{model}", width, grains, events, seed, {}, events // 3)
 
 
+def _reference(name, size, friction=None) -> RunSpec:
+    width, grains, events = size
+    options = {} if friction is None else {"friction": friction}
+    return RunSpec(name, "reference", width, grains, events, 1, options, events)
+
+
 def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
           reference: tuple[int, int, int], scaling_widths: tuple[int, ...],
           scaling_events: int) -> Plan:
@@ -99,8 +105,7 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
         "discs-walls": walls,
         "lattice-a": _lattice("lattice-a", "a", *lattice),
         "lattice-b": _lattice("lattice-b", "b", *lattice),
-        "reference": RunSpec("reference", "reference", ref_width, ref_grains, ref_events, 1, {},
-                             ref_events),
+        "reference": _reference("reference", reference),
         "discs-walls-reference-size": _disc("discs-walls-small", ref_width, ref_grains,
                                             max(ref_events, 300), boundary="walls"),
     }
@@ -116,6 +121,9 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
         ("support gap", "exact contact (default)", base),
         ("support gap", "0.01", _disc("discs-gap-0.01", width, grains, events, support_gap=0.01)),
         ("support gap", "0.05", _disc("discs-gap-0.05", width, grains, events, support_gap=0.05)),
+        ("reference friction", "0.1", _reference("reference-mu-0.1", reference, 0.1)),
+        ("reference friction", "0.5 (default)", main["reference"]),
+        ("reference friction", "1.0", _reference("reference-mu-1.0", reference, 1.0)),
     ]
     scaling = [_lattice(f"lattice-a-L{w}", "a", w, scaling_events) for w in scaling_widths]
     return Plan(label, main, choices, scaling)

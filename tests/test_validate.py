@@ -11,6 +11,7 @@ from comparison.cli import main
 from comparison.validate import _plan, validate
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
+            "| reference friction | 1.0 |",
             "### Packing fraction against avalanches per grain", "### Arch size distributions",
             "### Finite-size scaling", "## Dynamics choices", "## Where the code differs",
             "## Provenance"]
