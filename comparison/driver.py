@@ -43,6 +43,7 @@ from comparison.io import (
     write_snapshot,
 )
 from comparison.packing import packing_fraction
+from engine_api import check_count
 
 __all__ = ["RunRequest", "run", "snapshot_name"]
 
@@ -52,14 +53,6 @@ RUN_FORMAT = 1
 def snapshot_name(events_done: int) -> str:
     """File name of the snapshot taken after ``events_done`` events."""
     return f"event-{events_done:07d}.npz"
-
-
-def _check_count(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be at least {minimum}, got {value}")
-    return int(value)
 
 
 class RunRequest(dict):
@@ -133,11 +126,11 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         whose parameters differ from ``run.json``.  Nothing is written or changed.
     """
     out = Path(out)
-    events = _check_count(events, "events", 0)
-    width = _check_count(width, "width", 1)
-    grains = _check_count(grains, "grains", 1)
+    events = check_count(events, "events", 0)
+    width = check_count(width, "width", 1)
+    grains = check_count(grains, "grains", 1)
     if snapshot_every is not None:
-        snapshot_every = _check_count(snapshot_every, "snapshot_every", 1)
+        snapshot_every = check_count(snapshot_every, "snapshot_every", 1)
     engines.engine_class(engine)
     options = {key: value for key, value in options.items() if value is not None}
 
@@ -167,7 +160,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         raise ValueError(f"run directory {out} already exists (use --resume to continue it)")
     if out.parent.exists() and not out.parent.is_dir():
         raise ValueError(f"{out.parent} is not a folder")
-    seed = _fresh_seed() if seed is None else _check_count(seed, "seed", 0)
+    seed = _fresh_seed() if seed is None else check_count(seed, "seed", 0)
     request = RunRequest.build(engine=engine, width=width, grains=grains, events=events,
                                seed=seed, snapshot_every=snapshot_every, options=options)
     # Build the initial pile before creating anything, so bad options write nothing.

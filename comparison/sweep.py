@@ -72,6 +72,7 @@ import numpy as np
 from comparison import __version__, engines
 from comparison.io import read_json, write_json
 from comparison.options import add_engine_options, engine_options
+from engine_api import check_count
 
 __all__ = [
     "DISC_PACKING",
@@ -194,14 +195,6 @@ def run_name(width: int, index: int) -> str:
 # --------------------------------------------------------------------------- the plan
 
 
-def _check_int(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be at least {minimum}, got {value}")
-    return int(value)
-
-
 def _check_widths(widths: Any) -> list[int]:
     if isinstance(widths, np.ndarray) and widths.ndim == 1:
         widths = widths.tolist()
@@ -209,7 +202,7 @@ def _check_widths(widths: Any) -> list[int]:
         raise ValueError(f"widths must be a sequence of integers, got {widths!r}")
     if len(widths) == 0:
         raise ValueError("widths is empty: give at least one bin width")
-    checked = [_check_int(width, "each width", 1) for width in widths]
+    checked = [check_count(width, "each width", 1) for width in widths]
     if len(set(checked)) != len(checked):
         raise ValueError(f"widths repeat a value: {checked}")
     return checked
@@ -220,16 +213,16 @@ def _resolve_grains(grains: Any, engine: str, widths: list[int],
     if grains is None:
         return {width: default_grains(engine, width, **options) for width in widths}
     if isinstance(grains, Mapping):
-        keys = {_check_int(key, "each width in grains", 1) for key in grains}
+        keys = {check_count(key, "each width in grains", 1) for key in grains}
         if keys != set(widths):
             raise ValueError(f"grains gives widths {sorted(keys)} but the sweep has "
                              f"widths {sorted(widths)}")
         lookup = {int(key): value for key, value in grains.items()}
-        return {width: _check_int(lookup[width], f"grains for width {width}", 1)
+        return {width: check_count(lookup[width], f"grains for width {width}", 1)
                 for width in widths}
     if callable(grains):
-        return {width: _check_int(grains(width), f"grains({width})", 1) for width in widths}
-    return dict.fromkeys(widths, _check_int(grains, "grains", 1))
+        return {width: check_count(grains(width), f"grains({width})", 1) for width in widths}
+    return dict.fromkeys(widths, check_count(grains, "grains", 1))
 
 
 def _fresh_root() -> int:
@@ -241,11 +234,11 @@ def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
     """The request part of ``sweep.json``: everything that determines the sweep's files."""
     engines.engine_class(engine)
     widths = _check_widths(widths)
-    seeds = _check_int(seeds, "seeds", 1)
-    events = _check_int(events, "events", 0)
+    seeds = check_count(seeds, "seeds", 1)
+    events = check_count(events, "events", 0)
     if snapshot_every is not None:
-        snapshot_every = _check_int(snapshot_every, "snapshot_every", 1)
-    root = _check_int(seed, "seed", 0)
+        snapshot_every = check_count(snapshot_every, "snapshot_every", 1)
+    root = check_count(seed, "seed", 0)
     per_width = _resolve_grains(grains, engine, widths, options)
     return {
         "engine": engine,
@@ -481,7 +474,7 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
         raise ValueError("workers applies to the local cluster only; an existing scheduler "
                          "(--scheduler) brings its own workers")
     if workers is not None:
-        workers = _check_int(workers, "workers", 1)
+        workers = check_count(workers, "workers", 1)
     if not (isinstance(checkpoint_seconds, (int, float)) and checkpoint_seconds > 0):
         raise ValueError(f"checkpoint_seconds must be positive, got {checkpoint_seconds!r}")
 

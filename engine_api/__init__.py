@@ -38,6 +38,7 @@ __all__ = [
     "Event",
     "Pile",
     "Snapshot",
+    "check_count",
 ]
 
 SUPPORT_FLOOR = -1
@@ -45,6 +46,21 @@ SUPPORT_WALL = -2
 SUPPORT_NONE = -3
 
 BOUNDARIES = ("periodic", "walls")
+
+
+def check_count(value: Any, name: str, minimum: int, *, integral_floats: bool = False) -> int:
+    """``value`` as an int at least ``minimum``, else ``ValueError`` naming ``name``.
+
+    Booleans are refused.  With ``integral_floats``, a float such as ``300.0`` is
+    taken as the integer it equals (parameters read back from JSON are floats).
+    """
+    if integral_floats and isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be at least {minimum}, got {value}")
+    return int(value)
 
 
 def _as_array(value: Any, dtype: Any, name: str, n: int | None = None) -> np.ndarray:

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import json
 import math
-import numbers
 from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from engine_api import BOUNDARIES, Event, Snapshot
+from engine_api import BOUNDARIES, Event, Snapshot, check_count
 from pseudo import _kernels
 from pseudo._random import new_state
 
@@ -72,18 +71,6 @@ UPDATE_ORDERS = {"random": _kernels.ORDER_RANDOM, "sweep": _kernels.ORDER_SWEEP}
 _HEXAGONAL_FRACTION = math.pi / (2.0 * math.sqrt(3.0))
 
 
-def _check_integer(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-    value = int(value)
-    if value < minimum:
-        raise ValueError(f"{name} must be at least {minimum}, got {value}")
-    return value
-
-
 @dataclass(frozen=True)
 class DiscParameters:
     """Every parameter of a disc pile that changes its results.
@@ -123,8 +110,8 @@ class DiscParameters:
     support_gap: float = _kernels.CONTACT_TOL
 
     def __post_init__(self) -> None:
-        _check_integer(self.grains, "grains", 1)
-        _check_integer(self.width, "width", 7)
+        check_count(self.grains, "grains", 1, integral_floats=True)
+        check_count(self.width, "width", 7, integral_floats=True)
         radius = float(self.radius)
         if not radius > 1.0 / math.sqrt(2.0):
             raise ValueError(
