@@ -90,10 +90,48 @@ def neighbour_column(col, offset, width, periodic):
     """Column ``col + offset``, wrapped in a periodic bin, or -1 outside a walled one."""
     c = col + offset
     if periodic:
-        return c % width
+        # |offset| <= 3 < width: one add or subtract wraps it (an integer modulo costs
+        # more than the rest of a cell visit).
+        if c < 0:
+            return c + width
+        if c >= width:
+            return c - width
+        return c
     if c < 0 or c >= width:
         return -1
     return c
+
+
+#: Most discs the 7 x 7 block of cells around a cell can hold.
+MAX_GATHER = 49
+
+
+@njit(cache=True)
+def gather(xc, yc, half, skip, x, y, cell, width, periodic, out):
+    """Discs with centres in the ``(2 half + 1)^2`` cells around the cell of ``(xc, yc)``.
+
+    Writes their indices into ``out`` (at least ``MAX_GATHER`` long), row by row from
+    the bottom and left to right within a row, leaving out ``skip``; returns the count.
+    ``half = 2`` holds every disc within 2 of ``(xc, yc)``, ``half = 3`` every disc
+    within 3.
+    """
+    col = cell_column(xc, width)
+    row = int(math.floor(yc))
+    rows = cell.shape[0]
+    count = 0
+    for drow in range(-half, half + 1):
+        r = row + drow
+        if r < 0 or r >= rows:
+            continue
+        for dcol in range(-half, half + 1):
+            c = neighbour_column(col, dcol, width, periodic)
+            if c < 0:
+                continue
+            k = cell[r, c]
+            if k >= 0 and k != skip:
+                out[count] = k
+                count += 1
+    return count
 
 
 @njit(cache=True)
@@ -117,41 +155,38 @@ def find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap=CO
     (left, right) : tuple of int
         Disc index, or ``FLOOR``, ``WALL``, ``NONE``.
     """
+    near = np.empty(MAX_GATHER, dtype=np.int64)
+    count = gather(xn, yn, 2, n, x, y, cell, width, periodic, near)
+    return supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap)
+
+
+@njit(cache=True)
+def supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap):
+    """:func:`find_supports` among the discs ``near[:count]`` (which must include every
+    disc within ``2R + support_gap`` of ``(xn, yn)``; ties go to the earlier one)."""
     if yn <= radius + CONTACT_TOL:
         return FLOOR, FLOOR
     reach = 2.0 * radius + support_gap
     reach2 = reach * reach
-    col = cell_column(xn, width)
-    row = int(math.floor(yn))
-    rows = cell.shape[0]
     left = NONE
     right = NONE
     left_offset = np.inf
     right_offset = np.inf
-    for drow in range(-2, 1):
-        r = row + drow
-        if r < 0 or r >= rows:
+    for i in range(count):
+        k = near[i]
+        dy = y[k] - yn
+        if dy >= 0.0:
             continue
-        for dcol in range(-2, 3):
-            c = neighbour_column(col, dcol, width, periodic)
-            if c < 0:
-                continue
-            k = cell[r, c]
-            if k < 0 or k == n:
-                continue
-            dy = y[k] - yn
-            if dy >= 0.0:
-                continue
-            dx = wrap_dx(x[k] - xn, width, periodic)
-            if dx * dx + dy * dy > reach2:
-                continue
-            if dx <= 0.0:
-                if -dx < left_offset:
-                    left_offset = -dx
-                    left = k
-            elif dx < right_offset:
-                right_offset = dx
-                right = k
+        dx = wrap_dx(x[k] - xn, width, periodic)
+        if dx * dx + dy * dy > reach2:
+            continue
+        if dx <= 0.0:
+            if -dx < left_offset:
+                left_offset = -dx
+                left = k
+        elif dx < right_offset:
+            right_offset = dx
+            right = k
     if not periodic:
         if left == NONE and xn - radius <= CONTACT_TOL:
             left = WALL
@@ -203,19 +238,44 @@ def fall_height(n, xn, yn, limit, x, y, cell, radius, width, periodic):
             k = cell[r, c]
             if k < 0 or k == n:
                 continue
-            if y[k] >= yn:
-                continue
-            dx = wrap_dx(x[k] - xn, width, periodic)
-            gap2 = four_r2 - dx * dx
-            if gap2 <= 0.0:
-                continue
-            contact = y[k] + math.sqrt(gap2)
+            contact = contact_height(k, xn, yn, x, y, four_r2, width, periodic)
             if contact > best:
                 best = contact
                 hit = k
     if best > yn:
         best = yn
     return best, hit
+
+
+@njit(cache=True)
+def contact_height(k, xn, yn, x, y, four_r2, width, periodic):
+    """Height at which a disc falling from ``(xn, yn)`` would touch disc ``k`` below it,
+    ``y_k + sqrt(4 R^2 - (x_n - x_k)^2)``, or ``-inf`` if it would pass it by."""
+    if y[k] >= yn:
+        return -np.inf
+    dx = wrap_dx(x[k] - xn, width, periodic)
+    gap2 = four_r2 - dx * dx
+    if gap2 <= 0.0:
+        return -np.inf
+    return y[k] + math.sqrt(gap2)
+
+
+@njit(cache=True)
+def fall_among(xn, yn, limit, near, count, x, y, radius, width, periodic):
+    """:func:`fall_height` among the discs ``near[:count]``, which must include every
+    disc within ``2R + limit`` of ``(xn, yn)``.  Returns the new height only."""
+    diameter = 2.0 * radius
+    four_r2 = diameter * diameter
+    best = yn - limit
+    if best <= radius:
+        best = radius
+    for i in range(count):
+        contact = contact_height(near[i], xn, yn, x, y, four_r2, width, periodic)
+        if contact > best:
+            best = contact
+    if best > yn:
+        best = yn
+    return best
 
 
 @njit(cache=True)
@@ -242,6 +302,7 @@ def roll(n, xn, yn, pivot, direction, max_angle, x, y, cell, radius, width, peri
     * the angle limit ``max_angle`` (the paper's ``theta = delta / 2R``).
 
     A disc already touching ``t`` and moving into it is blocked at once (no move).
+    The rule itself is :func:`roll_among`; this wrapper finds the candidate discs.
 
     Returns
     -------
@@ -250,8 +311,24 @@ def roll(n, xn, yn, pivot, direction, max_angle, x, y, cell, radius, width, peri
         (angle limit or horizontal reached).
     """
     diameter = 2.0 * radius
-    px = x[pivot]
-    py = y[pivot]
+    phi0, phi_end = _roll_range(xn, yn, x[pivot], y[pivot], direction, max_angle, width,
+                                periodic)
+    # A roll by an arc of at most 2 - 2R can only meet discs whose centres are within
+    # 2 of the moving centre: the 5 x 5 cells around it.  Longer rolls (deposition
+    # rolls until something stops them) search the 7 x 7 cells around the pivot,
+    # which hold every disc within 4R of it.
+    near = np.empty(MAX_GATHER, dtype=np.int64)
+    if diameter * abs(phi_end - phi0) <= 2.0 - diameter:
+        count = gather(xn, yn, 2, n, x, y, cell, width, periodic, near)
+    else:
+        count = gather(x[pivot], y[pivot], 3, n, x, y, cell, width, periodic, near)
+    return roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
+                      periodic)
+
+
+@njit(cache=True)
+def _roll_range(xn, yn, px, py, direction, max_angle, width, periodic):
+    """Start angle of a roll around the pivot at ``(px, py)`` and the furthest end angle."""
     phi0 = math.atan2(yn - py, wrap_dx(xn - px, width, periodic))
     if direction > 0:
         phi_end = phi0 - max_angle
@@ -261,69 +338,64 @@ def roll(n, xn, yn, pivot, direction, max_angle, x, y, cell, radius, width, peri
         phi_end = phi0 + max_angle
         if phi_end > math.pi:
             phi_end = math.pi
+    return phi0, phi_end
+
+
+@njit(cache=True)
+def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
+               periodic):
+    """:func:`roll` among the candidate blockers ``near[:count]``, which must include
+    every disc the roll can meet (ties go to the earlier one)."""
+    diameter = 2.0 * radius
+    px = x[pivot]
+    py = y[pivot]
+    phi0, phi_end = _roll_range(xn, yn, px, py, direction, max_angle, width, periodic)
     best = abs(phi_end - phi0)
     blocker = NONE
-    # A roll by an arc of at most 2 - 2R can only meet discs whose centres are within
-    # 2 of the moving centre: the 5 x 5 cells around it.  Longer rolls (deposition
-    # rolls until something stops them) search the 7 x 7 cells around the pivot,
-    # which hold every disc within 4R of it.
+    # Discs further from the mover than the arc plus a diameter cannot stop it.
     arc = diameter * best
     if arc <= 2.0 - diameter:
-        col = cell_column(xn, width)
-        row = int(math.floor(yn))
-        half = 2
         reach = diameter + arc + CONTACT_TOL
     else:
-        col = cell_column(px, width)
-        row = int(math.floor(py))
-        half = 3
         reach = 3.0 * diameter
     reach2 = reach * reach
-    rows = cell.shape[0]
-    for drow in range(-half, half + 1):
-        r = row + drow
-        if r < 0 or r >= rows:
+    for i in range(count):
+        t = near[i]
+        if t == pivot:
             continue
-        for dcol in range(-half, half + 1):
-            c = neighbour_column(col, dcol, width, periodic)
-            if c < 0:
-                continue
-            t = cell[r, c]
-            if t < 0 or t == n or t == pivot:
-                continue
-            ddx = wrap_dx(x[t] - px, width, periodic)
-            ddy = y[t] - py
-            mover_dx = wrap_dx(x[t] - xn, width, periodic)
-            mover_dy = y[t] - yn
-            if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
-                continue
-            d = math.sqrt(ddx * ddx + ddy * ddy)
-            if d >= 2.0 * diameter or d < 1e-12:
-                continue
-            psi = math.atan2(ddy, ddx)
-            # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping
-            # on the roll range [0, pi].
-            if psi < -0.5 * math.pi:
-                psi += 2.0 * math.pi
-            alpha = math.acos(d / (2.0 * diameter))
-            low = psi - alpha
-            high = psi + alpha
-            if direction > 0:
-                if phi0 > high + ANGLE_TOL:
-                    sweep = phi0 - high
-                elif phi0 >= low + ANGLE_TOL:
-                    sweep = 0.0
-                else:
-                    continue
-            elif phi0 < low - ANGLE_TOL:
-                sweep = low - phi0
-            elif phi0 <= high - ANGLE_TOL:
+        mover_dx = wrap_dx(x[t] - xn, width, periodic)
+        mover_dy = y[t] - yn
+        if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
+            continue
+        ddx = wrap_dx(x[t] - px, width, periodic)
+        ddy = y[t] - py
+        d = math.sqrt(ddx * ddx + ddy * ddy)
+        if d >= 2.0 * diameter or d < 1e-12:
+            continue
+        psi = math.atan2(ddy, ddx)
+        # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping
+        # on the roll range [0, pi].
+        if psi < -0.5 * math.pi:
+            psi += 2.0 * math.pi
+        alpha = math.acos(d / (2.0 * diameter))
+        low = psi - alpha
+        high = psi + alpha
+        if direction > 0:
+            if phi0 > high + ANGLE_TOL:
+                sweep = phi0 - high
+            elif phi0 >= low + ANGLE_TOL:
                 sweep = 0.0
             else:
                 continue
-            if sweep < best:
-                best = sweep
-                blocker = t
+        elif phi0 < low - ANGLE_TOL:
+            sweep = low - phi0
+        elif phi0 <= high - ANGLE_TOL:
+            sweep = 0.0
+        else:
+            continue
+        if sweep < best:
+            best = sweep
+            blocker = t
     if not periodic:
         if direction > 0:
             reach = (width - radius - px) / diameter
@@ -500,11 +572,21 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     (iv) two supports (discs or a wall), or the floor: it stays.  A wall alone does
     not hold a disc up: the disc slides down it, i.e. falls.
 
-    Returns ``(moved, x_new, y_new)``; the grid is not touched.
+    Returns ``(moved, x_new, y_new)``; the grid is not touched.  The rule itself is
+    :func:`try_move_among`; this wrapper finds the discs it can meet.
     """
-    xn = x[n]
-    yn = y[n]
-    left, right = find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap)
+    near = np.empty(MAX_GATHER, dtype=np.int64)
+    count = gather(x[n], y[n], 2, n, x, y, cell, width, periodic, near)
+    return try_move_among(x[n], y[n], near, count, x, y, radius, width, periodic, delta,
+                          support_gap)
+
+
+@njit(cache=True)
+def try_move_among(xn, yn, near, count, x, y, radius, width, periodic, delta, support_gap):
+    """:func:`try_move` of the disc at ``(xn, yn)`` among the discs ``near[:count]``, which
+    must include every disc within ``2R + max(delta, support_gap)`` of it."""
+    left, right = supports_among(xn, yn, near, count, x, y, radius, width, periodic,
+                                 support_gap)
     if left == FLOOR:
         return False, xn, yn
     left_disc = left >= 0
@@ -512,20 +594,28 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     if left != NONE and right != NONE and (left_disc or right_disc):
         return False, xn, yn
     if not left_disc and not right_disc:
-        y_new, _hit = fall_height(n, xn, yn, delta, x, y, cell, radius, width, periodic)
+        y_new = fall_among(xn, yn, delta, near, count, x, y, radius, width, periodic)
         if y_new <= radius + CONTACT_TOL:
             y_new = radius
         return y_new < yn, xn, y_new
     theta = delta / (2.0 * radius)
     if left_disc:
-        x_new, y_new, _blocker = roll(n, xn, yn, left, 1, theta, x, y, cell, radius, width,
-                                     periodic)
+        x_new, y_new, _blocker = roll_among(xn, yn, left, 1, theta, near, count, x, y, radius,
+                                            width, periodic)
     else:
-        x_new, y_new, _blocker = roll(n, xn, yn, right, -1, theta, x, y, cell, radius, width,
-                                     periodic)
+        x_new, y_new, _blocker = roll_among(xn, yn, right, -1, theta, near, count, x, y,
+                                            radius, width, periodic)
     if y_new <= radius + CONTACT_TOL:
         y_new = radius
     return (x_new != xn or y_new != yn), x_new, y_new
+
+
+@njit(cache=True)
+def touches(k, xc, yc, x, y, reach2, width, periodic):
+    """Whether the centre of disc ``k`` lies within ``sqrt(reach2)`` of ``(xc, yc)``."""
+    dx = wrap_dx(x[k] - xc, width, periodic)
+    dy = y[k] - yc
+    return dx * dx + dy * dy <= reach2
 
 
 @njit(cache=True)
@@ -639,7 +729,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     Only discs that can move are visited, so the cost grows with the avalanche
     and not with N, and the result is that of examining all N discs.  A disc can
     only move if something it touches changed: a move of disc ``n`` in a step
-    puts its contacts before and after the move (:func:`collect_contacts`) on the
+    puts its contacts before and after the move (:func:`touches`) on the
     agenda; those whose turn in this step's order is still to come are examined
     in this step, the others (and ``n`` itself) in the next.  The first step's
     agenda is the contacts of the removed disc.
@@ -658,12 +748,18 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     """
     n_grains = x.shape[0]
     following = np.empty(n_grains, dtype=np.int64)
-    contacts = np.empty(2 * n_grains, dtype=np.int64)
+    near = np.empty(MAX_GATHER, dtype=np.int64)
     heap_keys = np.empty(n_grains, dtype=np.float64)
     heap_items = np.empty(n_grains, dtype=np.int64)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
+    agenda_reach = 2.0 * radius + agenda_gap
+    agenda_reach2 = agenda_reach * agenda_reach
+    # One gather around a disc before its move must hold the discs its move can meet
+    # (within 2R + delta), its supports (2R + support_gap) and its contacts after the
+    # move (2R + agenda_gap + delta): the 5 x 5 cells hold every disc within 2.
+    half = 2 if agenda_reach + delta < 2.0 else 3
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
                                following, 0, agenda_gap)
     size = 0
@@ -687,12 +783,13 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         while heap_size > 0:
             key, n, heap_size = _heap_pop(heap_keys, heap_items, heap_size)
             mark[n] = examined
-            moved, x_new, y_new = try_move(n, x, y, cell, radius, width, periodic, delta,
-                                           support_gap)
-            if not moved:
-                continue
             x_old = x[n]
             y_old = y[n]
+            count = gather(x_old, y_old, half, n, x, y, cell, width, periodic, near)
+            moved, x_new, y_new = try_move_among(x_old, y_old, near, count, x, y, radius,
+                                                 width, periodic, delta, support_gap)
+            if not moved:
+                continue
             lift(n, x, y, cell)
             if not place(n, x_new, y_new, x, y, cell):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
@@ -705,13 +802,12 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             mark[n] = in_next
             following[next_count] = n
             next_count += 1
-            count = list_contacts(x_old, y_old, x, y, cell, radius, width, periodic,
-                                  contacts, 0, agenda_gap)
-            count = list_contacts(x_new, y_new, x, y, cell, radius, width, periodic,
-                                  contacts, count, agenda_gap)
             for i in range(count):
-                k = contacts[i]
+                k = near[i]
                 if mark[k] == in_agenda or mark[k] == in_next:
+                    continue
+                if not (touches(k, x_old, y_old, x, y, agenda_reach2, width, periodic)
+                        or touches(k, x_new, y_new, x, y, agenda_reach2, width, periodic)):
                     continue
                 # A disc not yet examined whose turn is still to come is examined in
                 # this step; one already examined, or whose turn has passed, in the next.
