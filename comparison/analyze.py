@@ -42,7 +42,10 @@ key                       type       meaning
 ``width``                 num|null   bin width L (cell units / sites)
 ``grains``                int|null   number of grains N
 ``seed``                  any        root seed (``run.json`` "request")
-``events``                int        rows of ``avalanches.parquet``
+``events``                int        rows of ``avalanches.parquet`` (of
+                                     ``checkpoint.npz`` for a run in progress)
+``complete``              bool       false for a run in progress: the rows up
+                                     to its last checkpoint
 ``packing.initial``       num        packing fraction of the deposit
 ``packing.initial_from``  str        ``"snapshot"`` (first snapshot, by
                                      :func:`comparison.packing.packing_fraction`)
@@ -97,7 +100,7 @@ import numpy as np
 
 from comparison.arches import arch_statistics
 from comparison.fits import fit_power_law
-from comparison.io import json_ready, read_events, read_json, read_snapshot
+from comparison.io import json_ready, read_json, read_run_events, read_snapshot
 from comparison.plateau import MIN_EVENTS, steady_state
 from comparison.scaling import moment_analysis
 
@@ -162,20 +165,20 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     Raises
     ------
     ValueError
-        If the directory, ``run.json`` or ``avalanches.parquet`` is missing or
-        the event table lacks a column.
+        If the directory or ``run.json`` is missing, there are no events
+        (neither ``avalanches.parquet`` nor ``checkpoint.npz``), or the event table
+        lacks a column.
     """
     directory = Path(path)
     if not directory.is_dir():
         raise ValueError(f"{path}: not a run directory")
-    for name in ("run.json", "avalanches.parquet"):
-        if not (directory / name).is_file():
-            raise ValueError(f"{path}: no {name} (is this a run directory?)")
+    if not (directory / "run.json").is_file():
+        raise ValueError(f"{path}: no run.json (is this a run directory?)")
     generator = np.random.default_rng(rng)
     meta = read_json(directory / "run.json")
     if not isinstance(meta, dict):
         raise ValueError(f"{path}: run.json is not a JSON object")
-    events = read_events(directory / "avalanches.parquet")
+    events, complete = read_run_events(directory)
     for column in ("size", "lifetime", "packing_fraction"):
         if column not in events.columns:
             raise ValueError(f"{path}: avalanches.parquet has no column {column!r}")
@@ -220,6 +223,7 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
         "grains": grains,
         "seed": recorded("seed"),
         "events": len(events),
+        "complete": complete,
         "packing": {"initial": initial, "initial_from": initial_from, "steady": steady,
                     "note": note},
         "fit_events": len(kept),
@@ -244,7 +248,7 @@ def _model_key(meta: dict[str, Any]) -> str:
 
 
 def _steady_values(path: str, start: int, column: str) -> np.ndarray:
-    values = read_events(Path(path) / "avalanches.parquet")[column].to_numpy()[start:]
+    values = read_run_events(path)[0][column].to_numpy()[start:]
     return values[values > 0].astype(np.float64)
 
 
@@ -381,6 +385,7 @@ def format_text(result: dict[str, Any]) -> str:
         lines.append(
             f"{run['path']}: engine {run['engine']}, L = {run['width']}, N = {run['grains']},"
             f" seed {run['seed']}, {run['events']} events"
+            + ("" if run["complete"] else " so far (in progress: rows up to its last checkpoint)")
         )
         packing = run["packing"]
         lines.append(f"  packing fraction: initial {_number(packing['initial'])} ({packing['initial_from']})")

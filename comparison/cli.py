@@ -71,6 +71,11 @@ def _build_parser() -> _Parser:
     analyze.add_argument("paths", nargs="+", help="run directories")
     analyze.add_argument("--json", action="store_true", help="print the JSON document")
 
+    distributions = commands.add_parser(
+        "distributions", help="pool the steady-state avalanches of runs of one model (Fig. 2)")
+    distributions.add_argument("paths", nargs="+", help="run directories (complete or running)")
+    distributions.add_argument("--out", required=True, help="folder for distributions.md/json/png")
+
     validate = commands.add_parser("validate", help="run every engine and write the report")
     validate.add_argument("--quick", action="store_true",
                           help="small systems: a few minutes on 2 cores")
@@ -152,6 +157,15 @@ def _analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def _distributions(args: argparse.Namespace) -> int:
+    from comparison.distributions import write_distributions
+
+    command = " ".join(["avalanches distributions", *args.paths, "--out", args.out])
+    out = write_distributions(args.paths, args.out, command=command)
+    print((out / "distributions.md").read_text())
+    return 0
+
+
 def _validate(args: argparse.Namespace) -> int:
     from comparison.validate import validate
 
@@ -173,7 +187,8 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze, "validate": _validate, "sweep": _sweep,
+_COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze,
+             "distributions": _distributions, "validate": _validate, "sweep": _sweep,
              "bench": _bench}
 
 

@@ -34,6 +34,7 @@ import numpy as np
 
 from comparison import __version__, engines
 from comparison.io import (
+    CHECKPOINT_ROW_PREFIX,
     EVENT_COLUMNS,
     read_json,
     read_npz,
@@ -209,7 +210,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         state = read_npz(checkpoint_path)
         done = int(state.pop("driver_events_done"))
         for name in EVENT_COLUMNS:
-            columns[name][:done] = state.pop(f"driver_{name}")
+            columns[name][:done] = state.pop(CHECKPOINT_ROW_PREFIX + name)
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
         pile = _deposit(request)
@@ -221,7 +222,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         state = dict(pile.checkpoint())
         state["driver_events_done"] = np.int64(done)
         for name in EVENT_COLUMNS:
-            state[f"driver_{name}"] = columns[name][:done]
+            state[CHECKPOINT_ROW_PREFIX + name] = columns[name][:done]
         write_npz(checkpoint_path, state)
 
     last_checkpoint = time.monotonic()

@@ -42,7 +42,8 @@ from scipy import integrate, optimize, special, stats
 
 from comparison.io import json_ready
 
-__all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned"]
+__all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned",
+           "straight_part_cutoff", "straight_part_fit"]
 
 #: Smallest and largest exponent the search considers.  A power law without an
 #: upper cutoff is normalisable only for alpha > 1; every exponent in the paper
@@ -716,3 +717,49 @@ def log_binned(values: Any, *, bins_per_decade: int = 10, discrete: bool = True)
         lower=lower[keep],
         upper=upper[keep],
     )
+
+
+def straight_part_cutoff(values: np.ndarray) -> float | None:
+    """Upper end of the power-law part of a distribution that ends in a bump.
+
+    Rule: log-bin ``D(s)`` (10 bins per decade) and walk up from ``s = 10``
+    keeping the least non-zero density seen so far.  A power law only falls; the
+    first bin whose density is more than twice that running minimum, by more than
+    the Poisson errors of both (so that a noisy bin is not a bump), starts a bump
+    (as the disc engine's system-spanning avalanches make), and the cutoff is the
+    lower edge of the minimum's bin.  Returns None when no bin rises so.
+    """
+    values = values[values > 0]
+    if values.size < 100:
+        return None
+    binned = log_binned(values)
+    trough = None
+    for index in np.flatnonzero((binned.centres >= 10) & (binned.density > 0)):
+        if trough is None or binned.density[index] < binned.density[trough]:
+            trough = index
+        elif (binned.density[index] - binned.error[index]
+              > 2.0 * (binned.density[trough] + binned.error[trough])):
+            return float(binned.lower[trough])
+    return None
+
+
+def straight_part_fit(values: Any, *, bootstrap: int = 100, rng: Any = 0) -> PowerLawFit | None:
+    """Power-law fit of the straight part of ``D(x)`` below a bump, as the paper reads Fig. 2.
+
+    The upper end is :func:`straight_part_cutoff`; the lower end is chosen by the
+    KS distance (:func:`fit_power_law` with ``xmax`` at the cutoff).  Returns None
+    when there is no bump, too few events below it, or less than a decade between
+    the ends (no straight part to speak of).
+    """
+    values = np.asarray(values)
+    values = values[values > 0]
+    cutoff = straight_part_cutoff(values)
+    if cutoff is None:
+        return None
+    try:
+        fit = fit_power_law(values, xmax=cutoff, bootstrap=bootstrap, rng=rng)
+    except ValueError:  # too few events below the cutoff for a fit
+        return None
+    if cutoff < 10 * fit.xmin:
+        return None
+    return fit

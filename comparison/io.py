@@ -29,6 +29,7 @@ __all__ = [
     "read_events",
     "read_json",
     "read_npz",
+    "read_run_events",
     "read_snapshot",
     "snapshot_arrays",
     "write_events",
@@ -46,6 +47,9 @@ EVENT_COLUMNS: dict[str, str] = {
     "lifetime": "int64",
     "packing_fraction": "float64",
 }
+
+#: In ``checkpoint.npz`` the rows done so far are kept as ``driver_<column>`` arrays.
+CHECKPOINT_ROW_PREFIX = "driver_"
 
 _FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -143,6 +147,33 @@ def read_events(path: str | os.PathLike[str]):
     import pandas as pd
 
     return pd.read_parquet(path)
+
+
+def read_run_events(directory: str | os.PathLike[str]):
+    """The events of a run directory, whole or so far: ``(DataFrame, complete)``.
+
+    A complete run has ``avalanches.parquet``.  A run still going (or killed and
+    not yet resumed) has only ``checkpoint.npz``, whose rows are every event up to
+    its last checkpoint: those are returned with ``complete = False``, so a long
+    run can be looked at while it runs.  ``ValueError`` if there is neither.
+    """
+    import pandas as pd
+
+    directory = Path(directory)
+    table = directory / "avalanches.parquet"
+    if table.is_file():
+        return read_events(table), True
+    checkpoint = directory / "checkpoint.npz"
+    if not checkpoint.is_file():
+        raise ValueError(f"{directory}: no avalanches.parquet and no checkpoint.npz "
+                         "(is this a run directory?)")
+    with np.load(checkpoint, allow_pickle=False) as data:
+        missing = [name for name in EVENT_COLUMNS if CHECKPOINT_ROW_PREFIX + name not in data]
+        if missing:
+            raise ValueError(f"{checkpoint}: no rows for {', '.join(missing)}")
+        columns = {name: np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
+                   for name, dtype in EVENT_COLUMNS.items()}
+    return pd.DataFrame(columns), False
 
 
 def json_ready(value: Any) -> Any:

@@ -22,7 +22,7 @@ from matplotlib.patches import Circle
 from comparison import __version__
 from comparison.analyze import analyze_run
 from comparison.arches import arch_statistics
-from comparison.fits import fit_power_law
+from comparison.fits import fit_power_law, straight_part_fit
 from comparison.packing import packing_fraction
 from comparison.plots import plot_arches, plot_collapse, plot_distribution
 from comparison.validate import (
@@ -155,9 +155,9 @@ def _write_distribution_figure(run_dir: Path, result: dict, path: Path, title: s
 
 
 def _events(run_dir: Path, result: dict) -> dict[str, np.ndarray]:
-    from comparison.io import read_events
+    from comparison.io import read_run_events
 
-    table = read_events(run_dir / "avalanches.parquet")
+    table, _complete = read_run_events(run_dir)
     start = result["packing"]["steady"]["start_event"] if result["packing"]["steady"] else 0
     return {name: table[name].to_numpy()[start:] for name in ("size", "grains", "lifetime")}
 
@@ -169,45 +169,12 @@ def _refit(values: np.ndarray, result: dict, key: str):
     return fit_power_law(values, xmin=fit["xmin"], bootstrap=0)
 
 
-def straight_part_cutoff(values: np.ndarray) -> float | None:
-    """Upper end of the power-law part of a distribution that ends in a bump.
-
-    Rule: log-bin ``D(s)`` (10 bins per decade) and walk up from ``s = 10``
-    keeping the least non-zero density seen so far.  A power law only falls; the
-    first bin whose density is more than twice that running minimum, by more than
-    the Poisson errors of both (so that a noisy bin is not a bump), starts a bump
-    (as the disc engine's system-spanning avalanches make), and the cutoff is the
-    lower edge of the minimum's bin.  Returns None when no bin rises so.
-    """
-    from comparison.fits import log_binned
-
-    values = values[values > 0]
-    if values.size < 100:
-        return None
-    binned = log_binned(values)
-    trough = None
-    for index in np.flatnonzero((binned.centres >= 10) & (binned.density > 0)):
-        if trough is None or binned.density[index] < binned.density[trough]:
-            trough = index
-        elif (binned.density[index] - binned.error[index]
-              > 2.0 * (binned.density[trough] + binned.error[trough])):
-            return float(binned.lower[trough])
-    return None
-
-
 def _straight_fit(run_dir: Path, result: dict, column: str):
     values = _events(run_dir, result)[column]
-    values = values[values > 0]
-    cutoff = straight_part_cutoff(values)
-    if cutoff is None:
+    fit = straight_part_fit(values[values > 0])
+    if fit is None:
         return None, None, None
-    try:
-        fit = fit_power_law(values, xmax=cutoff, bootstrap=100, rng=0)
-    except ValueError:  # too few events below the cutoff for a fit
-        return None, None, None
-    if cutoff < 10 * fit.xmin:  # less than a decade is no straight part
-        return None, None, None
-    return fit.alpha, fit.alpha_error, (fit.xmin, cutoff)
+    return fit.alpha, fit.alpha_error, (fit.xmin, fit.xmax)
 
 
 def write_report(out: Path, plan: Plan, *, command: str) -> Path:

@@ -238,11 +238,11 @@ def load_series(run_dir: Path) -> np.ndarray:
 
 
 def last_snapshot(run_dir: Path):
-    return read_snapshot(sorted((run_dir / "snapshots").glob("event-*.npz"))[-1])
+    return read_snapshot(max((run_dir / "snapshots").glob("event-*.npz")))
 
 
 def first_snapshot(run_dir: Path):
-    return read_snapshot(sorted((run_dir / "snapshots").glob("event-*.npz"))[0])
+    return read_snapshot(min((run_dir / "snapshots").glob("event-*.npz")))
 
 
 def today() -> str:

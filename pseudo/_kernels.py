@@ -107,7 +107,7 @@ MAX_GATHER = 49
 
 
 @njit(cache=True)
-def gather(xc, yc, half, skip, x, y, cell, width, periodic, out):
+def gather(xc, yc, half, skip, cell, width, periodic, out):
     """Discs with centres in the ``(2 half + 1)^2`` cells around the cell of ``(xc, yc)``.
 
     Writes their indices into ``out`` (at least ``MAX_GATHER`` long), row by row from
@@ -156,7 +156,7 @@ def find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap=CO
         Disc index, or ``FLOOR``, ``WALL``, ``NONE``.
     """
     near = np.empty(MAX_GATHER, dtype=np.int64)
-    count = gather(xn, yn, 2, n, x, y, cell, width, periodic, near)
+    count = gather(xn, yn, 2, n, cell, width, periodic, near)
     return supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap)
 
 
@@ -319,9 +319,9 @@ def roll(n, xn, yn, pivot, direction, max_angle, x, y, cell, radius, width, peri
     # which hold every disc within 4R of it.
     near = np.empty(MAX_GATHER, dtype=np.int64)
     if diameter * abs(phi_end - phi0) <= 2.0 - diameter:
-        count = gather(xn, yn, 2, n, x, y, cell, width, periodic, near)
+        count = gather(xn, yn, 2, n, cell, width, periodic, near)
     else:
-        count = gather(x[pivot], y[pivot], 3, n, x, y, cell, width, periodic, near)
+        count = gather(x[pivot], y[pivot], 3, n, cell, width, periodic, near)
     return roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
                       periodic)
 
@@ -354,10 +354,7 @@ def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, w
     blocker = NONE
     # Discs further from the mover than the arc plus a diameter cannot stop it.
     arc = diameter * best
-    if arc <= 2.0 - diameter:
-        reach = diameter + arc + CONTACT_TOL
-    else:
-        reach = 3.0 * diameter
+    reach = diameter + arc + CONTACT_TOL if arc <= 2.0 - diameter else 3.0 * diameter
     reach2 = reach * reach
     for i in range(count):
         t = near[i]
@@ -576,7 +573,7 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     :func:`try_move_among`; this wrapper finds the discs it can meet.
     """
     near = np.empty(MAX_GATHER, dtype=np.int64)
-    count = gather(x[n], y[n], 2, n, x, y, cell, width, periodic, near)
+    count = gather(x[n], y[n], 2, n, cell, width, periodic, near)
     return try_move_among(x[n], y[n], near, count, x, y, radius, width, periodic, delta,
                           support_gap)
 
@@ -785,7 +782,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
-            count = gather(x_old, y_old, half, n, x, y, cell, width, periodic, near)
+            count = gather(x_old, y_old, half, n, cell, width, periodic, near)
             moved, x_new, y_new = try_move_among(x_old, y_old, near, count, x, y, radius,
                                                  width, periodic, delta, support_gap)
             if not moved:

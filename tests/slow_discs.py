@@ -63,9 +63,8 @@ def _roll(xn, yn, pivot, direction, xs, ys, radius, width, periodic):
         gap = math.hypot(tx - rel_x, ty - (yn - py)) - d2r
         if gap <= TOL:
             # Already touching: blocked if the motion points into t.
-            if tangent[0] * (tx - rel_x) + tangent[1] * (ty - (yn - py)) > 1e-12:
-                if best_sweep > 0.0:
-                    best_sweep, blocker = 0.0, t
+            if tangent[0] * (tx - rel_x) + tangent[1] * (ty - (yn - py)) > 1e-12 and best_sweep > 0.0:
+                best_sweep, blocker = 0.0, t
             continue
         root = math.sqrt(4 * radius**2 / d**2 - 0.25)
         for g in (1.0, -1.0):

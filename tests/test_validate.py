@@ -77,7 +77,7 @@ def test_validate_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
 def test_straight_part_cutoff_finds_the_trough_before_a_bump_and_nothing_without_one():
     import numpy as np
 
-    from comparison.report import straight_part_cutoff
+    from comparison.fits import straight_part_cutoff
 
     rng = np.random.default_rng(0)
     power = np.floor(rng.pareto(0.8, 20_000) + 1).astype(np.int64)  # tau = 1.8

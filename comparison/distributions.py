@@ -1,0 +1,287 @@
+"""Avalanche distributions pooled over runs of one model: the paper's Fig. 2.
+
+Manna and Khakhar (1998), Fig. 2: ``D(s)`` for N = 10000 over 70000 avalanches,
+"the straight part fits with a slope tau_s = 1.7"; in the text tau_t ~ 2.1.
+:func:`pool_runs` takes run directories that differ only in their seed, cuts each
+at the start of its packing-fraction plateau (:func:`comparison.plateau.steady_state`,
+so that only steady-state avalanches count), and pools the rest.  Independent
+chains of one model sample the same stationary distribution, so two runs of
+35000 steady avalanches measure ``D(s)`` as one run of 70000 does (better: their
+events are less correlated).  Runs still going are read up to their last
+checkpoint (:func:`comparison.io.read_run_events`), so a long run can be looked at
+while it runs.
+
+Three fits per quantity (size ``s`` = moves, lifetime ``t`` = steps, and the
+number of distinct grains moved):
+
+* the Kolmogorov-Smirnov power law (:func:`comparison.fits.fit_power_law`, lower
+  cutoff by KS distance, no upper cutoff);
+* the straight part (:func:`comparison.fits.straight_part_fit`): a power law
+  below the bump that system-spanning avalanches make, as the paper's caption
+  reads its figure.
+
+:func:`write_distributions` writes ``distributions.md``, ``distributions.json``
+and ``distributions.png`` into a folder.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from comparison.fits import PowerLawFit, fit_power_law, straight_part_fit
+from comparison.io import atomic_write_bytes, json_ready, read_json, read_run_events, write_json
+from comparison.plateau import MIN_EVENTS, steady_state
+
+__all__ = ["PooledDistributions", "PooledRun", "pool_runs", "write_distributions"]
+
+#: The paper's exponents for the disc pseudo-dynamics (text and Fig. 2).
+PAPER_EXPONENTS = {"size": 1.7, "lifetime": 2.1}
+
+QUANTITIES = (("size", "s", "avalanche size s (moves)"),
+              ("lifetime", "t", "lifetime t (time steps)"),
+              ("grains", "n", "distinct grains moved n"))
+
+
+@dataclass(frozen=True)
+class PooledRun:
+    """One run's share of the pool."""
+
+    path: str
+    seed: Any
+    events: int
+    complete: bool
+    plateau_start: int
+    avalanches_per_grain: float
+    steady_mean: float
+    steady_error: float
+    plateau_reached: bool
+
+
+@dataclass(frozen=True)
+class PooledDistributions:
+    """Steady-state events of several runs of one model, pooled.
+
+    ``values[column]`` holds the pooled steady-state events of ``size``,
+    ``lifetime`` and ``grains`` (zeros included: an avalanche in which nothing
+    moved).  The fits are computed on the positive values on first access.
+    """
+
+    engine: str
+    width: Any
+    grains: Any
+    parameters: dict[str, Any]
+    runs: tuple[PooledRun, ...]
+    values: dict[str, np.ndarray]
+    bootstrap: int = 100
+    _fits: dict[str, dict[str, PowerLawFit | None]] = field(default_factory=dict, repr=False)
+
+    @property
+    def n_events(self) -> int:
+        return int(self.values["size"].shape[0])
+
+    def fits(self, column: str) -> dict[str, PowerLawFit | None]:
+        """``{"ks": ..., "straight": ...}`` for ``column`` (None where there is no fit)."""
+        if column not in self._fits:
+            positive = self.values[column][self.values[column] > 0]
+            try:
+                ks = fit_power_law(positive, discrete=True, bootstrap=self.bootstrap, rng=0)
+            except ValueError:
+                ks = None
+            straight = straight_part_fit(positive, bootstrap=self.bootstrap, rng=0)
+            self._fits[column] = {"ks": ks, "straight": straight}
+        return self._fits[column]
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-able description: runs, ranges and fits."""
+        quantities = {}
+        for column, _, _ in QUANTITIES:
+            data = self.values[column]
+            fits = self.fits(column)
+            quantities[column] = {
+                "min": int(data.min()) if data.size else None,
+                "max": int(data.max()) if data.size else None,
+                "mean": float(data.mean()) if data.size else None,
+                "zeros": int(np.sum(data <= 0)),
+                "ks_fit": fits["ks"].to_dict() if fits["ks"] else None,
+                "straight_fit": fits["straight"].to_dict() if fits["straight"] else None,
+            }
+        return json_ready({
+            "engine": self.engine,
+            "width": self.width,
+            "grains": self.grains,
+            "parameters": self.parameters,
+            "events": self.n_events,
+            "runs": [run.__dict__ for run in self.runs],
+            "quantities": quantities,
+            "paper_exponents": PAPER_EXPONENTS,
+        })
+
+
+def _recorded(meta: dict[str, Any], name: str) -> Any:
+    # The run driver keeps what was asked under "request"; hand-made runs may keep
+    # the same keys at the top level.
+    request = meta.get("request") if isinstance(meta.get("request"), dict) else {}
+    return request.get(name, meta.get(name))
+
+
+def _model(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    return str(_recorded(meta, "engine")), dict(meta.get("parameters", {}))
+
+
+def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
+    """Pool the steady-state events of run directories of one model (see the module text).
+
+    Raises
+    ------
+    ValueError
+        No paths, a path that is not a run, runs of different models (engine or
+        any parameter), or a run too short to find its plateau.
+    """
+    if len(paths) == 0:
+        raise ValueError("need at least one run directory")
+    runs = []
+    parts: dict[str, list[np.ndarray]] = {column: [] for column, _, _ in QUANTITIES}
+    model = None
+    for path in paths:
+        directory = Path(path)
+        if not (directory / "run.json").is_file():
+            raise ValueError(f"{path} is not a run directory (no run.json)")
+        meta = read_json(directory / "run.json")
+        this_model = _model(meta)
+        this_size = (_recorded(meta, "width"), _recorded(meta, "grains"))
+        if model is None:
+            model = this_model
+            size = this_size
+        elif this_model != model:
+            differing = sorted(key for key in set(model[1]) | set(this_model[1])
+                               if model[1].get(key) != this_model[1].get(key))
+            what = ", ".join(differing) if this_model[0] == model[0] else "engine"
+            raise ValueError(f"{path} is not a run of the same model as {paths[0]} "
+                             f"(differs in {what}); pool only runs that differ in their seed")
+        if this_size != size:
+            raise ValueError(f"{path} has L, N = {this_size}, {paths[0]} has {size}; "
+                             "pool only runs that differ in their seed")
+        events, complete = read_run_events(directory)
+        series = events["packing_fraction"].to_numpy(dtype=np.float64)
+        if series.shape[0] < MIN_EVENTS or not np.all(np.isfinite(series)):
+            raise ValueError(f"{path}: {series.shape[0]} events, too few (or without a "
+                             f"packing fraction) to find the plateau; at least {MIN_EVENTS}")
+        grains = _recorded(meta, "grains")
+        if not isinstance(grains, int) or grains <= 0:
+            raise ValueError(f"{path}: run.json gives no number of grains")
+        steady = steady_state(series, grains)
+        start = steady.start_event
+        for column, _, _ in QUANTITIES:
+            parts[column].append(events[column].to_numpy(dtype=np.int64)[start:])
+        runs.append(PooledRun(path=str(path), seed=_recorded(meta, "seed"),
+                              events=int(series.shape[0]), complete=complete,
+                              plateau_start=int(start),
+                              avalanches_per_grain=float(steady.avalanches_per_grain),
+                              steady_mean=float(steady.mean), steady_error=float(steady.error),
+                              plateau_reached=bool(steady.reached)))
+    values = {column: np.concatenate(chunks) for column, chunks in parts.items()}
+    return PooledDistributions(engine=model[0], width=size[0], grains=size[1],
+                               parameters=model[1], runs=tuple(runs), values=values,
+                               bootstrap=bootstrap)
+
+
+def _fit_text(fit: PowerLawFit | None) -> str:
+    if fit is None:
+        return "none"
+    upper = "inf" if not math.isfinite(fit.xmax) else f"{fit.xmax:.0f}"
+    return (f"{fit.alpha:.3f} +- {fit.alpha_error:.3f} on [{fit.xmin:.0f}, {upper}] "
+            f"({fit.n_tail} of {fit.n_total} events)")
+
+
+def _plot(pool: PooledDistributions, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    from comparison.fits import log_binned
+    from comparison.plots import plot_distribution
+
+    figure = Figure(figsize=(15.0, 4.5), layout="constrained")
+    for index, (column, symbol, label) in enumerate(QUANTITIES):
+        ax = figure.add_subplot(1, 3, index + 1)
+        data = pool.values[column]
+        data = data[data > 0]
+        if data.size == 0:
+            ax.set_title(f"{label}: no events")
+            continue
+        fits = pool.fits(column)
+        plot_distribution(data, fit=fits["straight"] or fits["ks"], ax=ax, variable=symbol,
+                          label=f"{data.size} steady avalanches")
+        paper = PAPER_EXPONENTS.get(column)
+        if paper is not None:
+            # The paper's slope, drawn through the data at the start of the fitted range.
+            binned = log_binned(data)
+            anchor = fits["straight"].xmin if fits["straight"] else 10.0
+            near = int(np.argmin(np.abs(np.log(binned.centres) - math.log(anchor))))
+            x = np.geomspace(binned.centres[near], binned.centres[near] * 100.0, 20)
+            ax.plot(x, binned.density[near] * (x / x[0]) ** (-paper), "k--",
+                    label=f"paper: slope {paper}")
+            ax.legend()
+        ax.set_title(label)
+    figure.suptitle(f"{pool.engine}, L = {pool.width}, N = {pool.grains}: {pool.n_events} steady-state "
+                    f"avalanches from {len(pool.runs)} run(s)")
+    figure.savefig(path, dpi=110, metadata={"Software": None})
+
+
+def write_distributions(paths: list[str], out: str | Path, *, command: str,
+                        bootstrap: int = 100) -> Path:
+    """Pool ``paths`` and write ``distributions.{md,json,png}`` into ``out``.
+
+    Everything is checked before the folder is touched: bad input writes nothing.
+    """
+    pool = pool_runs(paths, bootstrap=bootstrap)
+    summary = pool.summary()
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} exists and is not a folder")
+    out.mkdir(parents=True, exist_ok=True)
+    _plot(pool, out / "distributions.png")
+    summary["command"] = command
+    write_json(out / "distributions.json", summary)
+    lines = [
+        f"# Avalanche distributions: {pool.engine}, L = {pool.width}, N = {pool.grains}",
+        "",
+        f"Reproduce: `{command}`",
+        "",
+        f"Model parameters: `{json.dumps(pool.parameters, sort_keys=True)}`",
+        "",
+        "| run | seed | events | complete | plateau from event (avalanches per grain) "
+        "| steady packing fraction |",
+        "|---|---|---|---|---|---|",
+    ]
+    for run in pool.runs:
+        reached = "" if run.plateau_reached else " (plateau not clearly reached)"
+        lines.append(f"| `{run.path}` | {run.seed} | {run.events} | "
+                     f"{'yes' if run.complete else 'no, rows to its last checkpoint'} | "
+                     f"{run.plateau_start} ({run.avalanches_per_grain:.2f}){reached} | "
+                     f"{run.steady_mean:.4f} +- {run.steady_error:.4f} |")
+    lines += ["", f"Pooled steady-state avalanches: {pool.n_events}.", "",
+              "| quantity | range | mean | empty | KS power law | straight part | paper |",
+              "|---|---|---|---|---|---|---|"]
+    for column, _, label in QUANTITIES:
+        q = summary["quantities"][column]
+        fits = pool.fits(column)
+        paper = PAPER_EXPONENTS.get(column)
+        lines.append(f"| {label} | {q['min']}-{q['max']} | {q['mean']:.1f} | {q['zeros']} | "
+                     f"{_fit_text(fits['ks'])} | {_fit_text(fits['straight'])} | "
+                     f"{paper if paper is not None else '-'} |")
+    lines += ["", "![D(s), D(t) and D(n)](distributions.png)", "",
+              "KS power law: lower cutoff by the Kolmogorov-Smirnov distance, no upper cutoff. "
+              "Straight part: a power law below the first rise of the log-binned D (the bump "
+              "of system-spanning avalanches), at least a decade wide "
+              "(`comparison.fits.straight_part_fit`). Errors are Fisher errors of the "
+              "maximum-likelihood exponent; they do not include the choice of range.", ""]
+    atomic_write_bytes(out / "distributions.md", "\n".join(lines).encode())
+    return out
