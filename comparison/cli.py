@@ -81,6 +81,9 @@ def _build_parser() -> _Parser:
                           help="small systems: a few minutes on 2 cores")
     validate.add_argument("--out", default="reports/validation", help="report folder")
     validate.add_argument("--jobs", type=int, default=1, help="runs executed at once")
+    validate.add_argument("--paper-scale", nargs="+", default=None, metavar="RUN",
+                          help="disc runs at the paper's N (made with avalanches run) to pool "
+                               "into Fig. 2 at the paper's size")
 
     sweep = commands.add_parser("sweep", help="runs over sizes and seeds on Dask, resumable")
     from comparison.sweep import add_sweep_arguments
@@ -169,7 +172,7 @@ def _distributions(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from comparison.validate import validate
 
-    validate(args.out, quick=args.quick, jobs=args.jobs)
+    validate(args.out, quick=args.quick, jobs=args.jobs, paper_scale=args.paper_scale)
     return 0
 
 

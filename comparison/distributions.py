@@ -38,7 +38,7 @@ from comparison.fits import PowerLawFit, fit_power_law, straight_part_fit
 from comparison.io import atomic_write_bytes, json_ready, read_json, read_run_events, write_json
 from comparison.plateau import MIN_EVENTS, steady_state
 
-__all__ = ["PooledDistributions", "PooledRun", "pool_runs", "write_distributions"]
+__all__ = ["PooledDistributions", "PooledRun", "plot_pooled", "pool_runs", "write_distributions"]
 
 #: The paper's exponents for the disc pseudo-dynamics (text and Fig. 2).
 PAPER_EXPONENTS = {"size": 1.7, "lifetime": 2.1}
@@ -54,6 +54,7 @@ class PooledRun:
 
     path: str
     seed: Any
+    command: str | None
     events: int
     complete: bool
     plateau_start: int
@@ -84,6 +85,19 @@ class PooledDistributions:
     @property
     def n_events(self) -> int:
         return int(self.values["size"].shape[0])
+
+    def steady_packing(self) -> tuple[float, float]:
+        """Mean of the runs' plateau means and its error.
+
+        The error is the larger of the propagated block errors and, with two or more
+        runs, the standard error of the mean between runs.
+        """
+        means = np.array([run.steady_mean for run in self.runs])
+        errors = np.array([run.steady_error for run in self.runs])
+        error = float(np.sqrt(np.sum(errors**2)) / means.size)
+        if means.size >= 2:
+            error = max(error, float(np.std(means, ddof=1) / np.sqrt(means.size)))
+        return float(means.mean()), error
 
     def fits(self, column: str) -> dict[str, PowerLawFit | None]:
         """``{"ks": ..., "straight": ...}`` for ``column`` (None where there is no fit)."""
@@ -180,6 +194,7 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
         for column, _, _ in QUANTITIES:
             parts[column].append(events[column].to_numpy(dtype=np.int64)[start:])
         runs.append(PooledRun(path=str(path), seed=_recorded(meta, "seed"),
+                              command=meta.get("command"),
                               events=int(series.shape[0]), complete=complete,
                               plateau_start=int(start),
                               avalanches_per_grain=float(steady.avalanches_per_grain),
@@ -199,7 +214,8 @@ def _fit_text(fit: PowerLawFit | None) -> str:
             f"({fit.n_tail} of {fit.n_total} events)")
 
 
-def _plot(pool: PooledDistributions, path: Path) -> None:
+def plot_pooled(pool: PooledDistributions, path: Path) -> None:
+    """D(s), D(t) and D(n) of the pool with their fits and the paper's slopes, to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -247,7 +263,7 @@ def write_distributions(paths: list[str], out: str | Path, *, command: str,
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
-    _plot(pool, out / "distributions.png")
+    plot_pooled(pool, out / "distributions.png")
     summary["command"] = command
     write_json(out / "distributions.json", summary)
     lines = [
@@ -267,6 +283,10 @@ def write_distributions(paths: list[str], out: str | Path, *, command: str,
                      f"{'yes' if run.complete else 'no, rows to its last checkpoint'} | "
                      f"{run.plateau_start} ({run.avalanches_per_grain:.2f}){reached} | "
                      f"{run.steady_mean:.4f} +- {run.steady_error:.4f} |")
+    commands = [f"- `{run.command}`" for run in pool.runs if run.command]
+    if commands:
+        lines += ["", "The runs (a run still going continues with `--resume` added):", "",
+                  *commands]
     lines += ["", f"Pooled steady-state avalanches: {pool.n_events}.", "",
               "| quantity | range | mean | empty | KS power law | straight part | paper |",
               "|---|---|---|---|---|---|---|"]

@@ -177,8 +177,13 @@ def _straight_fit(run_dir: Path, result: dict, column: str):
     return fit.alpha, fit.alpha_error, (fit.xmin, fit.xmax)
 
 
-def write_report(out: Path, plan: Plan, *, command: str) -> Path:
-    """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures."""
+def write_report(out: Path, plan: Plan, *, command: str, paper_scale=None) -> Path:
+    """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures.
+
+    ``paper_scale`` is an optional :class:`comparison.distributions.PooledDistributions`
+    of disc runs at the paper's N: its rows join the summary and its distributions
+    get a figure of their own.
+    """
     runs = out / "runs"
     results = {spec.name: analyze_run(runs / spec.name) for spec in plan.runs()}
     main = plan.main
@@ -215,6 +220,23 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
             row(f"{key} (discs), straight part below the system-spanning peak", paper, None,
                 alpha, alpha_error,
                 f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}")
+    if paper_scale is not None:
+        scale = (f"L = {paper_scale.width}, N = {paper_scale.grains}, "
+                 f"{paper_scale.n_events} steady avalanches pooled from "
+                 f"{len(paper_scale.runs)} runs")
+        row("steady packing fraction (discs, paper's N)", 0.748, 0.005,
+            *paper_scale.steady_packing(), scale)
+        for column, key, paper in (("size", "tau_s", 1.7), ("lifetime", "tau_t", 2.1)):
+            fits = paper_scale.fits(column)
+            if fits["ks"] is not None:
+                row(f"{key} (discs, paper's N)", paper, None, fits["ks"].alpha,
+                    fits["ks"].alpha_error, scale,
+                    " (at the search bound)" if fits["ks"].at_bound else "")
+            if fits["straight"] is not None:
+                window = f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
+                row(f"{key} (discs, paper's N), straight part below the system-spanning peak",
+                    paper, None, fits["straight"].alpha, fits["straight"].alpha_error,
+                    f"{scale}; {window}")
     lattice_initial = r["lattice-a"]["packing"]["initial"]
     row("initial density (lattice)", 0.907, 0.005, lattice_initial, None, size("lattice-a"))
     row("steady density, model A", 0.590, 0.005, *_steady(r["lattice-a"]), size("lattice-a"))
@@ -248,6 +270,21 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
     plot_arches(last_snapshot(runs / main["discs"].name), ax=figure.add_subplot())
     figures["arches-discs"] = _save(figure, out / "arches-discs-steady.png")
     figures["packing"] = _packing_figure(runs, main, r, out / "packing-series.png")  # dashed: plateau
+    figures["profile"] = _profile_figure(runs, main, paper_scale, out / "density-profile.png")
+    paper_scale_lines: list[str] = []
+    if paper_scale is not None:
+        from comparison.distributions import plot_pooled
+
+        plot_pooled(paper_scale, out / "fig2-paper-scale.png")
+        paper_scale_lines = [
+            "![D(s), D(t), D(n) at the paper's N](fig2-paper-scale.png)",
+            "",
+            f"Disc engine at the paper's size: {paper_scale.n_events} steady-state avalanches "
+            f"(each run cut at its plateau start) pooled from {len(paper_scale.runs)} "
+            "independent runs; fits as in `avalanches distributions` (the straight part is "
+            "the power law below the first rise of D).  Dashed: the paper's slopes.",
+            "",
+        ]
     figures["arch-sizes"] = _arch_size_figure(runs, main, out / "arch-sizes.png")
     figures["collapse"], collapse_text = _collapse_figure(runs, plan, results,
                                                           out / "fss-collapse.png")
@@ -299,6 +336,7 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
         "Log-binned distributions of the steady-state events with the fitted power law "
         "(discrete maximum likelihood, lower cutoff by the Kolmogorov-Smirnov distance).",
         "",
+        *paper_scale_lines,
         "### Fig. 4 of the paper: a steady configuration of model A, arches highlighted",
         "",
         f"![model A arches]({figures['fig4']})",
@@ -308,6 +346,16 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
         "### Packing fraction against avalanches per grain",
         "",
         f"![packing fraction series]({figures['packing']})",
+        "",
+        "### Where the pile loosens: packing fraction against height",
+        "",
+        f"![density profile]({figures['profile']})",
+        "",
+        "Area fraction in horizontal slabs one diameter high (`comparison.packing."
+        "density_profile`), of the deposit and of the last snapshot.  The bulk band of the "
+        "packing fraction runs from one diameter above the floor to one diameter below the "
+        "lowest point of the surface; where the profile is not flat, its mean depends on "
+        "how tall the pile is.",
         "",
         "### Arch size distributions",
         "",
@@ -341,6 +389,10 @@ def write_report(out: Path, plan: Plan, *, command: str) -> Path:
         "|---|---|---|---|",
         *[f"| {spec.name} | `{spec.command(out)}` | {spec.seed} | {spec.events} |"
           for spec in plan.runs()],
+        "",
+        *[f"| paper scale, seed {run.seed} | `{run.command}` | {run.seed} | {run.events}"
+          f"{'' if run.complete else ' so far (in progress; `--resume` continues it)'} |"
+          for run in (paper_scale.runs if paper_scale is not None else ())],
         "",
         f"Initial packing fraction: `DiscPile.deposit(grains={initial_grains}, "
         f"width={plan.initial_width}, rng=seed)` for seeds 0 to {plan.initial_seeds - 1}.",
@@ -419,6 +471,36 @@ def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
         ax.set_xlabel("avalanches per grain")
         ax.set_ylabel(ylabel)
         ax.legend(fontsize=7)
+    return _save(figure, path)
+
+
+def _profile_figure(runs: Path, main: dict, paper_scale, path: Path) -> str:
+    """phi(y) of the main disc run's deposit and last snapshot (and of paper-scale runs)."""
+    from comparison.packing import density_profile
+
+    figure = _figure(6.5, 4.5)
+    ax = figure.add_subplot()
+    spec = main["discs"]
+    curves = [(f"deposit, L = {spec.width}, N = {spec.grains}",
+               first_snapshot(runs / spec.name)),
+              (f"last snapshot, L = {spec.width}, N = {spec.grains}",
+               last_snapshot(runs / spec.name))]
+    if paper_scale is not None:
+        for run in paper_scale.runs:
+            snapshot = last_snapshot(Path(run.path))
+            curves.append((f"paper scale seed {run.seed}, L = {paper_scale.width}, "
+                           f"N = {paper_scale.grains}", snapshot))
+    for label, snapshot in curves:
+        diameter = 2.0 * snapshot.radius
+        profile = density_profile(snapshot, bin_height=diameter)
+        centres = 0.5 * (profile.edges[1:] + profile.edges[:-1]) / diameter
+        ax.plot(centres, profile.phi, "-", lw=1.0, label=label)
+    ax.axhline(0.748, color="k", ls=":", lw=1.0, label="paper, steady 0.748")
+    ax.axhline(0.822, color="grey", ls=":", lw=1.0, label="paper, deposit 0.822")
+    ax.set_ylim(0.5, 0.95)
+    ax.set_xlabel("height above the floor (diameters)")
+    ax.set_ylabel("packing fraction in a slab")
+    ax.legend(fontsize=7)
     return _save(figure, path)
 
 

@@ -167,7 +167,8 @@ def _check_out(out: Path) -> None:
 
 
 def validate(out: str | Path = "reports/validation", *, quick: bool = False, jobs: int = 1,
-             plan: Plan | None = None, progress: bool | None = None) -> Path:
+             plan: Plan | None = None, progress: bool | None = None,
+             paper_scale: list[str] | None = None) -> Path:
     """Run the plan, analyse every run, write ``report.md`` and its figures into ``out``.
 
     Parameters
@@ -182,11 +183,22 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
         Override the plan (tests use a tiny one).
     progress : bool, optional
         Progress bars for the runs (default: when standard error is a terminal).
+    paper_scale : list of str, optional
+        Run directories of the disc engine at the paper's size (N = 10000), made
+        beforehand with ``avalanches run`` because they take hours; their
+        steady-state avalanches are pooled (:mod:`comparison.distributions`) into
+        the report's Fig. 2 at the paper's size.  Runs still going are read up to
+        their last checkpoint.
     """
     out = Path(out)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     _check_out(out)
+    pooled = None
+    if paper_scale:
+        from comparison.distributions import pool_runs
+
+        pooled = pool_runs(list(paper_scale))  # checked before anything is written
     plan = plan or PLANS["quick" if quick else "full"]()
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / MARKER, {"plan": plan.label, "package_version": __version__,
@@ -206,13 +218,17 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
     _say("measuring and drawing the report")
     from comparison.report import write_report
 
-    write_report(out, plan, command=_validate_command(out, plan.label))
+    write_report(out, plan, command=_validate_command(out, plan.label, paper_scale),
+                 paper_scale=pooled)
     _say(f"report: {out / 'report.md'}")
     return out / "report.md"
 
 
-def _validate_command(out: Path, label: str) -> str:
-    return f"avalanches validate{' --quick' if label == 'quick' else ''} --out {out}"
+def _validate_command(out: Path, label: str, paper_scale: list[str] | None = None) -> str:
+    command = f"avalanches validate{' --quick' if label == 'quick' else ''} --out {out}"
+    if paper_scale:
+        command += " --paper-scale " + " ".join(str(p) for p in paper_scale)
+    return command
 
 
 def _say(message: str) -> None:

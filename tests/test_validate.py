@@ -12,7 +12,9 @@ from comparison.validate import _plan, validate
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",
-            "### Packing fraction against avalanches per grain", "### Arch size distributions",
+            "### Packing fraction against avalanches per grain",
+            "### Where the pile loosens: packing fraction against height",
+            "### Arch size distributions",
             "### Finite-size scaling", "## Dynamics choices", "## Where the code differs",
             "## Provenance"]
 
@@ -63,6 +65,28 @@ def test_second_validate_reuses_the_runs(tiny_report):
     assert table.stat().st_mtime_ns == stamp
 
 
+def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_report,
+                                                                         tmp_path):
+    from comparison.distributions import pool_runs
+    from comparison.driver import run
+
+    out, plan = tiny_report
+    paths = [str(run(engine="pseudo", width=12, grains=90, events=120, seed=seed,
+                     out=tmp_path / f"big-{seed}", progress=False)) for seed in (5, 6)]
+    validate(out, plan=plan, progress=False, paper_scale=paths)
+    text = (out / "report.md").read_text()
+    assert "--paper-scale " + " ".join(paths) in text
+    assert (out / "fig2-paper-scale.png").stat().st_size > 5_000
+    pool = pool_runs(paths)
+    mean, _error = pool.steady_packing()
+    row = next(line for line in text.splitlines()
+               if line.startswith("| steady packing fraction (discs, paper's N) |"))
+    assert row.split("|")[3].strip().startswith(f"{mean:.3f}")
+    assert f"{pool.n_events} steady avalanches pooled from 2 runs" in row
+    for seed in (5, 6):
+        assert f"| paper scale, seed {seed} |" in text
+
+
 def test_validate_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
     (tmp_path / "notes.txt").write_text("mine")
     assert main(["validate", "--quick", "--out", str(tmp_path)]) == 2
@@ -72,6 +96,9 @@ def test_validate_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
     assert main(["validate", "--quick", "--jobs", "0", "--out", str(tmp_path / "new")]) == 2
     assert not (tmp_path / "new").exists()
     assert main(["validate", "--fast"]) == 2
+    assert main(["validate", "--quick", "--out", str(tmp_path / "new"),
+                 "--paper-scale", str(tmp_path / "no-such-run")]) == 2
+    assert not (tmp_path / "new").exists()
 
 
 def test_straight_part_cutoff_finds_the_trough_before_a_bump_and_nothing_without_one():
