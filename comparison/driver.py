@@ -232,16 +232,17 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         try:
             while done < total:
                 event = pile.avalanche()
-                snapshot = pile.snapshot()
                 columns["event"][done] = done
                 columns["removed"][done] = event.removed
                 columns["size"][done] = event.size
                 columns["grains"][done] = event.grains
                 columns["lifetime"][done] = event.lifetime
-                columns["packing_fraction"][done] = _safe_packing_fraction(snapshot)
+                # Supports are only needed for the snapshots kept, not for the packing
+                # fraction of every event.
+                columns["packing_fraction"][done] = _safe_packing_fraction(pile.geometry())
                 done += 1
                 if (every is not None and done % every == 0) or done == total:
-                    write_snapshot(snapshots / snapshot_name(done), snapshot)
+                    write_snapshot(snapshots / snapshot_name(done), pile.snapshot())
                 bar.update(1)
                 if interrupted():
                     save_checkpoint()
@@ -286,9 +287,9 @@ class _deferred_interrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
-def _safe_packing_fraction(snapshot) -> float:
+def _safe_packing_fraction(geometry) -> float:
     """The bulk packing fraction, or NaN when the pile is too low for a bulk band."""
     try:
-        return packing_fraction(snapshot)
+        return packing_fraction(geometry)
     except ValueError:
         return math.nan

@@ -28,17 +28,17 @@ from typing import Any
 
 import numpy as np
 
-from engine_api import Snapshot
+from engine_api import Geometry, Snapshot
 
 __all__ = ["DEFINITIONS", "column_heights", "lattice_density"]
 
 DEFINITIONS = ("band", "below-surface")
 
 
-def _sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
-    if not isinstance(snapshot, Snapshot):
+def _sites(snapshot: Snapshot | Geometry) -> tuple[np.ndarray, np.ndarray, int]:
+    if not isinstance(snapshot, Snapshot | Geometry):
         # The project turns every bad input into one ValueError (CLI exit 2).
-        raise ValueError(f"expected a Snapshot, got {type(snapshot).__name__}")
+        raise ValueError(f"expected a Snapshot or a Geometry, got {type(snapshot).__name__}")
     if not snapshot.lattice:
         raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
     if snapshot.n == 0:
@@ -65,7 +65,7 @@ def _heights(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
     return heights
 
 
-def column_heights(snapshot: Snapshot) -> np.ndarray:
+def column_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
     """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
 
     ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
@@ -75,7 +75,7 @@ def column_heights(snapshot: Snapshot) -> np.ndarray:
 
 
 def lattice_density(
-    snapshot: Snapshot,
+    snapshot: Snapshot | Geometry,
     *,
     definition: str = "band",
     margin: float = 0.1,

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine_api import Snapshot
+from engine_api import Geometry, Snapshot
 
 __all__ = [
     "Band",
@@ -71,7 +71,7 @@ def band_area(y: np.ndarray, radius: float, band: Band) -> float:
     return float(inside.sum())
 
 
-def top_surface(snapshot: Snapshot) -> np.ndarray:
+def top_surface(snapshot: Snapshot | Geometry) -> np.ndarray:
     """Height of the top surface at the centre of each grid column (see module doc).
 
     Returns
@@ -101,18 +101,18 @@ def top_surface(snapshot: Snapshot) -> np.ndarray:
     return heights
 
 
-def default_band(snapshot: Snapshot) -> Band:
+def default_band(snapshot: Snapshot | Geometry) -> Band:
     """From ``2R`` above the floor to ``2R`` below the lowest point of the top surface."""
     diameter = 2.0 * snapshot.radius
     return Band(bottom=diameter, top=float(top_surface(snapshot).min()) - diameter)
 
 
-def packing_fraction(snapshot: Snapshot, band: Band | tuple[float, float] | None = None) -> float:
+def packing_fraction(snapshot: Snapshot | Geometry, band: Band | tuple[float, float] | None = None) -> float:
     """Fraction of the band's area covered by discs (exact circle-band intersection).
 
     Parameters
     ----------
-    snapshot : Snapshot
+    snapshot : Snapshot or Geometry
     band : Band or (bottom, top), optional
         Defaults to :func:`default_band`.
 
@@ -152,7 +152,7 @@ class DensityProfile:
         return 0.5 * (self.edges[1:] + self.edges[:-1])
 
 
-def density_profile(snapshot: Snapshot, bin_height: float | None = None) -> DensityProfile:
+def density_profile(snapshot: Snapshot | Geometry, bin_height: float | None = None) -> DensityProfile:
     """phi(y) from the floor to the highest disc top, in bins of ``bin_height`` (default R)."""
     if snapshot.lattice:
         raise ValueError("density_profile is for disc snapshots; lattice rows are exact already")

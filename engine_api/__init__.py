@@ -36,6 +36,7 @@ __all__ = [
     "SUPPORT_NONE",
     "SUPPORT_WALL",
     "Event",
+    "Geometry",
     "Pile",
     "Snapshot",
     "check_count",
@@ -139,6 +140,41 @@ class Snapshot:
 
 
 @dataclass(frozen=True)
+class Geometry:
+    """Where the grains are, without their supports: all a packing fraction needs.
+
+    The fields mean what they mean in :class:`Snapshot`.  Engines hand this out
+    after every event (:meth:`Pile.geometry`) because finding every grain's
+    supports costs as much as a small avalanche.
+    """
+
+    x: np.ndarray
+    y: np.ndarray
+    radius: float
+    width: float
+    boundary: str
+    lattice: bool = False
+
+    def __post_init__(self) -> None:
+        x = _as_array(self.x, np.float64, "x")
+        object.__setattr__(self, "x", x)
+        object.__setattr__(self, "y", _as_array(self.y, np.float64, "y", x.shape[0]))
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
+        object.__setattr__(self, "radius", float(self.radius))
+        object.__setattr__(self, "width", float(self.width))
+        object.__setattr__(self, "lattice", bool(self.lattice))
+
+    @property
+    def n(self) -> int:
+        return int(self.x.shape[0])
+
+    @property
+    def periodic(self) -> bool:
+        return self.boundary == "periodic"
+
+
+@dataclass(frozen=True)
 class Event:
     """What one perturbation did: a floor grain removed, the avalanche, re-deposition.
 
@@ -185,6 +221,8 @@ class Pile(Protocol):
     source: str
 
     def snapshot(self) -> Snapshot: ...
+
+    def geometry(self) -> Geometry: ...
 
     def avalanche(self) -> Event: ...
 

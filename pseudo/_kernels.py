@@ -826,9 +826,11 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
 def all_supports(x, y, cell, radius, width, periodic, support_left, support_right,
                  support_gap=CONTACT_TOL):
     """:func:`find_supports` for every disc, into the two output arrays."""
+    near = np.empty(MAX_GATHER, dtype=np.int64)
     for n in range(x.shape[0]):
-        left, right = find_supports(n, x[n], y[n], x, y, cell, radius, width, periodic,
-                                    support_gap)
+        count = gather(x[n], y[n], 2, n, cell, width, periodic, near)
+        left, right = supports_among(x[n], y[n], near, count, x, y, radius, width, periodic,
+                                     support_gap)
         support_left[n] = left
         support_right[n] = right
 

@@ -27,7 +27,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from engine_api import BOUNDARIES, Event, Snapshot, check_count
+from engine_api import BOUNDARIES, Event, Geometry, Snapshot, check_count
 from pseudo import _kernels
 from pseudo._random import new_state
 
@@ -396,6 +396,12 @@ class DiscPile:
         return Snapshot(x=self._x.copy(), y=self._y.copy(), radius=p.radius, width=p.width,
                         boundary=p.boundary, support_left=left, support_right=right,
                         source=self.source, lattice=False)
+
+    def geometry(self) -> Geometry:
+        """The centres now, without supports (cheaper than :meth:`snapshot`)."""
+        p = self.params
+        return Geometry(x=self._x.copy(), y=self._y.copy(), radius=p.radius, width=p.width,
+                        boundary=p.boundary)
 
     def floor_grains(self) -> np.ndarray:
         """Indices of the discs touching the floor."""

@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from engine_api import Event, Snapshot
+from engine_api import Event, Geometry, Snapshot
 from pseudo import _lattice_kernels as kernels
 from pseudo._random import new_state
 
@@ -461,6 +461,12 @@ class LatticePile:
             source=self.source,
             lattice=True,
         )
+
+    def geometry(self) -> Geometry:
+        """The occupied sites now, without supports (cheaper than :meth:`snapshot`)."""
+        return Geometry(x=self._gx.astype(np.float64), y=self._gy.astype(np.float64),
+                        radius=0.5, width=float(self.width), boundary=self.boundary,
+                        lattice=True)
 
     def unstable_count(self) -> int:
         """How many grains the rules of the pile's model would move now (0 at rest)."""

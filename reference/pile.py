@@ -92,7 +92,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Event, Snapshot
+from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Event, Geometry, Snapshot
 from reference._chipmunk import PARTNER_FLOOR, PARTNER_WALL_LEFT, PARTNER_WALL_RIGHT, Bin
 
 __all__ = ["DEFAULT_RADIUS", "POURS", "Relaxation", "RigidParameters", "RigidPile"]
@@ -651,6 +651,11 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         self._support_right = right
 
     # -- the Pile protocol ---------------------------------------------------------
+
+    def geometry(self) -> Geometry:
+        """The centres now, without supports."""
+        return Geometry(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
+                        width=self.params.width, boundary="walls")
 
     def snapshot(self) -> Snapshot:
         """The configuration at rest: centres, supports, geometry (cell units)."""

@@ -165,3 +165,18 @@ def test_deposit_writes_a_snapshot_with_its_seed(capsys):
     assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
                  "--seed", "3", "--out", "d.npz"]) == 2  # never overwrite
     assert np.all(snapshot.y >= snapshot.radius)
+
+
+@pytest.mark.parametrize("engine", ["pseudo", "lattice-a", "reference"])
+def test_geometry_is_the_snapshot_without_supports_and_a_copy(engine):
+    from comparison import engines
+    from comparison.packing import packing_fraction
+
+    width, grains = (10, 60) if engine == "reference" else (16, 200)
+    pile = engines.deposit(engine, grains=grains, width=width, rng=np.random.default_rng(4))
+    geometry, snapshot = pile.geometry(), pile.snapshot()
+    for name in ("x", "y", "radius", "width", "boundary", "lattice"):
+        assert np.array_equal(getattr(geometry, name), getattr(snapshot, name)), name
+    assert packing_fraction(geometry) == packing_fraction(snapshot)
+    pile.avalanche()
+    assert np.array_equal(geometry.x, snapshot.x)  # the engine moved on, the copy did not
