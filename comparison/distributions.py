@@ -38,7 +38,8 @@ from comparison.fits import PowerLawFit, fit_power_law, straight_part_fit
 from comparison.io import atomic_write_bytes, json_ready, read_json, read_run_events, write_json
 from comparison.plateau import MIN_EVENTS, steady_state
 
-__all__ = ["PooledDistributions", "PooledRun", "plot_pooled", "pool_runs", "write_distributions"]
+__all__ = ["PooledDistributions", "PooledRun", "group_by_model", "plot_pooled", "pool_runs",
+           "write_distributions"]
 
 #: The paper's exponents for the disc pseudo-dynamics (text and Fig. 2).
 PAPER_EXPONENTS = {"size": 1.7, "lifetime": 2.1}
@@ -77,6 +78,7 @@ class PooledDistributions:
     width: Any
     grains: Any
     parameters: dict[str, Any]
+    options: dict[str, Any]
     runs: tuple[PooledRun, ...]
     values: dict[str, np.ndarray]
     bootstrap: int = 100
@@ -85,6 +87,11 @@ class PooledDistributions:
     @property
     def n_events(self) -> int:
         return int(self.values["size"].shape[0])
+
+    @property
+    def label(self) -> str:
+        """The engine options the runs were given (``"support_gap 0.05"``), or ``""``."""
+        return ", ".join(f"{key} {value}" for key, value in sorted(self.options.items()))
 
     def steady_packing(self) -> tuple[float, float]:
         """Mean of the runs' plateau means and its error.
@@ -127,6 +134,7 @@ class PooledDistributions:
             }
         return json_ready({
             "engine": self.engine,
+            "options": self.options,
             "width": self.width,
             "grains": self.grains,
             "parameters": self.parameters,
@@ -201,9 +209,25 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
                               steady_mean=float(steady.mean), steady_error=float(steady.error),
                               plateau_reached=bool(steady.reached)))
     values = {column: np.concatenate(chunks) for column, chunks in parts.items()}
+    options = read_json(Path(paths[0]) / "run.json").get("request", {}).get("options", {})
     return PooledDistributions(engine=model[0], width=size[0], grains=size[1],
-                               parameters=model[1], runs=tuple(runs), values=values,
-                               bootstrap=bootstrap)
+                               parameters=model[1], options=dict(options), runs=tuple(runs),
+                               values=values, bootstrap=bootstrap)
+
+
+def group_by_model(paths: list[str]) -> list[list[str]]:
+    """``paths`` split into groups of one model each (:func:`pool_runs` can pool a group),
+    in the order each model first appears."""
+    groups: dict[str, list[str]] = {}
+    for path in paths:
+        if not (Path(path) / "run.json").is_file():
+            raise ValueError(f"{path} is not a run directory (no run.json)")
+        meta = read_json(Path(path) / "run.json")
+        engine, parameters = _model(meta)
+        key = json.dumps([engine, parameters, _recorded(meta, "width"), _recorded(meta, "grains")],
+                         sort_keys=True, default=str)
+        groups.setdefault(key, []).append(str(path))
+    return list(groups.values())
 
 
 def _fit_text(fit: PowerLawFit | None) -> str:

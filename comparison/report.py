@@ -177,12 +177,12 @@ def _straight_fit(run_dir: Path, result: dict, column: str):
     return fit.alpha, fit.alpha_error, (fit.xmin, fit.xmax)
 
 
-def write_report(out: Path, plan: Plan, *, command: str, paper_scale=None) -> Path:
+def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path:
     """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures.
 
-    ``paper_scale`` is an optional :class:`comparison.distributions.PooledDistributions`
-    of disc runs at the paper's N: its rows join the summary and its distributions
-    get a figure of their own.
+    ``paper_scale`` holds :class:`comparison.distributions.PooledDistributions` of disc
+    runs at the paper's N, one per model: their rows join the summary and their
+    distributions get a figure each.
     """
     runs = out / "runs"
     results = {spec.name: analyze_run(runs / spec.name) for spec in plan.runs()}
@@ -220,21 +220,21 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=None) -> Pa
             row(f"{key} (discs), straight part below the system-spanning peak", paper, None,
                 alpha, alpha_error,
                 f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}")
-    if paper_scale is not None:
-        scale = (f"L = {paper_scale.width}, N = {paper_scale.grains}, "
-                 f"{paper_scale.n_events} steady avalanches pooled from "
-                 f"{len(paper_scale.runs)} runs")
-        row("steady packing fraction (discs, paper's N)", 0.748, 0.005,
-            *paper_scale.steady_packing(), scale)
+    for pool in paper_scale:
+        scale = (f"L = {pool.width}, N = {pool.grains}, {pool.n_events} steady avalanches "
+                 f"pooled from {len(pool.runs)} run{'s' if len(pool.runs) > 1 else ''}")
+        which = "paper's N" + (f", {pool.label}" if pool.label else "")
+        row(f"steady packing fraction (discs, {which})", 0.748, 0.005,
+            *pool.steady_packing(), scale)
         for column, key, paper in (("size", "tau_s", 1.7), ("lifetime", "tau_t", 2.1)):
-            fits = paper_scale.fits(column)
+            fits = pool.fits(column)
             if fits["ks"] is not None:
-                row(f"{key} (discs, paper's N)", paper, None, fits["ks"].alpha,
+                row(f"{key} (discs, {which})", paper, None, fits["ks"].alpha,
                     fits["ks"].alpha_error, scale,
                     " (at the search bound)" if fits["ks"].at_bound else "")
             if fits["straight"] is not None:
                 window = f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
-                row(f"{key} (discs, paper's N), straight part below the system-spanning peak",
+                row(f"{key} (discs, {which}), straight part below the system-spanning peak",
                     paper, None, fits["straight"].alpha, fits["straight"].alpha_error,
                     f"{scale}; {window}")
     lattice_initial = r["lattice-a"]["packing"]["initial"]
@@ -272,16 +272,18 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=None) -> Pa
     figures["packing"] = _packing_figure(runs, main, r, out / "packing-series.png")  # dashed: plateau
     figures["profile"] = _profile_figure(runs, main, paper_scale, out / "density-profile.png")
     paper_scale_lines: list[str] = []
-    if paper_scale is not None:
+    for index, pool in enumerate(paper_scale):
         from comparison.distributions import plot_pooled
 
-        plot_pooled(paper_scale, out / "fig2-paper-scale.png")
-        paper_scale_lines = [
-            "![D(s), D(t), D(n) at the paper's N](fig2-paper-scale.png)",
+        name = "fig2-paper-scale.png" if index == 0 else f"fig2-paper-scale-{index + 1}.png"
+        plot_pooled(pool, out / name)
+        options = f" with {pool.label}" if pool.label else " (default dynamics)"
+        paper_scale_lines += [
+            f"![D(s), D(t), D(n) at the paper's N{options}]({name})",
             "",
-            f"Disc engine at the paper's size: {paper_scale.n_events} steady-state avalanches "
-            f"(each run cut at its plateau start) pooled from {len(paper_scale.runs)} "
-            "independent runs; fits as in `avalanches distributions` (the straight part is "
+            f"Disc engine at the paper's size{options}: {pool.n_events} steady-state "
+            f"avalanches (each run cut at its plateau start) pooled from {len(pool.runs)} "
+            "independent run(s); fits as in `avalanches distributions` (the straight part is "
             "the power law below the first rise of D).  Dashed: the paper's slopes.",
             "",
         ]
@@ -390,9 +392,10 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=None) -> Pa
         *[f"| {spec.name} | `{spec.command(out)}` | {spec.seed} | {spec.events} |"
           for spec in plan.runs()],
         "",
-        *[f"| paper scale, seed {run.seed} | `{run.command}` | {run.seed} | {run.events}"
+        *[f"| paper scale{', ' + pool.label if pool.label else ''}, seed {run.seed} "
+          f"| `{run.command}` | {run.seed} | {run.events}"
           f"{'' if run.complete else ' so far (in progress; `--resume` continues it)'} |"
-          for run in (paper_scale.runs if paper_scale is not None else ())],
+          for pool in paper_scale for run in pool.runs],
         "",
         f"Initial packing fraction: `DiscPile.deposit(grains={initial_grains}, "
         f"width={plan.initial_width}, rng=seed)` for seeds 0 to {plan.initial_seeds - 1}.",
@@ -485,11 +488,12 @@ def _profile_figure(runs: Path, main: dict, paper_scale, path: Path) -> str:
                first_snapshot(runs / spec.name)),
               (f"last snapshot, L = {spec.width}, N = {spec.grains}",
                last_snapshot(runs / spec.name))]
-    if paper_scale is not None:
-        for run in paper_scale.runs:
+    for pool in paper_scale:
+        for run in pool.runs:
             snapshot = last_snapshot(Path(run.path))
-            curves.append((f"paper scale seed {run.seed}, L = {paper_scale.width}, "
-                           f"N = {paper_scale.grains}", snapshot))
+            options = f", {pool.label}" if pool.label else ""
+            curves.append((f"paper scale{options}, seed {run.seed}, L = {pool.width}, "
+                           f"N = {pool.grains}", snapshot))
     for label, snapshot in curves:
         diameter = 2.0 * snapshot.radius
         profile = density_profile(snapshot, bin_height=diameter)

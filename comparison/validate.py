@@ -185,20 +185,22 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
         Progress bars for the runs (default: when standard error is a terminal).
     paper_scale : list of str, optional
         Run directories of the disc engine at the paper's size (N = 10000), made
-        beforehand with ``avalanches run`` because they take hours; their
-        steady-state avalanches are pooled (:mod:`comparison.distributions`) into
-        the report's Fig. 2 at the paper's size.  Runs still going are read up to
-        their last checkpoint.
+        beforehand with ``avalanches run`` because they take hours.  Runs of one
+        model (they differ only in their seed) are pooled
+        (:mod:`comparison.distributions`); each model gets its summary rows and its
+        Fig. 2 at the paper's size.  Runs still going are read up to their last
+        checkpoint.
     """
     out = Path(out)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
     _check_out(out)
-    pooled = None
+    pooled = []
     if paper_scale:
-        from comparison.distributions import pool_runs
+        from comparison.distributions import group_by_model, pool_runs
 
-        pooled = pool_runs(list(paper_scale))  # checked before anything is written
+        # Read and checked before anything is written.
+        pooled = [pool_runs(group) for group in group_by_model(list(paper_scale))]
     plan = plan or PLANS["quick" if quick else "full"]()
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / MARKER, {"plan": plan.label, "package_version": __version__,

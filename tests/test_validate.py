@@ -73,10 +73,17 @@ def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_r
     out, plan = tiny_report
     paths = [str(run(engine="pseudo", width=12, grains=90, events=120, seed=seed,
                      out=tmp_path / f"big-{seed}", progress=False)) for seed in (5, 6)]
-    validate(out, plan=plan, progress=False, paper_scale=paths)
+    other = str(run(engine="pseudo", width=12, grains=90, events=120, seed=7, delta=0.2,
+                    out=tmp_path / "big-delta", progress=False))
+    validate(out, plan=plan, progress=False, paper_scale=[paths[0], other, paths[1]])
     text = (out / "report.md").read_text()
-    assert "--paper-scale " + " ".join(paths) in text
+    assert "--paper-scale " + " ".join([paths[0], other, paths[1]]) in text
     assert (out / "fig2-paper-scale.png").stat().st_size > 5_000
+    assert (out / "fig2-paper-scale-2.png").stat().st_size > 5_000
+    (alone,) = [line for line in text.splitlines()
+                if line.startswith("| steady packing fraction (discs, paper's N, delta 0.2) |")]
+    assert "pooled from 1 run |" in alone
+    assert "| paper scale, delta 0.2, seed 7 |" in text
     pool = pool_runs(paths)
     mean, _error = pool.steady_packing()
     row = next(line for line in text.splitlines()
