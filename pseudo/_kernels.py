@@ -12,10 +12,17 @@ readable on its own:
 
 * :func:`find_supports`: which contacting discs hold a disc up,
 * :func:`fall_height`: how far a disc falls before it meets a disc or the floor,
-* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall.
+* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall,
+
+and :func:`try_move` combines them into one update.  Each finds its candidate
+discs in the grid (:func:`gather`) and applies the rule in its ``*_among``
+twin (:func:`supports_among`, :func:`fall_among`, :func:`roll_among`,
+:func:`try_move_among`), which takes the candidates as a list: :func:`relax`
+gathers once per examined disc and hands the same list to the rule and to its
+agenda, which is where most of its speed comes from.
 
 :func:`deposit_one` (ballistic deposition with restructuring) and
-:func:`relax` (an avalanche in time steps) are built from those three.
+:func:`relax` (an avalanche in time steps) are built from those.
 
 Every function here trusts its arguments; the public wrappers check them.
 """
