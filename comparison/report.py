@@ -57,6 +57,9 @@ def _fmt(value: Any, error: Any = None, digits: int = 3) -> str:
         return "n/a"
     if error is None or not math.isfinite(error):
         return f"{value:.{digits}f}"
+    if 0 < error < 10.0 ** -digits:
+        # One more digit until the error shows (0.7470 +- 0.0001, not 0.747 +- 0.000).
+        digits = min(6, -math.floor(math.log10(error)))
     return f"{value:.{digits}f} +- {error:.{digits}f}"
 
 

@@ -24,6 +24,12 @@ QUANTITIES = ["initial packing fraction (discs)", "steady packing fraction (disc
               "tau_t, model A", "tau_s, model B", "tau_t, model B"]
 
 
+def _shows(cell: str, value: float) -> bool:
+    """Whether a table cell "0.7470 +- 0.0001" shows ``value`` to the digits it prints."""
+    shown = cell.split(" +- ", maxsplit=1)[0].split(" ", maxsplit=1)[0]
+    return shown == f"{value:.{len(shown.split('.')[1])}f}"
+
+
 @pytest.fixture(scope="module")
 def tiny_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("validation")
@@ -52,7 +58,7 @@ def test_summary_table_is_complete_and_its_numbers_come_from_the_runs(tiny_repor
         assert quantity in rows, quantity
         assert rows[quantity][4], f"no verdict for {quantity}"
     steady = analyze_run(out / "runs" / plan.main["discs"].name)["packing"]["steady"]
-    assert rows["steady packing fraction (discs)"][2].startswith(f"{steady['mean']:.3f}")
+    assert _shows(rows["steady packing fraction (discs)"][2], steady["mean"])
     lattice = analyze_run(out / "runs" / plan.main["lattice-b"].name)
     assert rows["tau_s, model B"][2].startswith(f"{lattice['tau_s']['alpha']:.3f}")
 
@@ -88,7 +94,7 @@ def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_r
     mean, _error = pool.steady_packing()
     row = next(line for line in text.splitlines()
                if line.startswith("| steady packing fraction (discs, paper's N) |"))
-    assert row.split("|")[3].strip().startswith(f"{mean:.3f}")
+    assert _shows(row.split("|")[3].strip(), mean)
     assert f"{pool.n_events} steady avalanches pooled from 2 runs" in row
     for seed in (5, 6):
         assert f"| paper scale, seed {seed} |" in text
