@@ -29,7 +29,7 @@ from comparison.sweep import (
 
 # A small sweep: 4 runs of about a second each on one core, long enough to be
 # caught in the middle (checkpoints every 0.2 s) and short enough for the default suite.
-SWEEP = {"engine": "pseudo", "widths": [8, 10], "seeds": 2, "events": 150, "grains": 120,
+SWEEP = {"engine": "pseudo", "widths": [8, 10], "seeds": 2, "events": 1500, "grains": 120,
          "seed": 11}
 CHECKPOINT_SECONDS = 0.2
 
@@ -49,7 +49,7 @@ def _run_dirs(root: Path) -> list[Path]:
 #: A run counts as caught in the middle when its checkpoint holds at most this many
 #: events: a third of the run (about 0.2 s here) is still ahead, so a kill lands
 #: before it ends.
-MIDDLE = 100
+MIDDLE = 1000
 
 
 def _in_the_middle(run_dir: Path) -> bool:
