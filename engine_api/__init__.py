@@ -74,6 +74,23 @@ def _as_array(value: Any, dtype: Any, name: str, n: int | None = None) -> np.nda
     return array
 
 
+def _set_geometry_fields(obj: Any) -> int:
+    """Check and normalise the fields a Snapshot and a Geometry share; returns N."""
+    x = _as_array(obj.x, np.float64, "x")
+    object.__setattr__(obj, "x", x)
+    object.__setattr__(obj, "y", _as_array(obj.y, np.float64, "y", x.shape[0]))
+    if obj.boundary not in BOUNDARIES:
+        raise ValueError(f"boundary must be one of {BOUNDARIES}, got {obj.boundary!r}")
+    if not obj.radius > 0:
+        raise ValueError(f"radius must be positive, got {obj.radius}")
+    if not obj.width > 0:
+        raise ValueError(f"width must be positive, got {obj.width}")
+    object.__setattr__(obj, "radius", float(obj.radius))
+    object.__setattr__(obj, "width", float(obj.width))
+    object.__setattr__(obj, "lattice", bool(obj.lattice))
+    return int(x.shape[0])
+
+
 @dataclass(frozen=True)
 class Snapshot:
     """A configuration of grains at rest (or at any moment the engine is asked).
@@ -108,25 +125,13 @@ class Snapshot:
     lattice: bool = False
 
     def __post_init__(self) -> None:
-        x = _as_array(self.x, np.float64, "x")
-        n = x.shape[0]
-        object.__setattr__(self, "x", x)
-        object.__setattr__(self, "y", _as_array(self.y, np.float64, "y", n))
+        n = _set_geometry_fields(self)
         object.__setattr__(
             self, "support_left", _as_array(self.support_left, np.int64, "support_left", n)
         )
         object.__setattr__(
             self, "support_right", _as_array(self.support_right, np.int64, "support_right", n)
         )
-        if self.boundary not in BOUNDARIES:
-            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
-        if not self.radius > 0:
-            raise ValueError(f"radius must be positive, got {self.radius}")
-        if not self.width > 0:
-            raise ValueError(f"width must be positive, got {self.width}")
-        object.__setattr__(self, "radius", float(self.radius))
-        object.__setattr__(self, "width", float(self.width))
-        object.__setattr__(self, "lattice", bool(self.lattice))
         object.__setattr__(self, "source", str(self.source))
 
     @property
@@ -156,14 +161,7 @@ class Geometry:
     lattice: bool = False
 
     def __post_init__(self) -> None:
-        x = _as_array(self.x, np.float64, "x")
-        object.__setattr__(self, "x", x)
-        object.__setattr__(self, "y", _as_array(self.y, np.float64, "y", x.shape[0]))
-        if self.boundary not in BOUNDARIES:
-            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
-        object.__setattr__(self, "radius", float(self.radius))
-        object.__setattr__(self, "width", float(self.width))
-        object.__setattr__(self, "lattice", bool(self.lattice))
+        _set_geometry_fields(self)
 
     @property
     def n(self) -> int:
