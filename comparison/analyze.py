@@ -100,7 +100,7 @@ import numpy as np
 
 from comparison.arches import arch_statistics
 from comparison.fits import fit_power_law
-from comparison.io import json_ready, read_json, read_run_events, read_snapshot
+from comparison.io import json_ready, read_json, read_run_events, read_snapshot, recorded
 from comparison.plateau import MIN_EVENTS, steady_state
 from comparison.scaling import moment_analysis
 
@@ -184,20 +184,8 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
             raise ValueError(f"{path}: avalanches.parquet has no column {column!r}")
     if len(events) == 0:
         raise ValueError(f"{path}: avalanches.parquet has no events")
-    request = meta.get("request") if isinstance(meta.get("request"), dict) else {}
-    parameters = meta.get("parameters") if isinstance(meta.get("parameters"), dict) else {}
-
-    def recorded(name: str) -> Any:
-        # The run driver writes what was asked under "request" and the engine's
-        # full parameter set under "parameters"; older or hand-made runs may
-        # keep the same keys at the top level.
-        for source in (request, meta, parameters):
-            if name in source:
-                return source[name]
-        return None
-
-    grains = recorded("grains")
-    width = recorded("width")
+    grains = recorded(meta, "grains")
+    width = recorded(meta, "width")
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
     snapshots = _snapshot_paths(directory)
     initial, initial_from = _initial_packing(snapshots[0] if snapshots else None, series)
@@ -218,10 +206,10 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     kept = events.iloc[start:]
     return json_ready({
         "path": str(path),
-        "engine": recorded("engine"),
+        "engine": recorded(meta, "engine"),
         "width": width,
         "grains": grains,
-        "seed": recorded("seed"),
+        "seed": recorded(meta, "seed"),
         "events": len(events),
         "complete": complete,
         "packing": {"initial": initial, "initial_from": initial_from, "steady": steady,

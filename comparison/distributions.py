@@ -11,7 +11,7 @@ events are less correlated).  Runs still going are read up to their last
 checkpoint (:func:`comparison.io.read_run_events`), so a long run can be looked at
 while it runs.
 
-Three fits per quantity (size ``s`` = moves, lifetime ``t`` = steps, and the
+Two fits per quantity (size ``s`` = moves, lifetime ``t`` = steps, and the
 number of distinct grains moved):
 
 * the Kolmogorov-Smirnov power law (:func:`comparison.fits.fit_power_law`, lower
@@ -35,7 +35,14 @@ from typing import Any
 import numpy as np
 
 from comparison.fits import PowerLawFit, fit_power_law, straight_part_fit
-from comparison.io import atomic_write_bytes, json_ready, read_json, read_run_events, write_json
+from comparison.io import (
+    atomic_write_bytes,
+    json_ready,
+    read_json,
+    read_run_events,
+    recorded,
+    write_json,
+)
 from comparison.plateau import MIN_EVENTS, steady_state
 
 __all__ = ["PooledDistributions", "PooledRun", "group_by_model", "plot_pooled", "pool_runs",
@@ -145,15 +152,14 @@ class PooledDistributions:
         })
 
 
-def _recorded(meta: dict[str, Any], name: str) -> Any:
-    # The run driver keeps what was asked under "request"; hand-made runs may keep
-    # the same keys at the top level.
-    request = meta.get("request") if isinstance(meta.get("request"), dict) else {}
-    return request.get(name, meta.get(name))
+def _run_meta(path: str) -> dict[str, Any]:
+    if not (Path(path) / "run.json").is_file():
+        raise ValueError(f"{path} is not a run directory (no run.json)")
+    return read_json(Path(path) / "run.json")
 
 
 def _model(meta: dict[str, Any]) -> tuple[str, dict[str, Any]]:
-    return str(_recorded(meta, "engine")), dict(meta.get("parameters", {}))
+    return str(recorded(meta, "engine")), dict(meta.get("parameters", {}))
 
 
 def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
@@ -172,14 +178,13 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
     model = None
     for path in paths:
         directory = Path(path)
-        if not (directory / "run.json").is_file():
-            raise ValueError(f"{path} is not a run directory (no run.json)")
-        meta = read_json(directory / "run.json")
+        meta = _run_meta(path)
         this_model = _model(meta)
-        this_size = (_recorded(meta, "width"), _recorded(meta, "grains"))
+        this_size = (recorded(meta, "width"), recorded(meta, "grains"))
         if model is None:
             model = this_model
             size = this_size
+            options = dict(meta.get("request", {}).get("options", {}))
         elif this_model != model:
             differing = sorted(key for key in set(model[1]) | set(this_model[1])
                                if model[1].get(key) != this_model[1].get(key))
@@ -194,14 +199,14 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
         if series.shape[0] < MIN_EVENTS or not np.all(np.isfinite(series)):
             raise ValueError(f"{path}: {series.shape[0]} events, too few (or without a "
                              f"packing fraction) to find the plateau; at least {MIN_EVENTS}")
-        grains = _recorded(meta, "grains")
+        grains = recorded(meta, "grains")
         if not isinstance(grains, int) or grains <= 0:
             raise ValueError(f"{path}: run.json gives no number of grains")
         steady = steady_state(series, grains)
         start = steady.start_event
         for column, _, _ in QUANTITIES:
             parts[column].append(events[column].to_numpy(dtype=np.int64)[start:])
-        runs.append(PooledRun(path=str(path), seed=_recorded(meta, "seed"),
+        runs.append(PooledRun(path=str(path), seed=recorded(meta, "seed"),
                               command=meta.get("command"),
                               events=int(series.shape[0]), complete=complete,
                               plateau_start=int(start),
@@ -209,9 +214,8 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
                               steady_mean=float(steady.mean), steady_error=float(steady.error),
                               plateau_reached=bool(steady.reached)))
     values = {column: np.concatenate(chunks) for column, chunks in parts.items()}
-    options = read_json(Path(paths[0]) / "run.json").get("request", {}).get("options", {})
     return PooledDistributions(engine=model[0], width=size[0], grains=size[1],
-                               parameters=model[1], options=dict(options), runs=tuple(runs),
+                               parameters=model[1], options=options, runs=tuple(runs),
                                values=values, bootstrap=bootstrap)
 
 
@@ -220,11 +224,9 @@ def group_by_model(paths: list[str]) -> list[list[str]]:
     in the order each model first appears."""
     groups: dict[str, list[str]] = {}
     for path in paths:
-        if not (Path(path) / "run.json").is_file():
-            raise ValueError(f"{path} is not a run directory (no run.json)")
-        meta = read_json(Path(path) / "run.json")
+        meta = _run_meta(path)
         engine, parameters = _model(meta)
-        key = json.dumps([engine, parameters, _recorded(meta, "width"), _recorded(meta, "grains")],
+        key = json.dumps([engine, parameters, recorded(meta, "width"), recorded(meta, "grains")],
                          sort_keys=True, default=str)
         groups.setdefault(key, []).append(str(path))
     return list(groups.values())

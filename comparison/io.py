@@ -31,6 +31,7 @@ __all__ = [
     "read_npz",
     "read_run_events",
     "read_snapshot",
+    "recorded",
     "snapshot_arrays",
     "write_events",
     "write_json",
@@ -203,3 +204,17 @@ def write_json(path: str | os.PathLike[str], payload: Any) -> None:
 
 def read_json(path: str | os.PathLike[str]) -> Any:
     return json.loads(Path(path).read_text())
+
+
+def recorded(meta: Mapping[str, Any], name: str) -> Any:
+    """The value of ``name`` in a ``run.json`` document, or None.
+
+    The run driver writes what was asked under ``"request"`` and the engine's full
+    parameter set under ``"parameters"``; older or hand-made runs may keep the same
+    keys at the top level.  The first of request, top level, parameters wins.
+    """
+    for key in ("request", None, "parameters"):
+        source = meta if key is None else meta.get(key)
+        if isinstance(source, Mapping) and name in source:
+            return source[name]
+    return None
