@@ -525,6 +525,12 @@ class LatticePile:
             removed=-1, size=int(s), grains=int(d), lifetime=int(t), moved=self._moved[:d].copy()
         )
 
+    def _perturbation_codes(self) -> tuple[int, ...]:
+        """The kernel codes of the rules, order, removal and deposition, as the
+        avalanche kernels take them."""
+        return (MODELS[self.model], UPDATE_ORDERS[self.update_order], EXAMINES[self.examine],
+                REMOVALS[self.removal], *_deposition_codes(self.deposition, self.model))
+
     def avalanche(self) -> Event:
         """Remove a bottom grain, relax in time steps, re-deposit it at a random column."""
         self._ensure_headroom()
@@ -532,11 +538,7 @@ class LatticePile:
             self._grid,
             self._gx,
             self._gy,
-            MODELS[self.model],
-            UPDATE_ORDERS[self.update_order],
-            EXAMINES[self.examine],
-            REMOVALS[self.removal],
-            *_deposition_codes(self.deposition, self.model),
+            *self._perturbation_codes(),
             _seed_from(self._rng),
             self._work,
             self._times,
@@ -591,11 +593,7 @@ class LatticePile:
                 self._grid,
                 self._gx,
                 self._gy,
-                MODELS[self.model],
-                UPDATE_ORDERS[self.update_order],
-                EXAMINES[self.examine],
-                REMOVALS[self.removal],
-                *_deposition_codes(self.deposition, self.model),
+                *self._perturbation_codes(),
                 seeds,
                 self._work,
                 self._times,
