@@ -11,7 +11,7 @@ __all__ = ["__version__", "run"]
 
 
 def run(**kwargs):
-    """Run perturbations and keep every event on disk; see :func:`comparison.driver.run`."""
-    from comparison.driver import run as _run
+    """Run perturbations and keep every event on disk; see :func:`comparison.runs.driver.run`."""
+    from comparison.runs.driver import run as _run
 
     return _run(**kwargs)

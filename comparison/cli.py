@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from comparison.options import add_engine_options, engine_options
+from comparison.runs.options import add_engine_options, engine_options
 
 __all__ = ["main"]
 
@@ -32,7 +32,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _engine_names() -> list[str]:
-    from comparison.engines import ENGINES
+    from comparison.runs.engines import ENGINES
 
     return list(ENGINES)
 
@@ -86,7 +86,7 @@ def _build_parser() -> _Parser:
                                "into Fig. 2 at the paper's size")
 
     sweep = commands.add_parser("sweep", help="runs over sizes and seeds on Dask, resumable")
-    from comparison.sweep import add_sweep_arguments
+    from comparison.runs.sweep import add_sweep_arguments
 
     add_sweep_arguments(sweep)
 
@@ -99,9 +99,9 @@ def _build_parser() -> _Parser:
 def _deposit(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from comparison import engines
-    from comparison.io import snapshot_arrays, write_npz
-    from comparison.packing import packing_fraction
+    from comparison.measure.packing import packing_fraction
+    from comparison.runs import engines
+    from comparison.runs.io import snapshot_arrays, write_npz
 
     out = Path(args.out)
     if out.suffix != ".npz":
@@ -130,7 +130,7 @@ def _deposit(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from comparison.driver import run
+    from comparison.runs.driver import run
 
     out = run(engine=args.engine, width=args.width, grains=args.grains, events=args.events,
               seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
@@ -142,9 +142,9 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _analyze(args: argparse.Namespace) -> int:
-    from comparison.analyze import analyze, format_text
-    from comparison.ensemble import analyze_sweep, is_sweep
-    from comparison.ensemble import format_text as format_sweep
+    from comparison.report.analyze import analyze, format_text
+    from comparison.report.ensemble import analyze_sweep, is_sweep
+    from comparison.report.ensemble import format_text as format_sweep
 
     if len(args.paths) == 1 and is_sweep(args.paths[0]):
         result = analyze_sweep(args.paths[0])
@@ -161,7 +161,7 @@ def _analyze(args: argparse.Namespace) -> int:
 
 
 def _distributions(args: argparse.Namespace) -> int:
-    from comparison.distributions import write_distributions
+    from comparison.report.distributions import write_distributions
 
     command = " ".join(["avalanches distributions", *args.paths, "--out", args.out])
     out = write_distributions(args.paths, args.out, command=command)
@@ -170,14 +170,14 @@ def _distributions(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from comparison.validate import validate
+    from comparison.report.validate import validate
 
     validate(args.out, quick=args.quick, jobs=args.jobs, paper_scale=args.paper_scale)
     return 0
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from comparison.sweep import run_sweep_command
+    from comparison.runs.sweep import run_sweep_command
 
     return run_sweep_command(args)
 

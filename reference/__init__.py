@@ -2,6 +2,6 @@
 
 The engine is :class:`reference.pile.RigidPile` (an :class:`engine_api.Pile`);
 the physics, units and rules are documented in :mod:`reference.pile`.  The
-package is imported lazily by :mod:`comparison.engines` so that the other
+package is imported lazily by :mod:`comparison.runs.engines` so that the other
 engines do not pay for importing pymunk.
 """

@@ -1,4 +1,4 @@
-"""analyze() on tiny run directories written here with comparison.io."""
+"""analyze() on tiny run directories written here with comparison.runs.io."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import re
 import numpy as np
 import pytest
 
-from comparison.analyze import SCHEMA, SCHEMA_VERSION, analyze, format_text
-from comparison.arches import arch_statistics
-from comparison.bench_analysis import (
+from comparison.bench.analysis import (
     benchmarks,
     synthetic_disc_snapshot,
     synthetic_lattice_snapshot,
 )
-from comparison.io import write_events, write_json, write_snapshot
+from comparison.measure.arches import arch_statistics
+from comparison.report.analyze import SCHEMA, SCHEMA_VERSION, analyze, format_text
+from comparison.runs.io import write_events, write_json, write_snapshot
 from engine_api import SUPPORT_FLOOR, Snapshot
 
 F = SUPPORT_FLOOR

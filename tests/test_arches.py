@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from matplotlib.axes import Axes
 
-from comparison.arches import arch_statistics, arches, effective_supports, lattice_holders
-from comparison.plots import plot_arches
+from comparison.measure.arches import arch_statistics, arches, effective_supports, lattice_holders
+from comparison.report.plots import plot_arches
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Snapshot
 
 F = SUPPORT_FLOOR

@@ -150,7 +150,7 @@ def test_random_packings_have_no_overlap_and_every_disc_at_rest(seed, width, gra
 
 
 def test_same_seed_same_bytes_and_different_seeds_differ():
-    from comparison.io import npz_bytes, snapshot_arrays
+    from comparison.runs.io import npz_bytes, snapshot_arrays
 
     def snapshot_bytes(seed):
         return npz_bytes(snapshot_arrays(DiscPile.deposit(grains=500, width=20,

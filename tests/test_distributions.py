@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from test_analyze import make_run
 
-from comparison.analyze import analyze
 from comparison.cli import main
-from comparison.distributions import pool_runs, write_distributions
-from comparison.driver import run
-from comparison.io import read_events, read_run_events, write_json
+from comparison.report.analyze import analyze
+from comparison.report.distributions import pool_runs, write_distributions
+from comparison.runs.driver import run
+from comparison.runs.io import read_events, read_run_events, write_json
 
 SMALL = {"engine": "pseudo", "width": 12, "grains": 90, "events": 120}
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from comparison.ensemble import analyze_sweep, format_text, is_sweep, plot_ensemble_collapse
-from comparison.io import write_events, write_json, write_snapshot
-from comparison.packing import packing_fraction
+from comparison.measure.packing import packing_fraction
+from comparison.report.ensemble import analyze_sweep, format_text, is_sweep, plot_ensemble_collapse
+from comparison.runs.io import write_events, write_json, write_snapshot
 from engine_api import Snapshot
 
 WIDTHS = (10, 20, 40)

@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from scipy import optimize, special
 
-from comparison.fits import (
+from comparison.measure.fits import (
     _cutoff_log_normaliser,
     fit_power_law,
     hurwitz_zeta,
     log_binned,
 )
-from comparison.plots import plot_distribution
+from comparison.report.plots import plot_distribution
 
 
 def discrete_power_law(alpha, n, rng, *, xmin=1, xmax=None, cutoff_lambda=0.0):

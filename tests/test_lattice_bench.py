@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from comparison.bench_lattice import benchmarks
+from comparison.bench.lattice import benchmarks
 
 
 def test_quick_benchmarks_have_names_values_units() -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison.lattice_density import column_heights, lattice_density
+from comparison.measure.lattice_density import column_heights, lattice_density
 from engine_api import Snapshot
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison import io
+from comparison.runs import io
 from engine_api import Event, Pile, Snapshot
 from pseudo.lattice import LatticePile
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison.lattice_density import lattice_density
+from comparison.measure.lattice_density import lattice_density
 from pseudo.lattice import LatticePile
 
 #: Paper: initial density 0.907 +- 0.005.  Tolerance: the paper's 0.005 plus

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison.plateau import block_standard_errors, mser_truncation, steady_state
-from comparison.plots import plot_packing_series
+from comparison.measure.plateau import block_standard_errors, mser_truncation, steady_state
+from comparison.report.plots import plot_packing_series
 
 
 def ar1(n, phi, sigma, rng):

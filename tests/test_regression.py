@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from comparison.packing import packing_fraction
+from comparison.measure.packing import packing_fraction
 from pseudo.discs import DiscPile
 
 WIDTH, GRAINS, EVENTS = 30, 600, 1500

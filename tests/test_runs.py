@@ -14,7 +14,7 @@ import pytest
 
 import comparison
 from comparison.cli import main
-from comparison.io import read_events, read_json
+from comparison.runs.io import read_events, read_json
 
 RUN = ["--engine", "pseudo", "--width", "15", "--grains", "300", "--seed", "21",
        "--snapshot-every", "40"]
@@ -154,7 +154,7 @@ def test_bad_deposit_input_is_one_line_exit_2_and_writes_nothing(tmp_cwd, capsys
 
 @pytest.mark.usefixtures("tmp_cwd")
 def test_deposit_writes_a_snapshot_with_its_seed(capsys):
-    from comparison.io import read_npz, read_snapshot
+    from comparison.runs.io import read_npz, read_snapshot
 
     assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
                  "--seed", "3", "--out", "d.npz"]) == 0
@@ -169,8 +169,8 @@ def test_deposit_writes_a_snapshot_with_its_seed(capsys):
 
 @pytest.mark.parametrize("engine", ["pseudo", "lattice-a", "reference"])
 def test_geometry_is_the_snapshot_without_supports_and_a_copy(engine):
-    from comparison import engines
-    from comparison.packing import packing_fraction
+    from comparison.measure.packing import packing_fraction
+    from comparison.runs import engines
 
     width, grains = (10, 60) if engine == "reference" else (16, 200)
     pile = engines.deposit(engine, grains=grains, width=width, rng=np.random.default_rng(4))

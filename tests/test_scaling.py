@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison.plots import plot_collapse
-from comparison.scaling import collapse, moment_analysis
+from comparison.measure.scaling import collapse, moment_analysis
+from comparison.report.plots import plot_collapse
 
 
 def truncated_power_law(tau, cutoff, n, rng):

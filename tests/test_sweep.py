@@ -18,8 +18,8 @@ import pytest
 from distributed import Client, LocalCluster
 
 import comparison
-from comparison.io import read_npz
-from comparison.sweep import (
+from comparison.runs.io import read_npz
+from comparison.runs.sweep import (
     add_sweep_arguments,
     default_grains,
     run_seed,
@@ -158,7 +158,7 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
 def test_a_killed_sweep_resumes_to_identical_runs(tmp_path, serial_reference):
     out = tmp_path / "sweep"
     script = (
-        "from comparison.sweep import sweep\n"
+        "from comparison.runs.sweep import sweep\n"
         f"sweep(**{SWEEP!r}, out={str(out)!r}, workers=1, progress=False, "
         f"checkpoint_seconds={CHECKPOINT_SECONDS})\n"
     )

@@ -6,9 +6,9 @@ import re
 
 import pytest
 
-from comparison.analyze import analyze_run
 from comparison.cli import main
-from comparison.validate import _plan, validate
+from comparison.report.analyze import analyze_run
+from comparison.report.validate import _plan, validate
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",
@@ -73,8 +73,8 @@ def test_second_validate_reuses_the_runs(tiny_report):
 
 def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_report,
                                                                          tmp_path):
-    from comparison.distributions import pool_runs
-    from comparison.driver import run
+    from comparison.report.distributions import pool_runs
+    from comparison.runs.driver import run
 
     out, plan = tiny_report
     paths = [str(run(engine="pseudo", width=12, grains=90, events=120, seed=seed,
@@ -117,7 +117,7 @@ def test_validate_refuses_a_folder_that_holds_something_else(tmp_path, capsys):
 def test_straight_part_cutoff_finds_the_trough_before_a_bump_and_nothing_without_one():
     import numpy as np
 
-    from comparison.fits import straight_part_cutoff
+    from comparison.measure.fits import straight_part_cutoff
 
     rng = np.random.default_rng(0)
     power = np.floor(rng.pareto(0.8, 20_000) + 1).astype(np.int64)  # tau = 1.8

@@ -3,20 +3,20 @@
 Manna and Khakhar (1998), Fig. 2: ``D(s)`` for N = 10000 over 70000 avalanches,
 "the straight part fits with a slope tau_s = 1.7"; in the text tau_t ~ 2.1.
 :func:`pool_runs` takes run directories that differ only in their seed, cuts each
-at the start of its packing-fraction plateau (:func:`comparison.plateau.steady_state`,
+at the start of its packing-fraction plateau (:func:`comparison.measure.plateau.steady_state`,
 so that only steady-state avalanches count), and pools the rest.  Independent
 chains of one model sample the same stationary distribution, so two runs of
 35000 steady avalanches measure ``D(s)`` as one run of 70000 does (better: their
 events are less correlated).  Runs still going are read up to their last
-checkpoint (:func:`comparison.io.read_run_events`), so a long run can be looked at
+checkpoint (:func:`comparison.runs.io.read_run_events`), so a long run can be looked at
 while it runs.
 
 Two fits per quantity (size ``s`` = moves, lifetime ``t`` = steps, and the
 number of distinct grains moved):
 
-* the Kolmogorov-Smirnov power law (:func:`comparison.fits.fit_power_law`, lower
+* the Kolmogorov-Smirnov power law (:func:`comparison.measure.fits.fit_power_law`, lower
   cutoff by KS distance, no upper cutoff);
-* the straight part (:func:`comparison.fits.straight_part_fit`): a power law
+* the straight part (:func:`comparison.measure.fits.straight_part_fit`): a power law
   below the bump that system-spanning avalanches make, as the paper's caption
   reads its figure.
 
@@ -34,8 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from comparison.fits import PowerLawFit, fit_power_law, straight_part_fit
-from comparison.io import (
+from comparison.measure.fits import PowerLawFit, fit_power_law, straight_part_fit
+from comparison.measure.plateau import MIN_EVENTS, steady_state
+from comparison.runs.io import (
     atomic_write_bytes,
     json_ready,
     read_json,
@@ -43,7 +44,6 @@ from comparison.io import (
     recorded,
     write_json,
 )
-from comparison.plateau import MIN_EVENTS, steady_state
 
 __all__ = ["PooledDistributions", "PooledRun", "group_by_model", "plot_pooled", "pool_runs",
            "write_distributions"]
@@ -247,8 +247,8 @@ def plot_pooled(pool: PooledDistributions, path: Path) -> None:
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    from comparison.fits import log_binned
-    from comparison.plots import plot_distribution
+    from comparison.measure.fits import log_binned
+    from comparison.report.plots import plot_distribution
 
     figure = Figure(figsize=(15.0, 4.5), layout="constrained")
     for index, (column, symbol, label) in enumerate(QUANTITIES):
@@ -327,7 +327,7 @@ def write_distributions(paths: list[str], out: str | Path, *, command: str,
               "KS power law: lower cutoff by the Kolmogorov-Smirnov distance, no upper cutoff. "
               "Straight part: a power law below the first rise of the log-binned D (the bump "
               "of system-spanning avalanches), at least a decade wide "
-              "(`comparison.fits.straight_part_fit`). Errors are Fisher errors of the "
+              "(`comparison.measure.fits.straight_part_fit`). Errors are Fisher errors of the "
               "maximum-likelihood exponent; they do not include the choice of range.", ""]
     atomic_write_bytes(out / "distributions.md", "\n".join(lines).encode())
     return out

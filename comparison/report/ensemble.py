@@ -1,28 +1,28 @@
 """Ensemble analysis of a sweep folder: errors over seeds, pooled fits, finite-size scaling.
 
-A sweep (:mod:`comparison.sweep`) holds independent runs at several bin widths
+A sweep (:mod:`comparison.runs.sweep`) holds independent runs at several bin widths
 L.  For each L this module measures, from the complete runs:
 
 * the packing fraction of the deposit and of the steady state, each as the mean
   over seeds +- its standard error ``std(ddof=1) / sqrt(n_seeds)`` (the plateau of
-  each run by :func:`comparison.plateau.steady_state`: MSER-5 start, block
+  each run by :func:`comparison.measure.plateau.steady_state`: MSER-5 start, block
   errors), and the number of avalanches per grain the transient took;
 * the exponents ``tau_s`` (avalanche size s, total grain moves) and ``tau_t``
   (lifetime t, time steps with a move) of ``D(s) ~ s^-tau_s`` and
   ``D(t) ~ t^-tau_t`` (paper: tau_s ~ 1.7, tau_t ~ 2.1 for the discs), fitted on
-  each run's steady events by :func:`comparison.fits.fit_power_law` (discrete
+  each run's steady events by :func:`comparison.measure.fits.fit_power_law` (discrete
   maximum likelihood, xmin by the KS distance; zero-size events left out), as
   mean over seeds +- standard error;
 * the *pooled* fit: one fit of the steady events of all seeds together, with
   its Fisher and bootstrap errors.
 
 Over the widths, the finite-size-scaling estimates: the moment analysis
-``<s^q> ~ L^{D (q + 1 - tau)}`` of :func:`comparison.scaling.moment_analysis`
+``<s^q> ~ L^{D (q + 1 - tau)}`` of :func:`comparison.measure.scaling.moment_analysis`
 on the pooled steady events of each width (bootstrap errors), for sizes and for
 lifetimes, and the data collapse ``D(s, L) s^tau`` against ``s / L^D``
 (:func:`plot_ensemble_collapse`).
 
-Seeds are independent (``comparison.sweep`` spawns one ``SeedSequence`` child
+Seeds are independent (``comparison.runs.sweep`` spawns one ``SeedSequence`` child
 per run), so the scatter over seeds is an honest error of the per-size means.
 Bootstraps draw from ``rng`` (default 0): the same sweep always gives the same
 numbers.
@@ -38,11 +38,11 @@ from typing import Any
 
 import numpy as np
 
-from comparison.fits import fit_power_law
-from comparison.io import read_events, read_json, read_snapshot
-from comparison.packing import packing_fraction
-from comparison.plateau import MIN_EVENTS, steady_state
-from comparison.scaling import collapse, moment_analysis
+from comparison.measure.fits import fit_power_law
+from comparison.measure.packing import packing_fraction
+from comparison.measure.plateau import MIN_EVENTS, steady_state
+from comparison.measure.scaling import collapse, moment_analysis
+from comparison.runs.io import read_events, read_json, read_snapshot
 
 __all__ = [
     "EnsembleAnalysis",
@@ -125,7 +125,7 @@ class SizeEnsemble:
     tau_s, tau_t : Estimate
         Per-run exponents over seeds.
     pooled_tau_s, pooled_tau_t : dict
-        :class:`comparison.fits.PowerLawFit` fields of the fit of all seeds' steady
+        :class:`comparison.measure.fits.PowerLawFit` fields of the fit of all seeds' steady
         events, plus ``zeros`` and ``error`` (null, or why there is no fit).
     notes : tuple of str
         Why a run has no plateau or no fit.
@@ -172,7 +172,7 @@ class EnsembleAnalysis:
     sizes : tuple of SizeEnsemble
         One per width, increasing.
     size_moments, lifetime_moments : dict
-        :class:`comparison.scaling.MomentAnalysis` fields over the widths (``D``,
+        :class:`comparison.measure.scaling.MomentAnalysis` fields over the widths (``D``,
         ``tau`` and their bootstrap errors, ...), plus ``error`` (null, or why
         there is none, e.g. a single width).
     samples : dict
@@ -267,7 +267,7 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
     Parameters
     ----------
     path : path
-        Sweep folder written by :func:`comparison.sweep.sweep`.
+        Sweep folder written by :func:`comparison.runs.sweep.sweep`.
     bootstrap : int
         Bootstrap resamples of each pooled fit and of each moment analysis.
     rng : seed or numpy.random.Generator
@@ -428,7 +428,7 @@ def plot_ensemble_collapse(result: EnsembleAnalysis, quantity: str = "size", ax=
         For another quantity, or when the moment analysis gave no exponents.
     """
     # matplotlib is imported only when a figure is asked for.
-    from comparison.plots import plot_collapse
+    from comparison.report.plots import plot_collapse
 
     if quantity not in ("size", "lifetime"):
         raise ValueError(f"quantity must be 'size' or 'lifetime', got {quantity!r}")

@@ -6,7 +6,7 @@ If avalanches are critical, the size distribution in a system of linear size
     D(s, L) = s^-tau G(s / L^D)
 
 with a cutoff function ``G`` and a cutoff exponent ``D``.  Two consequences
-are measured here, independently of the direct fit of :mod:`comparison.fits`:
+are measured here, independently of the direct fit of :mod:`comparison.measure.fits`:
 
 * Moment analysis (De Menech, Stella and Tebaldi, Phys. Rev. E 58, R2677,
   1998): for ``q > tau - 1`` the moments grow as
@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from comparison.fits import log_binned
+from comparison.measure.fits import log_binned
 
 __all__ = ["CollapseCurve", "MomentAnalysis", "collapse", "moment_analysis"]
 

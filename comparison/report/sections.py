@@ -2,7 +2,7 @@
 
 Only this module writes figures to files (``plot_*`` functions elsewhere return
 Axes).  Every value in the tables is read from the runs of the plan through
-:func:`comparison.analyze.analyze_run`; nothing is typed in but the paper's own
+:func:`comparison.report.analyze.analyze_run`; nothing is typed in but the paper's own
 numbers.
 """
 
@@ -20,12 +20,12 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from comparison import __version__
-from comparison.analyze import analyze_run
-from comparison.arches import arch_statistics
-from comparison.fits import fit_power_law, straight_part_fit
-from comparison.packing import packing_fraction
-from comparison.plots import plot_arches, plot_collapse, plot_distribution
-from comparison.validate import (
+from comparison.measure.arches import arch_statistics
+from comparison.measure.fits import fit_power_law, straight_part_fit
+from comparison.measure.packing import packing_fraction
+from comparison.report.analyze import analyze_run
+from comparison.report.plots import plot_arches, plot_collapse, plot_distribution
+from comparison.report.validate import (
     PAPER_EXPONENT_ERROR,
     Plan,
     first_snapshot,
@@ -158,7 +158,7 @@ def _write_distribution_figure(run_dir: Path, result: dict, path: Path, title: s
 
 
 def _events(run_dir: Path, result: dict) -> dict[str, np.ndarray]:
-    from comparison.io import read_run_events
+    from comparison.runs.io import read_run_events
 
     table, _complete = read_run_events(run_dir)
     start = result["packing"]["steady"]["start_event"] if result["packing"]["steady"] else 0
@@ -183,7 +183,7 @@ def _straight_fit(run_dir: Path, result: dict, column: str):
 def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path:
     """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures.
 
-    ``paper_scale`` holds :class:`comparison.distributions.PooledDistributions` of disc
+    ``paper_scale`` holds :class:`comparison.report.distributions.PooledDistributions` of disc
     runs at the paper's N, one per model: their rows join the summary and their
     distributions get a figure each.
     """
@@ -276,7 +276,7 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
     figures["profile"] = _profile_figure(runs, main, paper_scale, out / "density-profile.png")
     paper_scale_lines: list[str] = []
     for index, pool in enumerate(paper_scale):
-        from comparison.distributions import plot_pooled
+        from comparison.report.distributions import plot_pooled
 
         name = "fig2-paper-scale.png" if index == 0 else f"fig2-paper-scale-{index + 1}.png"
         plot_pooled(pool, out / name)
@@ -356,7 +356,7 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         "",
         f"![density profile]({figures['profile']})",
         "",
-        "Area fraction in horizontal slabs one diameter high (`comparison.packing."
+        "Area fraction in horizontal slabs one diameter high (`comparison.measure.packing."
         "density_profile`), of the deposit and of the last snapshot.  The bulk band of the "
         "packing fraction runs from one diameter above the floor to one diameter below the "
         "lowest point of the surface; where the profile is not flat, its mean depends on "
@@ -452,7 +452,7 @@ def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
     """Packing fraction (discs) and density (lattice) against avalanches per grain.
 
     One colour per engine; the dashed line of the same colour is the plateau mean
-    from :func:`comparison.plateau.steady_state`, drawn from the plateau start on.
+    from :func:`comparison.measure.plateau.steady_state`, drawn from the plateau start on.
     """
     figure = _figure(9.0, 4.5)
     panels = ((("discs", "discs-walls", "reference"), "packing fraction (discs)"),
@@ -482,7 +482,7 @@ def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
 
 def _profile_figure(runs: Path, main: dict, paper_scale, path: Path) -> str:
     """phi(y) of the main disc run's deposit and last snapshot (and of paper-scale runs)."""
-    from comparison.packing import density_profile
+    from comparison.measure.packing import density_profile
 
     figure = _figure(6.5, 4.5)
     ax = figure.add_subplot()
@@ -532,7 +532,7 @@ def _arch_size_figure(runs: Path, main: dict, path: Path) -> str:
 
 
 def _collapse_figure(runs: Path, plan: Plan, results: dict, path: Path) -> tuple[str, str]:
-    from comparison.scaling import collapse, moment_analysis
+    from comparison.measure.scaling import collapse, moment_analysis
 
     widths, samples = [], []
     for spec in plan.scaling:

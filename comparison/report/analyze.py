@@ -5,15 +5,15 @@ For every run directory (written by :mod:`comparison.run`: ``run.json``,
 measures, the same way for every source:
 
 * the packing fraction of the deposit and of the steady state
-  (:func:`comparison.plateau.steady_state`),
+  (:func:`comparison.measure.plateau.steady_state`),
 * the exponents ``tau_s`` and ``tau_t`` of the avalanche size and lifetime
-  distributions (:func:`comparison.fits.fit_power_law`), fitted on the events
+  distributions (:func:`comparison.measure.fits.fit_power_law`), fitted on the events
   of the steady state only, with zero-size (zero-lifetime) events left out,
-* the arches (:func:`comparison.arches.arch_statistics`) of the first and of
+* the arches (:func:`comparison.measure.arches.arch_statistics`) of the first and of
   the last snapshot,
 
 and, for runs of one engine (same parameters) at two or more widths, the
-moment analysis of :mod:`comparison.scaling` next to the direct fits.
+moment analysis of :mod:`comparison.measure.scaling` next to the direct fits.
 :func:`format_text` prints the result; ``--json`` prints the dict itself.
 Fits draw bootstrap resamples from ``rng`` (default 0), so the output of a
 given set of runs is always the same.
@@ -48,11 +48,11 @@ key                       type       meaning
                                      to its last checkpoint
 ``packing.initial``       num        packing fraction of the deposit
 ``packing.initial_from``  str        ``"snapshot"`` (first snapshot, by
-                                     :func:`comparison.packing.packing_fraction`)
+                                     :func:`comparison.measure.packing.packing_fraction`)
                                      or ``"first_event"`` (first row, when the
                                      snapshot has no bulk band)
 ``packing.note``          str|null   why there is no plateau, if there is none
-``packing.steady``        obj|null   :class:`~comparison.plateau.SteadyState`
+``packing.steady``        obj|null   :class:`~comparison.measure.plateau.SteadyState`
                                      fields (``initial, start_event,
                                      avalanches_per_grain, mean, error,
                                      naive_error, correlation_time, n_plateau,
@@ -60,7 +60,7 @@ key                       type       meaning
 ``fit_events``            int        events from the plateau start on (all
                                      events when ``packing.steady`` is null)
 ``tau_s``, ``tau_t``      obj|null   fit of ``size`` / ``lifetime``:
-                                     :class:`~comparison.fits.PowerLawFit`
+                                     :class:`~comparison.measure.fits.PowerLawFit`
                                      fields (``alpha, alpha_error, ci_low,
                                      ci_high, ci_level, bootstrap,
                                      bootstrap_error, xmin, xmax (null = none),
@@ -77,12 +77,12 @@ key                       type       meaning
 Arch statistics: ``snapshot`` (file name), ``n_grains, n_arches,
 grains_in_arches, fraction_in_arches, mean_size, max_size, mean_span,
 size_values, size_counts, lattice, definition`` (see
-:class:`~comparison.arches.ArchStatistics`; discs use mutual stability with
-blocked rolls, :func:`comparison.arches.effective_supports`).
+:class:`~comparison.measure.arches.ArchStatistics`; discs use mutual stability with
+blocked rolls, :func:`comparison.measure.arches.effective_supports`).
 
 *scaling* object: ``engine`` (str), ``widths`` (list), ``runs`` (indices
 into ``runs``), ``size_moments`` and ``lifetime_moments``
-(:class:`~comparison.scaling.MomentAnalysis` fields ``sizes, n_events, q,
+(:class:`~comparison.measure.scaling.MomentAnalysis` fields ``sizes, n_events, q,
 sigma, sigma_error, D, D_error, tau, tau_error, q_fit, bootstrap``, or null
 with ``error``), and ``direct_tau_s``, ``direct_tau_t`` (lists of
 ``[width, alpha, alpha_error]`` from the per-run fits).  Non-finite numbers
@@ -98,11 +98,11 @@ from typing import Any
 
 import numpy as np
 
-from comparison.arches import arch_statistics
-from comparison.fits import fit_power_law
-from comparison.io import json_ready, read_json, read_run_events, read_snapshot, recorded
-from comparison.plateau import MIN_EVENTS, steady_state
-from comparison.scaling import moment_analysis
+from comparison.measure.arches import arch_statistics
+from comparison.measure.fits import fit_power_law
+from comparison.measure.plateau import MIN_EVENTS, steady_state
+from comparison.measure.scaling import moment_analysis
+from comparison.runs.io import json_ready, read_json, read_run_events, read_snapshot, recorded
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text"]
 
@@ -125,9 +125,9 @@ def _snapshot_paths(directory: Path) -> list[Path]:
 def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[float, str]:
     if first_snapshot is not None:
         try:
-            # comparison.packing belongs to the run driver's side; without it the
+            # comparison.measure.packing belongs to the run driver's side; without it the
             # first event's value stands in for the deposit's.
-            from comparison.packing import packing_fraction
+            from comparison.measure.packing import packing_fraction
         except ImportError:
             packing_fraction = None
         if packing_fraction is not None:

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from scipy import integrate, optimize, special, stats
 
-from comparison.io import json_ready
+from comparison.runs.io import json_ready
 
 __all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned",
            "straight_part_cutoff", "straight_part_fit"]

@@ -17,7 +17,7 @@ Default band, for discs of radius R (cell units):
   covers has ``h = 0``.
 
 For lattice snapshots the measurement is delegated to
-:func:`comparison.lattice_density.lattice_density`.
+:func:`comparison.measure.lattice_density.lattice_density`.
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ def packing_fraction(snapshot: Snapshot | Geometry, band: Band | tuple[float, fl
         ``sum_k |disc_k ∩ band| / (L * (top - bottom))``.
     """
     if snapshot.lattice:
-        from comparison.lattice_density import lattice_density
+        from comparison.measure.lattice_density import lattice_density
 
         return lattice_density(snapshot) if band is None else lattice_density(snapshot, band=band)
     if band is None:

@@ -1,6 +1,6 @@
 """Ensembles of runs over sizes and seeds, on a Dask cluster, resumable and fault tolerant.
 
-A *sweep* is a folder of ordinary run directories (see :mod:`comparison.driver`),
+A *sweep* is a folder of ordinary run directories (see :mod:`comparison.runs.driver`),
 one per bin width L and seed index i::
 
     DIR/sweep.json            what was asked, the root seed, every run's seed
@@ -69,9 +69,10 @@ from typing import Any
 
 import numpy as np
 
-from comparison import __version__, engines
-from comparison.io import read_json, write_json
-from comparison.options import add_engine_options, engine_options
+from comparison import __version__
+from comparison.runs import engines
+from comparison.runs.io import read_json, write_json
+from comparison.runs.options import add_engine_options, engine_options
 from engine_api import check_count
 
 __all__ = [
@@ -167,7 +168,7 @@ def default_grains(engine: str, width: int, **options: Any) -> int:
     Parameters
     ----------
     engine : str
-        Engine name (:data:`comparison.engines.ENGINES`).
+        Engine name (:data:`comparison.runs.engines.ENGINES`).
     width : int
         Bin width L in cells.
     **options
@@ -299,7 +300,7 @@ def _exclusive(lock_path: Path) -> Iterator[None]:
 
 
 def _remove_partial_writes(run_dir: Path) -> None:
-    """Delete temporary files a killed writer left (``.NAME.tmp-PID``, see comparison.io)."""
+    """Delete temporary files a killed writer left (``.NAME.tmp-PID``, see comparison.runs.io)."""
     for folder in (run_dir, run_dir / "snapshots"):
         if folder.is_dir():
             for path in folder.glob(".*.tmp-*"):
@@ -325,7 +326,7 @@ def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
     dict
         ``out``, ``started_as`` (``"new"``, ``"resumed"`` or ``"complete"``), ``pid``.
     """
-    from comparison.driver import run
+    from comparison.runs.driver import run
 
     out = Path(spec["out"])
     arguments = {
@@ -421,7 +422,7 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     Parameters
     ----------
     engine : str
-        Engine name (:data:`comparison.engines.ENGINES`).
+        Engine name (:data:`comparison.runs.engines.ENGINES`).
     widths : sequence of int
         Bin widths L in cells, distinct, at least one.
     seeds : int
@@ -454,7 +455,7 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     checkpoint_seconds : float
         Wall time between a run's checkpoints.  Output does not depend on it.
     **engine_options
-        Engine options, as for :func:`comparison.driver.run` (``delta``, ...).
+        Engine options, as for :func:`comparison.runs.driver.run` (``delta``, ...).
 
     Returns
     -------

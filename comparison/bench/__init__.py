@@ -14,10 +14,10 @@ import os
 import platform
 
 BENCHMARK_MODULES = (
-    "comparison.bench_discs",
-    "comparison.bench_lattice",
-    "comparison.bench_reference",
-    "comparison.bench_analysis",
+    "comparison.bench.discs",
+    "comparison.bench.lattice",
+    "comparison.bench.reference",
+    "comparison.bench.analysis",
 )
 
 

@@ -13,8 +13,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from comparison.arches import arch_statistics
-from comparison.fits import fit_power_law
+from comparison.measure.arches import arch_statistics
+from comparison.measure.fits import fit_power_law
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, Snapshot
 
 __all__ = ["benchmarks", "synthetic_disc_snapshot", "synthetic_lattice_snapshot"]

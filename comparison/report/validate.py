@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from comparison import __version__
-from comparison.io import read_events, read_json, read_snapshot, write_json
+from comparison.runs.io import read_events, read_json, read_snapshot, write_json
 
 __all__ = ["PLANS", "Plan", "RunSpec", "validate"]
 
@@ -140,7 +140,7 @@ PLANS: dict[str, Callable[[], Plan]] = {
 
 
 def _run_one(spec: RunSpec, root: str, progress: bool | None) -> str:
-    from comparison.driver import run
+    from comparison.runs.driver import run
 
     out = Path(root) / "runs" / spec.name
     request = {"engine": spec.engine, "width": spec.width, "grains": spec.grains,
@@ -187,7 +187,7 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
         Run directories of the disc engine at the paper's size (N = 10000), made
         beforehand with ``avalanches run`` because they take hours.  Runs of one
         model (they differ only in their seed) are pooled
-        (:mod:`comparison.distributions`); each model gets its summary rows and its
+        (:mod:`comparison.report.distributions`); each model gets its summary rows and its
         Fig. 2 at the paper's size.  Runs still going are read up to their last
         checkpoint.
     """
@@ -197,7 +197,7 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
     _check_out(out)
     pooled = []
     if paper_scale:
-        from comparison.distributions import group_by_model, pool_runs
+        from comparison.report.distributions import group_by_model, pool_runs
 
         # Read and checked before anything is written.
         pooled = [pool_runs(group) for group in group_by_model(list(paper_scale))]
@@ -218,7 +218,7 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
             for index, future in enumerate(futures, 1):
                 _say(f"[{index}/{len(specs)}] {future.result()} done")
     _say("measuring and drawing the report")
-    from comparison.report import write_report
+    from comparison.report.sections import write_report
 
     write_report(out, plan, command=_validate_command(out, plan.label, paper_scale),
                  paper_scale=pooled)

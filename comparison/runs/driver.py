@@ -32,8 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from comparison import __version__, engines
-from comparison.io import (
+from comparison import __version__
+from comparison.runs import engines
+from comparison.runs.io import (
     CHECKPOINT_ROW_PREFIX,
     EVENT_COLUMNS,
     read_json,
@@ -43,7 +44,7 @@ from comparison.io import (
     write_npz,
     write_snapshot,
 )
-from comparison.packing import packing_fraction
+from comparison.measure.packing import packing_fraction
 from engine_api import check_count
 
 __all__ = ["RunRequest", "run", "snapshot_name"]
@@ -88,7 +89,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
     Parameters
     ----------
     engine : str
-        Name from :data:`comparison.engines.ENGINES`.
+        Name from :data:`comparison.runs.engines.ENGINES`.
     width, grains : int
         Bin width L (cells) and number of grains N.
     events : int

@@ -96,7 +96,7 @@ def lattice_density(
         An explicit band ``bottom <= y < top`` in site units instead of the
         default rows (only with ``definition="band"``).  Each site is the unit
         square centred on it, and the density is the covered fraction of the
-        band's area, as :func:`comparison.packing.packing_fraction` does for
+        band's area, as :func:`comparison.measure.packing.packing_fraction` does for
         discs: ``sum_k |square_k ∩ band| / (L * (top - bottom))``.  The
         default band of rows ``low .. high - 1`` is the band
         ``(low - 0.5, high - 0.5)``.

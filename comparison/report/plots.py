@@ -17,10 +17,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 
-from comparison.arches import arch_links, arches
-from comparison.fits import PowerLawFit, hurwitz_zeta, log_binned
-from comparison.plateau import SteadyState
-from comparison.scaling import CollapseCurve
+from comparison.measure.arches import arch_links, arches
+from comparison.measure.fits import PowerLawFit, hurwitz_zeta, log_binned
+from comparison.measure.plateau import SteadyState
+from comparison.measure.scaling import CollapseCurve
 from engine_api import Snapshot
 
 __all__ = ["plot_arches", "plot_collapse", "plot_distribution", "plot_packing_series"]
