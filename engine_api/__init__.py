@@ -4,8 +4,9 @@ The three sources of packings (the disc pseudo-dynamics and the lattice
 automata in :mod:`pseudo`, the rigid-body reference in :mod:`reference`) know
 nothing of each other, of files or of plots.  They meet here: each returns a
 :class:`Snapshot` of its configuration and an :class:`Event` per perturbation,
-and each is a :class:`Pile`, so that one driver (:mod:`comparison.run`) runs
-any of them and one analysis (:mod:`comparison`) measures them alike.
+and each is a :class:`Pile`, so that one driver (:mod:`comparison.runs.driver`)
+runs any of them and one analysis (:mod:`comparison.measure`) measures them alike.
+Boundary geometry (the periodic minimum image) is in :mod:`engine_api.space`.
 
 Conventions
 -----------
@@ -25,6 +26,7 @@ Support codes, used in ``support_left`` / ``support_right``:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -32,14 +34,17 @@ import numpy as np
 
 __all__ = [
     "BOUNDARIES",
+    "DEFAULT_RADIUS",
     "SUPPORT_FLOOR",
     "SUPPORT_NONE",
     "SUPPORT_WALL",
     "Event",
     "Geometry",
+    "InputError",
     "Pile",
     "Snapshot",
     "check_count",
+    "check_number",
 ]
 
 SUPPORT_FLOOR = -1
@@ -48,9 +53,22 @@ SUPPORT_NONE = -3
 
 BOUNDARIES = ("periodic", "walls")
 
+#: Disc radius in cell units, ``R = 1/sqrt(2) + 1e-6`` (the paper's ``1/sqrt(2) +``): a
+#: cell holds at most one centre and the 24 neighbouring cells hold every contact.
+DEFAULT_RADIUS = 1.0 / math.sqrt(2.0) + 1e-6
+
+
+class InputError(ValueError):
+    """Bad input from a user: a parameter out of range, a file that is not what it should be.
+
+    The command line turns this (and only this) into one line on standard error and exit
+    status 2; any other exception is a bug and keeps its traceback.  It is a ``ValueError``
+    so that Python callers catching ``ValueError`` keep working.
+    """
+
 
 def check_count(value: Any, name: str, minimum: int, *, integral_floats: bool = False) -> int:
-    """``value`` as an int at least ``minimum``, else ``ValueError`` naming ``name``.
+    """``value`` as an int at least ``minimum``, else :class:`InputError` naming ``name``.
 
     Booleans are refused.  With ``integral_floats``, a float such as ``300.0`` is
     taken as the integer it equals (parameters read back from JSON are floats).
@@ -58,10 +76,27 @@ def check_count(value: Any, name: str, minimum: int, *, integral_floats: bool = 
     if integral_floats and isinstance(value, float) and value.is_integer():
         value = int(value)
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
+        raise InputError(f"{name} must be an integer, got {value!r}")
     if value < minimum:
-        raise ValueError(f"{name} must be at least {minimum}, got {value}")
+        raise InputError(f"{name} must be at least {minimum}, got {value}")
     return int(value)
+
+
+def check_number(value: Any, name: str, *, positive: bool) -> float:
+    """``value`` as a finite float, positive (or, without ``positive``, non-negative).
+
+    Booleans and non-numbers are refused with :class:`InputError` naming ``name``.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise InputError(f"{name} must be a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise InputError(f"{name} must be finite, got {value!r}")
+    if positive and not number > 0:
+        raise InputError(f"{name} must be positive, got {value!r}")
+    if not positive and number < 0:
+        raise InputError(f"{name} must be non-negative, got {value!r}")
+    return number
 
 
 def _as_array(value: Any, dtype: Any, name: str, n: int | None = None) -> np.ndarray:

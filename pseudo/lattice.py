@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from engine_api import Event, Geometry, Snapshot
+from engine_api import Event, Geometry, Snapshot, check_count
 from pseudo import _lattice_kernels as kernels
 from pseudo._random import new_state
 
@@ -75,12 +75,6 @@ def _choice(value: Any, table: dict[str, int], name: str) -> str:
     if not isinstance(value, str) or value not in table:
         raise ValueError(f"{name} must be one of {', '.join(map(repr, table))}, got {value!r}")
     return value
-
-
-def _positive_int(value: Any, name: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _seed_from(rng: np.random.Generator) -> np.ndarray:
@@ -315,8 +309,8 @@ class LatticePile:
         if unknown:
             names = ", ".join(sorted(unknown))
             raise ValueError(f"the lattice engine has no option {names}")
-        grains = _positive_int(grains, "grains")
-        width = _positive_int(width, "width", minimum=3)
+        grains = check_count(grains, "grains", 1)
+        width = check_count(width, "width", 3)
         model, update_order, deposition, removal, examine = cls._check_options(
             model, update_order, boundary, deposition, removal, examine
         )
@@ -374,7 +368,7 @@ class LatticePile:
         Raises ``ValueError`` for sites outside ``0 <= x < width``, ``y >= 0``
         or two grains on one site.
         """
-        width = _positive_int(width, "width", minimum=3)
+        width = check_count(width, "width", 3)
         model, update_order, deposition, removal, examine = cls._check_options(
             model, update_order, boundary, deposition, removal, examine
         )
@@ -579,7 +573,7 @@ class LatticePile:
             ``removed_x``, ``removed_y``, ``replaced_x``, ``replaced_y``.
             The moved grains of each event are not kept.
         """
-        count = _positive_int(count, "count", minimum=0)
+        count = check_count(count, "count", 0)
         table = np.zeros((count, 8), dtype=np.int64)
         # Chunks bound the rows the grid must hold above the pile: each event
         # raises the top by one row at most.

@@ -157,17 +157,6 @@ class Bin:
         self._index_of_id[body.id] = index
         self._lookup = None
 
-    def remove_disc(self, index: int) -> None:
-        """Take grain ``index`` out of the space."""
-        body = self.bodies[index]
-        if body is None:
-            raise ValueError(f"grain {index} is not in the bin")
-        self.space.remove(body, *body.shapes)
-        del self._index_of_id[body.id]
-        self._lookup = None
-        self.bodies[index] = None
-        self.frozen[index] = False
-
     def _touch_floor(self, arbiter: pymunk.Arbiter, space: pymunk.Space, _data: object) -> None:
         body = next(b for b in arbiter.bodies if b.body_type == pymunk.Body.DYNAMIC)
         # The type of a body cannot change inside the step: do it right after.
@@ -231,20 +220,6 @@ class Bin:
         result = np.full((self.frozen.size, 2), np.nan)
         result[index[keep]] = rows[keep, :2]
         return result
-
-    def dynamic_speeds_squared(self) -> np.ndarray:
-        """``2 E / m`` of every body in the space (static ones give 0).
-
-        E is the kinetic energy, translational plus rotational with the
-        moment of a uniform disc, ``m R**2 / 2``, so this is
-        ``vx**2 + vy**2 + (R omega)**2 / 2`` (cell units per time unit,
-        squared).  Order is Chipmunk's, which is all a maximum needs.
-        """
-        buffer = self._body_buffer
-        buffer.clear()
-        pymunk.batch.get_space_bodies(self.space, _BODY_FIELDS, buffer)
-        rows = np.frombuffer(buffer.float_buf(), dtype=np.float64).reshape(-1, 5)
-        return rows[:, 2] ** 2 + rows[:, 3] ** 2 + 0.5 * (self.radius * rows[:, 4]) ** 2
 
     def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The contacts of the last step, seen from each dynamic disc.

@@ -92,36 +92,22 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL, Event, Geometry, Snapshot
+from engine_api import (
+    DEFAULT_RADIUS,
+    SUPPORT_FLOOR,
+    SUPPORT_NONE,
+    SUPPORT_WALL,
+    Event,
+    Geometry,
+    Snapshot,
+    check_count,
+    check_number,
+)
 from reference._chipmunk import PARTNER_FLOOR, PARTNER_WALL_LEFT, PARTNER_WALL_RIGHT, Bin
 
 __all__ = ["DEFAULT_RADIUS", "POURS", "Relaxation", "RigidParameters", "RigidPile"]
 
-#: Disc radius of the disc engine (paper: ``R = 1/sqrt(2) +``), cell units.
-DEFAULT_RADIUS = 1.0 / math.sqrt(2.0) + 1.0e-6
-
 POURS = ("sequential", "rain")
-
-
-def _check_int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be at least {minimum}, got {value}")
-    return int(value)
-
-
-def _check_float(name: str, value: Any, *, positive: bool) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    number = float(value)
-    if not math.isfinite(number):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    if positive and not number > 0:
-        raise ValueError(f"{name} must be positive, got {value!r}")
-    if not positive and number < 0:
-        raise ValueError(f"{name} must be non-negative, got {value!r}")
-    return number
 
 
 @dataclass(frozen=True)
@@ -186,29 +172,29 @@ class RigidParameters:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "grains", _check_int("grains", self.grains, 1))
-        set_(self, "width", _check_float("width", self.width, positive=True))
-        set_(self, "friction", _check_float("friction", self.friction, positive=False))
-        set_(self, "radius", _check_float("radius", self.radius, positive=True))
+        set_(self, "grains", check_count(self.grains, "grains", 1))
+        set_(self, "width", check_number(self.width, "width", positive=True))
+        set_(self, "friction", check_number(self.friction, "friction", positive=False))
+        set_(self, "radius", check_number(self.radius, "radius", positive=True))
         if self.pour not in POURS:
             raise ValueError(f"pour must be one of {POURS}, got {self.pour!r}")
-        set_(self, "rain_batch", _check_int("rain_batch", self.rain_batch, 0))
-        set_(self, "time_step", _check_float("time_step", self.time_step, positive=True))
-        set_(self, "substeps", _check_int("substeps", self.substeps, 1))
-        set_(self, "iterations", _check_int("iterations", self.iterations, 1))
-        set_(self, "slop", _check_float("slop", self.slop, positive=False))
-        set_(self, "rest_speed", _check_float("rest_speed", self.rest_speed, positive=True))
-        set_(self, "rest_time", _check_float("rest_time", self.rest_time, positive=True))
+        set_(self, "rain_batch", check_count(self.rain_batch, "rain_batch", 0))
+        set_(self, "time_step", check_number(self.time_step, "time_step", positive=True))
+        set_(self, "substeps", check_count(self.substeps, "substeps", 1))
+        set_(self, "iterations", check_count(self.iterations, "iterations", 1))
+        set_(self, "slop", check_number(self.slop, "slop", positive=False))
+        set_(self, "rest_speed", check_number(self.rest_speed, "rest_speed", positive=True))
+        set_(self, "rest_time", check_number(self.rest_time, "rest_time", positive=True))
         set_(
             self,
             "move_threshold",
-            _check_float("move_threshold", self.move_threshold, positive=True),
+            check_number(self.move_threshold, "move_threshold", positive=True),
         )
-        set_(self, "drop_gap", _check_float("drop_gap", self.drop_gap, positive=False))
+        set_(self, "drop_gap", check_number(self.drop_gap, "drop_gap", positive=False))
         set_(
             self,
             "max_settle_time",
-            _check_float("max_settle_time", self.max_settle_time, positive=True),
+            check_number(self.max_settle_time, "max_settle_time", positive=True),
         )
         if self.boundary != "walls":
             raise ValueError(
@@ -422,7 +408,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             boundary=boundary,
         )
         if max_height is not None:
-            max_height = _check_float("max_height", max_height, positive=True)
+            max_height = check_number(max_height, "max_height", positive=True)
             hexagonal = math.pi / (2.0 * math.sqrt(3.0))
             capacity = hexagonal * params.width * max_height / (math.pi * params.radius**2)
             if not max_height > 2.0 * params.radius or params.grains > capacity:

@@ -84,6 +84,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from engine_api import SUPPORT_NONE, Snapshot
+from engine_api.space import minimum_image
 
 __all__ = [
     "ArchStatistics",
@@ -109,12 +110,6 @@ def _check_supports(snapshot: Snapshot) -> None:
             raise ValueError(
                 f"{name} must hold grain indices below {n} or a support code >= {SUPPORT_NONE}"
             )
-
-
-def _min_image(dx: np.ndarray, width: float, periodic: bool) -> np.ndarray:
-    if not periodic:
-        return dx
-    return dx - width * np.round(dx / width)
 
 
 def effective_supports(
@@ -166,7 +161,7 @@ def effective_supports(
         return left, right
     grain = np.concatenate([pairs[:, 0], pairs[:, 1]])
     other = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    dx = _min_image(x[other] - x[grain], width, periodic)
+    dx = minimum_image(x[other] - x[grain], width, periodic)
     dy = y[other] - y[grain]
     for needs, held, side, target in ((needs_right, left, 1.0, right), (needs_left, right, -1.0, left)):
         rows = needs[grain] & ((dx > 0) if side > 0 else (dx <= 0)) & (other != held[grain])
@@ -175,7 +170,7 @@ def effective_supports(
         g, o = grain[rows], other[rows]
         pivot = held[g]
         # Radius from the pivot to the grain, and the tangent of the roll towards `side`.
-        rx = _min_image(x[g] - x[pivot], width, periodic)
+        rx = minimum_image(x[g] - x[pivot], width, periodic)
         ry = y[g] - y[pivot]
         tx, ty = side * ry, -side * rx
         along = dx[rows] * tx + dy[rows] * ty
