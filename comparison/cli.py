@@ -31,6 +31,12 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{self.prog}: error: {message}")
 
 
+def _version() -> str:
+    from comparison import __version__
+
+    return __version__
+
+
 def _engine_names() -> list[str]:
     from comparison.runs.engines import ENGINES
 
@@ -46,8 +52,53 @@ def _add_pile_arguments(parser: argparse.ArgumentParser) -> None:
     add_engine_options(parser)
 
 
+def _parse_widths(text: str) -> list[int]:
+    try:
+        return [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise ValueError(f"--widths must be integers separated by commas, got {text!r}") \
+            from None
+
+
+def _parse_grains(text: str | None) -> int | dict[int, int] | None:
+    if text is None:
+        return None
+    try:
+        if ":" in text:
+            pairs = (part.split(":") for part in text.split(",") if part.strip())
+            return {int(width): int(count) for width, count in pairs}
+        return int(text)
+    except ValueError:
+        raise ValueError(f"--grains must be N or WIDTH:N,WIDTH:N,..., got {text!r}") from None
+
+
+def _add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--engine", required=True, help="engine name")
+    parser.add_argument("--widths", required=True,
+                        help="bin widths L in cells, separated by commas (e.g. 20,40,80)")
+    parser.add_argument("--seeds", type=int, required=True, help="runs per width")
+    parser.add_argument("--events", type=int, required=True, help="perturbations per run")
+    parser.add_argument("--grains", default=None,
+                        help="grains per run: N, or WIDTH:N,... (default: a pile about as "
+                             "tall as wide, round(0.82 L^2 / (pi R^2)) discs)")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="root seed (default: the one in DIR/sweep.json, else fresh)")
+    parser.add_argument("--out", required=True, help="sweep folder (new, or a sweep to continue)")
+    parser.add_argument("--scheduler", default=None,
+                        help="address of a running Dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="worker processes of the local cluster (default: one per core)")
+    parser.add_argument("--snapshot-every", type=int, default=None,
+                        help="keep a snapshot every M events in each run")
+    parser.add_argument("--checkpoint-seconds", type=float, default=30.0,
+                        help="wall time between a run's checkpoints (output does not depend on it)")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_engine_options(parser)
+
+
 def _build_parser() -> _Parser:
     parser = _Parser(prog="avalanches", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     deposit = commands.add_parser("deposit", help="build an initial packing and save a snapshot")
@@ -86,9 +137,15 @@ def _build_parser() -> _Parser:
                                "into Fig. 2 at the paper's size")
 
     sweep = commands.add_parser("sweep", help="runs over sizes and seeds on Dask, resumable")
-    from comparison.runs.sweep import add_sweep_arguments
+    _add_sweep_arguments(sweep)
 
-    add_sweep_arguments(sweep)
+    export = commands.add_parser(
+        "export", help="write a snapshot as extended XYZ (opens in OVITO and ASE)")
+    export.add_argument("snapshot", help="snapshot file (.npz) of any engine")
+    export.add_argument("--format", choices=["xyz"], default="xyz",
+                        help="output format (default: %(default)s, extended XYZ)")
+    export.add_argument("--out", default=None,
+                        help="file to write (default: the snapshot's name with .xyz)")
 
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -177,9 +234,39 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
-    from comparison.runs.sweep import run_sweep_command
+    import time
 
-    return run_sweep_command(args)
+    from comparison.runs.io import read_json
+    from comparison.runs.sweep import sweep
+
+    started = time.monotonic()
+    out = sweep(engine=args.engine, widths=_parse_widths(args.widths), seeds=args.seeds,
+                events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
+                out=args.out, scheduler=args.scheduler, workers=args.workers,
+                snapshot_every=args.snapshot_every, progress=not args.quiet,
+                checkpoint_seconds=args.checkpoint_seconds, **engine_options(args))
+    runs = len(read_json(out / "sweep.json")["runs"])
+    print(f"sweep complete: {runs} runs in {out} ({time.monotonic() - started:.1f} s)")
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    import zipfile
+
+    from comparison.runs.io import read_snapshot
+    from comparison.runs.xyz import write_extxyz
+
+    source = Path(args.snapshot)
+    if not source.is_file():
+        raise UsageError(f"avalanches export: error: {source} is not a file")
+    try:
+        snapshot = read_snapshot(source)
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as error:
+        raise UsageError(f"avalanches export: error: {source} is not a snapshot "
+                         f"({type(error).__name__}: {error})") from None
+    out = write_extxyz(snapshot, args.out or source.with_suffix(".xyz"))
+    print(f"{snapshot.n} grains -> {out}")
+    return 0
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -192,7 +279,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 _COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze,
              "distributions": _distributions, "validate": _validate, "sweep": _sweep,
-             "bench": _bench}
+             "export": _export, "bench": _bench}
 
 
 def main(argv: list[str] | None = None) -> int:

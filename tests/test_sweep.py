@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import re
@@ -18,12 +17,11 @@ import pytest
 from distributed import Client, LocalCluster
 
 import comparison
+from comparison.cli import main
 from comparison.runs.io import read_npz
 from comparison.runs.sweep import (
-    add_sweep_arguments,
     default_grains,
     run_seed,
-    run_sweep_command,
     sweep,
 )
 
@@ -241,16 +239,12 @@ def test_a_folder_that_is_not_a_sweep_is_refused(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
 
 
-def test_command_line_arguments_reach_the_sweep(tmp_path):
-    parser = argparse.ArgumentParser()
-    add_sweep_arguments(parser)
-    args = parser.parse_args(["--engine", "pseudo", "--widths", "8,x", "--seeds", "2",
-                              "--events", "10", "--out", str(tmp_path / "s")])
-    with pytest.raises(ValueError, match="--widths must be integers"):
-        run_sweep_command(args)
-    args = parser.parse_args(["--engine", "pseudo", "--widths", "8,10", "--seeds", "0",
-                              "--events", "10", "--grains", "8:90,10:120",
-                              "--out", str(tmp_path / "s")])
-    with pytest.raises(ValueError, match="seeds must be at least 1"):
-        run_sweep_command(args)
+def test_command_line_arguments_reach_the_sweep(tmp_path, capsys):
+    base = ["sweep", "--engine", "pseudo", "--seeds", "2", "--events", "10",
+            "--out", str(tmp_path / "s")]
+    assert main([*base, "--widths", "8,x"]) == 2
+    assert "--widths must be integers" in capsys.readouterr().err
+    assert main([*base[:3], "--seeds", "0", *base[5:], "--widths", "8,10",
+                 "--grains", "8:90,10:120"]) == 2
+    assert "seeds must be at least 1" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()

@@ -50,7 +50,6 @@ each worker process loads the compiled kernels instead of compiling them.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import datetime as dt
 import fcntl
@@ -61,7 +60,6 @@ import math
 import os
 import shutil
 import sys
-import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,7 +70,6 @@ import numpy as np
 from comparison import __version__
 from comparison.runs import engines
 from comparison.runs.io import read_json, write_json
-from comparison.runs.options import add_engine_options, engine_options
 from engine_api import check_count
 
 __all__ = [
@@ -80,11 +77,9 @@ __all__ = [
     "LATTICE_DENSITY",
     "WORKER_ENVIRONMENT",
     "SweepProgress",
-    "add_sweep_arguments",
     "default_grains",
     "run_one",
     "run_seed",
-    "run_sweep_command",
     "sweep",
 ]
 
@@ -569,69 +564,3 @@ def _execute(client, specs: list[dict[str, Any]], keys: list[str],
     finally:
         for future in pending:
             future.cancel()
-
-
-# --------------------------------------------------------------------------- command line
-
-
-def _parse_widths(text: str) -> list[int]:
-    try:
-        return [int(part) for part in text.split(",") if part.strip()]
-    except ValueError:
-        raise ValueError(f"--widths must be integers separated by commas, got {text!r}") \
-            from None
-
-
-def _parse_grains(text: str | None) -> int | dict[int, int] | None:
-    if text is None:
-        return None
-    try:
-        if ":" in text:
-            pairs = (part.split(":") for part in text.split(",") if part.strip())
-            return {int(width): int(count) for width, count in pairs}
-        return int(text)
-    except ValueError:
-        raise ValueError(f"--grains must be N or WIDTH:N,WIDTH:N,..., got {text!r}") from None
-
-
-def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
-    """Add the options of ``avalanches sweep`` to ``parser`` (its engine options too)."""
-    parser.add_argument("--engine", required=True, help="engine name")
-    parser.add_argument("--widths", required=True,
-                        help="bin widths L in cells, separated by commas (e.g. 20,40,80)")
-    parser.add_argument("--seeds", type=int, required=True, help="runs per width")
-    parser.add_argument("--events", type=int, required=True, help="perturbations per run")
-    parser.add_argument("--grains", default=None,
-                        help="grains per run: N, or WIDTH:N,... (default: a pile about as "
-                             "tall as wide, round(0.82 L^2 / (pi R^2)) discs)")
-    parser.add_argument("--seed", type=int, default=None,
-                        help="root seed (default: the one in DIR/sweep.json, else fresh)")
-    parser.add_argument("--out", required=True, help="sweep folder (new, or a sweep to continue)")
-    parser.add_argument("--scheduler", default=None,
-                        help="address of a running Dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=None,
-                        help="worker processes of the local cluster (default: one per core)")
-    parser.add_argument("--snapshot-every", type=int, default=None,
-                        help="keep a snapshot every M events in each run")
-    parser.add_argument("--checkpoint-seconds", type=float, default=30.0,
-                        help="wall time between a run's checkpoints (output does not depend on it)")
-    parser.add_argument("--quiet", action="store_true", help="no progress lines")
-    add_engine_options(parser)
-
-
-def run_sweep_command(args: argparse.Namespace) -> int:
-    """Run ``avalanches sweep`` from parsed arguments; returns the exit status (0).
-
-    Bad input raises ``ValueError`` (the CLI prints it as one line, status 2).
-    """
-    options = engine_options(args)
-    started = time.monotonic()
-    out = sweep(engine=args.engine, widths=_parse_widths(args.widths), seeds=args.seeds,
-                events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
-                out=args.out, scheduler=args.scheduler, workers=args.workers,
-                snapshot_every=args.snapshot_every,
-                progress=not args.quiet,
-                checkpoint_seconds=args.checkpoint_seconds, **options)
-    runs = len(read_json(out / "sweep.json")["runs"])
-    print(f"sweep complete: {runs} runs in {out} ({time.monotonic() - started:.1f} s)")
-    return 0
