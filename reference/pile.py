@@ -1,86 +1,13 @@
 """The rigid-body reference: frictional discs poured under gravity, undermined from the floor.
 
-Physics
--------
-Discs of radius ``R`` (cell units, default ``R = 1/sqrt(2) + 1e-6`` as in the
-disc engine) and equal mass ``m = 1`` move under gravity ``g`` along ``-y``
-with rigid contacts (Chipmunk2D 7 through pymunk 7): elasticity 0 and
-Coulomb friction ``mu`` in every disc-disc and disc-wall contact.  Side walls
-stand at ``x = 0`` and ``x = L``; the floor ``y = 0`` is sticky as in Manna and
-Khakhar (1998): a disc that touches it is frozen there (made static, centre
-at ``y = R``) and never moves again.
-
-Units: lengths in cell units; gravity is fixed at ``g = 2R`` cell units per
-time unit squared, so that the time unit is ``tau = sqrt(2R/g) = 1`` and the
-velocity unit is ``sqrt(2Rg) = 2R / tau`` (one diameter per time unit).
-Every time option is in units of ``tau``, every speed in units of
-``sqrt(2Rg)``.
-
-Time stepping: a fixed time step ``time_step`` (one time step of the
-lifetime), made of ``substeps`` Chipmunk steps of ``time_step / substeps``,
-``iterations`` solver iterations per Chipmunk step, one thread, Chipmunk's
-``collision_slop = slop * 2R``.
-
-Rest criterion: with ``W = rest_time / time_step`` (rounded up), the bin is
-at rest from time step ``t0`` on if for every ``t`` in ``[t0 + W, t0 + 2W]``
-no disc centre moved by more than ``rest_speed * sqrt(2Rg) * rest_time``
-between ``t - W`` and ``t`` (the path of a disc at the rest speed; default
-0.05 x 0.5 = 0.025 diameters).  Requiring every window of a span ``2W``
-(not just one) rejects a disc rocking in a notch at its turning point.
-The criterion is on displacements, not on instantaneous speeds, because
-Chipmunk's resting contacts jitter at about ``g * time_step`` with spikes of
-several times that in large piles, while their positions stay put (creep
-below 0.01 diameter per tau).  A relaxation that has not come to rest after
-``max_settle_time`` ends there; ``last_relaxation`` records it.
-
-Pouring (the initial packing), mirroring ballistic deposition with
-restructuring (paper, paragraph on the initial pattern):
-
-* ``pour="sequential"`` (default): one disc at a time is released at rest at
-  ``x`` uniform in ``[R, L - R]``, ``drop_gap * 2R`` above the first disc (or
-  the floor) it would touch falling vertically, and the bin is relaxed to
-  rest before the next disc.
-* ``pour="rain"``: ``rain_batch`` discs at a time (default ``L / (4R)``,
-  about half a row), each at a uniform ``x``, released ``drop_gap * 2R``
-  above the first disc it would touch falling vertically among the pile and
-  the discs released before it in the same batch (a loose cloud when the
-  batch is larger than a row); the bin is relaxed to rest after each batch.
-  Much faster for large ``N``; the packing is not the same.
-
-Undermining (one :meth:`RigidPile.avalanche`, paper, paragraph on the
-perturbation):
-
-1. a disc is chosen uniformly among the frozen (floor) discs and removed;
-2. the bin is relaxed to rest;
-3. size = grains = number of discs whose centre moved by more than
-   ``move_threshold * 2R`` between before and after (the reference has no
-   discrete moves, so the count of displaced discs stands for both);
-   lifetime = time steps until rest (rest criterion above; physical time:
-   lifetime x ``time_step`` in ``tau``, kept in ``last_relaxation``);
-4. the removed disc (same index) is released at a random ``x`` above the
-   pile as in the sequential pour and the bin is relaxed to rest again;
-   motion during this re-deposition is not part of the avalanche.
-
-Exact resume: Chipmunk keeps state that cannot be saved (contact caches,
-warm-start impulses).  Every avalanche therefore starts from a Space rebuilt
-from the stored positions, frozen flags and zero velocities, in the
-uninterrupted run too, so that an event is a function of what
-:meth:`RigidPile.checkpoint` holds.  Step 4 continues in the space of step 2
-(no checkpoint can fall between them).
-
-Supports (after every relaxation to rest) come from the contact network of
-the last time step: for each mobile disc the candidate supports on the left
-are the contacts with a disc whose centre is lower and to the left
-(``dy < 0``, ``dx < 0``) and the left wall; on the right those with a lower
-disc with ``dx >= 0`` and the right wall.  A contact is a Chipmunk arbiter of
-the last time step (the shapes overlap, by at most the slop plus solver
-error).  Of the candidates on a side, the one that carried the largest
-normal impulse in the last step is the support (the contact carrying most of
-the weight; ties, in practice unloaded contacts in a statically
-indeterminate crystal where the solver puts the load on one side, go to a
-wall first, then to the lower grain index); no candidate gives
-``SUPPORT_NONE``.  Walls are
-``SUPPORT_WALL``; frozen floor discs have ``SUPPORT_FLOOR`` on both sides.
+Discs of radius ``R`` and mass 1 under gravity ``g = 2R`` (time unit ``tau = sqrt(2R/g) = 1``)
+with rigid frictional contacts (Chipmunk2D through pymunk), side walls, and a sticky
+floor (a disc touching it is frozen there), poured sequentially or as rain and undermined
+like the disc engine: a floor disc removed, the bin relaxed to rest, the disc re-dropped.
+Size = grains = discs displaced by more than ``move_threshold * 2R``; lifetime = time
+steps to rest.  The physics, the rest criterion (displacements over sliding windows, not
+speeds), the pours, exact resume and the support rule are set out in
+``docs/reference-pymunk.md``.
 """
 
 from __future__ import annotations

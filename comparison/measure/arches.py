@@ -1,76 +1,17 @@
 """Arches in a packing: which grains lean on each other, for discs and for the lattice.
 
-Manna and Khakhar (1998) explain the larger exponents of the disc model and of
-lattice model A by arches: "a chain of grains where the weight of each grain is
+Manna and Khakhar (1998): an arch is "a chain of grains where the weight of each grain is
 balanced by the reaction forces from two neighbouring grains in the chain".
 
-Discs (any off-lattice source)
-------------------------------
-The definition of the literature on pseudo-dynamics deposits (Pugnaloni,
-Barker and co-workers; Arevalo, Maza and Pugnaloni, Phys. Rev. E 74, 021303,
-2006): every grain rests on two supports (``support_left``,
-``support_right`` in the snapshot).  Grains ``i`` and ``j`` are *mutually
-stable* when ``j`` is one of the two supports of ``i`` and ``i`` one of the two
-supports of ``j``.  An *arch* is a connected set of mutually stable grains
-(at least two), and its size is its number of grains.  Each grain has two
-supports, so it has at most two mutually stable partners and an arch is a
-chain (or, across a periodic bin, possibly a closed ring).
+* Discs: grains ``i`` and ``j`` are *mutually stable* when each is one of the two supports
+  of the other; an arch is a connected set of mutually stable grains (Arevalo, Maza and
+  Pugnaloni, Phys. Rev. E 74, 021303, 2006).  With ``blocked_rolls=True`` the contact
+  that blocks a one-sided grain's roll stands in for its missing support.
+* Lattice: a grain over a vacant ``D`` held by a diagonal pair (``LD``-``RU`` or
+  ``LU``-``RD``) with the other side free (the paper's triangular arches, Fig. 4).
 
-Blocked rolls.  Where a snapshot has no support on one side
-(``SUPPORT_NONE``) the grain is at rest because its roll over the support it
-has is blocked by a contact on the other side, at or above its centre (the
-disc pseudo-dynamics records only contacts strictly below the centre as
-supports, so with its supports as stored no two grains can ever be mutually
-stable: each would have to lie below the other).  With ``blocked_rolls=True``
-(the default) that blocking contact takes the empty side's place: among the
-contacts on that side (centre distance at most ``2R + contact_tolerance``)
-that lie ahead along the blocked roll (the tangent of the circle around the
-one support, turning towards the empty side), the one with the smallest
-surface gap (overlaps count as gap 0), and among equals the one furthest
-along the roll.  This
-is the off-lattice form of the lattice's diagonal pair (``LD`` below, ``RU``
-above) and of Pugnaloni's supports, which may lie at any height so long as
-the two bracket the grain.  Supports that a source does record are never
-changed.
-
-Lattice (``snapshot.lattice``)
-------------------------------
-On the square lattice of models A and B the paper's arch is a grain at ``C``
-with the site below, ``D``, vacant, held by a diagonally opposite pair of
-occupied sites, ``LD`` and ``RU`` or ``LU`` and ``RD`` (paper, text before
-Fig. 3; "the only possible shape of an arch consists of two sides of a
-triangle", Fig. 4).  The supports stored in the snapshot are not used: the
-arch is read from the occupancy implied by the integer sites ``(x, y)``.
-
-Here a grain is *held* by the pair ``LD``-``RU`` when ``D`` is vacant,
-``LD`` and ``RU`` are occupied, and ``R`` and ``RD`` are vacant, so that on
-its right it touches nothing but the grain above it (and the mirror image
-for ``RD``-``LU``).  This is the configuration the paper's model A keeps and
-its model B does not (B drops a grain whose ``R`` and ``RD`` are vacant), so
-a model B packing at rest has no arches, as the paper intends.  A grain over
-a vacant ``D`` resting on both lower diagonals, or leaning on ``L`` or
-``R``, is stable in both models and is not counted.  A held grain is joined
-to its two holders.  An arch is a connected set of
-such links: the held grains together with their holders, and its size is its
-number of grains.  A triangular arch over a void, say sites (0,0), (1,1),
-(2,2), (3,1), (4,0) with (1,0), (2,1), (3,0) vacant, is one arch of five
-grains: (1,1) is held by (0,0) and (2,2), (3,1) by (2,2) and (4,0); the apex
-(2,2) itself sits on the two grains below it (``LD`` and ``RD``), so it is
-a holder, not held.  Sites with ``y < 0`` are the floor, which is never vacant, so a
-grain on the bottom row is never held.  Sites beyond a side wall are empty
-(a wall holds no arch), and with periodic boundaries ``x`` wraps modulo the
-width.
-
-Horizontal span
----------------
-The span of an arch is the horizontal distance between the centres of its
-leftmost and rightmost grains, in the snapshot's length units, measured along
-the arch, that is with positions unwrapped across a periodic boundary.  It is
-computed as the bin width minus the widest horizontal gap between the sorted
-centres on the periodic circle; this equals the unwrapped extent whenever that
-gap is wider than the longest link of the arch, which holds for every arch
-that does not wind round the whole bin.  An arch that does (its widest gap is
-no wider than its longest link) gets the span ``width``.
+The full definitions, with the blocked-roll rule, the lattice's held grains and the
+span of an arch across a periodic bin, are in ``docs/arches.md``.
 """
 
 from __future__ import annotations
