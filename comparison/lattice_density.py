@@ -12,18 +12,16 @@ for both:
     vacancies under overhangs of the surface count as inside the pile.
 
 ``"band"`` (default)
-    Occupied sites over all sites of a bulk band of whole rows, away from the
-    floor and from the surface, as for the discs: with ``h_mean`` the mean
-    and ``h_min`` the lowest column height, the band holds the rows
-    ``y`` with ``ceil(margin * h_mean) <= y < h_min - ceil(margin * h_mean)``
-    (``margin`` = 0.1 by default), so the dense layers next to the sticky
-    floor and the rough top are left out.  The density is the number of
-    grains in those rows over ``L * (number of rows)``.
+    Occupied sites over all sites of the bulk band of every engine,
+    :func:`comparison.packing.default_band` (its docstring states the rule: the
+    floor layer and one diameter below the lowest surface point are left out,
+    for discs and sites alike).  For the lattice that band is the whole rows
+    ``1 <= y <= h_min - 2``, ``h_min`` the lowest column height, and the
+    density is the number of grains in those rows over ``L * (number of rows)``.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -78,7 +76,6 @@ def lattice_density(
     snapshot: Snapshot | Geometry,
     *,
     definition: str = "band",
-    margin: float = 0.1,
     band: Any = None,
 ) -> float:
     """Fraction of occupied sites, by one of the two definitions of the module docstring.
@@ -89,17 +86,13 @@ def lattice_density(
         A lattice snapshot (``lattice=True``, integer sites, periodic width L).
     definition : {"band", "below-surface"}
         Which sites to divide by (see the module docstring).
-    margin : float
-        For ``"band"``: the band leaves out ``ceil(margin * h_mean)`` rows at
-        the floor and below the lowest surface point (0 <= margin < 0.5).
     band : (bottom, top) or object with ``bottom`` and ``top``, optional
-        An explicit band ``bottom <= y < top`` in site units instead of the
-        default rows (only with ``definition="band"``).  Each site is the unit
-        square centred on it, and the density is the covered fraction of the
-        band's area, as :func:`comparison.packing.packing_fraction` does for
-        discs: ``sum_k |square_k ∩ band| / (L * (top - bottom))``.  The
-        default band of rows ``low .. high - 1`` is the band
-        ``(low - 0.5, high - 0.5)``.
+        An explicit band ``bottom <= y < top`` in site units instead of
+        :func:`comparison.packing.default_band` (only with
+        ``definition="band"``).  Each site is the unit square centred on it,
+        and the density is the covered fraction of the band's area, as
+        :func:`comparison.packing.packing_fraction` does for discs:
+        ``sum_k |square_k ∩ band| / (L * (top - bottom))``.
 
     Returns
     -------
@@ -113,8 +106,6 @@ def lattice_density(
     """
     if definition not in DEFINITIONS:
         raise ValueError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
-    if not 0 <= margin < 0.5:
-        raise ValueError(f"margin must be in [0, 0.5), got {margin}")
     x, y, width = _sites(snapshot)
     if band is not None:
         if definition != "band":
@@ -125,17 +116,8 @@ def lattice_density(
             raise ValueError(f"band top must lie above its bottom, got ({bottom}, {top})")
         overlap = np.clip(np.minimum(top, y + 0.5) - np.maximum(bottom, y - 0.5), 0.0, 1.0)
         return float(overlap.sum() / (width * (top - bottom)))
-    heights = _heights(x, y, width)
     if definition == "below-surface":
-        return float(x.shape[0] / heights.sum())
-    rows = math.ceil(margin * heights.mean())
-    low = rows
-    high = int(heights.min()) - rows
-    if high <= low:
-        msg = (
-            f"the bulk band is empty (lowest surface at {heights.min()} rows, "
-            f"margin {rows} rows); the pile is too thin or too rough"
-        )
-        raise ValueError(msg)
-    inside = np.count_nonzero((y >= low) & (y < high))
-    return float(inside / (width * (high - low)))
+        return float(x.shape[0] / _heights(x, y, width).sum())
+    from comparison.packing import default_band
+
+    return lattice_density(snapshot, band=default_band(snapshot))

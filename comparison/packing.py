@@ -1,23 +1,18 @@
-"""Packing fraction of a snapshot: exact area of discs inside a horizontal band.
+"""Packing fraction of a snapshot: exact area of grains inside a horizontal band.
 
-The bulk packing fraction is measured in a band that keeps away from the two
-places where a pile is not bulk: the floor layer (discs stuck where they
-landed, looser than the bulk) and the rough top surface.  The area of each
-disc inside the band is computed exactly (circle-band intersection), not by
-counting pixels.
+The bulk packing fraction of every engine (discs and lattice sites alike) is
+measured in one band, :func:`default_band`, whose docstring states the rule;
+it keeps away from the two places where a pile is not bulk, the floor layer
+and the rough top surface.  The area of each grain inside the band is computed
+exactly (circle-band or square-band intersection), not by counting pixels.
 
-Default band, for discs of radius R (cell units):
+:func:`profile_bulk` is a second, independent reading of the same bulk: the
+mean of the density profile phi(y) over the middle half of the pile, far from
+both ends.  Where the profile is flat the two agree; where they differ, the
+band value depends on how tall the pile is.
 
-* bottom ``2R``: above the first layer of discs, which touch the floor;
-* top ``h_min - 2R``, where ``h_min`` is the lowest point of the top surface.
-  The *top surface* is sampled at the centre of every grid column,
-  ``x_i = i + 1/2``: ``h(x_i)`` is the highest point of any disc over that
-  vertical line, ``max_k [y_k + sqrt(R^2 - (x_i - x_k)^2)]`` over the discs
-  with ``|x_i - x_k| < R``; ``h_min = min_i h(x_i)``.  A column that no disc
-  covers has ``h = 0``.
-
-For lattice snapshots the measurement is delegated to
-:func:`comparison.lattice_density.lattice_density`.
+For lattice snapshots the band measurement is
+:func:`comparison.lattice_density.lattice_density`, with the same band.
 """
 
 from __future__ import annotations
@@ -35,6 +30,8 @@ __all__ = [
     "default_band",
     "density_profile",
     "packing_fraction",
+    "profile_bulk",
+    "surface_heights",
     "top_surface",
 ]
 
@@ -101,34 +98,79 @@ def top_surface(snapshot: Snapshot | Geometry) -> np.ndarray:
     return heights
 
 
+def surface_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
+    """Height of the top surface over each grid column, for discs and lattice alike.
+
+    Discs: :func:`top_surface` (the highest point of any disc over the column
+    centre).  Lattice: the top edge of the highest occupied site of the column,
+    ``h_i - 1/2`` with ``h_i`` of
+    :func:`comparison.lattice_density.column_heights` (``-1/2`` for an empty
+    column), since site ``(x, y)`` is the unit square centred on it.
+    """
+    if snapshot.lattice:
+        from comparison.lattice_density import column_heights
+
+        return column_heights(snapshot).astype(np.float64) - 0.5
+    return top_surface(snapshot)
+
+
+def _floor_layer_top(snapshot: Snapshot | Geometry) -> float:
+    """Top of a grain resting on the floor: ``2R`` for discs, ``1/2`` for lattice sites."""
+    lowest_centre = 0.0 if snapshot.lattice else snapshot.radius
+    return lowest_centre + snapshot.radius
+
+
 def default_band(snapshot: Snapshot | Geometry) -> Band:
-    """From ``2R`` above the floor to ``2R`` below the lowest point of the top surface."""
+    """The bulk band of every engine (the one rule; the other measurements refer here).
+
+    With ``d = 2R`` the grain diameter (``2R`` for discs, one site for the
+    lattice, whose radius is 1/2):
+
+    * bottom: the top of the floor layer, i.e. of a grain resting on the floor
+      (``2R`` for discs, whose centres are at ``y >= R``; ``1/2`` for lattice
+      row 0, the unit squares ``-1/2 <= y < 1/2``).  The floor layer is left
+      out because its grains stay where they landed (removed and replaced at
+      the floor), looser or denser than the bulk depending on the engine;
+    * top: ``s_min - d``, one diameter below the lowest point ``s_min`` of the
+      top surface (:func:`surface_heights`), so that the band holds no
+      vacancy that is open to the surface.
+
+    For the lattice both ends are half-integers, so the band is the whole rows
+    ``1 <= y <= h_min - 2`` (``h_min`` the lowest column height).
+
+    Raises
+    ------
+    ValueError
+        If the pile is too low for the band to hold anything.
+    """
     diameter = 2.0 * snapshot.radius
-    return Band(bottom=diameter, top=float(top_surface(snapshot).min()) - diameter)
+    return Band(bottom=_floor_layer_top(snapshot),
+                top=float(surface_heights(snapshot).min()) - diameter)
 
 
 def packing_fraction(snapshot: Snapshot | Geometry, band: Band | tuple[float, float] | None = None) -> float:
-    """Fraction of the band's area covered by discs (exact circle-band intersection).
+    """Fraction of the band's area covered by grains (exact intersection with the band).
 
     Parameters
     ----------
     snapshot : Snapshot or Geometry
+        Discs, or lattice sites (unit squares centred on the sites).
     band : Band or (bottom, top), optional
-        Defaults to :func:`default_band`.
+        Defaults to :func:`default_band`, the bulk band of every engine.
 
     Returns
     -------
     float
-        ``sum_k |disc_k ∩ band| / (L * (top - bottom))``.
+        ``sum_k |grain_k ∩ band| / (L * (top - bottom))``.
     """
-    if snapshot.lattice:
-        from comparison.lattice_density import lattice_density
-
-        return lattice_density(snapshot) if band is None else lattice_density(snapshot, band=band)
     if band is None:
         band = default_band(snapshot)
     elif not isinstance(band, Band):
         band = Band(*band)
+    if snapshot.lattice:
+        from comparison.lattice_density import lattice_density
+
+        return lattice_density(snapshot, band=band)
     return band_area(snapshot.y, snapshot.radius, band) / (snapshot.width * band.height)
 
 
@@ -152,16 +194,64 @@ class DensityProfile:
         return 0.5 * (self.edges[1:] + self.edges[:-1])
 
 
-def density_profile(snapshot: Snapshot | Geometry, bin_height: float | None = None) -> DensityProfile:
-    """phi(y) from the floor to the highest disc top, in bins of ``bin_height`` (default R)."""
+def _area_below_edges(snapshot: Snapshot | Geometry, edges: np.ndarray) -> np.ndarray:
+    """Total grain area below each height of ``edges`` (discs: circles; lattice: unit squares)."""
+    y = np.asarray(snapshot.y, dtype=np.float64)
     if snapshot.lattice:
-        raise ValueError("density_profile is for disc snapshots; lattice rows are exact already")
+        return np.array([np.clip(edge - (y - 0.5), 0.0, 1.0).sum() for edge in edges])
+    return np.array([_area_below(edge - y, snapshot.radius).sum() for edge in edges])
+
+
+def density_profile(snapshot: Snapshot | Geometry, bin_height: float | None = None) -> DensityProfile:
+    """phi(y) from the floor to the highest grain top, in bins of ``bin_height``.
+
+    The default bin is one radius for discs and one row for the lattice.  The
+    bins start at the floor: ``y = 0`` for discs, ``y = -1/2`` (the bottom of
+    row 0) for the lattice.
+    """
     radius = snapshot.radius
-    bin_height = radius if bin_height is None else float(bin_height)
+    if bin_height is None:
+        bin_height = 1.0 if snapshot.lattice else radius
+    bin_height = float(bin_height)
     if not bin_height > 0:
         raise ValueError(f"bin_height must be positive, got {bin_height}")
+    floor = -0.5 if snapshot.lattice else 0.0
     top = float(snapshot.y.max() + radius)
-    edges = np.arange(0.0, top + bin_height, bin_height)
-    below = np.array([_area_below(edge - snapshot.y, radius).sum() for edge in edges])
-    phi = np.diff(below) / (snapshot.width * bin_height)
+    edges = np.arange(floor, top + bin_height, bin_height)
+    phi = np.diff(_area_below_edges(snapshot, edges)) / (snapshot.width * bin_height)
     return DensityProfile(edges=edges, phi=phi)
+
+
+#: The profile's bulk is read between these fractions of the height from the
+#: floor to the lowest surface point: the middle half, at least a quarter of the
+#: pile away from the floor and from the surface.
+PROFILE_BULK_RANGE = (0.25, 0.75)
+
+
+def profile_bulk(snapshot: Snapshot | Geometry) -> float:
+    """Bulk packing fraction read from the density profile, far from floor and surface.
+
+    The mean of :func:`density_profile` (slabs one diameter high, from the
+    floor) over the slabs lying wholly between a quarter and three quarters of
+    the way from the floor to the lowest surface point ``s_min``
+    (:data:`PROFILE_BULK_RANGE`).  Unlike :func:`default_band`, which takes
+    everything but one diameter at each end, this leaves out a quarter of the
+    pile at each end, so a density gradient near the floor or the surface does
+    not enter; the two agree when the profile is flat.
+
+    Raises
+    ------
+    ValueError
+        If no whole slab fits in the middle half (a pile under about four
+        diameters).
+    """
+    diameter = 2.0 * snapshot.radius
+    floor = -0.5 if snapshot.lattice else 0.0
+    profile = density_profile(snapshot, bin_height=diameter)
+    surface = float(surface_heights(snapshot).min())
+    low, high = (floor + fraction * (surface - floor) for fraction in PROFILE_BULK_RANGE)
+    inside = (profile.edges[:-1] >= low) & (profile.edges[1:] <= high)
+    if not inside.any():
+        raise ValueError(f"the pile is too low for a profile bulk (lowest surface point at "
+                         f"{surface:.3g}, slabs of {diameter:.3g})")
+    return float(profile.phi[inside].mean())

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from comparison.lattice_density import column_heights, lattice_density
+from comparison.packing import Band, default_band, packing_fraction, profile_bulk
 from engine_api import Snapshot
 
 
@@ -43,21 +44,49 @@ def test_below_surface_counts_every_site_under_each_column_top() -> None:
     assert lattice_density(snapshot, definition="below-surface") == pytest.approx(5 / 6)
 
 
-def test_band_leaves_out_floor_and_surface_rows() -> None:
-    # Width 5, height 20: margin ceil(0.1 * 20) = 2 rows at each end, band = rows 2..17.
-    # Holes in rows 0, 1 and 18, 19 do not count; two holes inside the band do.
-    holes = {(0, 0), (1, 1), (2, 18), (3, 18), (4, 19), (1, 5), (3, 12)}
+def test_band_leaves_out_the_floor_row_and_one_row_below_the_lowest_surface_point() -> None:
+    # Width 5, height 20; column 4 loses its top site, so h_min = 19 and the
+    # band is rows 1 .. 17 (the floor row 0 and row 18 = h_min - 1 are out).
+    # Holes in rows 0, 18 and 19 do not count; the three inside the band do.
+    holes = {(0, 0), (2, 18), (3, 18), (4, 19), (1, 1), (1, 5), (3, 12)}
     snapshot = block_with_holes(5, 20, holes)
-    # Column 4 loses its top site, so h_min = 19 and the band is rows 2 .. 16.
     assert column_heights(snapshot).min() == 19
-    assert lattice_density(snapshot) == pytest.approx((5 * 15 - 2) / (5 * 15))
+    assert default_band(snapshot) == Band(0.5, 17.5)
+    assert lattice_density(snapshot) == pytest.approx((5 * 17 - 3) / (5 * 17))
+    assert packing_fraction(snapshot) == lattice_density(snapshot)
+
+
+def test_discs_and_sites_leave_out_the_same_layers() -> None:
+    # A square stack of discs of diameter 2R and a full lattice block: both bands
+    # start at the top of the floor layer and end one diameter below the surface.
+    radius = 0.5 + 1e-9
+    xs, ys = np.meshgrid(np.arange(0.5, 4.0), radius + 2 * radius * np.arange(10))
+    discs = Snapshot(x=xs.ravel(), y=ys.ravel(), radius=radius, width=4.0,
+                     boundary="periodic", support_left=np.full(40, -3),
+                     support_right=np.full(40, -3), source="hand")
+    band = default_band(discs)
+    assert band.bottom == pytest.approx(2 * radius)           # one layer up
+    assert band.top == pytest.approx(10 * 2 * radius - 2 * radius)  # one layer down
+    sites = default_band(block_with_holes(4, 10, set()))
+    assert (sites.bottom, sites.top) == (0.5, 8.5)             # rows 1 .. 8 of 0 .. 9
+    assert band.height / (2 * radius) == pytest.approx(sites.height)
+
+
+def test_profile_bulk_reads_the_middle_half() -> None:
+    # Holes in rows 2 and 17 are inside the band but outside the middle half
+    # (rows 5 .. 14: from -0.5 + 20/4 to -0.5 + 3 * 20/4, the floor at -0.5 and the
+    # surface at 19.5); a hole in row 8 is inside both.
+    holes = {(0, 2), (1, 2), (2, 17), (3, 8)}
+    snapshot = block_with_holes(5, 20, holes)
+    assert profile_bulk(snapshot) == pytest.approx(1 - 1 / (5 * 10))
+    assert lattice_density(snapshot) == pytest.approx(1 - 4 / (5 * 18))
 
 
 def test_explicit_band_is_the_covered_area_fraction() -> None:
     holes = {(0, 0), (1, 1), (2, 18), (3, 18), (4, 19), (1, 5), (3, 12)}
     snapshot = block_with_holes(5, 20, holes)
-    # Rows 2 .. 16 as the band (1.5, 16.5): the default band of the test above.
-    assert lattice_density(snapshot, band=(1.5, 16.5)) == pytest.approx(lattice_density(snapshot))
+    # Rows 1 .. 17 as the band (0.5, 17.5): the default band of the test above.
+    assert lattice_density(snapshot, band=(0.5, 17.5)) == pytest.approx(lattice_density(snapshot))
     # Half rows count half: band (4.0, 6.0) covers half of row 4, row 5, half of row 6;
     # row 5 has one hole, so (2.5 + 4 + 2.5) / 10 of the area is covered.
     assert lattice_density(snapshot, band=(4.0, 6.0)) == pytest.approx(9 / 10)
@@ -78,8 +107,8 @@ def test_bad_input() -> None:
         lattice_density(thin)
     with pytest.raises(ValueError, match="definition"):
         lattice_density(thin, definition="bulk")
-    with pytest.raises(ValueError, match="margin"):
-        lattice_density(thin, margin=0.6)
+    with pytest.raises(ValueError, match="too low"):
+        profile_bulk(thin)
     discs = Snapshot(
         x=np.array([0.5]),
         y=np.array([0.7]),
