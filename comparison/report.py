@@ -23,7 +23,7 @@ from comparison import __version__
 from comparison.analyze import analyze_run
 from comparison.arches import arch_statistics
 from comparison.fits import fit_power_law, straight_part_fit
-from comparison.packing import packing_fraction
+from comparison.packing import packing_fraction, profile_bulk
 from comparison.plots import plot_arches, plot_collapse, plot_distribution
 from comparison.validate import (
     PAPER_EXPONENT_ERROR,
@@ -31,6 +31,7 @@ from comparison.validate import (
     first_snapshot,
     last_snapshot,
     load_series,
+    paper_scale_folders,
     today,
     verdict,
 )
@@ -92,6 +93,53 @@ def _initial_packings(plan: Plan) -> tuple[float, float, int]:
     values = [packing_fraction(DiscPile.deposit(grains=grains, width=width, rng=seed).snapshot())
               for seed in range(plan.initial_seeds)]
     return float(np.mean(values)), float(np.std(values, ddof=1) / np.sqrt(len(values))), grains
+
+
+def _initial_lattice(plan: Plan) -> tuple[float, float, list[float]]:
+    """Initial density of the lattice deposit, mean and standard error over deposits.
+
+    The deposits are those of the plan's model-A run (same L and N) at the seeds
+    ``0 .. initial_seeds - 1``, measured in the common bulk band.
+    """
+    from comparison import engines
+
+    spec = plan.main["lattice-a"]
+    values = [packing_fraction(engines.deposit(spec.engine, grains=spec.grains,
+                                               width=spec.width, rng=seed).snapshot())
+              for seed in range(plan.initial_seeds)]
+    return (float(np.mean(values)), float(np.std(values, ddof=1) / np.sqrt(len(values))),
+            values)
+
+
+def _over_seeds(plan: Plan, results: dict, role: str) -> tuple[float | None, float | None, str]:
+    """Plateau of ``role`` as the mean over its seeds, its error, and where it comes from.
+
+    The error is the larger of the propagated block errors of the runs and the
+    standard error of the mean between seeds (the rule of
+    :meth:`comparison.distributions.PooledDistributions.steady_packing`).  Runs
+    without a plateau are left out and counted.
+    """
+    specs = plan.seeds_of(role)
+    plateaus = [(spec.seed, _steady(results[spec.name])) for spec in specs]
+    found = [(seed, mean, error) for seed, (mean, error) in plateaus if mean is not None]
+    spec = specs[0]
+    where = f"L = {spec.width}, N = {spec.grains}, {spec.events} events"
+    if not found:
+        return None, None, f"{where}, seeds {_seed_list(specs)}: no plateau"
+    means = np.array([mean for _, mean, _ in found])
+    errors = np.array([error for _, _, error in found])
+    error = float(np.sqrt(np.sum(errors**2)) / means.size)
+    if means.size >= 2:
+        error = max(error, float(np.std(means, ddof=1) / np.sqrt(means.size)))
+    each = ", ".join(f"{mean:.3f}" for _, mean, _ in found)
+    where += f"; mean of seeds {', '.join(str(seed) for seed, _, _ in found)} ({each})"
+    if len(found) < len(specs):
+        where += f"; {len(specs) - len(found)} run(s) without a plateau left out"
+    return float(means.mean()), error, where
+
+
+def _seed_list(specs) -> str:
+    return ", ".join(str(spec.seed) for spec in specs)
 
 
 def _figure1(plan: Plan, path: Path) -> tuple[str, str]:
@@ -205,13 +253,13 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
 
     def size(role):
         spec = main[role]
-        return f"L = {spec.width}, N = {spec.grains}, {spec.events} events"
+        return f"L = {spec.width}, N = {spec.grains}, {spec.events} events, seed {spec.seed}"
 
     row("initial packing fraction (discs)", 0.822, 0.005, initial, initial_error,
         f"L = {plan.initial_width}, N = {initial_grains}, {plan.initial_seeds} deposits")
     row("initial packing fraction, literature (large systems)", 0.8180, 0.0002, initial,
         initial_error, f"L = {plan.initial_width}, {plan.initial_seeds} deposits")
-    row("steady packing fraction (discs)", 0.748, 0.005, *_steady(r["discs"]), size("discs"))
+    row("steady packing fraction (discs)", 0.748, 0.005, *_over_seeds(plan, results, "discs"))
     row("tau_s (discs)", 1.7, None, *_tau(r["discs"], "tau_s"), size("discs"),
         bound(r["discs"], "tau_s"))
     row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"),
@@ -240,10 +288,12 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
                 row(f"{key} (discs, {which}), straight part below the system-spanning peak",
                     paper, None, fits["straight"].alpha, fits["straight"].alpha_error,
                     f"{scale}; {window}")
-    lattice_initial = r["lattice-a"]["packing"]["initial"]
-    row("initial density (lattice)", 0.907, 0.005, lattice_initial, None, size("lattice-a"))
-    row("steady density, model A", 0.590, 0.005, *_steady(r["lattice-a"]), size("lattice-a"))
-    row("steady density, model B", 0.618, 0.005, *_steady(r["lattice-b"]), size("lattice-b"))
+    lattice_initial, lattice_initial_error, _ = _initial_lattice(plan)
+    lattice_spec = main["lattice-a"]
+    row("initial density (lattice)", 0.907, 0.005, lattice_initial, lattice_initial_error,
+        f"L = {lattice_spec.width}, N = {lattice_spec.grains}, {plan.initial_seeds} deposits")
+    row("steady density, model A", 0.590, 0.005, *_over_seeds(plan, results, "lattice-a"))
+    row("steady density, model B", 0.618, 0.005, *_over_seeds(plan, results, "lattice-b"))
     row("tau_s, model A", 1.48, None, *_tau(r["lattice-a"], "tau_s"), size("lattice-a"))
     row("tau_t, model A", 1.99, None, *_tau(r["lattice-a"], "tau_t"), size("lattice-a"))
     row("tau_s, model B", 1.34, None, *_tau(r["lattice-b"], "tau_s"), size("lattice-b"))
@@ -272,8 +322,10 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
     figure = _figure(7.0, 6.0)
     plot_arches(last_snapshot(runs / main["discs"].name), ax=figure.add_subplot())
     figures["arches-discs"] = _save(figure, out / "arches-discs-steady.png")
-    figures["packing"] = _packing_figure(runs, main, r, out / "packing-series.png")  # dashed: plateau
-    figures["profile"] = _profile_figure(runs, main, paper_scale, out / "density-profile.png")
+    figures["packing"] = _packing_figure(runs, plan, results, out / "packing-series.png")
+    figures["profile"] = _profile_figure(runs, plan, paper_scale, out / "density-profile.png")
+    band_rows = _band_and_profile_rows(runs, plan)
+    folders = paper_scale_folders([run.path for pool in paper_scale for run in pool.runs])
     paper_scale_lines: list[str] = []
     for index, pool in enumerate(paper_scale):
         from comparison.distributions import plot_pooled
@@ -298,14 +350,15 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
     lines = [
         "# Validation report: internal avalanches (Manna and Khakhar 1998)",
         "",
-        f"Produced by `{command}` with internal-avalanches {__version__} on {today()} "
+        f"Produced by `{command}` (from the report's folder) with internal-avalanches {__version__} on {today()} "
         f"({os.cpu_count()} cores, Python {platform.python_version()}), plan `{plan.label}`.",
         "Every number below is read from the runs listed under *Provenance*; each run is "
         "reproduced by the command printed beside it.",
         "",
         "Verdict: *agrees* when the measured value lies within two combined standard errors "
         "of the paper's (the paper's +- 0.005 on densities; +- 0.05 assumed on exponents, "
-        "which it quotes as 'approximately').",
+        "which it quotes as 'approximately'); *no error measured* when the value has no "
+        "error, whose difference from the paper is then given without a verdict.",
         "",
         "## Summary",
         "",
@@ -357,10 +410,16 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         f"![density profile]({figures['profile']})",
         "",
         "Area fraction in horizontal slabs one diameter high (`comparison.packing."
-        "density_profile`), of the deposit and of the last snapshot.  The bulk band of the "
-        "packing fraction runs from one diameter above the floor to one diameter below the "
-        "lowest point of the surface; where the profile is not flat, its mean depends on "
-        "how tall the pile is.",
+        "density_profile`), of the deposits and of the last snapshots of every seed of the "
+        "main disc run.  The bulk band of every engine (`comparison.packing.default_band`) "
+        "runs from the top of the floor layer to one diameter below the lowest point of the "
+        "surface; where the profile is not flat, its mean depends on how tall the pile is.  "
+        "The profile value (`comparison.packing.profile_bulk`) is the mean of the slabs in "
+        "the middle half of the pile, a quarter of its height away from floor and surface.",
+        "",
+        "| run | state | band (mean over seeds; each seed) | profile, middle half | seeds |",
+        "|---|---|---|---|---|",
+        *band_rows,
         "",
         "### Arch size distributions",
         "",
@@ -386,17 +445,23 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         "",
         "## Where the code differs from the paper",
         "",
-        *_differences(rows),
+        *_differences(rows, runs, plan, results),
         "",
         "## Provenance",
         "",
+        "The runs are not kept with the report.  Every command below is run from the "
+        "report's folder and remakes its run byte for byte (same seed); the command at the "
+        "top then remakes every table and figure from them (it makes the runs of the plan "
+        "itself when they are missing, but not the paper-scale runs, which take hours: make "
+        "those first with their commands).",
+        "",
         "| run | command | seed | events |",
         "|---|---|---|---|",
-        *[f"| {spec.name} | `{spec.command(out)}` | {spec.seed} | {spec.events} |"
+        *[f"| {spec.name} | `{spec.command()}` | {spec.seed} | {spec.events} |"
           for spec in plan.runs()],
         "",
         *[f"| paper scale{', ' + pool.label if pool.label else ''}, seed {run.seed} "
-          f"| `{run.command}` | {run.seed} | {run.events}"
+          f"| `{_relocated(run.command, folders[run.path])}` | {run.seed} | {run.events}"
           f"{'' if run.complete else ' so far (in progress; `--resume` continues it)'} |"
           for pool in paper_scale for run in pool.runs],
         "",
@@ -409,27 +474,78 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
     return out / "report.md"
 
 
-def _differences(rows) -> list[str]:
+def _relocated(command: str | None, folder: str) -> str:
+    """A recorded ``avalanches run`` command with its ``--out`` set to ``folder``."""
+    if not command:
+        return f"(no command recorded; output folder {folder})"
+    parts = command.split()
+    if "--out" in parts and parts.index("--out") + 1 < len(parts):
+        parts[parts.index("--out") + 1] = folder
+    else:
+        parts += ["--out", folder]
+    return " ".join(parts)
+
+
+#: An avalanche "spans the system" when it displaces at least this fraction of the grains.
+SPANNING = 0.1
+
+
+def _spanning(runs: Path, specs, results: dict) -> tuple[float, float, int]:
+    """Over the steady avalanches of ``specs``: the fraction that displace at least
+    :data:`SPANNING` of the grains, the median fraction of grains displaced, and how
+    many avalanches that is."""
+    fractions = []
+    for spec in specs:
+        grains = _events(runs / spec.name, results[spec.name])["grains"]
+        fractions.append(grains / spec.grains)
+    fractions = np.concatenate(fractions) if fractions else np.zeros(0)
+    if fractions.size == 0:
+        return math.nan, math.nan, 0
+    return (float(np.mean(fractions >= SPANNING)), float(np.median(fractions)),
+            int(fractions.size))
+
+
+def _differences(rows, runs: Path, plan: Plan, results: dict) -> list[str]:
+    """The differences from the paper, and what the runs say about them, from measured values."""
     lines = []
     for quantity, paper, measured, where, result in rows:
         if result.startswith("differs"):
             lines.append(f"- **{quantity}**: paper {paper}, measured {measured} ({where}); "
                          f"{result}.")
+    unmeasured = [f"{quantity} ({result})" for quantity, *_, result in rows
+                  if result.startswith("no error")]
     if not lines:
-        return ["Every quantity agrees within the verdict rule."]
-    lines += [
-        "",
-        "What moves these numbers is recorded in the *Dynamics choices* table above "
-        "(delta, update order, boundary, definition of size) and in the closing notes of the "
-        "engine issues (band of the packing fraction, floor layer, system size).  For the "
-        "disc engine the exact-geometry pseudo-dynamics propagates every displacement, "
-        "however small, to the grains resting on the grain that moved, so most avalanches "
-        "reach the surface: the size distribution is a peak at the system's scale plus "
-        "a small-avalanche part, not the single power law of the paper's Fig. 2, and the "
-        "fitted tail exponent describes that peak.  The support-gap rows of the dynamics "
-        "table show how much of this rests on exact contacts: a disc that stays supported "
-        "across a small gap stops the cascade of tiny displacements.",
-    ]
+        lines.append("Every quantity with an error agrees within the verdict rule.")
+    if unmeasured:
+        lines.append(f"- Without an error, so without a verdict: {'; '.join(unmeasured)}.")
+    lines.append("")
+    discs = plan.seeds_of("discs")
+    spanning, median, count = _spanning(runs, discs, results)
+    if count:
+        lines.append(
+            f"- Disc engine, seeds {_seed_list(discs)}: of {count} steady avalanches "
+            f"{spanning:.0%} displace at least {SPANNING:.0%} of the N = {discs[0].grains} "
+            f"grains; the median avalanche displaces {median:.1%} of them.  The size "
+            "distribution of Fig. 2 is read with that in mind: the paper's single power law "
+            "holds only if system-spanning avalanches are rare.")
+    gaps = [(value, spec) for choice, value, spec in plan.choices if choice == "support gap"]
+    if gaps:
+        parts = []
+        for value, spec in gaps:
+            spanning, _median, count = _spanning(runs, [spec], results)
+            phi, phi_error = _steady(results[spec.name])
+            parts.append(f"{value}: steady {_fmt(phi, phi_error)}, "
+                         + (f"{spanning:.0%} spanning" if count else "no steady avalanches"))
+        lines.append("- Support gap (one run each, seed 1): " + "; ".join(parts)
+                     + ".  A disc that stays supported across a gap does not pass the "
+                       "smallest displacements on to the discs it carries.")
+    steady = [(f"{choice} {value}", _steady(results[spec.name])[0])
+              for choice, value, spec in plan.choices]
+    steady = [(label, phi) for label, phi in steady if phi is not None]
+    if steady:
+        low, high = min(steady, key=lambda item: item[1]), max(steady, key=lambda item: item[1])
+        lines.append(f"- Across the dynamics choices the steady packing fraction runs from "
+                     f"{low[1]:.3f} ({low[0]}) to {high[1]:.3f} ({high[0]}).")
     return lines
 
 
@@ -448,11 +564,12 @@ def _lattice_distributions(runs: Path, main: dict, r: dict, path: Path) -> str:
     return _save(figure, path)
 
 
-def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
+def _packing_figure(runs: Path, plan: Plan, results: dict, path: Path) -> str:
     """Packing fraction (discs) and density (lattice) against avalanches per grain.
 
-    One colour per engine; the dashed line of the same colour is the plateau mean
-    from :func:`comparison.plateau.steady_state`, drawn from the plateau start on.
+    One colour per engine; every seed of the plan is drawn (the main run, seed 1,
+    darker), and the dashed line of the same colour is each run's plateau mean
+    from :func:`comparison.plateau.steady_state`, drawn from its plateau start on.
     """
     figure = _figure(9.0, 4.5)
     panels = ((("discs", "discs-walls", "reference"), "packing fraction (discs)"),
@@ -462,53 +579,108 @@ def _packing_figure(runs: Path, main: dict, r: dict, path: Path) -> str:
         ax = figure.add_subplot(1, 2, index + 1)
         for role in roles:
             colour = next(colours)
-            spec = main[role]
-            series = load_series(runs / spec.name)
-            per_grain = np.arange(1, series.size + 1) / spec.grains
-            steady = r[role]["packing"]["steady"]
-            label = f"{role} (L = {spec.width}, N = {spec.grains})"
-            if steady:
-                label += f": {steady['mean']:.3f} +- {steady['error']:.3f}"
-            ax.plot(per_grain, series, lw=0.6, color=colour, label=label)
-            if steady:
-                start = steady["start_event"] / spec.grains
-                ax.plot([start, per_grain[-1]], [steady["mean"]] * 2, ls="--", lw=1.2,
-                        color=colour)
+            specs = plan.seeds_of(role)
+            plateaus = []
+            for number, spec in enumerate(specs):
+                series = load_series(runs / spec.name)
+                per_grain = np.arange(1, series.size + 1) / spec.grains
+                steady = results[spec.name]["packing"]["steady"]
+                ax.plot(per_grain, series, lw=0.6 if number == 0 else 0.4, color=colour,
+                        alpha=1.0 if number == 0 else 0.45)
+                if steady:
+                    plateaus.append(f"{steady['mean']:.3f}")
+                    start = steady["start_event"] / spec.grains
+                    ax.plot([start, per_grain[-1]], [steady["mean"]] * 2, ls="--",
+                            lw=1.2 if number == 0 else 0.8, color=colour)
+            spec = specs[0]
+            label = (f"{role} (L = {spec.width}, N = {spec.grains}), "
+                     f"seed{'s' if len(specs) > 1 else ''} {_seed_list(specs)}")
+            if plateaus:
+                label += f": {', '.join(plateaus)}"
+            ax.plot([], [], color=colour, label=label)
         ax.set_xlabel("avalanches per grain")
         ax.set_ylabel(ylabel)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=6)
     return _save(figure, path)
 
 
-def _profile_figure(runs: Path, main: dict, paper_scale, path: Path) -> str:
-    """phi(y) of the main disc run's deposit and last snapshot (and of paper-scale runs)."""
+def _profile_figure(runs: Path, plan: Plan, paper_scale, path: Path) -> str:
+    """phi(y) of the main disc runs' deposits and last snapshots, every seed (and paper scale).
+
+    Thin lines: one seed each; thick: their mean slab by slab (over the heights
+    that every seed reaches).
+    """
     from comparison.packing import density_profile
 
     figure = _figure(6.5, 4.5)
     ax = figure.add_subplot()
-    spec = main["discs"]
-    curves = [(f"deposit, L = {spec.width}, N = {spec.grains}",
-               first_snapshot(runs / spec.name)),
-              (f"last snapshot, L = {spec.width}, N = {spec.grains}",
-               last_snapshot(runs / spec.name))]
+    specs = plan.seeds_of("discs")
+    spec = specs[0]
+    seeds = f"seed{'s' if len(specs) > 1 else ''} {_seed_list(specs)}"
+    for (label, read), colour in zip(
+            ((f"deposits, L = {spec.width}, N = {spec.grains}, {seeds}", first_snapshot),
+             (f"last snapshots, L = {spec.width}, N = {spec.grains}, {seeds}", last_snapshot)),
+            ("tab:blue", "tab:orange"), strict=True):
+        profiles = []
+        for one in specs:
+            snapshot = read(runs / one.name)
+            diameter = 2.0 * snapshot.radius
+            profile = density_profile(snapshot, bin_height=diameter)
+            profiles.append((profile.centres / diameter, profile.phi))
+            ax.plot(*profiles[-1], "-", lw=0.5, alpha=0.5, color=colour)
+        shortest = min(phi.size for _, phi in profiles)
+        mean = np.mean([phi[:shortest] for _, phi in profiles], axis=0)
+        ax.plot(profiles[0][0][:shortest], mean, "-", lw=1.6, color=colour,
+                label=f"{label} (thick: mean)")
     for pool in paper_scale:
         for run in pool.runs:
             snapshot = last_snapshot(Path(run.path))
             options = f", {pool.label}" if pool.label else ""
-            curves.append((f"paper scale{options}, seed {run.seed}, L = {pool.width}, "
-                           f"N = {pool.grains}", snapshot))
-    for label, snapshot in curves:
-        diameter = 2.0 * snapshot.radius
-        profile = density_profile(snapshot, bin_height=diameter)
-        centres = 0.5 * (profile.edges[1:] + profile.edges[:-1]) / diameter
-        ax.plot(centres, profile.phi, "-", lw=1.0, label=label)
+            diameter = 2.0 * snapshot.radius
+            profile = density_profile(snapshot, bin_height=diameter)
+            ax.plot(profile.centres / diameter, profile.phi, "-", lw=1.0,
+                    label=f"paper scale{options}, seed {run.seed}, L = {pool.width}, "
+                          f"N = {pool.grains}")
     ax.axhline(0.748, color="k", ls=":", lw=1.0, label="paper, steady 0.748")
     ax.axhline(0.822, color="grey", ls=":", lw=1.0, label="paper, deposit 0.822")
     ax.set_ylim(0.5, 0.95)
     ax.set_xlabel("height above the floor (diameters)")
     ax.set_ylabel("packing fraction in a slab")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=6)
     return _save(figure, path)
+
+
+def _band_and_profile_rows(runs: Path, plan: Plan) -> list[str]:
+    """Table rows: bulk packing in the common band beside the profile's middle half.
+
+    For each role with seeds, of the deposits (first snapshots) and of the last
+    snapshots: mean +- standard error over the seeds, and the seed values.
+    """
+    rows = []
+    for role in ("discs", "lattice-a", "lattice-b"):
+        specs = plan.seeds_of(role)
+        for state, read in (("deposit", first_snapshot), ("last snapshot", last_snapshot)):
+            band, profile = [], []
+            for spec in specs:
+                snapshot = read(runs / spec.name)
+                try:
+                    band.append(packing_fraction(snapshot))
+                    profile.append(profile_bulk(snapshot))
+                except ValueError:
+                    continue  # a pile too low for a bulk band: left out of both
+            cells = [_seed_mean(values) for values in (band, profile)]
+            rows.append(f"| {role} | {state} | {cells[0]} | {cells[1]} | "
+                        f"{_seed_list(specs)} |")
+    return rows
+
+
+def _seed_mean(values: list[float]) -> str:
+    if not values:
+        return "n/a"
+    if len(values) == 1:
+        return f"{values[0]:.3f} (one seed)"
+    error = float(np.std(values, ddof=1) / np.sqrt(len(values)))
+    return f"{_fmt(float(np.mean(values)), error)} ({', '.join(f'{v:.3f}' for v in values)})"
 
 
 def _arch_size_figure(runs: Path, main: dict, path: Path) -> str:

@@ -10,7 +10,12 @@ Verdict rule: a measured value *agrees* with the paper when it lies within two
 combined standard errors, ``|m - p| <= 2 sqrt(sigma_m^2 + sigma_p^2)``.  The
 paper quotes its packing fractions with +- 0.005 and its exponents as
 "approximately"; for the exponents sigma_p = 0.05 (half a unit of the last
-digit printed) is assumed.
+digit printed) is assumed.  A value measured without an error gets no verdict
+of agreement ("no error measured"): its error is unknown, not zero.
+
+Paths: every command the report prints is relative to the report's folder
+(runs in ``runs/NAME``, the paper-scale runs in ``paper-scale/NAME``), so that
+the report names no folder of the machine where it was made.
 """
 
 from __future__ import annotations
@@ -49,13 +54,14 @@ class RunSpec:
     options: dict[str, Any] = field(default_factory=dict)
     snapshot_every: int | None = None
 
-    def command(self, root: Path) -> str:
+    def command(self, root: Path | str = ".") -> str:
+        """The ``avalanches run`` command of this run, its output under ``root/runs``."""
         parts = [f"avalanches run --engine {self.engine} --width {self.width}",
                  f"--grains {self.grains} --events {self.events} --seed {self.seed}"]
         parts += [f"--{k.replace('_', '-')} {v}" for k, v in sorted(self.options.items())]
         if self.snapshot_every:
             parts.append(f"--snapshot-every {self.snapshot_every}")
-        parts.append(f"--out {root / 'runs' / self.name}")
+        parts.append(f"--out {Path(root) / 'runs' / self.name}")
         return " ".join(parts)
 
 
@@ -67,13 +73,21 @@ class Plan:
     main: dict[str, RunSpec]              # role -> run (discs, walls, lattice A/B, reference)
     choices: list[tuple[str, str, RunSpec]]  # (choice, value, run) for the dynamics table
     scaling: list[RunSpec]                # one engine at several widths
+    #: role -> the same run at other seeds (the main run first), for the roles whose
+    #: steady state the report gives as a mean over seeds
+    replicas: dict[str, list[RunSpec]] = field(default_factory=dict)
     initial_width: int = 80
     initial_seeds: int = 10
     figure1: tuple[int, int, int] = (30, 340, 200)  # width, grains, avalanches before the picture
 
+    def seeds_of(self, role: str) -> list[RunSpec]:
+        """The runs of ``role`` at every seed of the plan (only the main run if none)."""
+        return self.replicas.get(role, [self.main[role]])
+
     def runs(self) -> list[RunSpec]:
         unique: dict[str, RunSpec] = {}
-        for spec in [*self.main.values(), *(c[2] for c in self.choices), *self.scaling]:
+        seeds = [spec for group in self.replicas.values() for spec in group]
+        for spec in [*self.main.values(), *seeds, *(c[2] for c in self.choices), *self.scaling]:
             unique[spec.name] = spec
         return list(unique.values())
 
@@ -95,7 +109,7 @@ def _reference(name, size, friction=None) -> RunSpec:
 
 def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
           reference: tuple[int, int, int], scaling_widths: tuple[int, ...],
-          scaling_events: int) -> Plan:
+          scaling_events: int, seeds: tuple[int, ...] = (1, 2)) -> Plan:
     width, grains, events = disc
     base = _disc("discs", width, grains, events)
     walls = _disc("discs-walls", width, grains, events, boundary="walls")
@@ -126,16 +140,25 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
         ("reference friction", "1.0", _reference("reference-mu-1.0", reference, 1.0)),
     ]
     scaling = [_lattice(f"lattice-a-L{w}", "a", w, scaling_events) for w in scaling_widths]
-    return Plan(label, main, choices, scaling)
+    # The main run is seed 1; the others of each role are the same run at other seeds.
+    replicas = {
+        "discs": [base, *(_disc(f"discs-seed-{s}", width, grains, events, seed=s)
+                          for s in seeds if s != 1)],
+        "lattice-a": [main["lattice-a"], *(_lattice(f"lattice-a-seed-{s}", "a", *lattice, seed=s)
+                                           for s in seeds if s != 1)],
+        "lattice-b": [main["lattice-b"], *(_lattice(f"lattice-b-seed-{s}", "b", *lattice, seed=s)
+                                           for s in seeds if s != 1)],
+    }
+    return Plan(label, main, choices, scaling, replicas)
 
 
 #: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
 #: checked-in report comes from (see its header for the exact command).
 PLANS: dict[str, Callable[[], Plan]] = {
     "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
-                           3000),
+                           3000, seeds=(1, 2, 3)),
     "full": lambda: _plan("full", (40, 1070, 4000), (64, 20000), (12, 80, 150),
-                          (24, 32, 48, 64), 10000),
+                          (24, 32, 48, 64), 10000, seeds=(1, 2, 3, 4, 5)),
 }
 
 
@@ -220,16 +243,37 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
     _say("measuring and drawing the report")
     from comparison.report import write_report
 
-    write_report(out, plan, command=_validate_command(out, plan.label, paper_scale),
+    write_report(out, plan, command=_validate_command(plan.label, paper_scale),
                  paper_scale=pooled)
     _say(f"report: {out / 'report.md'}")
     return out / "report.md"
 
 
-def _validate_command(out: Path, label: str, paper_scale: list[str] | None = None) -> str:
-    command = f"avalanches validate{' --quick' if label == 'quick' else ''} --out {out}"
+def paper_scale_folders(paper_scale: list[str] | None) -> dict[str, str]:
+    """Each paper-scale run folder -> where the report's commands put it, ``paper-scale/NAME``.
+
+    ``NAME`` is the folder's own name, so that the report does not depend on where
+    the runs were kept on the machine that made it.  Folders that share a name are
+    numbered ``NAME-1``, ``NAME-2``, ... in the order of their full paths, the same
+    whatever order they are given in.
+    """
+    paths = [str(path) for path in paper_scale or []]
+    by_name: dict[str, list[str]] = {}
+    for path in sorted(set(paths)):
+        by_name.setdefault(Path(path).name or "run", []).append(path)
+    folders = {}
+    for name, group in by_name.items():
+        for index, path in enumerate(group, 1):
+            folders[path] = f"paper-scale/{name}" if len(group) == 1 else \
+                f"paper-scale/{name}-{index}"
+    return {path: folders[path] for path in paths}
+
+
+def _validate_command(label: str, paper_scale: list[str] | None = None) -> str:
+    """The command that remakes the report from the report's own folder."""
+    command = f"avalanches validate{' --quick' if label == 'quick' else ''} --out ."
     if paper_scale:
-        command += " --paper-scale " + " ".join(str(p) for p in paper_scale)
+        command += " --paper-scale " + " ".join(paper_scale_folders(paper_scale).values())
     return command
 
 
@@ -239,12 +283,17 @@ def _say(message: str) -> None:
 
 def verdict(measured: float | None, error: float | None, paper: float,
             paper_error: float) -> str:
-    """``agrees`` within two combined standard errors, else by how much it differs."""
+    """``agrees`` within two combined standard errors, else by how much it differs.
+
+    Without an error of the measurement there is no verdict, only the difference:
+    ``no error measured (difference +0.003)``.
+    """
     if measured is None or not math.isfinite(measured):
         return "not measured"
-    error = error if error is not None and math.isfinite(error) else 0.0
-    combined = math.hypot(error, paper_error)
     difference = measured - paper
+    if error is None or not math.isfinite(error):
+        return f"no error measured (difference {difference:+.3g})"
+    combined = math.hypot(error, paper_error)
     if abs(difference) <= 2 * combined:
         return "agrees"
     sigmas = abs(difference) / combined if combined > 0 else math.inf

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
 import re
 
+import numpy as np
 import pytest
 
 from comparison.analyze import analyze_run
 from comparison.cli import main
-from comparison.validate import _plan, validate
+from comparison.validate import _plan, validate, verdict
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",
@@ -28,6 +30,41 @@ def _shows(cell: str, value: float) -> bool:
     """Whether a table cell "0.7470 +- 0.0001" shows ``value`` to the digits it prints."""
     shown = cell.split(" +- ", maxsplit=1)[0].split(" ", maxsplit=1)[0]
     return shown == f"{value:.{len(shown.split('.')[1])}f}"
+
+
+def _verdict_by_hand(paper: str, measured: str) -> str:
+    """The verdict rule applied to the printed cells, written out independently.
+
+    Only the kind of verdict is returned ("agrees", "differs +", "differs -",
+    "no error measured", "not measured"): the cells are rounded, the report's
+    numbers are not.
+    """
+    if measured.startswith("n/a"):
+        return "not measured"
+    value, _, error = measured.split(" (", maxsplit=1)[0].partition(" +- ")
+    reference, _, reference_error = paper.partition(" +- ")
+    difference = float(value) - float(reference)
+    if not error:
+        return "no error measured"
+    combined = math.hypot(float(error), float(reference_error or 0.05))
+    if abs(difference) <= 2 * combined:
+        return "agrees"
+    return f"differs {'+' if difference > 0 else '-'}"
+
+
+def _kind(verdict_cell: str) -> str:
+    """The kind of a printed verdict, as :func:`_verdict_by_hand` gives it."""
+    if verdict_cell.startswith("differs by "):
+        return f"differs {verdict_cell[len('differs by ')]}"
+    return verdict_cell.split(" (", maxsplit=1)[0]
+
+
+def test_a_value_without_an_error_gets_no_verdict_of_agreement():
+    assert verdict(0.907, None, 0.907, 0.005) == "no error measured (difference +0)"
+    assert verdict(0.95, float("nan"), 0.907, 0.005).startswith("no error measured")
+    assert verdict(0.907, 0.001, 0.907, 0.005) == "agrees"
+    assert verdict(0.95, 0.001, 0.907, 0.005).startswith("differs by +0.043")
+    assert verdict(None, None, 0.907, 0.005) == "not measured"
 
 
 @pytest.fixture(scope="module")
@@ -56,9 +93,16 @@ def test_summary_table_is_complete_and_its_numbers_come_from_the_runs(tiny_repor
             for line in text.splitlines() if line.startswith("| ") and "|" in line[2:]}
     for quantity in QUANTITIES:
         assert quantity in rows, quantity
-        assert rows[quantity][4], f"no verdict for {quantity}"
-    steady = analyze_run(out / "runs" / plan.main["discs"].name)["packing"]["steady"]
-    assert _shows(rows["steady packing fraction (discs)"][2], steady["mean"])
+        _, paper, measured, _, given = rows[quantity]
+        assert _kind(given) == _verdict_by_hand(paper, measured), quantity
+    # The steady row is the mean over the plan's seeds, each seed's plateau listed.
+    specs = plan.seeds_of("discs")
+    assert [spec.seed for spec in specs] == [1, 2]
+    plateaus = [analyze_run(out / "runs" / spec.name)["packing"]["steady"]["mean"]
+                for spec in specs]
+    steady_row = rows["steady packing fraction (discs)"]
+    assert _shows(steady_row[2], float(np.mean(plateaus)))
+    assert f"mean of seeds 1, 2 ({plateaus[0]:.3f}, {plateaus[1]:.3f})" in steady_row[3]
     lattice = analyze_run(out / "runs" / plan.main["lattice-b"].name)
     assert rows["tau_s, model B"][2].startswith(f"{lattice['tau_s']['alpha']:.3f}")
 
@@ -83,7 +127,11 @@ def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_r
                     out=tmp_path / "big-delta", progress=False))
     validate(out, plan=plan, progress=False, paper_scale=[paths[0], other, paths[1]])
     text = (out / "report.md").read_text()
-    assert "--paper-scale " + " ".join([paths[0], other, paths[1]]) in text
+    # Named by their folders' names under paper-scale/, not by this machine's paths.
+    assert ("--out . --paper-scale paper-scale/big-5 paper-scale/big-delta "
+            "paper-scale/big-6") in text
+    assert str(tmp_path) not in text and str(out) not in text
+    assert "--seed 5 --out paper-scale/big-5`" in text
     assert (out / "fig2-paper-scale.png").stat().st_size > 5_000
     assert (out / "fig2-paper-scale-2.png").stat().st_size > 5_000
     (alone,) = [line for line in text.splitlines()
