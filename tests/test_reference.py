@@ -136,7 +136,14 @@ def test_floor_discs_never_move_and_grains_are_conserved(small_pile: RigidPile) 
         assert np.array_equal(after.y[kept], before.y[kept])
         assert event.size == event.grains == event.moved.size
         assert not np.any(np.isin(event.moved, np.flatnonzero(kept)))
-        assert event.lifetime >= 0
+        # The lifetime is the relaxation's time to rest: it reached rest before the
+        # max_settle_time cap, and an avalanche that displaced discs took time.
+        relaxation = pile.last_relaxation["avalanche"]
+        assert relaxation.at_rest
+        assert event.lifetime == relaxation.lifetime
+        assert event.lifetime < pile.params.max_settle_time / pile.params.time_step
+        if event.size > 0:
+            assert event.lifetime > 0
         _assert_valid_packing(pile)
 
 

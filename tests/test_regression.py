@@ -3,7 +3,14 @@
 The paper's central observation (Manna and Khakhar 1998): repeated undermining
 lowers the bulk packing fraction of a ballistic deposit from 0.82 to a steady
 value.  This runs a small bin (L = 30, N = 600, a pile about 25 cells high) for
-2.5 avalanches per grain, enough to reach the plateau, and checks both ends.
+2.5 avalanches per grain, enough to reach the plateau, finds the plateau with
+the detector the analysis uses (:func:`comparison.plateau.steady_state`), and
+checks both ends.
+
+The plateau check is a *change detector*: its expected value is this engine's
+own plateau, measured over seeds, not the paper's number.  It catches a change
+of the dynamics that moves the steady state by more than the seed-to-seed
+scatter allows, not a disagreement with the paper (the report measures that).
 """
 
 from __future__ import annotations
@@ -11,25 +18,28 @@ from __future__ import annotations
 import numpy as np
 
 from comparison.packing import packing_fraction
+from comparison.plateau import steady_state
 from pseudo.discs import DiscPile
 
 WIDTH, GRAINS, EVENTS = 30, 600, 1500
 
 #: Initial packing fraction of ballistic deposits with restructuring: the paper's
-#: 0.822 at L = 80.  At L = 30 one deposit scatters by about 0.006 around it; 0.015
-#: is 2.5 standard deviations.
+#: 0.822 at L = 80.  At L = 30, seeds 1-10 and 2024 give a mean of 0.826 and a
+#: standard deviation of 0.010 (three partly crystalline deposits at 0.840-0.843);
+#: 0.015 holds every non-crystalline deposit of those seeds (0.816-0.828).
 INITIAL, INITIAL_TOLERANCE = 0.822, 0.015
 
 #: Plateau of this engine at its defaults (delta = 0.1, random sequential order),
-#: measured at L = 30 and L = 40 over several seeds (the closing note of the
-#: avalanche issue gives the runs): 0.77.  The paper reports 0.748; the report
-#: discusses the difference.  The plateau mean of one run of 750 events scatters
-#: by about 0.004 between seeds; 0.015 leaves room for that and for the slow drift
-#: with system size, while still catching any change of the dynamics that moves
-#: the steady state by more than a fifth of the fall from 0.82.
-PLATEAU, PLATEAU_TOLERANCE = 0.77, 0.015
+#: measured with this test's own procedure (L = 30, N = 600, 1500 events,
+#: ``steady_state``) at seeds 1-10 and 2024: mean 0.768, standard deviation 0.0020
+#: between seeds (seed 2024, the one run here: 0.7644).  The tolerance is three of
+#: those standard deviations.  Measured at seed 2024, it catches the sweep update
+#: order (plateau 0.748) and a support gap of 0.01 (0.759); it does not catch a
+#: delta of 0.05 (0.773) or 0.2 (0.763): the plateau depends only weakly on delta.
+PLATEAU, PLATEAU_TOLERANCE = 0.768, 0.006
 
-#: The plateau is flat: its two halves agree to well within the fall itself.
+#: The plateau is flat: the means of its two halves differ by at most 0.007 in
+#: the same eleven runs (standard deviation 0.004); 0.01 is 2.5 of those.
 FLATNESS = 0.01
 
 
@@ -41,9 +51,10 @@ def test_packing_fraction_falls_from_082_to_the_plateau():
         series.append(packing_fraction(pile.snapshot()))
     series = np.array(series)
     assert abs(series[0] - INITIAL) < INITIAL_TOLERANCE
-    plateau = series[EVENTS // 2 :]
-    assert abs(plateau.mean() - PLATEAU) < PLATEAU_TOLERANCE
-    first_half, second_half = np.array_split(plateau, 2)
+    steady = steady_state(series, GRAINS)
+    assert steady.reached
+    assert abs(steady.mean - PLATEAU) < PLATEAU_TOLERANCE
+    first_half, second_half = np.array_split(series[steady.start_event:], 2)
     assert abs(first_half.mean() - second_half.mean()) < FLATNESS
     # It is a fall, not noise: the plateau lies well below every initial deposit.
-    assert series[0] - plateau.mean() > 0.03
+    assert series[0] - steady.mean > 0.03
