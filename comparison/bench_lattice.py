@@ -127,4 +127,15 @@ def benchmarks(quick: bool = False) -> list[dict]:
     for model in ("A", "B"):
         results.extend(_avalanche_loop(model, width, grains, events, seed=2026))
     results.append(_free_fall(*fall))
+    _check(results)
     return results
+
+
+def _check(results: list[dict]) -> None:
+    """A benchmark that measured nothing is a bug: unique names, finite positive rates."""
+    names = [result["name"] for result in results]
+    if len(set(names)) != len(names):
+        raise RuntimeError(f"lattice benchmarks share names: {names}")
+    for result in results:
+        if not (np.isfinite(result["value"]) and result["value"] > 0 and result["seconds"] > 0):
+            raise RuntimeError(f"lattice benchmark {result['name']!r} measured nothing: {result}")
