@@ -8,6 +8,13 @@ import pytest
 from comparison.plateau import block_standard_errors, mser_truncation, steady_state
 from comparison.plots import plot_packing_series
 
+#: Plateau start of the exponential relaxation (measured range 1955-2450, see the test).
+START_WINDOW = (1750, 2750)
+#: Largest deviation of a block error from the naive one, in its own standard deviations.
+WHITE_NOISE_DEVIATIONS = 4.5
+#: Latest plateau start accepted for white noise (99th percentile of 200 seeds: 45).
+FLAT_START_LIMIT = 60
+
 
 def ar1(n, phi, sigma, rng):
     """AR(1) noise x_t = phi x_{t-1} + e_t, stationary start; Var(mean) known exactly."""
@@ -37,10 +44,16 @@ def test_exponential_relaxation_reaches_the_plateau_after_the_decay():
     t = np.arange(20000)
     series = 0.748 + 0.074 * np.exp(-t / 500.0) + rng.normal(0, 2e-3, len(t))
     state = steady_state(series, grains=1000, initial=0.822)
-    # The bias exp(-t/500) * 0.074 falls below the noise of the mean after a few decay times.
-    assert 1000 <= state.start_event <= 5000
+    # The bias 0.074 exp(-t/500) falls below the noise of the mean after about four
+    # decay times.  Over seeds 0-199 of this series MSER-5 starts the plateau at
+    # 1955 to 2450 events: the window below is that range with 200 to 300 events
+    # (half a decay time) to spare.  A start counted in batches instead of events
+    # (about 430) or one at the search bound (10000) falls outside.
+    assert START_WINDOW[0] <= state.start_event <= START_WINDOW[1]
     assert state.initial == 0.822
-    assert abs(state.mean - 0.748) < 3 * state.error + 1e-4
+    # Over the same seeds (mean - 0.748) / error lies in -0.83 .. 2.58 (the remaining
+    # bias is about one error): three errors hold it; no absolute slack.
+    assert abs(state.mean - 0.748) < 3 * state.error
 
 
 def test_drifting_series_is_flagged_as_not_reached():
@@ -72,12 +85,20 @@ def test_white_noise_has_block_errors_equal_to_the_naive_one():
     assert lengths.tolist() == [1, 2, 4, 8, 16, 32, 64, 128, 256]
     naive = data.std(ddof=1) / np.sqrt(len(data))
     assert errors[0] == pytest.approx(naive)
-    assert np.all(np.abs(errors / naive - 1) < 0.6)
+    # A standard deviation from b blocks scatters by 1 / sqrt(2 (b - 1)) of itself.
+    # Over seeds 0-199 the largest deviation, over all nine lengths, is 4.0 of
+    # those (median 1.4).  Dividing by the events instead of the blocks (off by
+    # sqrt(length)) breaks it from length 2 on.
+    blocks = len(data) // lengths
+    assert np.all(np.abs(errors / naive - 1) < WHITE_NOISE_DEVIATIONS / np.sqrt(2 * (blocks - 1)))
 
 
 def test_mser_on_a_flat_series_keeps_everything():
     start, interior = mser_truncation(np.random.default_rng(5).normal(size=2000))
-    assert start < 200
+    # White noise has no transient: over seeds 0-199, 99 % of the starts are at or
+    # before event 45 (the largest 215); a rule that cut the tenth of the series
+    # (200 events) or more without cause fails here.
+    assert start <= FLAT_START_LIMIT
     assert interior
 
 

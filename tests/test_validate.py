@@ -172,5 +172,10 @@ def test_straight_part_cutoff_finds_the_trough_before_a_bump_and_nothing_without
     power = power[power < 300]
     bump = rng.integers(3_000, 6_000, 6_000)
     cutoff = straight_part_cutoff(np.concatenate([power, bump]))
-    assert cutoff is not None and 100 <= cutoff <= 3_000
+    # The window must hold none of the bump and nearly all of the power law.  On
+    # this sample a cutoff at 100 keeps 98.6 % of the power law, at 150 99.2 %, at
+    # 252 (a log-bin edge below its end at 297) 99.8 %: 99 % allows a cutoff at a
+    # bin edge near the end but not one that drops the top third of its decade.
+    assert cutoff is not None and cutoff < bump.min()
+    assert np.mean(power <= cutoff) >= 0.99
     assert straight_part_cutoff(np.floor(rng.pareto(0.8, 20_000) + 1).astype(np.int64)) is None
