@@ -190,13 +190,15 @@ def test_jammed_discs_are_rare_in_a_deposit():
     """Discs whose one allowed roll is blocked by a contact above their centre.
 
     They are at rest (the pseudo-dynamics cannot move them) but have a support on
-    one side only.  In ballistic deposits they need a three-disc coincidence; a
-    deposit of 2000 discs has well under 5% of them.
+    one side only.  In ballistic deposits they need a three-disc coincidence:
+    deposits of 2000 discs at L = 50, seeds 0-11, hold 1.0 % +- 0.5 % of them
+    (0.15 % to 1.8 %); 3 % is the mean plus four deviations.  A deposition that
+    stopped discs at their first contact would leave most of them one-sided.
     """
     pile = DiscPile.deposit(grains=2000, width=50, rng=11)
     left, right = pile.supports()
     one_sided = (left == SUPPORT_NONE) | (right == SUPPORT_NONE)
-    assert np.mean(one_sided) < 0.05
+    assert np.mean(one_sided) < 0.03
 
 
 def test_cycling_guard_raises_instead_of_looping():

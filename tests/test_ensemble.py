@@ -19,6 +19,11 @@ EVENTS = 4000
 TRANSIENT = 500
 #: Plateau of seed 0 and seed 1: their mean is 0.750, standard error 0.002.
 PLATEAUS = (0.748, 0.752)
+#: Plateau start, avalanches per grain, of the mean over two seeds: MSER-5 starts at
+#: the ramp's last batch (event 495) for most seeds, and over 200 pairs of seeds of
+#: these series the two-seed mean lies in 4.95 to 5.53.  A start before the last
+#: tenth of the ramp (4.5), or counted in batches of 5 (1.0), falls outside.
+START_WINDOW = (4.9, 5.6)
 #: Noise on the plateau; the per-seed means differ from PLATEAUS by ~ 1e-3 / sqrt(3500).
 PLATEAU_NOISE = 1e-3
 TAU_T = 2.0
@@ -98,7 +103,7 @@ def test_plateau_is_the_mean_over_seeds_with_its_standard_error(result):
         for value, plateau in zip(steady.values, PLATEAUS, strict=True):
             assert value == pytest.approx(plateau, abs=1e-4)
         # The decay lasts TRANSIENT events; MSER-5 starts the plateau near its end.
-        assert size.plateau_start.mean == pytest.approx(TRANSIENT / GRAINS, abs=1.0)
+        assert START_WINDOW[0] <= size.plateau_start.mean <= START_WINDOW[1]
         assert size.plateau_reached == 2
         expected_initial = packing_fraction(_square_snapshot(size.width))
         assert size.packing_initial.mean == pytest.approx(expected_initial, rel=1e-12)

@@ -64,12 +64,18 @@ def test_restructuring_deposition_fills_solid_columns() -> None:
         assert occupation[: heights[column], column].all()
 
 
+#: Below-surface density of a model-A deposit, L = 30, N = 1200 (measured, see the test).
+MODEL_DEPOSIT_DENSITY, MODEL_DEPOSIT_TOLERANCE = 0.910, 0.04
+
+
 def test_model_deposition_leaves_holes() -> None:
     pile = LatticePile.deposit(grains=1200, width=30, rng=5, model="A")
     occupation = pile.occupation()
     top = occupation.shape[0] - np.argmax(occupation[::-1], axis=0)
     below = sum(int(occupation[: top[c], c].size) for c in range(30))
-    assert 0.8 < 1200 / below < 0.97
+    # Seeds 0-39 at this L and N: 0.910 +- 0.009 (one deviation), 0.893 to 0.929;
+    # 0.04 is four deviations.  The restructuring deposition (no holes) gives 1.0.
+    assert abs(1200 / below - MODEL_DEPOSIT_DENSITY) < MODEL_DEPOSIT_TOLERANCE
 
 
 def check_supports(pile: LatticePile, snapshot: Snapshot) -> None:

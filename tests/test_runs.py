@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -155,11 +156,16 @@ def test_bad_deposit_input_is_one_line_exit_2_and_writes_nothing(tmp_cwd, capsys
 @pytest.mark.usefixtures("tmp_cwd")
 def test_deposit_writes_a_snapshot_with_its_seed(capsys):
     from comparison.io import read_npz, read_snapshot
+    from comparison.packing import packing_fraction
 
     assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
                  "--seed", "3", "--out", "d.npz"]) == 0
-    assert "packing fraction 0.8" in capsys.readouterr().out
+    printed = re.search(r"packing fraction (\d\.\d{4})", capsys.readouterr().out)
     snapshot = read_snapshot("d.npz")
+    # The printed value is the saved snapshot's, and a deposit's: seeds 0-19 at this
+    # L and N give 0.824 +- 0.014 (one deviation); 0.042 is three deviations.
+    assert printed is not None and printed.group(1) == f"{packing_fraction(snapshot):.4f}"
+    assert abs(float(printed.group(1)) - 0.824) < 0.042
     assert snapshot.n == 400 and snapshot.source == "pseudo" and not snapshot.lattice
     assert str(read_npz("d.npz")["seed"]) == "3"
     assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "400",
