@@ -260,6 +260,7 @@ def test_bad_checkpoint_raises_value_error(small_pile: RigidPile) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.ci_slow
 def test_poured_pile_overlaps_below_one_percent_of_a_diameter() -> None:
     # 150 discs about 13 layers deep: the deepest contacts carry the most
     # load and overlap the most; the aim is below 1% of a diameter.
@@ -270,6 +271,7 @@ def test_poured_pile_overlaps_below_one_percent_of_a_diameter() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.ci_slow
 def test_undermining_a_poured_pile_keeps_it_valid() -> None:
     pile = RigidPile.deposit(grains=80, width=10.0, rng=41, pour="rain")
     sizes = []

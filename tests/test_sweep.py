@@ -155,6 +155,7 @@ def test_a_killed_worker_changes_nothing(tmp_path, serial_reference):
 
 # Two cluster start-ups and a Python start-up: 15-30 s on 2 shared cores.
 @pytest.mark.slow
+@pytest.mark.ci_slow
 def test_a_killed_sweep_resumes_to_identical_runs(tmp_path, serial_reference):
     out = tmp_path / "sweep"
     script = (
