@@ -51,6 +51,12 @@ key                       type       meaning
                                      :func:`comparison.packing.packing_fraction`)
                                      or ``"first_event"`` (first row, when the
                                      snapshot has no bulk band)
+``packing.profile``       obj        ``{"initial", "last"}``: the bulk of the
+                                     first and last snapshots read from the
+                                     density profile
+                                     (:func:`comparison.packing.profile_bulk`),
+                                     beside the band value; null where there is
+                                     no snapshot or the pile is too low
 ``packing.note``          str|null   why there is no plateau, if there is none
 ``packing.steady``        obj|null   :class:`~comparison.plateau.SteadyState`
                                      fields (``initial, start_event,
@@ -140,6 +146,18 @@ def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[f
     return float(series[0]), "first_event"
 
 
+def _profile_bulk(snapshot_path: Path | None) -> float | None:
+    """The profile reading of the bulk (:func:`comparison.packing.profile_bulk`), or None."""
+    if snapshot_path is None:
+        return None
+    from comparison.packing import profile_bulk
+
+    try:
+        return float(profile_bulk(read_snapshot(snapshot_path)))
+    except ValueError:
+        return None  # a pile too low for the middle half to hold a slab
+
+
 def _fit(values: np.ndarray, *, bootstrap: int, rng: np.random.Generator) -> dict[str, Any]:
     values = np.asarray(values, dtype=np.int64)
     zeros = int(np.sum(values <= 0))
@@ -213,6 +231,8 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
         "events": len(events),
         "complete": complete,
         "packing": {"initial": initial, "initial_from": initial_from, "steady": steady,
+                    "profile": {"initial": _profile_bulk(snapshots[0] if snapshots else None),
+                                "last": _profile_bulk(snapshots[-1] if snapshots else None)},
                     "note": note},
         "fit_events": len(kept),
         "tau_s": _fit(kept["size"].to_numpy(), bootstrap=bootstrap, rng=generator),
@@ -377,6 +397,9 @@ def format_text(result: dict[str, Any]) -> str:
         )
         packing = run["packing"]
         lines.append(f"  packing fraction: initial {_number(packing['initial'])} ({packing['initial_from']})")
+        profile = packing["profile"]
+        lines.append(f"  from the density profile (middle half of the pile): first snapshot "
+                     f"{_number(profile['initial'])}, last snapshot {_number(profile['last'])}")
         steady = packing["steady"]
         if steady:
             flag = "" if steady["reached"] else "  [plateau not clearly reached]"
