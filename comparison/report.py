@@ -466,7 +466,10 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
           for pool in paper_scale for run in pool.runs],
         "",
         f"Initial packing fraction: `DiscPile.deposit(grains={initial_grains}, "
-        f"width={plan.initial_width}, rng=seed)` for seeds 0 to {plan.initial_seeds - 1}.",
+        f"width={plan.initial_width}, rng=seed)` for seeds 0 to {plan.initial_seeds - 1}.  "
+        f"Initial lattice density: `comparison.engines.deposit(\"{lattice_spec.engine}\", "
+        f"grains={lattice_spec.grains}, width={lattice_spec.width}, rng=seed)` for seeds 0 "
+        f"to {plan.initial_seeds - 1}, in the band of `comparison.packing.default_band`.",
         "Figures and tables: the command at the top, which reuses these runs.",
         "",
     ]
@@ -539,12 +542,14 @@ def _differences(rows, runs: Path, plan: Plan, results: dict) -> list[str]:
         lines.append("- Support gap (one run each, seed 1): " + "; ".join(parts)
                      + ".  A disc that stays supported across a gap does not pass the "
                        "smallest displacements on to the discs it carries.")
+    # The disc engine's choices only: the reference's friction rows are another engine.
     steady = [(f"{choice} {value}", _steady(results[spec.name])[0])
-              for choice, value, spec in plan.choices]
+              for choice, value, spec in plan.choices if spec.engine == plan.main["discs"].engine]
     steady = [(label, phi) for label, phi in steady if phi is not None]
     if steady:
         low, high = min(steady, key=lambda item: item[1]), max(steady, key=lambda item: item[1])
-        lines.append(f"- Across the dynamics choices the steady packing fraction runs from "
+        lines.append(f"- Across the disc engine's dynamics choices (seed 1) the steady packing "
+                     f"fraction runs from "
                      f"{low[1]:.3f} ({low[0]}) to {high[1]:.3f} ({high[0]}).")
     return lines
 
