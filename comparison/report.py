@@ -697,13 +697,15 @@ def _arch_size_figure(runs: Path, main: dict, path: Path) -> str:
             values = np.asarray(stats.size_values)
             counts = np.asarray(stats.size_counts, dtype=float)
             ax.plot(values, counts / counts.sum(), "o-",
-                    label=f"{role}: {stats.fraction_in_arches:.0%} of grains in arches")
+                    label=f"{role}, last snapshot of seed {main[role].seed}: "
+                          f"{stats.fraction_in_arches:.0%} of grains in arches")
     first = arch_statistics(first_snapshot(runs / main["discs"].name))
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("arch size (grains)")
     ax.set_ylabel("fraction of arches")
-    ax.set_title(f"steady states (disc deposit: {first.n_arches} arches)")
+    ax.set_title(f"steady states (disc deposit, seed {main['discs'].seed}: "
+                 f"{first.n_arches} arches)")
     ax.legend(fontsize=7)
     return _save(figure, path)
 
