@@ -10,7 +10,7 @@ import pytest
 
 from comparison.analyze import analyze_run
 from comparison.cli import main
-from comparison.validate import _plan, validate, verdict
+from comparison.validate import _plan, paper_scale_folders, validate, verdict
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",
@@ -67,6 +67,15 @@ def test_a_value_without_an_error_gets_no_verdict_of_agreement():
     assert verdict(None, None, 0.907, 0.005) == "not measured"
 
 
+def test_paper_scale_folders_are_named_by_their_own_names_whatever_the_order():
+    paths = ["/a/runs/s1", "/b/runs/s1", "/c/gap"]
+    expected = {"/a/runs/s1": "paper-scale/s1-1", "/b/runs/s1": "paper-scale/s1-2",
+                "/c/gap": "paper-scale/gap"}
+    assert paper_scale_folders(paths) == expected
+    assert paper_scale_folders(paths[::-1]) == expected
+    assert list(paper_scale_folders(paths[::-1])) == paths[::-1]
+
+
 @pytest.fixture(scope="module")
 def tiny_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("validation")
@@ -95,6 +104,9 @@ def test_summary_table_is_complete_and_its_numbers_come_from_the_runs(tiny_repor
         assert quantity in rows, quantity
         _, paper, measured, _, given = rows[quantity]
         assert _kind(given) == _verdict_by_hand(paper, measured), quantity
+    # The lattice deposit's density is measured over deposits, with its error.
+    lattice_row = rows["initial density (lattice)"]
+    assert " +- " in lattice_row[2] and lattice_row[3].endswith(", 10 deposits")
     # The steady row is the mean over the plan's seeds, each seed's plateau listed.
     specs = plan.seeds_of("discs")
     assert [spec.seed for spec in specs] == [1, 2]
