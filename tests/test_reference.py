@@ -136,7 +136,14 @@ def test_floor_discs_never_move_and_grains_are_conserved(small_pile: RigidPile) 
         assert np.array_equal(after.y[kept], before.y[kept])
         assert event.size == event.grains == event.moved.size
         assert not np.any(np.isin(event.moved, np.flatnonzero(kept)))
-        assert event.lifetime >= 0
+        # The lifetime is the relaxation's time to rest: it reached rest before the
+        # max_settle_time cap, and an avalanche that displaced discs took time.
+        relaxation = pile.last_relaxation["avalanche"]
+        assert relaxation.at_rest
+        assert event.lifetime == relaxation.lifetime
+        assert event.lifetime < pile.params.max_settle_time / pile.params.time_step
+        if event.size > 0:
+            assert event.lifetime > 0
         _assert_valid_packing(pile)
 
 
@@ -253,6 +260,7 @@ def test_bad_checkpoint_raises_value_error(small_pile: RigidPile) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.ci_slow
 def test_poured_pile_overlaps_below_one_percent_of_a_diameter() -> None:
     # 150 discs about 13 layers deep: the deepest contacts carry the most
     # load and overlap the most; the aim is below 1% of a diameter.
@@ -263,6 +271,7 @@ def test_poured_pile_overlaps_below_one_percent_of_a_diameter() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.ci_slow
 def test_undermining_a_poured_pile_keeps_it_valid() -> None:
     pile = RigidPile.deposit(grains=80, width=10.0, rng=41, pour="rain")
     sizes = []
