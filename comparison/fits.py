@@ -50,7 +50,12 @@ __all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_bin
 #: lies between 1.3 and 2.2.
 ALPHA_BOUNDS = (1.0 + 1e-6, 12.0)
 
-#: An exponent closer than this to an end of ALPHA_BOUNDS counts as at the bound.
+#: The same with a finite upper cutoff, where every exponent is normalisable:
+#: down to a flat distribution (alpha = 0).  A rising histogram has its
+#: maximum below 0 and is flagged ``at_bound``.
+ALPHA_BOUNDS_TRUNCATED = (1e-6, 12.0)
+
+#: An exponent closer than this to an end of its bounds counts as at the bound.
 _BOUND_MARGIN = 1e-4
 
 #: Golden-section iterations: the bracket shrinks by 0.618 per step, so 70 steps
@@ -89,30 +94,109 @@ def _euler_maclaurin_zeta(s: np.ndarray, q: np.ndarray) -> np.ndarray:
     # zeta(s,q) = q^(1-s)/(s-1) + q^-s/2 + sum_k B_2k/(2k)! (s)_(2k-1) q^(-s-2k+1);
     # B2 = 1/6, B4 = -1/30, B6 = 1/42, B8 = -1/30.  The first omitted term
     # (B10) is below 1e-11 of the leading one for q >= 32 and s <= 12.
+    return q ** (1.0 - s) / (s - 1.0) + _em_correction(s, q)
+
+
+def _em_correction(s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``zeta(s, q) - q^(1-s)/(s-1)``: the Euler-Maclaurin terms after the integral (q >= 32).
+
+    Valid for every real ``s`` (the expansion is asymptotic in q, not in s), so
+    that differences of it give finite power sums for ``s <= 1`` too.
+    """
     q_to_minus_s = q ** (-s)
     inv_q2 = 1.0 / (q * q)
-    rising = s  # (s)_1
+    rising = s
     term_sum = (1.0 / 12.0) * rising / q
-    rising = rising * (s + 1.0) * (s + 2.0)  # (s)_3
+    rising = rising * (s + 1.0) * (s + 2.0)
     term_sum = term_sum - (1.0 / 720.0) * rising / q * inv_q2
-    rising = rising * (s + 3.0) * (s + 4.0)  # (s)_5
+    rising = rising * (s + 3.0) * (s + 4.0)
     term_sum = term_sum + (1.0 / 30240.0) * rising / q * inv_q2 * inv_q2
-    rising = rising * (s + 5.0) * (s + 6.0)  # (s)_7
+    rising = rising * (s + 5.0) * (s + 6.0)
     term_sum = term_sum - (1.0 / 1209600.0) * rising / q * inv_q2 * inv_q2 * inv_q2
-    return q_to_minus_s * (q / (s - 1.0) + 0.5 + term_sum)
+    return q_to_minus_s * (0.5 + term_sum)
 
 
-def _log_normaliser(alpha, xmin, xmax, discrete: bool) -> np.ndarray:
-    """``log Z(alpha)`` of the power law on ``[xmin, xmax]`` (``xmax`` may be inf)."""
+def _head_sum(s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``sum_{x=q}^{31} x^-s`` for integer ``q < 32`` (0 for ``q >= 32``), summed term by term."""
+    out = np.zeros(s.shape)
+    small = q < _ZETA_ASYMPTOTIC_FROM
+    if np.any(small):
+        s_small, q_small = s[small], q[small]
+        total = np.zeros(s_small.shape)
+        for k in range(int(_ZETA_ASYMPTOTIC_FROM) - 1):
+            x = q_small + k
+            total += np.where(x < _ZETA_ASYMPTOTIC_FROM, x ** (-s_small), 0.0)
+        out[small] = total
+    return out
+
+
+def _power_integral(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``int_a^b x^-s dx = (b^(1-s) - a^(1-s)) / (1-s)``, finite ``b >= a > 0``, smooth through s = 1.
+
+    Written as ``a^(1-s) log(b/a) expm1(z)/z`` with ``z = (1-s) log(b/a)``,
+    whose limit at ``z = 0`` is ``a^(1-s) log(b/a)`` (``log(b/a)`` at s = 1).
+    """
+    u = 1.0 - s
+    log_ratio = np.log(b) - np.log(a)
+    z = u * log_ratio
+    tiny = np.abs(z) < 1e-8
+    safe_z = np.where(tiny, 1.0, z)
+    factor = np.where(tiny, 1.0 + 0.5 * z, np.expm1(safe_z) / safe_z)
+    return a**u * log_ratio * factor
+
+
+def power_sum(s: Any, a: Any, b: Any) -> np.ndarray:
+    """``sum_{x=a}^{b} x^-s`` over the integers ``a <= x <= floor(b)``, for every real ``s``.
+
+    ``a`` is an integer >= 1; ``b`` may be ``inf`` (then ``s > 1`` is needed).
+    The terms below 32 are summed one by one; from 32 on the sum is the
+    integral plus the Euler-Maclaurin corrections (``_em_correction``, relative
+    error below 1e-11 as for ``hurwitz_zeta``), so a wide range costs no more
+    than a narrow one.  Unlike a difference of Hurwitz zeta functions from
+    scipy, this holds for ``s <= 1``, where only a finite ``b`` makes the sum
+    finite.
+    """
+    s, a, b = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (s, a, b)))
+    start = np.maximum(a, _ZETA_ASYMPTOTIC_FROM)
+    finite = np.isfinite(b)
+    after = np.where(finite, np.floor(b) + 1.0, np.inf)  # first integer beyond the range
+    stop = np.maximum(after, _ZETA_ASYMPTOTIC_FROM)
+    total = _head_sum(s, a) - _head_sum(s, np.where(finite, after, np.inf))
+    tail = np.empty(s.shape)
+    if np.any(finite):
+        f_s, f_start, f_stop = s[finite], start[finite], stop[finite]
+        tail[finite] = (_power_integral(f_s, f_start, f_stop)
+                        + _em_correction(f_s, f_start) - _em_correction(f_s, f_stop))
+    infinite = ~finite
+    if np.any(infinite):
+        i_s, i_start = s[infinite], start[infinite]
+        tail[infinite] = i_start ** (1.0 - i_s) / (i_s - 1.0) + _em_correction(i_s, i_start)
+    return total + tail
+
+
+def alpha_bounds(xmax: float) -> tuple[float, float]:
+    """Exponents the search considers: ``ALPHA_BOUNDS``, or ``ALPHA_BOUNDS_TRUNCATED`` for a finite ``xmax``."""
+    return ALPHA_BOUNDS_TRUNCATED if np.all(np.isfinite(xmax)) else ALPHA_BOUNDS
+
+
+def log_normaliser(alpha: Any, xmin: Any, xmax: Any, discrete: bool) -> np.ndarray:
+    """``log Z(alpha)`` of the power law on ``[xmin, xmax]`` (``xmax`` may be inf).
+
+    Discrete: ``Z = sum_{x=xmin}^{xmax} x^-alpha`` (:func:`power_sum`);
+    continuous: ``Z = int_xmin^xmax x^-alpha dx``.  Finite for every alpha when
+    ``xmax`` is finite, for alpha > 1 otherwise.
+    """
     alpha = np.asarray(alpha, dtype=np.float64)
     if discrete:
-        total = hurwitz_zeta(alpha, xmin)
-        if np.isfinite(xmax):
-            total = total - hurwitz_zeta(alpha, xmax + 1.0)
-        return np.log(total)
-    one_minus = 1.0 - alpha
-    upper = 0.0 if not np.isfinite(xmax) else np.asarray(xmax, dtype=np.float64) ** one_minus
-    return np.log((np.asarray(xmin, dtype=np.float64) ** one_minus - upper) / (alpha - 1.0))
+        return np.log(power_sum(alpha, xmin, xmax))
+    alpha, xmin, xmax = np.broadcast_arrays(alpha, np.asarray(xmin, dtype=np.float64),
+                                            np.asarray(xmax, dtype=np.float64))
+    if np.all(np.isfinite(xmax)):
+        return np.log(_power_integral(alpha, xmin, xmax))
+    return np.log(xmin ** (1.0 - alpha) / (alpha - 1.0))
+
+
+_log_normaliser = log_normaliser
 
 
 def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
@@ -121,12 +205,13 @@ def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
     Maximises ``-alpha * mean_log - log Z(alpha)`` (the log-likelihood per
     event) by golden-section search; the function is concave in alpha (log Z
     is a log-partition function), so the search finds the global maximum in
-    ``ALPHA_BOUNDS`` (or the bound itself when the maximum lies beyond).
+    :func:`alpha_bounds` (or the bound itself when the maximum lies beyond).
     """
     mean_log = np.asarray(mean_log, dtype=np.float64)
     shape = np.broadcast_shapes(mean_log.shape, np.shape(xmin), np.shape(xmax))
-    lo = np.full(shape, ALPHA_BOUNDS[0])
-    hi = np.full(shape, ALPHA_BOUNDS[1])
+    bounds = alpha_bounds(xmax)
+    lo = np.full(shape, bounds[0])
+    hi = np.full(shape, bounds[1])
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
 
     def objective(alpha):
@@ -165,7 +250,7 @@ def _fisher_error(alpha: float, xmin: float, xmax: float, n: int, discrete: bool
     """
     step = 1e-3
     alphas = np.array([alpha - step, alpha, alpha + step])
-    alphas = np.maximum(alphas, ALPHA_BOUNDS[0] + 1e-9)
+    alphas = np.maximum(alphas, alpha_bounds(xmax)[0] + 1e-9)
     log_z = _log_normaliser(alphas, xmin, xmax, discrete)
     h = (alphas[2] - alphas[0]) / 2.0
     curvature = (log_z[2] - 2.0 * log_z[1] + log_z[0]) / (h * h)
@@ -200,18 +285,19 @@ def _ks_distances(values, counts, candidates, alphas, xmax, discrete: bool) -> n
         emp_gt = tail_counts_gt[None, :] / n_tail  # empirical P(X > values[j])
         grid = np.where(in_tail, values[None, :], xmin)  # keep the model defined off-tail
         if discrete:
-            end = hurwitz_zeta(alpha, xmax + 1.0) if np.isfinite(xmax) else 0.0
-            norm = hurwitz_zeta(alpha, xmin) - end
-            mass_ge = (hurwitz_zeta(alpha, grid) - end) / norm  # model P(X >= values[j])
+            norm = power_sum(alpha, xmin, xmax)
+            mass_ge = power_sum(alpha, grid, xmax) / norm  # model P(X >= values[j])
             mass_gt = mass_ge - grid ** (-alpha) / norm  # model P(X > values[j])
             # Model P(X >= next observed value): the mass just after each gap.
             mass_next = np.append(mass_ge[:, 1:], np.zeros((len(cand), 1)), axis=1)
             gap_start = np.abs(emp_gt - mass_gt)
             gap_end = np.abs(emp_gt - mass_next)
         else:
-            one_minus = 1.0 - alpha
-            upper = xmax**one_minus if np.isfinite(xmax) else 0.0
-            mass_gt = (grid**one_minus - upper) / (xmin**one_minus - upper)
+            if np.isfinite(xmax):
+                mass_gt = (_power_integral(alpha, grid, np.full(grid.shape, xmax))
+                           / _power_integral(alpha, xmin, np.full(xmin.shape, xmax)))
+            else:
+                mass_gt = (grid / xmin) ** (1.0 - alpha)
             emp_ge = tail_counts_ge[None, :] / n_tail
             gap_start = np.abs(emp_gt - mass_gt)
             gap_end = np.abs(emp_ge - mass_gt)
@@ -355,10 +441,23 @@ class PowerLawFit:
     discrete : bool
         Whether the discrete law was fitted.
     at_bound : bool
-        True when the likelihood maximum lies at an end of ``ALPHA_BOUNDS``
-        (the data are not a power law with ``1 < alpha < 12`` on this range:
-        a flat or rising distribution, or a near-vertical drop); alpha and
-        its errors then mean little.
+        True when the likelihood maximum lies at an end of :func:`alpha_bounds`
+        (the data are not a power law with ``1 < alpha < 12``, or ``0 < alpha
+        < 12`` with a finite ``xmax``, on this range: a flat or rising
+        distribution, or a near-vertical drop); alpha and its errors then mean
+        little.
+    correlation_time : float
+        Integrated autocorrelation time ``tau_int`` (events) of the sample in
+        the order given (:func:`estimator_correlation_time`): 0.5 for
+        independent events.
+    block_length : int
+        Events per block of the bootstrap (1: events resampled one by one).
+    correlated_error : float
+        Standard error of alpha that allows for the correlation: the
+        block-bootstrap ``bootstrap_error`` when there are at least two
+        resamples, else ``alpha_error * sqrt(max(1, 2 tau_int))`` (the
+        variance of a mean of correlated events is ``2 tau_int`` times that
+        of independent ones).
     """
 
     alpha: float
@@ -381,6 +480,9 @@ class PowerLawFit:
     lr_p: float
     discrete: bool
     at_bound: bool
+    correlation_time: float = 0.5
+    block_length: int = 1
+    correlated_error: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict; non-finite numbers become ``None``."""
@@ -453,14 +555,16 @@ def fit_power_law(
     max_candidates: int = 200,
     ci_level: float = 0.95,
     bootstrap_xmin: bool = False,
+    block_length: int | None = None,
 ) -> PowerLawFit:
     """Fit ``p(x) ~ x^-alpha`` on ``xmin <= x <= xmax`` (Clauset, Shalizi, Newman 2009).
 
     Parameters
     ----------
     values : array_like, shape (n,)
-        Observations: avalanche sizes or lifetimes (integers >= 1 when
-        ``discrete``; zero-size events must be dropped first).
+        Observations in the order they were made: avalanche sizes or
+        lifetimes (integers >= 1 when ``discrete``; zero-size events must be
+        dropped first).  The order matters only to the block bootstrap.
     discrete : bool
         Fit the discrete law (Hurwitz zeta normalisation) rather than the continuous one.
     xmin : float, optional
@@ -472,7 +576,8 @@ def fit_power_law(
         there.  ``None`` means no upper cutoff.
     bootstrap : int
         Number of bootstrap resamples of the whole sample for the confidence
-        interval (0 for none).
+        interval (0 for none).  Resamples are circular block bootstraps
+        (Politis and Romano 1992) of ``block_length`` consecutive events.
     rng : seed or numpy.random.Generator
         Randomness of the bootstrap.
     min_tail : int
@@ -491,6 +596,12 @@ def fit_power_law(
         sec. 3.4; about ``bootstrap`` times slower).  If False (default) each
         resample refits alpha on the chosen ``[xmin, xmax]``: the interval is
         then conditional on that range.
+    block_length : int, optional
+        Events per bootstrap block.  ``None`` (default) measures the
+        correlation time ``tau_int`` of the sample
+        (:func:`estimator_correlation_time`) and uses
+        :func:`block_length_for` it; 1 resamples single events (correct only
+        for independent events).
 
     Returns
     -------
@@ -518,6 +629,9 @@ def fit_power_law(
         raise ValueError(f"xmin must be an integer for discrete data, got {xmin}")
     if xmin is not None and not upper > float(xmin):
         raise ValueError(f"xmax ({xmax}) must exceed xmin ({xmin})")
+    if block_length is not None and (not isinstance(block_length, int | np.integer)
+                                     or not 1 <= block_length <= len(data)):
+        raise ValueError(f"block_length must be an integer in [1, {len(data)}], got {block_length!r}")
     generator = np.random.default_rng(rng)
 
     n_total = len(data)
@@ -566,9 +680,11 @@ def fit_power_law(
     lr_R = log_likelihood - cutoff_ll
     lr_p = float(stats.chi2.sf(abs(2.0 * lr_R), 1))
 
+    correlation_time = estimator_correlation_time(data, xmin_value, upper)
+    block = block_length_for(correlation_time, n_total) if block_length is None else int(block_length)
     boot_alphas = _bootstrap_alphas(
         data, upper, discrete, xmin_value, bootstrap, generator, bootstrap_xmin,
-        (min_tail, max_candidates, min_distinct), xmin is None,
+        (min_tail, max_candidates, min_distinct), xmin is None, block,
     )
     if len(boot_alphas):
         tail_prob = (1.0 - ci_level) / 2.0
@@ -576,6 +692,10 @@ def fit_power_law(
         bootstrap_error = float(np.std(boot_alphas, ddof=1)) if len(boot_alphas) > 1 else math.nan
     else:
         ci_low = ci_high = bootstrap_error = math.nan
+    if len(boot_alphas) >= 2:
+        correlated_error = bootstrap_error
+    else:
+        correlated_error = alpha_error * math.sqrt(max(1.0, 2.0 * correlation_time))
 
     return PowerLawFit(
         alpha=float(alpha),
@@ -597,15 +717,22 @@ def fit_power_law(
         lr_R=float(lr_R),
         lr_p=lr_p,
         discrete=bool(discrete),
-        at_bound=bool(min(alpha - ALPHA_BOUNDS[0], ALPHA_BOUNDS[1] - alpha) < _BOUND_MARGIN),
+        at_bound=bool(min(alpha - alpha_bounds(upper)[0], alpha_bounds(upper)[1] - alpha)
+                      < _BOUND_MARGIN),
+        correlation_time=float(correlation_time),
+        block_length=int(block),
+        correlated_error=float(correlated_error),
     )
 
 
 def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, rescan,
-                      scan_limits, xmin_free) -> np.ndarray:
+                      scan_limits, xmin_free, block) -> np.ndarray:
     """Exponents of ``bootstrap`` resamples of the whole sample (see ``fit_power_law``)."""
     if bootstrap == 0:
         return np.zeros(0)
+    if block > 1:
+        return _block_bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator,
+                                       rescan and xmin_free, scan_limits, block)
     n_total = len(data)
     inside = data[data <= upper]
     values_u, counts = np.unique(inside, return_counts=True)
@@ -634,6 +761,127 @@ def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, r
         resampled = generator.multinomial(max(tail_sizes[b], 1), probabilities)
         mean_logs[b] = resampled @ log_values / max(tail_sizes[b], 1)
     return _mle_alpha(mean_logs, xmin_value, upper, discrete)
+
+
+def _block_starts(n: int, block: int, bootstrap: int, generator) -> np.ndarray:
+    """Start events of the blocks of each resample: ``ceil(n / block)`` uniform draws each."""
+    return generator.integers(0, n, size=(bootstrap, -(-n // block)))
+
+
+def _block_bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, rescan,
+                            scan_limits, block) -> np.ndarray:
+    """Circular block bootstrap: each resample is ``ceil(n / block)`` runs of ``block``
+    consecutive events (wrapping at the end) from uniform starts, cut to ``n`` events."""
+    n = len(data)
+    starts = _block_starts(n, block, bootstrap, generator)
+    if rescan:
+        offsets = np.arange(block)
+        alphas = np.empty(bootstrap)
+        for b in range(bootstrap):
+            index = ((starts[b][:, None] + offsets[None, :]) % n).ravel()[:n]
+            values_u, counts = np.unique(data[index], return_counts=True)
+            inside = values_u <= upper
+            _, alphas[b], _ = _select_xmin(values_u[inside], counts[inside], upper, discrete,
+                                           *scan_limits)
+        return alphas
+    # Sums over a block from prefix sums of the series extended by one block (circular).
+    in_tail = (data >= xmin_value) & (data <= upper)
+    extended = np.concatenate([np.arange(n), np.arange(block)]) % n
+    prefix_log = np.concatenate([[0.0], np.cumsum(np.where(in_tail, np.log(data), 0.0)[extended])])
+    prefix_count = np.concatenate([[0], np.cumsum(in_tail[extended])])
+    last = n - (starts.shape[1] - 1) * block  # events taken from the last block
+    lengths = np.full(starts.shape[1], block)
+    lengths[-1] = last
+    sum_log = np.empty(bootstrap)
+    n_tail = np.empty(bootstrap)
+    rows_per_chunk = max(1, _KS_CHUNK // starts.shape[1])
+    for first in range(0, bootstrap, rows_per_chunk):
+        chunk = starts[first : first + rows_per_chunk]
+        sum_log[first : first + rows_per_chunk] = (prefix_log[chunk + lengths] - prefix_log[chunk]).sum(1)
+        n_tail[first : first + rows_per_chunk] = (prefix_count[chunk + lengths]
+                                                  - prefix_count[chunk]).sum(1)
+    return _mle_alpha(sum_log / np.maximum(n_tail, 1.0), xmin_value, upper, discrete)
+
+
+# --------------------------------------------------------------------------
+# correlation between successive events
+# --------------------------------------------------------------------------
+
+#: Sokal's window constant: the sum of the autocorrelation function stops at
+#: the first lag M with M >= SOKAL_WINDOW * tau_int(M) (A. D. Sokal, "Monte
+#: Carlo methods in statistical mechanics", Cargese lectures 1996, sec. 3),
+#: which for an exponential decay leaves out exp(-SOKAL_WINDOW / 2), under 5%.
+SOKAL_WINDOW = 6.0
+
+#: Block length of the bootstrap in units of tau_int: the circular block
+#: bootstrap underestimates the variance by about ``sum_t t rho(t) / (block
+#: tau_int)``, about 1/BLOCKS_PER_TAU (10%) for an exponential decay.
+BLOCKS_PER_TAU = 10.0
+
+#: Fewest blocks a resample should have, when the blocks stay at least twice
+#: the correlation time long.
+MIN_BOOTSTRAP_BLOCKS = 16
+
+
+def integrated_autocorrelation_time(series: Any) -> float:
+    """``tau_int = 1/2 + sum_{t=1}^{M} rho(t)`` of a series, in steps (Sokal's window).
+
+    ``rho`` is the sample autocorrelation function (by FFT) and M the first
+    lag with ``M >= SOKAL_WINDOW * tau_int(M)``.  The convention is that of
+    :mod:`comparison.plateau`: 0.5 for independent values, and the variance
+    of a mean of n values is ``2 tau_int / n`` times the variance of one.
+    When no window closes (the series is shorter than about ``6 tau_int``)
+    the largest partial sum is returned, a lower estimate.
+    """
+    x = np.asarray(series, dtype=np.float64)
+    n = x.size
+    if n < 2:
+        return 0.5
+    x = x - x.mean()
+    if not np.any(x):
+        return 0.5
+    spectrum = np.fft.rfft(x, 2 * n)
+    autocovariance = np.fft.irfft(spectrum * np.conj(spectrum), 2 * n)[:n]
+    rho = autocovariance / autocovariance[0]
+    partial = 0.5 + np.cumsum(rho[1:])  # tau_int(M) for M = 1 .. n-1
+    lags = np.arange(1, n)
+    closed = np.flatnonzero(lags >= SOKAL_WINDOW * partial)
+    if len(closed):
+        return float(partial[closed[0]])
+    return float(partial.max())
+
+
+def estimator_correlation_time(values: Any, xmin: float, xmax: float = math.inf) -> float:
+    """Correlation time (events) that matters for a power-law exponent fitted on ``[xmin, xmax]``.
+
+    The exponent is a function of the mean of ``log x`` over the tail, so the
+    series whose correlation sets its variance is each event's contribution
+    ``1[xmin <= x <= xmax] (log x - mean log x over the tail)``.  Returned is
+    the larger of its :func:`integrated_autocorrelation_time` and that of
+    ``log x`` over all events (the size series itself; ``log`` because sizes
+    with ``tau < 3`` have no finite variance).
+    """
+    data = np.asarray(values, dtype=np.float64)
+    logs = np.log(data)
+    in_tail = (data >= xmin) & (data <= xmax)
+    contribution = np.zeros(data.shape)
+    if np.any(in_tail):
+        contribution[in_tail] = logs[in_tail] - logs[in_tail].mean()
+    return max(integrated_autocorrelation_time(logs), integrated_autocorrelation_time(contribution))
+
+
+def block_length_for(correlation_time: float, n: int) -> int:
+    """Bootstrap block length for ``n`` events with the given ``tau_int``.
+
+    ``ceil(BLOCKS_PER_TAU * tau_int)``, shortened to leave ``MIN_BOOTSTRAP_BLOCKS``
+    blocks but never below ``2 tau_int`` (the events per independent sample);
+    always between 1 and n.
+    """
+    tau = correlation_time if math.isfinite(correlation_time) else 0.5
+    preferred = math.ceil(BLOCKS_PER_TAU * tau)
+    floor = math.ceil(2.0 * tau)
+    length = max(floor, min(preferred, n // MIN_BOOTSTRAP_BLOCKS))
+    return int(min(max(length, 1), n))
 
 
 @dataclass(frozen=True)
