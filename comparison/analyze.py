@@ -16,7 +16,9 @@ and, for runs of one engine (same parameters) at two or more widths, the
 moment analysis of :mod:`comparison.scaling` next to the direct fits.
 :func:`format_text` prints the result; ``--json`` prints the dict itself.
 Fits draw bootstrap resamples from ``rng`` (default 0), so the output of a
-given set of runs is always the same.
+given set of runs is always the same.  Successive avalanches of one pile are
+correlated, so the resamples are blocks of consecutive events at least twice
+the measured correlation time long (:func:`comparison.fits.fit_power_law`).
 
 JSON schema (``schema_version`` 1)
 ----------------------------------
@@ -67,9 +69,22 @@ key                       type       meaning
                                      xmin_fixed, n_tail, n_total, ks_distance,
                                      log_likelihood, cutoff_alpha,
                                      cutoff_lambda, lr_R, lr_p, discrete,
-                                     at_bound``)
+                                     at_bound, correlation_time,
+                                     block_length, correlated_error``)
                                      plus ``zeros`` (events left out for being
-                                     0) and ``error`` (null, or why no fit)
+                                     0) and ``error`` (null, or why no fit).
+                                     ``correlation_time``: integrated
+                                     autocorrelation time (events, 0.5 when
+                                     independent) of the fitted series, in
+                                     event order;  ``block_length``: events
+                                     per block of the bootstrap (at least
+                                     twice ``correlation_time``);
+                                     ``correlated_error``: the block-
+                                     bootstrap standard deviation of alpha,
+                                     the error to quote (``alpha_error`` is
+                                     the Fisher error for independent
+                                     events).  Added in schema 1 without a
+                                     version bump: no key changed meaning.
 ``arches_initial``        obj|null   arch statistics of the first snapshot
 ``arches_final``          obj|null   arch statistics of the last snapshot
 ========================  =========  ========================================
@@ -85,7 +100,8 @@ into ``runs``), ``size_moments`` and ``lifetime_moments``
 (:class:`~comparison.scaling.MomentAnalysis` fields ``sizes, n_events, q,
 sigma, sigma_error, D, D_error, tau, tau_error, q_fit, bootstrap``, or null
 with ``error``), and ``direct_tau_s``, ``direct_tau_t`` (lists of
-``[width, alpha, alpha_error]`` from the per-run fits).  Non-finite numbers
+``[width, alpha, alpha_error]`` from the per-run fits; the Fisher error, as
+before the block bootstrap: see each run's ``correlated_error``).  Non-finite numbers
 are written as null.
 """
 
@@ -335,13 +351,22 @@ def _fit_line(name: str, fit: dict[str, Any] | None) -> str:
         return f"  {name}: no fit ({reason})"
     xmax = "inf" if fit.get("xmax") is None else _number(fit["xmax"], 0)
     return (
-        f"  {name} = {_value_error(fit['alpha'], fit['alpha_error'])}"
-        f"  (95% CI {_number(fit['ci_low'], 3)}-{_number(fit['ci_high'], 3)}),"
+        f"  {name} = {_value_error(fit['alpha'], _quoted_error(fit))}"
+        f"  (95% CI {_number(fit['ci_low'], 3)}-{_number(fit['ci_high'], 3)},"
+        f" block bootstrap of {fit.get('block_length')} events; correlation time"
+        f" {_number(fit.get('correlation_time'), 1)} events;"
+        f" Fisher error {_number(fit['alpha_error'], 3)}),"
         f" range [{_number(fit['xmin'], 0)}, {xmax}], n_tail {fit['n_tail']} of {fit['n_total']},"
         f" KS {_number(fit['ks_distance'], 4)}; vs exp. cutoff: R {_number(fit['lr_R'], 2)},"
         f" p {_number(fit['lr_p'], 3)}; zeros left out {fit['zeros']}"
         + _fit_warnings(fit)
     )
+
+
+def _quoted_error(fit: dict[str, Any]) -> Any:
+    """The error allowing for correlated events, or the Fisher error for output without it."""
+    error = fit.get("correlated_error")
+    return error if error is not None else fit.get("alpha_error")
 
 
 def _fit_warnings(fit: dict[str, Any]) -> str:

@@ -16,9 +16,19 @@ number of distinct grains moved):
 
 * the Kolmogorov-Smirnov power law (:func:`comparison.fits.fit_power_law`, lower
   cutoff by KS distance, no upper cutoff);
-* the straight part (:func:`comparison.fits.straight_part_fit`): a power law
-  below the bump that system-spanning avalanches make, as the paper's caption
-  reads its figure.
+* the straight part (:func:`comparison.fits.straight_part`): a power law on the
+  widest window below the bump that system-spanning avalanches make (or below
+  the largest value when there is no bump) over which a chi-square test does not
+  reject it at 5%, as the paper's caption reads its figure; with it the table of
+  alpha against the window's upper end and, in the figure, the band of alpha
+  over the accepted upper ends.
+
+Errors are block-bootstrap standard deviations (``correlated_error``): the
+events of one run are correlated, and the blocks are at least twice their
+measured correlation time (``correlation_time`` of each fit in
+``distributions.json``, in events).  The pool is the runs' events one after the
+other, so a block may straddle two runs; that only shortens the correlation it
+sees.
 
 :func:`write_distributions` writes ``distributions.md``, ``distributions.json``
 and ``distributions.png`` into a folder.
@@ -34,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from comparison.fits import PowerLawFit, fit_power_law, straight_part_fit
+from comparison.fits import PowerLawFit, WindowScan, fit_power_law, straight_part
 from comparison.io import (
     atomic_write_bytes,
     json_ready,
@@ -89,7 +99,7 @@ class PooledDistributions:
     runs: tuple[PooledRun, ...]
     values: dict[str, np.ndarray]
     bootstrap: int = 100
-    _fits: dict[str, dict[str, PowerLawFit | None]] = field(default_factory=dict, repr=False)
+    _fits: dict[str, dict[str, Any]] = field(default_factory=dict, repr=False)
 
     @property
     def n_events(self) -> int:
@@ -113,16 +123,20 @@ class PooledDistributions:
             error = max(error, float(np.std(means, ddof=1) / np.sqrt(means.size)))
         return float(means.mean()), error
 
-    def fits(self, column: str) -> dict[str, PowerLawFit | None]:
-        """``{"ks": ..., "straight": ...}`` for ``column`` (None where there is no fit)."""
+    def fits(self, column: str) -> dict[str, Any]:
+        """``{"ks": PowerLawFit, "straight": PowerLawFit, "scan": WindowScan}`` for ``column``.
+
+        The fits are None where there is none (for "straight": every window
+        rejected, or too few events).
+        """
         if column not in self._fits:
             positive = self.values[column][self.values[column] > 0]
             try:
                 ks = fit_power_law(positive, discrete=True, bootstrap=self.bootstrap, rng=0)
             except ValueError:
                 ks = None
-            straight = straight_part_fit(positive, bootstrap=self.bootstrap, rng=0)
-            self._fits[column] = {"ks": ks, "straight": straight}
+            part = straight_part(positive, bootstrap=self.bootstrap, rng=0)
+            self._fits[column] = {"ks": ks, "straight": part.fit, "scan": part.scan}
         return self._fits[column]
 
     def summary(self) -> dict[str, Any]:
@@ -138,6 +152,7 @@ class PooledDistributions:
                 "zeros": int(np.sum(data <= 0)),
                 "ks_fit": fits["ks"].to_dict() if fits["ks"] else None,
                 "straight_fit": fits["straight"].to_dict() if fits["straight"] else None,
+                "straight_windows": fits["scan"].to_dict(),
             }
         return json_ready({
             "engine": self.engine,
@@ -236,8 +251,50 @@ def _fit_text(fit: PowerLawFit | None) -> str:
     if fit is None:
         return "none"
     upper = "inf" if not math.isfinite(fit.xmax) else f"{fit.xmax:.0f}"
-    return (f"{fit.alpha:.3f} +- {fit.alpha_error:.3f} on [{fit.xmin:.0f}, {upper}] "
-            f"({fit.n_tail} of {fit.n_total} events)")
+    return (f"{fit.alpha:.3f} +- {fit.correlated_error:.3f} on [{fit.xmin:.0f}, {upper}] "
+            f"({fit.n_tail} of {fit.n_total} events; correlation time "
+            f"{fit.correlation_time:.1f} events, blocks of {fit.block_length})")
+
+
+def _window_lines(label: str, scan: WindowScan) -> list[str]:
+    """Markdown table of alpha against the upper end, at the straight part's lower end."""
+    rows = scan.by_upper()
+    if len(rows) == 0:
+        return [f"{label}: no window at least a decade wide passes the test "
+                f"({len(scan.upper)} tested), so no straight part.", ""]
+    lower = scan.lower[scan.chosen]
+    lines = [f"{label}: alpha against the upper end of the window, lower end {lower:.0f} "
+             f"(chi-square test at {scan.significance:g}; {int(scan.accepted.sum())} of "
+             f"{len(scan.upper)} windows accepted"
+             + (f"; bump from {scan.bump_start:.0f}" if scan.bump_start is not None else
+                "; no bump") + ")", "",
+             "| upper end | alpha +- Fisher error | events | p | |", "|---|---|---|---|---|"]
+    for k in rows:
+        mark = "straight part" if k == scan.chosen else ("accepted" if scan.accepted[k]
+                                                          else "rejected")
+        lines.append(f"| {scan.upper[k]:.0f} | {scan.alpha[k]:.3f} +- {scan.alpha_error[k]:.3f} "
+                     f"| {scan.n_tail[k]} | {scan.p_value[k]:.3g} | {mark} |")
+    return [*lines, ""]
+
+
+def _draw_band(ax, fit: PowerLawFit | None, scan: WindowScan) -> None:
+    """Shade the power laws between the least and largest alpha of the accepted upper ends.
+
+    Each slope is drawn through the straight-part line at its lower end, over
+    the straight part's window.
+    """
+    alphas = scan.alpha_range()
+    if fit is None or alphas is None or alphas[0] == alphas[1]:
+        return
+    from comparison.fits import log_normaliser
+
+    x = np.geomspace(fit.xmin, fit.xmax, 50)
+    start = fit.n_tail / fit.n_total * fit.xmin ** -fit.alpha / float(
+        np.exp(log_normaliser(fit.alpha, fit.xmin, fit.xmax, True)))
+    low, high = (start * (x / fit.xmin) ** -a for a in alphas)
+    ax.fill_between(x, np.minimum(low, high), np.maximum(low, high), color="C1", alpha=0.25,
+                    label=f"accepted upper ends: alpha {alphas[0]:.2f}-{alphas[1]:.2f}")
+    ax.legend()
 
 
 def plot_pooled(pool: PooledDistributions, path: Path) -> None:
@@ -261,6 +318,7 @@ def plot_pooled(pool: PooledDistributions, path: Path) -> None:
         fits = pool.fits(column)
         plot_distribution(data, fit=fits["straight"] or fits["ks"], ax=ax, variable=symbol,
                           label=f"{data.size} steady avalanches")
+        _draw_band(ax, fits["straight"], fits["scan"])
         paper = PAPER_EXPONENTS.get(column)
         if paper is not None:
             # The paper's slope, drawn through the data at the start of the fitted range.
@@ -325,9 +383,14 @@ def write_distributions(paths: list[str], out: str | Path, *, command: str,
                      f"{paper if paper is not None else '-'} |")
     lines += ["", "![D(s), D(t) and D(n)](distributions.png)", "",
               "KS power law: lower cutoff by the Kolmogorov-Smirnov distance, no upper cutoff. "
-              "Straight part: a power law below the first rise of the log-binned D (the bump "
-              "of system-spanning avalanches), at least a decade wide "
-              "(`comparison.fits.straight_part_fit`). Errors are Fisher errors of the "
-              "maximum-likelihood exponent; they do not include the choice of range.", ""]
+              "Straight part: the widest window, at least a decade wide and below the first "
+              "rise of the log-binned D (the bump of system-spanning avalanches; the largest "
+              "value when there is none), over which a chi-square test does not reject the "
+              "truncated power law at 5% (`comparison.fits.straight_part`); the shaded band "
+              "spans alpha over the accepted upper ends. Errors are block-bootstrap standard "
+              "deviations, blocks of at least twice the measured correlation time; they do "
+              "not include the choice of range, which the tables below show.", ""]
+    for column, _, label in QUANTITIES:
+        lines += _window_lines(label, pool.fits(column)["scan"])
     atomic_write_bytes(out / "distributions.md", "\n".join(lines).encode())
     return out

@@ -42,8 +42,11 @@ from scipy import integrate, optimize, special, stats
 
 from comparison.io import json_ready
 
-__all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned",
-           "straight_part_cutoff", "straight_part_fit"]
+__all__ = ["LogBinned", "PowerLawFit", "StraightPart", "WindowScan", "alpha_bounds",
+           "block_length_for", "bump_start", "estimator_correlation_time", "fit_power_law",
+           "hurwitz_zeta", "integrated_autocorrelation_time", "log_binned", "log_normaliser",
+           "power_law_gof", "power_sum", "straight_part", "straight_part_cutoff",
+           "straight_part_fit"]
 
 #: Smallest and largest exponent the search considers.  A power law without an
 #: upper cutoff is normalisable only for alpha > 1; every exponent in the paper
@@ -967,17 +970,14 @@ def log_binned(values: Any, *, bins_per_decade: int = 10, discrete: bool = True)
     )
 
 
-def straight_part_cutoff(values: np.ndarray) -> float | None:
-    """Upper end of the power-law part of a distribution that ends in a bump.
+def _bump_walk(values: np.ndarray) -> tuple[LogBinned, int, int] | None:
+    """Log bins of ``values`` and (trough bin, first rising bin) of the first bump, if any.
 
-    Rule: log-bin ``D(s)`` (10 bins per decade) and walk up from ``s = 10``
-    keeping the least non-zero density seen so far.  A power law only falls; the
-    first bin whose density is more than twice that running minimum, by more than
-    the Poisson errors of both (so that a noisy bin is not a bump), starts a bump
-    (as the disc engine's system-spanning avalanches make), and the cutoff is the
-    lower edge of the minimum's bin.  Returns None when no bin rises so.
+    Walk up from ``x = 10`` keeping the least non-zero density seen so far; the
+    first bin whose density exceeds twice that running minimum by more than the
+    Poisson errors of both (so that a noisy bin is not a bump) rises into a bump
+    (as the disc engine's system-spanning avalanches make).
     """
-    values = values[values > 0]
     if values.size < 100:
         return None
     binned = log_binned(values)
@@ -987,27 +987,251 @@ def straight_part_cutoff(values: np.ndarray) -> float | None:
             trough = index
         elif (binned.density[index] - binned.error[index]
               > 2.0 * (binned.density[trough] + binned.error[trough])):
-            return float(binned.lower[trough])
+            return binned, int(trough), int(index)
     return None
 
 
-def straight_part_fit(values: Any, *, bootstrap: int = 100, rng: Any = 0) -> PowerLawFit | None:
-    """Power-law fit of the straight part of ``D(x)`` below a bump, as the paper reads Fig. 2.
+def bump_start(values: Any) -> float | None:
+    """Lower edge of the first log bin that rises into a bump (see ``_bump_walk``), or None.
 
-    The upper end is :func:`straight_part_cutoff`; the lower end is chosen by the
-    KS distance (:func:`fit_power_law` with ``xmax`` at the cutoff).  Returns None
-    when there is no bump, too few events below it, or less than a decade between
-    the ends (no straight part to speak of).
+    The straight-part windows of :func:`straight_part` end below it.
     """
     values = np.asarray(values)
-    values = values[values > 0]
-    cutoff = straight_part_cutoff(values)
-    if cutoff is None:
+    found = _bump_walk(values[values > 0])
+    if found is None:
         return None
-    try:
-        fit = fit_power_law(values, xmax=cutoff, bootstrap=bootstrap, rng=rng)
-    except ValueError:  # too few events below the cutoff for a fit
+    binned, _, rising = found
+    return float(binned.lower[rising])
+
+
+def straight_part_cutoff(values: Any) -> float | None:
+    """The former straight-part rule: the lower edge of the lowest bin before the bump.
+
+    Kept to show its bias: the trough is chosen because its density is low,
+    so a fit ending there leans steep (see :func:`straight_part` for the rule
+    in use).  None when no bin rises into a bump.
+    """
+    values = np.asarray(values)
+    found = _bump_walk(values[values > 0])
+    if found is None:
         return None
-    if cutoff < 10 * fit.xmin:
-        return None
-    return fit
+    binned, trough, _ = found
+    return float(binned.lower[trough])
+
+
+#: Significance of the goodness-of-fit test of a straight-part window: the
+#: window is the largest one over which a power law is not rejected at this level.
+STRAIGHT_PART_SIGNIFICANCE = 0.05
+
+#: Fewest expected events per bin of the chi-square test (Cochran's rule).
+_MIN_EXPECTED = 5.0
+
+
+def _gof_sorted(sorted_data: np.ndarray, alpha: float, xmin: float, xmax: float,
+                bins_per_decade: int) -> tuple[float, int]:
+    """:func:`power_law_gof` on data sorted ascending (counts by binary search)."""
+    decades = math.log10(max(xmax, xmin + 1.0) / xmin)
+    edges = xmin * 10.0 ** (np.arange(math.ceil(decades * bins_per_decade) + 1) / bins_per_decade)
+    first = np.unique(np.ceil(edges - 1e-9))
+    first = first[first <= xmax]
+    first = np.append(first, math.floor(xmax) + 1.0)
+    positions = np.searchsorted(sorted_data, first - 0.5)  # integers: count of values < each edge
+    observed = np.diff(positions).astype(np.float64)
+    n = float(observed.sum())
+    lower, upper = first[:-1], first[1:] - 1.0
+    expected = n * power_sum(alpha, lower, upper) / power_sum(alpha, xmin, xmax)
+    merged_observed, merged_expected = [], []
+    o_sum = e_sum = 0.0
+    for o, e in zip(observed, expected, strict=True):
+        o_sum += o
+        e_sum += e
+        if e_sum >= _MIN_EXPECTED:
+            merged_observed.append(o_sum)
+            merged_expected.append(e_sum)
+            o_sum = e_sum = 0.0
+    if e_sum > 0 and merged_expected:  # the remainder joins the last full bin
+        merged_observed[-1] += o_sum
+        merged_expected[-1] += e_sum
+    dof = len(merged_expected) - 2
+    if dof < 1:
+        return math.nan, 0
+    o_arr, e_arr = np.asarray(merged_observed), np.asarray(merged_expected)
+    statistic = float(np.sum((o_arr - e_arr) ** 2 / e_arr))
+    return float(stats.chi2.sf(statistic, dof)), int(dof)
+
+
+def power_law_gof(values: Any, alpha: float, xmin: float, xmax: float, *,
+                  bins_per_decade: int = 10) -> tuple[float, int]:
+    """Pearson chi-square test of a discrete power law on ``[xmin, xmax]``: (p-value, degrees of freedom).
+
+    The events in the window are counted in logarithmic bins (``bins_per_decade``
+    from ``xmin``), neighbours merged upwards until each expects at least
+    ``_MIN_EXPECTED`` events under ``p(x) = x^-alpha / Z`` with the window's
+    count; the statistic ``sum (O - E)^2 / E`` is referred to chi-square with
+    ``bins - 2`` degrees of freedom (the count and alpha are fitted).
+    Returns (nan, 0) when fewer than three bins remain.
+    """
+    data = np.sort(np.asarray(values, dtype=np.float64))
+    return _gof_sorted(data, float(alpha), float(xmin), float(xmax), bins_per_decade)
+
+
+@dataclass(frozen=True)
+class WindowScan:
+    """The windows ``[lower, upper]`` that :func:`straight_part` tested, one row each.
+
+    Attributes
+    ----------
+    lower, upper : ndarray
+        Window ends: a lower and an upper edge of the log bins (10 per
+        decade), at least a decade apart, ``upper`` below the bump.
+    alpha, alpha_error, n_tail : ndarray
+        Maximum-likelihood exponent of the power law truncated to the
+        window, its Fisher error, and the events in the window.
+    p_value : ndarray
+        Chi-square goodness of fit (:func:`power_law_gof`); nan when too
+        few events for three bins.
+    accepted : ndarray of bool
+        p-value at least ``significance`` and alpha inside the search bounds.
+    chosen : int or None
+        Row of the straight part: the accepted window spanning the most
+        decades (ties: more events); None if every window is rejected.
+    bump_start : float or None
+        Lower edge of the bump (:func:`bump_start`); None when there is none.
+    significance : float
+        Level of the test.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    alpha: np.ndarray
+    alpha_error: np.ndarray
+    n_tail: np.ndarray
+    p_value: np.ndarray
+    accepted: np.ndarray
+    chosen: int | None
+    bump_start: float | None
+    significance: float
+
+    def by_upper(self) -> np.ndarray:
+        """Rows with the chosen window's lower end, by increasing upper end: alpha against the upper cutoff."""
+        if self.chosen is None:
+            return np.zeros(0, dtype=np.int64)
+        rows = np.flatnonzero(self.lower == self.lower[self.chosen])
+        return rows[np.argsort(self.upper[rows])]
+
+    def alpha_range(self) -> tuple[float, float] | None:
+        """Least and largest alpha of the accepted windows with the chosen lower end (the figure's band)."""
+        rows = self.by_upper()
+        rows = rows[self.accepted[rows]]
+        if len(rows) == 0:
+            return None
+        return float(self.alpha[rows].min()), float(self.alpha[rows].max())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: the rows with the chosen lower end (alpha against the upper cutoff) and the choice."""
+        rows = [{"lower": float(self.lower[k]), "upper": float(self.upper[k]),
+                 "alpha": json_ready(float(self.alpha[k])),
+                 "alpha_error": json_ready(float(self.alpha_error[k])),
+                 "n_tail": int(self.n_tail[k]), "p_value": json_ready(float(self.p_value[k])),
+                 "accepted": bool(self.accepted[k])} for k in self.by_upper()]
+        chosen = None
+        if self.chosen is not None:
+            chosen = {"lower": float(self.lower[self.chosen]),
+                      "upper": float(self.upper[self.chosen])}
+        return {"windows_tested": int(len(self.upper)),
+                "windows_accepted": int(np.sum(self.accepted)),
+                "chosen": chosen, "by_upper": rows, "bump_start": self.bump_start,
+                "significance": self.significance, "alpha_range": json_ready(self.alpha_range())}
+
+
+@dataclass(frozen=True)
+class StraightPart:
+    """Result of :func:`straight_part`: the fit on the chosen window (or None) and the scan."""
+
+    fit: PowerLawFit | None
+    scan: WindowScan
+
+
+def straight_part(values: Any, *, significance: float = STRAIGHT_PART_SIGNIFICANCE,
+                  bootstrap: int = 100, rng: Any = 0, block_length: int | None = None,
+                  min_tail: int = 50) -> StraightPart:
+    """The straight part of ``D(x)``, as the paper reads Fig. 2, by a rule that does not aim low.
+
+    Rule: every window ``[lower, upper]`` whose ends are edges of the log bins
+    (10 per decade), at least a decade wide (``upper >= 10 lower``), with
+    ``upper`` below the start of the bump (:func:`bump_start`; up to the
+    largest value when there is no bump, as for a plain cutoff) and at least
+    ``min_tail`` events, gets the power law truncated to it fitted by maximum
+    likelihood and tested by :func:`power_law_gof`.  The straight part is the
+    accepted window (p >= ``significance``, default 0.05) spanning the most
+    decades.  The rule looks at the test only, not at the level of the
+    density, so a window does not end where the data happen to be low; how
+    alpha moves with the upper end is in ``scan.by_upper()``.
+
+    Parameters
+    ----------
+    values : array_like
+        Events in the order they were made (positive integers; zeros dropped).
+    significance : float
+        Level of the goodness-of-fit test.
+    bootstrap, rng, block_length
+        Of the final fit (:func:`fit_power_law` with the window's ends; the
+        block bootstrap by default).
+    min_tail : int
+        Fewest events in a window.
+    """
+    if not 0 < significance < 1:
+        raise ValueError(f"significance must lie in (0, 1), got {significance}")
+    data = np.asarray(values)
+    data = data[data > 0].astype(np.float64)
+    bump = bump_start(data) if data.size else None
+    no_windows = np.zeros(0)
+    lowers, uppers = no_windows, no_windows
+    if data.size >= min_tail:
+        binned = log_binned(data)
+        limit = bump - 1.0 if bump is not None else float(data.max())
+        lower_edges = binned.lower
+        upper_edges = binned.upper[binned.upper <= limit]
+        pairs = [(lo, hi) for lo in lower_edges for hi in upper_edges if hi >= 10.0 * lo]
+        if pairs:
+            lowers, uppers = (np.array(v, dtype=np.float64) for v in zip(*pairs, strict=True))
+    sorted_data = np.sort(data)
+    prefix_log = np.concatenate([[0.0], np.cumsum(np.log(sorted_data))])
+    first = np.searchsorted(sorted_data, lowers - 0.5)
+    last = np.searchsorted(sorted_data, uppers + 0.5)
+    n_tail = (last - first).astype(np.int64)
+    enough = n_tail >= min_tail
+    lowers, uppers, first, last, n_tail = (v[enough] for v in (lowers, uppers, first, last, n_tail))
+    mean_log = (prefix_log[last] - prefix_log[first]) / np.maximum(n_tail, 1)
+    alphas = _mle_alpha(mean_log, lowers, uppers, True) if len(lowers) else no_windows
+    errors = np.array([_fisher_error(a, lo, hi, n, True)
+                       for a, lo, hi, n in zip(alphas, lowers, uppers, n_tail, strict=True)])
+    p_values = np.array([_gof_sorted(sorted_data, a, lo, hi, 10)[0]
+                         for a, lo, hi in zip(alphas, lowers, uppers, strict=True)])
+    bounds = ALPHA_BOUNDS_TRUNCATED
+    inside_bounds = (alphas - bounds[0] >= _BOUND_MARGIN) & (bounds[1] - alphas >= _BOUND_MARGIN)
+    accepted = (p_values >= significance) & inside_bounds  # nan p-values compare False
+    chosen = None
+    if np.any(accepted):
+        candidates = np.flatnonzero(accepted)
+        span = np.round(np.log10(uppers[candidates] / lowers[candidates]), 9)
+        # Widest first, then the most events.
+        order = np.lexsort((-n_tail[candidates], -span))
+        chosen = int(candidates[order[0]])
+    scan = WindowScan(lower=lowers, upper=uppers, alpha=alphas,
+                      alpha_error=errors.reshape(len(lowers)), n_tail=n_tail,
+                      p_value=p_values.reshape(len(lowers)), accepted=accepted, chosen=chosen,
+                      bump_start=bump, significance=float(significance))
+    if chosen is None:
+        return StraightPart(None, scan)
+    fit = fit_power_law(data, xmin=float(lowers[chosen]), xmax=float(uppers[chosen]),
+                        bootstrap=bootstrap, rng=rng, block_length=block_length)
+    return StraightPart(fit, scan)
+
+
+def straight_part_fit(values: Any, *, bootstrap: int = 100, rng: Any = 0,
+                      block_length: int | None = None,
+                      significance: float = STRAIGHT_PART_SIGNIFICANCE) -> PowerLawFit | None:
+    """The fit of :func:`straight_part` alone (None when every window is rejected)."""
+    return straight_part(values, bootstrap=bootstrap, rng=rng, block_length=block_length,
+                         significance=significance).fit

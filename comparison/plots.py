@@ -18,7 +18,7 @@ from matplotlib.collections import EllipseCollection, LineCollection
 from matplotlib.figure import Figure
 
 from comparison.arches import arch_links, arches
-from comparison.fits import PowerLawFit, hurwitz_zeta, log_binned
+from comparison.fits import PowerLawFit, log_binned, log_normaliser
 from comparison.plateau import SteadyState
 from comparison.scaling import CollapseCurve
 from engine_api import Snapshot
@@ -52,7 +52,8 @@ def plot_distribution(
         Avalanche sizes or lifetimes (positive; integers when ``discrete``).
     fit : PowerLawFit, optional
         Drawn over ``[xmin, min(xmax, max(values))]``, normalised to the
-        fraction of events in the fitted tail so that it sits on the points.
+        fraction of events in the fitted tail so that it sits on the points;
+        the legend gives its ``correlated_error``.
     ax : matplotlib Axes, optional
     label : str, optional
         Legend label of the points.
@@ -70,15 +71,11 @@ def plot_distribution(
     if fit is not None:
         top = min(fit.xmax, float(np.max(values)))
         x = np.geomspace(fit.xmin, max(top, fit.xmin * 1.0001), 200)
-        if fit.discrete:
-            end = hurwitz_zeta(fit.alpha, fit.xmax + 1.0) if np.isfinite(fit.xmax) else 0.0
-            norm = hurwitz_zeta(fit.alpha, fit.xmin) - end
-        else:
-            upper = fit.xmax ** (1 - fit.alpha) if np.isfinite(fit.xmax) else 0.0
-            norm = (fit.xmin ** (1 - fit.alpha) - upper) / (fit.alpha - 1)
+        norm = float(np.exp(log_normaliser(fit.alpha, fit.xmin, fit.xmax, fit.discrete)))
         weight = fit.n_tail / fit.n_total
+        error = fit.correlated_error if np.isfinite(fit.correlated_error) else fit.alpha_error
         ax.plot(x, weight * x ** (-fit.alpha) / norm, "-",
-                label=rf"$\tau = {fit.alpha:.3f} \pm {fit.alpha_error:.3f}$")
+                label=rf"$\tau = {fit.alpha:.3f} \pm {error:.3f}$")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(f"${variable}$")

@@ -22,7 +22,7 @@ from matplotlib.patches import Circle
 from comparison import __version__
 from comparison.analyze import analyze_run
 from comparison.arches import arch_statistics
-from comparison.fits import fit_power_law, straight_part_fit
+from comparison.fits import fit_power_law, straight_part
 from comparison.packing import packing_fraction
 from comparison.plots import plot_arches, plot_collapse, plot_distribution
 from comparison.validate import (
@@ -74,7 +74,9 @@ def _tau(result: dict, key: str) -> tuple[float | None, float | None]:
     fit = result.get(key)
     if not fit or fit.get("alpha") is None:
         return None, None
-    return fit["alpha"], fit["alpha_error"]
+    # Block-bootstrap error (correlated events); the Fisher error for results without it.
+    error = fit.get("correlated_error")
+    return fit["alpha"], error if error is not None else fit["alpha_error"]
 
 
 def _tau_text(result: dict, key: str) -> str:
@@ -173,11 +175,17 @@ def _refit(values: np.ndarray, result: dict, key: str):
 
 
 def _straight_fit(run_dir: Path, result: dict, column: str):
+    """(alpha, block-bootstrap error, window, alpha range over the accepted upper ends)."""
     values = _events(run_dir, result)[column]
-    fit = straight_part_fit(values[values > 0])
-    if fit is None:
-        return None, None, None
-    return fit.alpha, fit.alpha_error, (fit.xmin, fit.xmax)
+    part = straight_part(values[values > 0])
+    if part.fit is None:
+        return None, None, None, None
+    fit = part.fit
+    return fit.alpha, fit.correlated_error, (fit.xmin, fit.xmax), part.scan.alpha_range()
+
+
+def _band_text(alphas) -> str:
+    return "" if alphas is None else f"; alpha {alphas[0]:.2f}-{alphas[1]:.2f} over accepted upper ends"
 
 
 def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path:
@@ -217,12 +225,12 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
     row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"),
         bound(r["discs"], "tau_t"))
     for column, key, paper in (("size", "tau_s", 1.7),):
-        alpha, alpha_error, window = _straight_fit(runs / main["discs"].name, r["discs"],
-                                                   column)
+        alpha, alpha_error, window, band = _straight_fit(runs / main["discs"].name, r["discs"],
+                                                         column)
         if window is not None:
             row(f"{key} (discs), straight part below the system-spanning peak", paper, None,
                 alpha, alpha_error,
-                f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}")
+                f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}{_band_text(band)}")
     for pool in paper_scale:
         scale = (f"L = {pool.width}, N = {pool.grains}, {pool.n_events} steady avalanches "
                  f"pooled from {len(pool.runs)} run{'s' if len(pool.runs) > 1 else ''}")
@@ -233,12 +241,13 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
             fits = pool.fits(column)
             if fits["ks"] is not None:
                 row(f"{key} (discs, {which})", paper, None, fits["ks"].alpha,
-                    fits["ks"].alpha_error, scale,
+                    fits["ks"].correlated_error, scale,
                     " (at the search bound)" if fits["ks"].at_bound else "")
             if fits["straight"] is not None:
-                window = f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
+                window = (f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
+                          + _band_text(fits["scan"].alpha_range()))
                 row(f"{key} (discs, {which}), straight part below the system-spanning peak",
-                    paper, None, fits["straight"].alpha, fits["straight"].alpha_error,
+                    paper, None, fits["straight"].alpha, fits["straight"].correlated_error,
                     f"{scale}; {window}")
     lattice_initial = r["lattice-a"]["packing"]["initial"]
     row("initial density (lattice)", 0.907, 0.005, lattice_initial, None, size("lattice-a"))
@@ -287,7 +296,9 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
             f"Disc engine at the paper's size{options}: {pool.n_events} steady-state "
             f"avalanches (each run cut at its plateau start) pooled from {len(pool.runs)} "
             "independent run(s); fits as in `avalanches distributions` (the straight part is "
-            "the power law below the first rise of D).  Dashed: the paper's slopes.",
+            "the widest window below the first rise of D over which a chi-square test at 5% "
+            "does not reject a power law; the band spans alpha over the accepted upper ends; "
+            "errors by block bootstrap).  Dashed: the paper's slopes.",
             "",
         ]
     figures["arch-sizes"] = _arch_size_figure(runs, main, out / "arch-sizes.png")
@@ -579,7 +590,7 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
     rows.append(("size definition", "moves (default)", "same run",
                  _tau_text(results[base.name], "tau_s"), "-"))
     rows.append(("size definition", "distinct grains", "same run",
-                 (_fmt(fit.alpha, fit.alpha_error)
+                 (_fmt(fit.alpha, fit.correlated_error)
                   + (" (at the search bound)" if fit.at_bound else "")) if fit else "n/a", "-"))
     figure = _figure(9.0, 4.0)
     positions = np.arange(len(labels))

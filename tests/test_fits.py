@@ -10,9 +10,17 @@ from scipy import optimize, special
 
 from comparison.fits import (
     _cutoff_log_normaliser,
+    block_length_for,
+    bump_start,
     fit_power_law,
     hurwitz_zeta,
+    integrated_autocorrelation_time,
     log_binned,
+    power_law_gof,
+    power_sum,
+    straight_part,
+    straight_part_cutoff,
+    straight_part_fit,
 )
 from comparison.plots import plot_distribution
 
@@ -221,11 +229,19 @@ def test_same_seed_same_fit_and_different_seed_different_interval():
     assert first["alpha"] == other["alpha"]
 
 
-def test_bootstrap_with_xmin_rescan_is_wider_or_equal_in_spirit():
+def test_bootstrap_with_xmin_rescan_matches_the_spread_of_the_whole_procedure():
+    # The rescan bootstrap claims to carry the uncertainty of the xmin choice,
+    # so its spread must match that of the whole CSN procedure over independent
+    # samples of the same law (40 of them: the reference spread has a relative
+    # error of 1/sqrt(80) ~ 11%, the bootstrap's ~7% at 100 resamples; the
+    # factor 1.4 either way is about three of those combined).
+    alphas = [fit_power_law(discrete_power_law(1.8, 5000, np.random.default_rng([replicate, 31])),
+                            bootstrap=0).alpha for replicate in range(40)]
+    reference_spread = np.std(alphas, ddof=1)
     data = discrete_power_law(1.8, 5000, np.random.default_rng(3))
-    fit = fit_power_law(data, bootstrap=30, rng=2, bootstrap_xmin=True)
+    fit = fit_power_law(data, bootstrap=100, rng=2, bootstrap_xmin=True)
+    assert reference_spread / 1.4 < fit.bootstrap_error < 1.4 * reference_spread
     assert fit.ci_low < fit.alpha < fit.ci_high
-    assert np.isfinite(fit.bootstrap_error)
 
 
 @pytest.mark.parametrize(
@@ -301,6 +317,253 @@ def test_scan_does_not_drift_to_a_tail_of_a_few_values():
     data = np.minimum(rng.geometric(0.08, 50_000), 10_000)
     fit = fit_power_law(data, xmax=30, bootstrap=0)
     assert fit.xmin <= 30 - 9
-    assert len(np.unique(data[(data >= fit.xmin) & (data <= 30)])) >= 10
+    # Without the floor (two distinct values allowed) the scan does drift there.
+    drifting = fit_power_law(data, xmax=30, bootstrap=0, min_distinct=2)
+    assert drifting.xmin >= 28
     with pytest.raises(ValueError, match="min_distinct"):
         fit_power_law(data, min_distinct=1)
+
+
+# --------------------------------------------- exponents at and below 1 (finite xmax)
+
+
+def test_power_sum_matches_direct_sums_for_every_exponent():
+    import math
+
+    worst = 0.0
+    for s in (1e-6, 0.3, 0.8, 1.0 - 1e-9, 1.0, 1.0 + 1e-9, 1.5, 2.5, 7.0, 12.0):
+        for a in (1, 2, 5, 31, 32, 33, 100, 1000):
+            for b in (a, a + 1, 31, 32, 40, 500, 12_345, 200_000):
+                if b < a:
+                    continue
+                exact = math.fsum((np.arange(a, b + 1, dtype=np.float64) ** -s).tolist())
+                worst = max(worst, abs(float(power_sum(s, a, b)) / exact - 1.0))
+    # Tolerance: the Euler-Maclaurin remainder is below 1.1e-11 relative (as for hurwitz_zeta).
+    assert worst < 2e-11
+    # Without an upper end it is the Hurwitz zeta function.
+    np.testing.assert_allclose(power_sum(np.array([1.1, 1.7, 3.0]), 4, np.inf),
+                               special.zeta(np.array([1.1, 1.7, 3.0]), 4), rtol=2e-11)
+
+
+def _direct_sum_grid_maximum(tail, xmin, xmax, grid):
+    """Argmax over ``grid`` of the discrete log-likelihood with the normaliser summed term by term."""
+    support = np.arange(xmin, xmax + 1, dtype=np.float64)
+    log_z = np.log(np.exp(-grid[:, None] * np.log(support)[None, :]).sum(axis=1))
+    log_likelihood = -grid * np.log(tail).sum() - tail.size * log_z
+    return grid[np.argmax(log_likelihood)]
+
+
+@pytest.mark.parametrize("alpha", [0.8, 1.0])
+def test_truncated_law_with_exponent_at_or_below_one_is_recovered(alpha):
+    rng = np.random.default_rng([int(alpha * 10), 41])
+    xmax = 1000
+    data = discrete_power_law(alpha, 20_000, rng, xmax=xmax)  # inverse CDF, seeded
+    fixed = fit_power_law(data, xmin=1, xmax=xmax, bootstrap=200, rng=1)
+    # 3.5 standard errors: a 1-in-2000 miss for a normal pull.
+    assert abs(fixed.alpha - alpha) < 3.5 * fixed.alpha_error
+    assert fixed.ci_low < alpha < fixed.ci_high
+    assert not fixed.at_bound
+    # The maximum is that of the likelihood with the normaliser summed directly
+    # (grid step 1e-4: the two agree to within one step).
+    grid = np.arange(0.5, 1.5, 1e-4)
+    assert fixed.alpha == pytest.approx(_direct_sum_grid_maximum(data, 1, xmax, grid), abs=1.5e-4)
+    scanned = fit_power_law(data, xmax=xmax, bootstrap=0)
+    tail = data[data >= scanned.xmin]
+    assert scanned.alpha == pytest.approx(
+        _direct_sum_grid_maximum(tail, int(scanned.xmin), xmax, grid), abs=1.5e-4)
+    assert abs(scanned.alpha - alpha) < 3.5 * scanned.alpha_error
+
+
+def test_continuous_truncated_law_below_one():
+    rng = np.random.default_rng(43)
+    alpha, xmin, xmax = 0.8, 1.0, 500.0
+    u = rng.random(20_000)  # inverse CDF of x^-0.8 on [1, 500]
+    data = (xmin ** (1 - alpha) + u * (xmax ** (1 - alpha) - xmin ** (1 - alpha))) ** (1 / (1 - alpha))
+    fit = fit_power_law(data, discrete=False, xmin=xmin, xmax=xmax, bootstrap=0)
+    grid = np.arange(0.5, 1.2, 1e-4) + 5e-5  # avoid alpha = 1 exactly in the closed form
+    log_z = np.log((xmax ** (1 - grid) - xmin ** (1 - grid)) / (1 - grid))
+    brute = grid[np.argmax(-grid * np.log(data).sum() - data.size * log_z)]
+    assert fit.alpha == pytest.approx(brute, abs=1.5e-4)
+    assert abs(fit.alpha - alpha) < 3.5 * fit.alpha_error
+
+
+# ------------------------------------------------ correlated events: block bootstrap
+
+
+def ar1_power_law(alpha, n, phi, rng, xmax=10_000):
+    """A discrete power law on [1, xmax] whose successive draws are correlated.
+
+    Gaussian copula: an AR(1) series ``z_t = phi z_(t-1) + sqrt(1 - phi^2) e_t``
+    (stationary, unit variance) is mapped through the normal CDF and the
+    law's inverse CDF, so each draw has exactly the power-law marginal.
+    """
+    from scipy import signal
+
+    noise = rng.standard_normal(n) * np.sqrt(1.0 - phi**2)
+    noise[0] = rng.standard_normal()
+    z = signal.lfilter([1.0], [1.0, -phi], noise)
+    uniform = special.ndtr(z)
+    support = np.arange(1, xmax + 1)
+    cdf = np.cumsum(support ** -float(alpha))
+    cdf /= cdf[-1]
+    return support[np.minimum(np.searchsorted(cdf, uniform, side="right"), xmax - 1)]
+
+
+def _lag_sum_correlation_time(series, lags):
+    """``1/2 + sum_{t=1}^{lags} rho(t)`` by direct products (reference for the FFT estimator)."""
+    y = np.asarray(series, dtype=np.float64)
+    y = y - y.mean()
+    norm = np.dot(y, y)
+    return 0.5 + sum(np.dot(y[:-t], y[t:]) / norm for t in range(1, lags + 1))
+
+
+def test_integrated_autocorrelation_time_of_known_series():
+    rng = np.random.default_rng(44)
+    phi = 0.8
+    from scipy import signal
+
+    z = signal.lfilter([1.0], [1.0, -phi], rng.standard_normal(200_000))
+    # AR(1): rho(t) = phi^t, tau_int = 1/2 + phi / (1 - phi) = 4.5.  Statistical
+    # error ~ tau sqrt(2 (2M + 1) / n) ~ 2.5% for the window M ~ 27; 10% allowed.
+    assert integrated_autocorrelation_time(z) == pytest.approx(4.5, rel=0.1)
+    # Independent values: 0.5 (error ~ 0.5 sqrt(2 * 7 / 10^5) ~ 0.006).
+    assert integrated_autocorrelation_time(rng.standard_normal(100_000)) == pytest.approx(0.5, abs=0.03)
+
+
+def test_block_bootstrap_widens_the_error_by_the_correlation():
+    alpha, phi, xmax = 1.7, 0.9, 10_000
+    # The correlation time of log x (what the exponent averages), from one long
+    # series by direct lag sums (phi^300 ~ 1e-14: nothing left beyond).
+    long = ar1_power_law(alpha, 1_000_000, phi, np.random.default_rng(45), xmax)
+    tau_true = _lag_sum_correlation_time(np.log(long), 300)
+    data = ar1_power_law(alpha, 20_000, phi, np.random.default_rng(46), xmax)
+    iid = fit_power_law(data, xmin=1, xmax=xmax, bootstrap=400, rng=1, block_length=1)
+    blocks = fit_power_law(data, xmin=1, xmax=xmax, bootstrap=400, rng=1)
+    assert blocks.correlation_time == pytest.approx(tau_true, rel=0.25)
+    assert blocks.block_length >= 2 * blocks.correlation_time
+    assert blocks.block_length == block_length_for(blocks.correlation_time, data.size)
+    # The variance of a mean of correlated events is 2 tau_int times the iid
+    # one, so the error grows by sqrt(2 tau_int) (~4 here).  Tolerance 25%:
+    # the block estimate from 20000 / ~85 blocks has a relative error ~10%.
+    expected = np.sqrt(2.0 * tau_true)
+    assert blocks.bootstrap_error / iid.bootstrap_error == pytest.approx(expected, rel=0.25)
+    width_ratio = (blocks.ci_high - blocks.ci_low) / (iid.ci_high - iid.ci_low)
+    assert width_ratio == pytest.approx(expected, rel=0.25)
+    assert blocks.correlated_error == blocks.bootstrap_error
+    # Without resamples the Fisher error is inflated by the same factor instead.
+    no_resamples = fit_power_law(data, xmin=1, xmax=xmax, bootstrap=0)
+    assert no_resamples.correlated_error == pytest.approx(
+        no_resamples.alpha_error * np.sqrt(2.0 * no_resamples.correlation_time))
+
+
+def test_block_bootstrap_agrees_with_the_iid_one_on_independent_events():
+    data = ar1_power_law(1.7, 20_000, 0.0, np.random.default_rng(47))
+    iid = fit_power_law(data, xmin=1, xmax=10_000, bootstrap=400, rng=1, block_length=1)
+    blocks = fit_power_law(data, xmin=1, xmax=10_000, bootstrap=400, rng=1)
+    assert blocks.correlation_time == pytest.approx(0.5, abs=0.05)
+    assert blocks.block_length >= 2 * blocks.correlation_time
+    # Within 15%: each spread from 400 resamples has a relative error ~3.5%.
+    assert blocks.bootstrap_error / iid.bootstrap_error == pytest.approx(1.0, rel=0.15)
+
+
+def test_block_bootstrap_is_reproducible_and_checks_its_length():
+    data = ar1_power_law(1.7, 5000, 0.5, np.random.default_rng(48))
+    first = fit_power_law(data, bootstrap=50, rng=9).to_dict()
+    assert first == fit_power_law(data, bootstrap=50, rng=9).to_dict()
+    assert first["block_length"] > 1
+    with pytest.raises(ValueError, match="block_length"):
+        fit_power_law(data, block_length=0)
+    with pytest.raises(ValueError, match="block_length"):
+        fit_power_law(data, block_length=len(data) + 1)
+
+
+# ------------------------------------------------------------ the straight part
+
+
+def _power_law_and_bump(rng):
+    power = discrete_power_law(1.8, 20_000, rng, xmax=100_000)
+    power = power[power < 300]
+    bump = rng.integers(3_000, 6_000, 6_000)
+    data = np.concatenate([power, bump])
+    return data[rng.permutation(data.size)]
+
+
+def _cutoff_law_and_bump(rng):
+    law = discrete_power_law(1.5, 30_000, rng, xmax=100_000, cutoff_lambda=1.0 / 300.0)
+    bump = np.round(rng.normal(5_000, 800, 3_000)).astype(np.int64)
+    data = np.concatenate([law, bump])
+    return data[rng.permutation(data.size)]
+
+
+def test_straight_part_of_a_power_law_below_a_bump():
+    data = _power_law_and_bump(np.random.default_rng(50))
+    part = straight_part(data, bootstrap=100, rng=1)
+    fit, scan = part.fit, part.scan
+    # The bump (uniform from 3000) starts within one log bin (a factor 10^0.1) of 3000.
+    assert scan.bump_start is not None and 3_000 / 1.26 <= scan.bump_start <= 3_000 * 1.26
+    assert fit.xmax < scan.bump_start
+    assert fit.xmax >= 10 * fit.xmin
+    assert abs(fit.alpha - 1.8) < 3.5 * fit.correlated_error
+    # The chosen window passes the test; the table by upper end holds it.
+    assert scan.accepted[scan.chosen]
+    assert scan.chosen in scan.by_upper()
+    assert np.all(np.diff(scan.upper[scan.by_upper()]) > 0)
+    # Every window reaching the empty stretch above 300 is rejected (with 18000
+    # events the truncated law expects hundreds there).
+    reaching = (scan.upper >= 1_000) & (scan.lower == 1)
+    assert np.any(reaching) and not np.any(scan.accepted[reaching])
+    low, high = scan.alpha_range()
+    assert low <= fit.alpha <= high
+
+
+def test_straight_part_of_a_plain_exponential_cutoff_without_a_bump():
+    rng = np.random.default_rng(51)
+    data = discrete_power_law(1.5, 30_000, rng, xmax=100_000, cutoff_lambda=1.0 / 300.0)
+    assert bump_start(data) is None
+    assert straight_part_cutoff(data) is None  # the former rule had nothing to say
+    fit = straight_part_fit(data, bootstrap=0)
+    assert fit is not None and fit.xmax >= 10 * fit.xmin
+    # On a curved law the local slope at x is alpha + x / 300; a window's
+    # exponent lies between the planted alpha (less its error) and the local
+    # slope at the window's upper end.
+    assert 1.5 - 3.5 * fit.alpha_error < fit.alpha < 1.5 + fit.xmax / 300.0
+
+
+def test_straight_part_leans_less_steep_than_the_lowest_bin_rule():
+    # A power law with an exponential cutoff and a bump beyond it (the shape of
+    # the disc engine's D(s)): the former rule ends at the trough before the
+    # bump, deep in the cutoff, and leans steep.  Measured when writing this
+    # test on these 10 seeds: mean bias +0.088 (former) and +0.025 (this rule).
+    old_bias, new_bias = [], []
+    for seed in range(10):
+        data = _cutoff_law_and_bump(np.random.default_rng([seed, 7]))
+        cutoff = straight_part_cutoff(data)
+        old_bias.append(fit_power_law(data, xmax=cutoff, bootstrap=0).alpha - 1.5)
+        new_bias.append(straight_part_fit(data, bootstrap=0).alpha - 1.5)
+    assert np.mean(old_bias) > 0.06
+    assert np.mean(new_bias) < np.mean(old_bias) / 2
+
+
+def test_straight_part_with_too_few_events_or_all_windows_rejected():
+    few = straight_part(np.arange(1, 30), bootstrap=0)
+    assert few.fit is None and len(few.scan.upper) == 0
+    # A geometric law is no power law over any decade with this many events.
+    geometric = np.random.default_rng(52).geometric(0.05, 50_000)
+    part = straight_part(geometric, bootstrap=0)
+    assert part.fit is None and part.scan.chosen is None
+    assert len(part.scan.upper) > 0 and not np.any(part.scan.accepted)
+    with pytest.raises(ValueError, match="significance"):
+        straight_part(geometric, significance=1.5)
+
+
+def test_power_law_gof_is_uniform_under_the_null_and_rejects_a_cutoff():
+    # Under the true law (alpha known) p is uniform: 100 samples, the fraction
+    # below 0.05 is 0.05 +- 0.022; at most 0.12 allowed (3 sigma).
+    rng = np.random.default_rng(53)
+    p_values = [power_law_gof(discrete_power_law(1.7, 3000, rng, xmax=2000), 1.7, 1, 2000)[0]
+                for _ in range(100)]
+    assert np.mean(np.array(p_values) < 0.05) <= 0.12
+    # A cutoff at 100 bends the law by a factor e^-10 at 1000: far below 5% with 10^4 events.
+    curved = discrete_power_law(1.7, 10_000, rng, xmax=2000, cutoff_lambda=1.0 / 100.0)
+    fit = fit_power_law(curved, xmin=1, xmax=2000, bootstrap=0)
+    assert power_law_gof(curved, fit.alpha, 1, 2000)[0] < 1e-3
