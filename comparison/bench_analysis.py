@@ -14,7 +14,7 @@ from collections.abc import Callable
 import numpy as np
 
 from comparison.arches import arch_statistics
-from comparison.fits import fit_power_law
+from comparison.fits import fit_power_law, straight_part
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, Snapshot
 
 __all__ = ["benchmarks", "synthetic_disc_snapshot", "synthetic_lattice_snapshot"]
@@ -92,8 +92,9 @@ def benchmarks(quick: bool = False) -> list[dict]:
     list of dict
         ``{"name": str, "value": float, "unit": str}`` entries: fits per
         second (CSN fit with the xmin scan, 200 bootstrap resamples and the
-        likelihood ratio, on Zipf samples of exponent 1.7) and seconds per
-        arch detection.
+        likelihood ratio, on Zipf samples of exponent 1.7; with the block
+        bootstrap, the default, and resampling single events), seconds per
+        straight-part window scan, and seconds per arch detection.
     """
     repeats = 1 if quick else 3
     event_counts = (10_000, 100_000) if quick else (100_000, 1_000_000)
@@ -102,10 +103,18 @@ def benchmarks(quick: bool = False) -> list[dict]:
     rng = np.random.default_rng(0)
     for n in event_counts:
         data = rng.zipf(1.7, n)
-        seconds = _best_time(lambda data=data: fit_power_law(data, bootstrap=200, rng=1),
-                             1 if n >= 1_000_000 else repeats)
-        out.append({"name": f"fit_power_law, {n:.0e} events (alpha 1.7, 200 bootstrap)",
-                    "value": 1.0 / seconds, "unit": "fits/s"})
+        for blocks, label in ((None, "block bootstrap"), (1, "single-event bootstrap")):
+            seconds = _best_time(
+                lambda data=data, blocks=blocks: fit_power_law(data, bootstrap=200, rng=1,
+                                                               block_length=blocks),
+                1 if n >= 1_000_000 else repeats)
+            out.append({"name": f"fit_power_law, {n:.0e} events (alpha 1.7, 200 {label})",
+                        "value": 1.0 / seconds, "unit": "fits/s"})
+    bumped = np.concatenate([rng.zipf(1.7, event_counts[0]),
+                             rng.integers(3_000, 6_000, event_counts[0] // 5)])
+    out.append({"name": f"straight_part, {bumped.size:.0e} events (power law and bump)",
+                "value": _best_time(lambda: straight_part(bumped, bootstrap=100), repeats),
+                "unit": "s"})
     discs = synthetic_disc_snapshot(grain_count)
     out.append({"name": f"arch_statistics, discs, {grain_count:.0e} grains",
                 "value": _best_time(lambda: arch_statistics(discs), repeats), "unit": "s"})

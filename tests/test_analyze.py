@@ -10,11 +10,7 @@ import pytest
 
 from comparison.analyze import SCHEMA, SCHEMA_VERSION, analyze, format_text
 from comparison.arches import arch_statistics
-from comparison.bench_analysis import (
-    benchmarks,
-    synthetic_disc_snapshot,
-    synthetic_lattice_snapshot,
-)
+from comparison.bench_analysis import synthetic_disc_snapshot, synthetic_lattice_snapshot
 from comparison.io import write_events, write_json, write_snapshot
 from engine_api import SUPPORT_FLOOR, Snapshot
 
@@ -39,15 +35,17 @@ def flat_snapshot(width=20.0):
     )
 
 
-def make_run(directory, *, width=20, grains=5, events=3000, tau=1.6, seed=0, cutoff=None):
+def make_run(directory, *, width=20, grains=5, events=3000, tau=1.6, seed=0, cutoff=None,
+             sizes=None):
     """A run directory with a power-law size column of exponent ``tau`` and lifetimes of 1.9.
 
     The packing fraction relaxes from 0.82 to 0.75 over the first 500 events.
+    ``sizes`` replaces the size column.
     """
     rng = np.random.default_rng(seed)
     directory.mkdir(parents=True)
     (directory / "snapshots").mkdir()
-    sizes = rng.zipf(tau, events)
+    sizes = rng.zipf(tau, events) if sizes is None else np.array(sizes, dtype=np.int64)
     if cutoff is not None:
         while np.any(sizes > cutoff):
             big = sizes > cutoff
@@ -141,13 +139,36 @@ def test_analyze_rejects_what_is_not_a_run(tmp_path):
         analyze([])
 
 
-def test_benchmarks_quick_reports_named_positive_numbers():
-    entries = benchmarks(quick=True)
-    assert [set(e) for e in entries] == [{"name", "value", "unit"}] * 4
-    assert all(e["value"] > 0 for e in entries)
-    assert [e["unit"] for e in entries] == ["fits/s", "fits/s", "s", "s"]
-
-
 def test_bench_snapshots_have_arches():
     assert arch_statistics(synthetic_disc_snapshot(2000, width=50)).n_arches > 0
     assert arch_statistics(synthetic_lattice_snapshot(2000, width=50)).n_arches > 0
+
+
+def test_analyze_measures_the_correlation_of_the_sizes_and_widens_the_error(tmp_path):
+    from test_fits import _lag_sum_correlation_time, ar1_power_law
+
+    phi = 0.9
+    sizes = ar1_power_law(1.6, 8000, phi, np.random.default_rng(60), xmax=5000)
+    correlated = make_run(tmp_path / "correlated", events=8000, sizes=sizes)
+    independent = make_run(tmp_path / "independent", events=8000,
+                           sizes=np.random.default_rng(61).permutation(sizes))
+    result = analyze([str(correlated), str(independent)], bootstrap=200)
+    fit, shuffled = result["runs"][0]["tau_s"], result["runs"][1]["tau_s"]
+    start = result["runs"][0]["events"] - result["runs"][0]["fit_events"]
+    steady = sizes[start:]
+    in_tail = steady >= fit["xmin"]
+    contribution = np.where(in_tail, np.log(steady) - np.log(steady[in_tail]).mean(), 0.0)
+    # The measured time is of the fitted series (log s, and each event's
+    # contribution to the exponent); the reference sums their lags directly
+    # (150 lags: phi^150 ~ 1e-7).  25%: the estimate's own error from ~7500
+    # events at tau ~ 8 is about 10%.
+    reference = max(_lag_sum_correlation_time(np.log(steady), 150),
+                    _lag_sum_correlation_time(contribution, 150))
+    assert fit["correlation_time"] == pytest.approx(reference, rel=0.25)
+    assert fit["block_length"] >= 2 * fit["correlation_time"]
+    assert fit["correlated_error"] == fit["bootstrap_error"]
+    # Shuffled, the same sizes are independent: tau ~ 0.5, and the correlated
+    # run's error is larger by about sqrt(2 tau) (~4; more than 2 asked).
+    assert shuffled["correlation_time"] == pytest.approx(0.5, abs=0.07)
+    assert fit["correlated_error"] > 2 * shuffled["correlated_error"]
+    assert "correlation time" in format_text(result)

@@ -79,8 +79,14 @@ def test_pooled_fit_finds_the_planted_exponent(tmp_path):
     fit = pool.fits("size")["ks"]
     # 7500 pooled zipf(1.6) events: the MLE error is about 0.01; 5 sigma.
     assert fit.alpha == pytest.approx(1.6, abs=0.05)
-    # A pure power law has no bump, hence no straight part below one.
-    assert pool.fits("size")["straight"] is None
+    # A pure power law has no bump: its straight part may run up to the largest
+    # value, and is the planted law (5 sigma, as above).
+    fits = pool.fits("size")
+    assert fits["scan"].bump_start is None
+    straight = fits["straight"]
+    assert straight.xmax >= 10 * straight.xmin
+    assert straight.xmax <= pool.values["size"].max()
+    assert abs(straight.alpha - 1.6) < 5 * straight.correlated_error
 
 
 def test_runs_of_different_models_are_not_pooled(tmp_path):
@@ -107,7 +113,18 @@ def test_cli_writes_report_json_and_figure(tmp_path, capsys):
     assert summary["events"] == sum(r["events"] - r["plateau_start"] for r in summary["runs"])
     assert summary["quantities"]["size"]["max"] == max(
         int(read_events(f"{p}/avalanches.parquet")["size"].max()) for p in paths)
-    assert summary["command"] in (out / "distributions.md").read_text()
+    text = (out / "distributions.md").read_text()
+    assert summary["command"] in text
+    # The table of alpha against the upper end of the straight part, row by row from the JSON.
+    windows = summary["quantities"]["size"]["straight_windows"]
+    assert windows["significance"] == 0.05
+    assert windows["chosen"] is not None
+    for row in windows["by_upper"]:
+        assert f"| {row['upper']:.0f} | {row['alpha']:.3f} +- {row['alpha_error']:.3f} " in text
+    chosen = [row for row in windows["by_upper"] if row["upper"] == windows["chosen"]["upper"]]
+    assert len(chosen) == 1 and chosen[0]["accepted"]
+    size_fit = summary["quantities"]["size"]["straight_fit"]
+    assert size_fit["block_length"] >= 2 * size_fit["correlation_time"]
     assert "Pooled steady-state avalanches" in capsys.readouterr().out
 
 
