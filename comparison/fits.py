@@ -10,24 +10,38 @@ Shalizi and Newman, SIAM Review 51, 661 (2009) (CSN below):
    the model is the discrete power law (CSN eq. 2.4 with an optional upper
    cutoff)::
 
-       p(x) = x^-alpha / Z(alpha),  Z = zeta(alpha, xmin) - zeta(alpha, xmax + 1)
+       p(x) = x^-alpha / Z(alpha),  Z = sum_{x=xmin}^{xmax} x^-alpha
 
-   with ``zeta`` the Hurwitz zeta function (``scipy.special.zeta``) and
-   ``zeta(alpha, inf + 1) = 0`` without an upper cutoff.  For real data it is
-   the continuous power law with ``Z = (xmin^(1-alpha) - xmax^(1-alpha)) / (alpha - 1)``.
+   (:func:`power_sum`: the terms below 32 one by one, the rest by its
+   Euler-Maclaurin expansion; without an upper cutoff this is the Hurwitz
+   zeta function ``zeta(alpha, xmin)``).  For real data it is the continuous
+   power law with ``Z = int_xmin^xmax x^-alpha dx``.  Without an upper cutoff
+   alpha > 1; with one, every alpha is normalisable and the search runs over
+   ``0 < alpha < 12`` (:func:`alpha_bounds`), so a truncated law of slope 1
+   or below is measured, not stopped at the bound.
 2. ``xmin`` is the candidate with the smallest Kolmogorov-Smirnov distance
    between the empirical and the fitted distribution of the tail (CSN sec. 3.3).
 3. The standard error comes from the Fisher information, the bootstrap
    confidence interval from resampling the events (CSN sec. 3.4), and the
    power law is compared with a power law with an exponential cutoff
    ``x^-alpha exp(-lambda x)`` by a likelihood ratio (CSN sec. 5, nested models).
+   Successive avalanches of one pile are not independent, so by default the
+   resamples are circular blocks of consecutive events, ``BLOCKS_PER_TAU``
+   times the measured integrated autocorrelation time long
+   (:func:`estimator_correlation_time`, :func:`block_length_for`), and
+   ``correlated_error`` is the error to quote.
+
+The straight part of a distribution that ends in a bump, as the paper reads
+Fig. 2, is the widest window below the bump over which a chi-square test does
+not reject the truncated power law (:func:`straight_part`).
 
 Speed: the scan over ``xmin`` is vectorised.  All candidates are fitted at
 once by a golden-section search on the (concave) log-likelihood, and the KS
 distances of all candidates are computed on one matrix of tail masses, with
-the Hurwitz zeta function at large arguments taken from its Euler-Maclaurin
-expansion (relative error below 1e-11, tested against ``scipy.special.zeta``),
-which is about ten times cheaper than ``scipy.special.zeta`` per value.
+the power sums at large arguments taken from their Euler-Maclaurin
+expansion (relative error below 1e-11, tested against direct sums and
+``scipy.special.zeta``), which is about ten times cheaper than
+``scipy.special.zeta`` per value.
 """
 
 from __future__ import annotations
@@ -199,9 +213,6 @@ def log_normaliser(alpha: Any, xmin: Any, xmax: Any, discrete: bool) -> np.ndarr
     return np.log(xmin ** (1.0 - alpha) / (alpha - 1.0))
 
 
-_log_normaliser = log_normaliser
-
-
 def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
     """Maximum-likelihood exponents, vectorised over candidates.
 
@@ -218,7 +229,7 @@ def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
 
     def objective(alpha):
-        return -alpha * mean_log - _log_normaliser(alpha, xmin, xmax, discrete)
+        return -alpha * mean_log - log_normaliser(alpha, xmin, xmax, discrete)
 
     a = hi - ratio * (hi - lo)
     b = lo + ratio * (hi - lo)
@@ -254,7 +265,7 @@ def _fisher_error(alpha: float, xmin: float, xmax: float, n: int, discrete: bool
     step = 1e-3
     alphas = np.array([alpha - step, alpha, alpha + step])
     alphas = np.maximum(alphas, alpha_bounds(xmax)[0] + 1e-9)
-    log_z = _log_normaliser(alphas, xmin, xmax, discrete)
+    log_z = log_normaliser(alphas, xmin, xmax, discrete)
     h = (alphas[2] - alphas[0]) / 2.0
     curvature = (log_z[2] - 2.0 * log_z[1] + log_z[0]) / (h * h)
     if not curvature > 0:
@@ -669,7 +680,7 @@ def fit_power_law(
     n_tail = int(tail_counts.sum())
     sum_log = float(np.sum(tail_counts * np.log(tail_values)))
     sum_x = float(np.sum(tail_counts * tail_values))
-    log_likelihood = float(-alpha * sum_log - n_tail * _log_normaliser(alpha, xmin_value, upper, discrete))
+    log_likelihood = float(-alpha * sum_log - n_tail * log_normaliser(alpha, xmin_value, upper, discrete))
     alpha_error = _fisher_error(alpha, xmin_value, upper, n_tail, discrete)
 
     # Likelihood ratio against the exponential cutoff on the same tail.
