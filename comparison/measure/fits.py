@@ -10,24 +10,38 @@ Shalizi and Newman, SIAM Review 51, 661 (2009) (CSN below):
    the model is the discrete power law (CSN eq. 2.4 with an optional upper
    cutoff)::
 
-       p(x) = x^-alpha / Z(alpha),  Z = zeta(alpha, xmin) - zeta(alpha, xmax + 1)
+       p(x) = x^-alpha / Z(alpha),  Z = sum_{x=xmin}^{xmax} x^-alpha
 
-   with ``zeta`` the Hurwitz zeta function (``scipy.special.zeta``) and
-   ``zeta(alpha, inf + 1) = 0`` without an upper cutoff.  For real data it is
-   the continuous power law with ``Z = (xmin^(1-alpha) - xmax^(1-alpha)) / (alpha - 1)``.
+   (:func:`power_sum`: the terms below 32 one by one, the rest by its
+   Euler-Maclaurin expansion; without an upper cutoff this is the Hurwitz
+   zeta function ``zeta(alpha, xmin)``).  For real data it is the continuous
+   power law with ``Z = int_xmin^xmax x^-alpha dx``.  Without an upper cutoff
+   alpha > 1; with one, every alpha is normalisable and the search runs over
+   ``0 < alpha < 12`` (:func:`alpha_bounds`), so a truncated law of slope 1
+   or below is measured, not stopped at the bound.
 2. ``xmin`` is the candidate with the smallest Kolmogorov-Smirnov distance
    between the empirical and the fitted distribution of the tail (CSN sec. 3.3).
 3. The standard error comes from the Fisher information, the bootstrap
    confidence interval from resampling the events (CSN sec. 3.4), and the
    power law is compared with a power law with an exponential cutoff
    ``x^-alpha exp(-lambda x)`` by a likelihood ratio (CSN sec. 5, nested models).
+   Successive avalanches of one pile are not independent, so by default the
+   resamples are circular blocks of consecutive events, ``BLOCKS_PER_TAU``
+   times the measured integrated autocorrelation time long
+   (:func:`estimator_correlation_time`, :func:`block_length_for`), and
+   ``correlated_error`` is the error to quote.
+
+The straight part of a distribution that ends in a bump, as the paper reads
+Fig. 2, is the widest window below the bump over which a chi-square test does
+not reject the truncated power law (:func:`straight_part`).
 
 Speed: the scan over ``xmin`` is vectorised.  All candidates are fitted at
 once by a golden-section search on the (concave) log-likelihood, and the KS
 distances of all candidates are computed on one matrix of tail masses, with
-the Hurwitz zeta function at large arguments taken from its Euler-Maclaurin
-expansion (relative error below 1e-11, tested against ``scipy.special.zeta``),
-which is about ten times cheaper than ``scipy.special.zeta`` per value.
+the power sums at large arguments taken from their Euler-Maclaurin
+expansion (relative error below 1e-11, tested against direct sums and
+``scipy.special.zeta``), which is about ten times cheaper than
+``scipy.special.zeta`` per value.
 """
 
 from __future__ import annotations
@@ -42,15 +56,23 @@ from scipy import integrate, optimize, special, stats
 
 from comparison.runs.io import json_ready
 
-__all__ = ["LogBinned", "PowerLawFit", "fit_power_law", "hurwitz_zeta", "log_binned",
-           "straight_part_cutoff", "straight_part_fit"]
+__all__ = ["LogBinned", "PowerLawFit", "StraightPart", "WindowScan", "alpha_bounds",
+           "block_length_for", "bump_start", "estimator_correlation_time", "fit_power_law",
+           "hurwitz_zeta", "integrated_autocorrelation_time", "log_binned", "log_normaliser",
+           "power_law_gof", "power_sum", "straight_part", "straight_part_cutoff",
+           "straight_part_fit"]
 
 #: Smallest and largest exponent the search considers.  A power law without an
 #: upper cutoff is normalisable only for alpha > 1; every exponent in the paper
 #: lies between 1.3 and 2.2.
 ALPHA_BOUNDS = (1.0 + 1e-6, 12.0)
 
-#: An exponent closer than this to an end of ALPHA_BOUNDS counts as at the bound.
+#: The same with a finite upper cutoff, where every exponent is normalisable:
+#: down to a flat distribution (alpha = 0).  A rising histogram has its
+#: maximum below 0 and is flagged ``at_bound``.
+ALPHA_BOUNDS_TRUNCATED = (1e-6, 12.0)
+
+#: An exponent closer than this to an end of its bounds counts as at the bound.
 _BOUND_MARGIN = 1e-4
 
 #: Golden-section iterations: the bracket shrinks by 0.618 per step, so 70 steps
@@ -89,30 +111,106 @@ def _euler_maclaurin_zeta(s: np.ndarray, q: np.ndarray) -> np.ndarray:
     # zeta(s,q) = q^(1-s)/(s-1) + q^-s/2 + sum_k B_2k/(2k)! (s)_(2k-1) q^(-s-2k+1);
     # B2 = 1/6, B4 = -1/30, B6 = 1/42, B8 = -1/30.  The first omitted term
     # (B10) is below 1e-11 of the leading one for q >= 32 and s <= 12.
+    return q ** (1.0 - s) / (s - 1.0) + _em_correction(s, q)
+
+
+def _em_correction(s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``zeta(s, q) - q^(1-s)/(s-1)``: the Euler-Maclaurin terms after the integral (q >= 32).
+
+    Valid for every real ``s`` (the expansion is asymptotic in q, not in s), so
+    that differences of it give finite power sums for ``s <= 1`` too.
+    """
     q_to_minus_s = q ** (-s)
     inv_q2 = 1.0 / (q * q)
-    rising = s  # (s)_1
+    rising = s
     term_sum = (1.0 / 12.0) * rising / q
-    rising = rising * (s + 1.0) * (s + 2.0)  # (s)_3
+    rising = rising * (s + 1.0) * (s + 2.0)
     term_sum = term_sum - (1.0 / 720.0) * rising / q * inv_q2
-    rising = rising * (s + 3.0) * (s + 4.0)  # (s)_5
+    rising = rising * (s + 3.0) * (s + 4.0)
     term_sum = term_sum + (1.0 / 30240.0) * rising / q * inv_q2 * inv_q2
-    rising = rising * (s + 5.0) * (s + 6.0)  # (s)_7
+    rising = rising * (s + 5.0) * (s + 6.0)
     term_sum = term_sum - (1.0 / 1209600.0) * rising / q * inv_q2 * inv_q2 * inv_q2
-    return q_to_minus_s * (q / (s - 1.0) + 0.5 + term_sum)
+    return q_to_minus_s * (0.5 + term_sum)
 
 
-def _log_normaliser(alpha, xmin, xmax, discrete: bool) -> np.ndarray:
-    """``log Z(alpha)`` of the power law on ``[xmin, xmax]`` (``xmax`` may be inf)."""
+def _head_sum(s: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``sum_{x=q}^{31} x^-s`` for integer ``q < 32`` (0 for ``q >= 32``), summed term by term."""
+    out = np.zeros(s.shape)
+    small = q < _ZETA_ASYMPTOTIC_FROM
+    if np.any(small):
+        s_small, q_small = s[small], q[small]
+        total = np.zeros(s_small.shape)
+        for k in range(int(_ZETA_ASYMPTOTIC_FROM) - 1):
+            x = q_small + k
+            total += np.where(x < _ZETA_ASYMPTOTIC_FROM, x ** (-s_small), 0.0)
+        out[small] = total
+    return out
+
+
+def _power_integral(s: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``int_a^b x^-s dx = (b^(1-s) - a^(1-s)) / (1-s)``, finite ``b >= a > 0``, smooth through s = 1.
+
+    Written as ``a^(1-s) log(b/a) expm1(z)/z`` with ``z = (1-s) log(b/a)``,
+    whose limit at ``z = 0`` is ``a^(1-s) log(b/a)`` (``log(b/a)`` at s = 1).
+    """
+    u = 1.0 - s
+    log_ratio = np.log(b) - np.log(a)
+    z = u * log_ratio
+    tiny = np.abs(z) < 1e-8
+    safe_z = np.where(tiny, 1.0, z)
+    factor = np.where(tiny, 1.0 + 0.5 * z, np.expm1(safe_z) / safe_z)
+    return a**u * log_ratio * factor
+
+
+def power_sum(s: Any, a: Any, b: Any) -> np.ndarray:
+    """``sum_{x=a}^{b} x^-s`` over the integers ``a <= x <= floor(b)``, for every real ``s``.
+
+    ``a`` is an integer >= 1; ``b`` may be ``inf`` (then ``s > 1`` is needed).
+    The terms below 32 are summed one by one; from 32 on the sum is the
+    integral plus the Euler-Maclaurin corrections (``_em_correction``, relative
+    error below 1e-11 as for ``hurwitz_zeta``), so a wide range costs no more
+    than a narrow one.  Unlike a difference of Hurwitz zeta functions from
+    scipy, this holds for ``s <= 1``, where only a finite ``b`` makes the sum
+    finite.
+    """
+    s, a, b = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (s, a, b)))
+    start = np.maximum(a, _ZETA_ASYMPTOTIC_FROM)
+    finite = np.isfinite(b)
+    after = np.where(finite, np.floor(b) + 1.0, np.inf)  # first integer beyond the range
+    stop = np.maximum(after, _ZETA_ASYMPTOTIC_FROM)
+    total = _head_sum(s, a) - _head_sum(s, np.where(finite, after, np.inf))
+    tail = np.empty(s.shape)
+    if np.any(finite):
+        f_s, f_start, f_stop = s[finite], start[finite], stop[finite]
+        tail[finite] = (_power_integral(f_s, f_start, f_stop)
+                        + _em_correction(f_s, f_start) - _em_correction(f_s, f_stop))
+    infinite = ~finite
+    if np.any(infinite):
+        i_s, i_start = s[infinite], start[infinite]
+        tail[infinite] = i_start ** (1.0 - i_s) / (i_s - 1.0) + _em_correction(i_s, i_start)
+    return total + tail
+
+
+def alpha_bounds(xmax: float) -> tuple[float, float]:
+    """Exponents the search considers: ``ALPHA_BOUNDS``, or ``ALPHA_BOUNDS_TRUNCATED`` for a finite ``xmax``."""
+    return ALPHA_BOUNDS_TRUNCATED if np.all(np.isfinite(xmax)) else ALPHA_BOUNDS
+
+
+def log_normaliser(alpha: Any, xmin: Any, xmax: Any, discrete: bool) -> np.ndarray:
+    """``log Z(alpha)`` of the power law on ``[xmin, xmax]`` (``xmax`` may be inf).
+
+    Discrete: ``Z = sum_{x=xmin}^{xmax} x^-alpha`` (:func:`power_sum`);
+    continuous: ``Z = int_xmin^xmax x^-alpha dx``.  Finite for every alpha when
+    ``xmax`` is finite, for alpha > 1 otherwise.
+    """
     alpha = np.asarray(alpha, dtype=np.float64)
     if discrete:
-        total = hurwitz_zeta(alpha, xmin)
-        if np.isfinite(xmax):
-            total = total - hurwitz_zeta(alpha, xmax + 1.0)
-        return np.log(total)
-    one_minus = 1.0 - alpha
-    upper = 0.0 if not np.isfinite(xmax) else np.asarray(xmax, dtype=np.float64) ** one_minus
-    return np.log((np.asarray(xmin, dtype=np.float64) ** one_minus - upper) / (alpha - 1.0))
+        return np.log(power_sum(alpha, xmin, xmax))
+    alpha, xmin, xmax = np.broadcast_arrays(alpha, np.asarray(xmin, dtype=np.float64),
+                                            np.asarray(xmax, dtype=np.float64))
+    if np.all(np.isfinite(xmax)):
+        return np.log(_power_integral(alpha, xmin, xmax))
+    return np.log(xmin ** (1.0 - alpha) / (alpha - 1.0))
 
 
 def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
@@ -121,16 +219,17 @@ def _mle_alpha(mean_log, xmin, xmax, discrete: bool) -> np.ndarray:
     Maximises ``-alpha * mean_log - log Z(alpha)`` (the log-likelihood per
     event) by golden-section search; the function is concave in alpha (log Z
     is a log-partition function), so the search finds the global maximum in
-    ``ALPHA_BOUNDS`` (or the bound itself when the maximum lies beyond).
+    :func:`alpha_bounds` (or the bound itself when the maximum lies beyond).
     """
     mean_log = np.asarray(mean_log, dtype=np.float64)
     shape = np.broadcast_shapes(mean_log.shape, np.shape(xmin), np.shape(xmax))
-    lo = np.full(shape, ALPHA_BOUNDS[0])
-    hi = np.full(shape, ALPHA_BOUNDS[1])
+    bounds = alpha_bounds(xmax)
+    lo = np.full(shape, bounds[0])
+    hi = np.full(shape, bounds[1])
     ratio = (math.sqrt(5.0) - 1.0) / 2.0
 
     def objective(alpha):
-        return -alpha * mean_log - _log_normaliser(alpha, xmin, xmax, discrete)
+        return -alpha * mean_log - log_normaliser(alpha, xmin, xmax, discrete)
 
     a = hi - ratio * (hi - lo)
     b = lo + ratio * (hi - lo)
@@ -165,8 +264,8 @@ def _fisher_error(alpha: float, xmin: float, xmax: float, n: int, discrete: bool
     """
     step = 1e-3
     alphas = np.array([alpha - step, alpha, alpha + step])
-    alphas = np.maximum(alphas, ALPHA_BOUNDS[0] + 1e-9)
-    log_z = _log_normaliser(alphas, xmin, xmax, discrete)
+    alphas = np.maximum(alphas, alpha_bounds(xmax)[0] + 1e-9)
+    log_z = log_normaliser(alphas, xmin, xmax, discrete)
     h = (alphas[2] - alphas[0]) / 2.0
     curvature = (log_z[2] - 2.0 * log_z[1] + log_z[0]) / (h * h)
     if not curvature > 0:
@@ -200,18 +299,19 @@ def _ks_distances(values, counts, candidates, alphas, xmax, discrete: bool) -> n
         emp_gt = tail_counts_gt[None, :] / n_tail  # empirical P(X > values[j])
         grid = np.where(in_tail, values[None, :], xmin)  # keep the model defined off-tail
         if discrete:
-            end = hurwitz_zeta(alpha, xmax + 1.0) if np.isfinite(xmax) else 0.0
-            norm = hurwitz_zeta(alpha, xmin) - end
-            mass_ge = (hurwitz_zeta(alpha, grid) - end) / norm  # model P(X >= values[j])
+            norm = power_sum(alpha, xmin, xmax)
+            mass_ge = power_sum(alpha, grid, xmax) / norm  # model P(X >= values[j])
             mass_gt = mass_ge - grid ** (-alpha) / norm  # model P(X > values[j])
             # Model P(X >= next observed value): the mass just after each gap.
             mass_next = np.append(mass_ge[:, 1:], np.zeros((len(cand), 1)), axis=1)
             gap_start = np.abs(emp_gt - mass_gt)
             gap_end = np.abs(emp_gt - mass_next)
         else:
-            one_minus = 1.0 - alpha
-            upper = xmax**one_minus if np.isfinite(xmax) else 0.0
-            mass_gt = (grid**one_minus - upper) / (xmin**one_minus - upper)
+            if np.isfinite(xmax):
+                mass_gt = (_power_integral(alpha, grid, np.full(grid.shape, xmax))
+                           / _power_integral(alpha, xmin, np.full(xmin.shape, xmax)))
+            else:
+                mass_gt = (grid / xmin) ** (1.0 - alpha)
             emp_ge = tail_counts_ge[None, :] / n_tail
             gap_start = np.abs(emp_gt - mass_gt)
             gap_end = np.abs(emp_ge - mass_gt)
@@ -355,10 +455,23 @@ class PowerLawFit:
     discrete : bool
         Whether the discrete law was fitted.
     at_bound : bool
-        True when the likelihood maximum lies at an end of ``ALPHA_BOUNDS``
-        (the data are not a power law with ``1 < alpha < 12`` on this range:
-        a flat or rising distribution, or a near-vertical drop); alpha and
-        its errors then mean little.
+        True when the likelihood maximum lies at an end of :func:`alpha_bounds`
+        (the data are not a power law with ``1 < alpha < 12``, or ``0 < alpha
+        < 12`` with a finite ``xmax``, on this range: a flat or rising
+        distribution, or a near-vertical drop); alpha and its errors then mean
+        little.
+    correlation_time : float
+        Integrated autocorrelation time ``tau_int`` (events) of the sample in
+        the order given (:func:`estimator_correlation_time`): 0.5 for
+        independent events.
+    block_length : int
+        Events per block of the bootstrap (1: events resampled one by one).
+    correlated_error : float
+        Standard error of alpha that allows for the correlation: the
+        block-bootstrap ``bootstrap_error`` when there are at least two
+        resamples, else ``alpha_error * sqrt(max(1, 2 tau_int))`` (the
+        variance of a mean of correlated events is ``2 tau_int`` times that
+        of independent ones).
     """
 
     alpha: float
@@ -381,6 +494,9 @@ class PowerLawFit:
     lr_p: float
     discrete: bool
     at_bound: bool
+    correlation_time: float = 0.5
+    block_length: int = 1
+    correlated_error: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able dict; non-finite numbers become ``None``."""
@@ -453,14 +569,16 @@ def fit_power_law(
     max_candidates: int = 200,
     ci_level: float = 0.95,
     bootstrap_xmin: bool = False,
+    block_length: int | None = None,
 ) -> PowerLawFit:
     """Fit ``p(x) ~ x^-alpha`` on ``xmin <= x <= xmax`` (Clauset, Shalizi, Newman 2009).
 
     Parameters
     ----------
     values : array_like, shape (n,)
-        Observations: avalanche sizes or lifetimes (integers >= 1 when
-        ``discrete``; zero-size events must be dropped first).
+        Observations in the order they were made: avalanche sizes or
+        lifetimes (integers >= 1 when ``discrete``; zero-size events must be
+        dropped first).  The order matters only to the block bootstrap.
     discrete : bool
         Fit the discrete law (Hurwitz zeta normalisation) rather than the continuous one.
     xmin : float, optional
@@ -472,7 +590,8 @@ def fit_power_law(
         there.  ``None`` means no upper cutoff.
     bootstrap : int
         Number of bootstrap resamples of the whole sample for the confidence
-        interval (0 for none).
+        interval (0 for none).  Resamples are circular block bootstraps
+        (Politis and Romano 1992) of ``block_length`` consecutive events.
     rng : seed or numpy.random.Generator
         Randomness of the bootstrap.
     min_tail : int
@@ -491,6 +610,12 @@ def fit_power_law(
         sec. 3.4; about ``bootstrap`` times slower).  If False (default) each
         resample refits alpha on the chosen ``[xmin, xmax]``: the interval is
         then conditional on that range.
+    block_length : int, optional
+        Events per bootstrap block.  ``None`` (default) measures the
+        correlation time ``tau_int`` of the sample
+        (:func:`estimator_correlation_time`) and uses
+        :func:`block_length_for` it; 1 resamples single events (correct only
+        for independent events).
 
     Returns
     -------
@@ -518,6 +643,9 @@ def fit_power_law(
         raise ValueError(f"xmin must be an integer for discrete data, got {xmin}")
     if xmin is not None and not upper > float(xmin):
         raise ValueError(f"xmax ({xmax}) must exceed xmin ({xmin})")
+    if block_length is not None and (not isinstance(block_length, int | np.integer)
+                                     or not 1 <= block_length <= len(data)):
+        raise ValueError(f"block_length must be an integer in [1, {len(data)}], got {block_length!r}")
     generator = np.random.default_rng(rng)
 
     n_total = len(data)
@@ -552,7 +680,7 @@ def fit_power_law(
     n_tail = int(tail_counts.sum())
     sum_log = float(np.sum(tail_counts * np.log(tail_values)))
     sum_x = float(np.sum(tail_counts * tail_values))
-    log_likelihood = float(-alpha * sum_log - n_tail * _log_normaliser(alpha, xmin_value, upper, discrete))
+    log_likelihood = float(-alpha * sum_log - n_tail * log_normaliser(alpha, xmin_value, upper, discrete))
     alpha_error = _fisher_error(alpha, xmin_value, upper, n_tail, discrete)
 
     # Likelihood ratio against the exponential cutoff on the same tail.
@@ -566,9 +694,11 @@ def fit_power_law(
     lr_R = log_likelihood - cutoff_ll
     lr_p = float(stats.chi2.sf(abs(2.0 * lr_R), 1))
 
+    correlation_time = estimator_correlation_time(data, xmin_value, upper)
+    block = block_length_for(correlation_time, n_total) if block_length is None else int(block_length)
     boot_alphas = _bootstrap_alphas(
         data, upper, discrete, xmin_value, bootstrap, generator, bootstrap_xmin,
-        (min_tail, max_candidates, min_distinct), xmin is None,
+        (min_tail, max_candidates, min_distinct), xmin is None, block,
     )
     if len(boot_alphas):
         tail_prob = (1.0 - ci_level) / 2.0
@@ -576,6 +706,10 @@ def fit_power_law(
         bootstrap_error = float(np.std(boot_alphas, ddof=1)) if len(boot_alphas) > 1 else math.nan
     else:
         ci_low = ci_high = bootstrap_error = math.nan
+    if len(boot_alphas) >= 2:
+        correlated_error = bootstrap_error
+    else:
+        correlated_error = alpha_error * math.sqrt(max(1.0, 2.0 * correlation_time))
 
     return PowerLawFit(
         alpha=float(alpha),
@@ -597,15 +731,22 @@ def fit_power_law(
         lr_R=float(lr_R),
         lr_p=lr_p,
         discrete=bool(discrete),
-        at_bound=bool(min(alpha - ALPHA_BOUNDS[0], ALPHA_BOUNDS[1] - alpha) < _BOUND_MARGIN),
+        at_bound=bool(min(alpha - alpha_bounds(upper)[0], alpha_bounds(upper)[1] - alpha)
+                      < _BOUND_MARGIN),
+        correlation_time=float(correlation_time),
+        block_length=int(block),
+        correlated_error=float(correlated_error),
     )
 
 
 def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, rescan,
-                      scan_limits, xmin_free) -> np.ndarray:
+                      scan_limits, xmin_free, block) -> np.ndarray:
     """Exponents of ``bootstrap`` resamples of the whole sample (see ``fit_power_law``)."""
     if bootstrap == 0:
         return np.zeros(0)
+    if block > 1:
+        return _block_bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator,
+                                       rescan and xmin_free, scan_limits, block)
     n_total = len(data)
     inside = data[data <= upper]
     values_u, counts = np.unique(inside, return_counts=True)
@@ -634,6 +775,127 @@ def _bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, r
         resampled = generator.multinomial(max(tail_sizes[b], 1), probabilities)
         mean_logs[b] = resampled @ log_values / max(tail_sizes[b], 1)
     return _mle_alpha(mean_logs, xmin_value, upper, discrete)
+
+
+def _block_starts(n: int, block: int, bootstrap: int, generator) -> np.ndarray:
+    """Start events of the blocks of each resample: ``ceil(n / block)`` uniform draws each."""
+    return generator.integers(0, n, size=(bootstrap, -(-n // block)))
+
+
+def _block_bootstrap_alphas(data, upper, discrete, xmin_value, bootstrap, generator, rescan,
+                            scan_limits, block) -> np.ndarray:
+    """Circular block bootstrap: each resample is ``ceil(n / block)`` runs of ``block``
+    consecutive events (wrapping at the end) from uniform starts, cut to ``n`` events."""
+    n = len(data)
+    starts = _block_starts(n, block, bootstrap, generator)
+    if rescan:
+        offsets = np.arange(block)
+        alphas = np.empty(bootstrap)
+        for b in range(bootstrap):
+            index = ((starts[b][:, None] + offsets[None, :]) % n).ravel()[:n]
+            values_u, counts = np.unique(data[index], return_counts=True)
+            inside = values_u <= upper
+            _, alphas[b], _ = _select_xmin(values_u[inside], counts[inside], upper, discrete,
+                                           *scan_limits)
+        return alphas
+    # Sums over a block from prefix sums of the series extended by one block (circular).
+    in_tail = (data >= xmin_value) & (data <= upper)
+    extended = np.concatenate([np.arange(n), np.arange(block)]) % n
+    prefix_log = np.concatenate([[0.0], np.cumsum(np.where(in_tail, np.log(data), 0.0)[extended])])
+    prefix_count = np.concatenate([[0], np.cumsum(in_tail[extended])])
+    last = n - (starts.shape[1] - 1) * block  # events taken from the last block
+    lengths = np.full(starts.shape[1], block)
+    lengths[-1] = last
+    sum_log = np.empty(bootstrap)
+    n_tail = np.empty(bootstrap)
+    rows_per_chunk = max(1, _KS_CHUNK // starts.shape[1])
+    for first in range(0, bootstrap, rows_per_chunk):
+        chunk = starts[first : first + rows_per_chunk]
+        sum_log[first : first + rows_per_chunk] = (prefix_log[chunk + lengths] - prefix_log[chunk]).sum(1)
+        n_tail[first : first + rows_per_chunk] = (prefix_count[chunk + lengths]
+                                                  - prefix_count[chunk]).sum(1)
+    return _mle_alpha(sum_log / np.maximum(n_tail, 1.0), xmin_value, upper, discrete)
+
+
+# --------------------------------------------------------------------------
+# correlation between successive events
+# --------------------------------------------------------------------------
+
+#: Sokal's window constant: the sum of the autocorrelation function stops at
+#: the first lag M with M >= SOKAL_WINDOW * tau_int(M) (A. D. Sokal, "Monte
+#: Carlo methods in statistical mechanics", Cargese lectures 1996, sec. 3),
+#: which for an exponential decay leaves out exp(-SOKAL_WINDOW / 2), under 5%.
+SOKAL_WINDOW = 6.0
+
+#: Block length of the bootstrap in units of tau_int: the circular block
+#: bootstrap underestimates the variance by about ``sum_t t rho(t) / (block
+#: tau_int)``, about 1/BLOCKS_PER_TAU (10%) for an exponential decay.
+BLOCKS_PER_TAU = 10.0
+
+#: Fewest blocks a resample should have, when the blocks stay at least twice
+#: the correlation time long.
+MIN_BOOTSTRAP_BLOCKS = 16
+
+
+def integrated_autocorrelation_time(series: Any) -> float:
+    """``tau_int = 1/2 + sum_{t=1}^{M} rho(t)`` of a series, in steps (Sokal's window).
+
+    ``rho`` is the sample autocorrelation function (by FFT) and M the first
+    lag with ``M >= SOKAL_WINDOW * tau_int(M)``.  The convention is that of
+    :mod:`comparison.measure.plateau`: 0.5 for independent values, and the variance
+    of a mean of n values is ``2 tau_int / n`` times the variance of one.
+    When no window closes (the series is shorter than about ``6 tau_int``)
+    the largest partial sum is returned, a lower estimate.
+    """
+    x = np.asarray(series, dtype=np.float64)
+    n = x.size
+    if n < 2:
+        return 0.5
+    x = x - x.mean()
+    if not np.any(x):
+        return 0.5
+    spectrum = np.fft.rfft(x, 2 * n)
+    autocovariance = np.fft.irfft(spectrum * np.conj(spectrum), 2 * n)[:n]
+    rho = autocovariance / autocovariance[0]
+    partial = 0.5 + np.cumsum(rho[1:])  # tau_int(M) for M = 1 .. n-1
+    lags = np.arange(1, n)
+    closed = np.flatnonzero(lags >= SOKAL_WINDOW * partial)
+    if len(closed):
+        return float(partial[closed[0]])
+    return float(partial.max())
+
+
+def estimator_correlation_time(values: Any, xmin: float, xmax: float = math.inf) -> float:
+    """Correlation time (events) that matters for a power-law exponent fitted on ``[xmin, xmax]``.
+
+    The exponent is a function of the mean of ``log x`` over the tail, so the
+    series whose correlation sets its variance is each event's contribution
+    ``1[xmin <= x <= xmax] (log x - mean log x over the tail)``.  Returned is
+    the larger of its :func:`integrated_autocorrelation_time` and that of
+    ``log x`` over all events (the size series itself; ``log`` because sizes
+    with ``tau < 3`` have no finite variance).
+    """
+    data = np.asarray(values, dtype=np.float64)
+    logs = np.log(data)
+    in_tail = (data >= xmin) & (data <= xmax)
+    contribution = np.zeros(data.shape)
+    if np.any(in_tail):
+        contribution[in_tail] = logs[in_tail] - logs[in_tail].mean()
+    return max(integrated_autocorrelation_time(logs), integrated_autocorrelation_time(contribution))
+
+
+def block_length_for(correlation_time: float, n: int) -> int:
+    """Bootstrap block length for ``n`` events with the given ``tau_int``.
+
+    ``ceil(BLOCKS_PER_TAU * tau_int)``, shortened to leave ``MIN_BOOTSTRAP_BLOCKS``
+    blocks but never below ``2 tau_int`` (the events per independent sample);
+    always between 1 and n.
+    """
+    tau = correlation_time if math.isfinite(correlation_time) else 0.5
+    preferred = math.ceil(BLOCKS_PER_TAU * tau)
+    floor = math.ceil(2.0 * tau)
+    length = max(floor, min(preferred, n // MIN_BOOTSTRAP_BLOCKS))
+    return int(min(max(length, 1), n))
 
 
 @dataclass(frozen=True)
@@ -719,17 +981,14 @@ def log_binned(values: Any, *, bins_per_decade: int = 10, discrete: bool = True)
     )
 
 
-def straight_part_cutoff(values: np.ndarray) -> float | None:
-    """Upper end of the power-law part of a distribution that ends in a bump.
+def _bump_walk(values: np.ndarray) -> tuple[LogBinned, int, int] | None:
+    """Log bins of ``values`` and (trough bin, first rising bin) of the first bump, if any.
 
-    Rule: log-bin ``D(s)`` (10 bins per decade) and walk up from ``s = 10``
-    keeping the least non-zero density seen so far.  A power law only falls; the
-    first bin whose density is more than twice that running minimum, by more than
-    the Poisson errors of both (so that a noisy bin is not a bump), starts a bump
-    (as the disc engine's system-spanning avalanches make), and the cutoff is the
-    lower edge of the minimum's bin.  Returns None when no bin rises so.
+    Walk up from ``x = 10`` keeping the least non-zero density seen so far; the
+    first bin whose density exceeds twice that running minimum by more than the
+    Poisson errors of both (so that a noisy bin is not a bump) rises into a bump
+    (as the disc engine's system-spanning avalanches make).
     """
-    values = values[values > 0]
     if values.size < 100:
         return None
     binned = log_binned(values)
@@ -739,27 +998,251 @@ def straight_part_cutoff(values: np.ndarray) -> float | None:
             trough = index
         elif (binned.density[index] - binned.error[index]
               > 2.0 * (binned.density[trough] + binned.error[trough])):
-            return float(binned.lower[trough])
+            return binned, int(trough), int(index)
     return None
 
 
-def straight_part_fit(values: Any, *, bootstrap: int = 100, rng: Any = 0) -> PowerLawFit | None:
-    """Power-law fit of the straight part of ``D(x)`` below a bump, as the paper reads Fig. 2.
+def bump_start(values: Any) -> float | None:
+    """Lower edge of the first log bin that rises into a bump (see ``_bump_walk``), or None.
 
-    The upper end is :func:`straight_part_cutoff`; the lower end is chosen by the
-    KS distance (:func:`fit_power_law` with ``xmax`` at the cutoff).  Returns None
-    when there is no bump, too few events below it, or less than a decade between
-    the ends (no straight part to speak of).
+    The straight-part windows of :func:`straight_part` end below it.
     """
     values = np.asarray(values)
-    values = values[values > 0]
-    cutoff = straight_part_cutoff(values)
-    if cutoff is None:
+    found = _bump_walk(values[values > 0])
+    if found is None:
         return None
-    try:
-        fit = fit_power_law(values, xmax=cutoff, bootstrap=bootstrap, rng=rng)
-    except ValueError:  # too few events below the cutoff for a fit
+    binned, _, rising = found
+    return float(binned.lower[rising])
+
+
+def straight_part_cutoff(values: Any) -> float | None:
+    """The former straight-part rule: the lower edge of the lowest bin before the bump.
+
+    Kept to show its bias: the trough is chosen because its density is low,
+    so a fit ending there leans steep (see :func:`straight_part` for the rule
+    in use).  None when no bin rises into a bump.
+    """
+    values = np.asarray(values)
+    found = _bump_walk(values[values > 0])
+    if found is None:
         return None
-    if cutoff < 10 * fit.xmin:
-        return None
-    return fit
+    binned, trough, _ = found
+    return float(binned.lower[trough])
+
+
+#: Significance of the goodness-of-fit test of a straight-part window: the
+#: window is the largest one over which a power law is not rejected at this level.
+STRAIGHT_PART_SIGNIFICANCE = 0.05
+
+#: Fewest expected events per bin of the chi-square test (Cochran's rule).
+_MIN_EXPECTED = 5.0
+
+
+def _gof_sorted(sorted_data: np.ndarray, alpha: float, xmin: float, xmax: float,
+                bins_per_decade: int) -> tuple[float, int]:
+    """:func:`power_law_gof` on data sorted ascending (counts by binary search)."""
+    decades = math.log10(max(xmax, xmin + 1.0) / xmin)
+    edges = xmin * 10.0 ** (np.arange(math.ceil(decades * bins_per_decade) + 1) / bins_per_decade)
+    first = np.unique(np.ceil(edges - 1e-9))
+    first = first[first <= xmax]
+    first = np.append(first, math.floor(xmax) + 1.0)
+    positions = np.searchsorted(sorted_data, first - 0.5)  # integers: count of values < each edge
+    observed = np.diff(positions).astype(np.float64)
+    n = float(observed.sum())
+    lower, upper = first[:-1], first[1:] - 1.0
+    expected = n * power_sum(alpha, lower, upper) / power_sum(alpha, xmin, xmax)
+    merged_observed, merged_expected = [], []
+    o_sum = e_sum = 0.0
+    for o, e in zip(observed, expected, strict=True):
+        o_sum += o
+        e_sum += e
+        if e_sum >= _MIN_EXPECTED:
+            merged_observed.append(o_sum)
+            merged_expected.append(e_sum)
+            o_sum = e_sum = 0.0
+    if e_sum > 0 and merged_expected:  # the remainder joins the last full bin
+        merged_observed[-1] += o_sum
+        merged_expected[-1] += e_sum
+    dof = len(merged_expected) - 2
+    if dof < 1:
+        return math.nan, 0
+    o_arr, e_arr = np.asarray(merged_observed), np.asarray(merged_expected)
+    statistic = float(np.sum((o_arr - e_arr) ** 2 / e_arr))
+    return float(stats.chi2.sf(statistic, dof)), int(dof)
+
+
+def power_law_gof(values: Any, alpha: float, xmin: float, xmax: float, *,
+                  bins_per_decade: int = 10) -> tuple[float, int]:
+    """Pearson chi-square test of a discrete power law on ``[xmin, xmax]``: (p-value, degrees of freedom).
+
+    The events in the window are counted in logarithmic bins (``bins_per_decade``
+    from ``xmin``), neighbours merged upwards until each expects at least
+    ``_MIN_EXPECTED`` events under ``p(x) = x^-alpha / Z`` with the window's
+    count; the statistic ``sum (O - E)^2 / E`` is referred to chi-square with
+    ``bins - 2`` degrees of freedom (the count and alpha are fitted).
+    Returns (nan, 0) when fewer than three bins remain.
+    """
+    data = np.sort(np.asarray(values, dtype=np.float64))
+    return _gof_sorted(data, float(alpha), float(xmin), float(xmax), bins_per_decade)
+
+
+@dataclass(frozen=True)
+class WindowScan:
+    """The windows ``[lower, upper]`` that :func:`straight_part` tested, one row each.
+
+    Attributes
+    ----------
+    lower, upper : ndarray
+        Window ends: a lower and an upper edge of the log bins (10 per
+        decade), at least a decade apart, ``upper`` below the bump.
+    alpha, alpha_error, n_tail : ndarray
+        Maximum-likelihood exponent of the power law truncated to the
+        window, its Fisher error, and the events in the window.
+    p_value : ndarray
+        Chi-square goodness of fit (:func:`power_law_gof`); nan when too
+        few events for three bins.
+    accepted : ndarray of bool
+        p-value at least ``significance`` and alpha inside the search bounds.
+    chosen : int or None
+        Row of the straight part: the accepted window spanning the most
+        decades (ties: more events); None if every window is rejected.
+    bump_start : float or None
+        Lower edge of the bump (:func:`bump_start`); None when there is none.
+    significance : float
+        Level of the test.
+    """
+
+    lower: np.ndarray
+    upper: np.ndarray
+    alpha: np.ndarray
+    alpha_error: np.ndarray
+    n_tail: np.ndarray
+    p_value: np.ndarray
+    accepted: np.ndarray
+    chosen: int | None
+    bump_start: float | None
+    significance: float
+
+    def by_upper(self) -> np.ndarray:
+        """Rows with the chosen window's lower end, by increasing upper end: alpha against the upper cutoff."""
+        if self.chosen is None:
+            return np.zeros(0, dtype=np.int64)
+        rows = np.flatnonzero(self.lower == self.lower[self.chosen])
+        return rows[np.argsort(self.upper[rows])]
+
+    def alpha_range(self) -> tuple[float, float] | None:
+        """Least and largest alpha of the accepted windows with the chosen lower end (the figure's band)."""
+        rows = self.by_upper()
+        rows = rows[self.accepted[rows]]
+        if len(rows) == 0:
+            return None
+        return float(self.alpha[rows].min()), float(self.alpha[rows].max())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: the rows with the chosen lower end (alpha against the upper cutoff) and the choice."""
+        rows = [{"lower": float(self.lower[k]), "upper": float(self.upper[k]),
+                 "alpha": json_ready(float(self.alpha[k])),
+                 "alpha_error": json_ready(float(self.alpha_error[k])),
+                 "n_tail": int(self.n_tail[k]), "p_value": json_ready(float(self.p_value[k])),
+                 "accepted": bool(self.accepted[k])} for k in self.by_upper()]
+        chosen = None
+        if self.chosen is not None:
+            chosen = {"lower": float(self.lower[self.chosen]),
+                      "upper": float(self.upper[self.chosen])}
+        return {"windows_tested": int(len(self.upper)),
+                "windows_accepted": int(np.sum(self.accepted)),
+                "chosen": chosen, "by_upper": rows, "bump_start": self.bump_start,
+                "significance": self.significance, "alpha_range": json_ready(self.alpha_range())}
+
+
+@dataclass(frozen=True)
+class StraightPart:
+    """Result of :func:`straight_part`: the fit on the chosen window (or None) and the scan."""
+
+    fit: PowerLawFit | None
+    scan: WindowScan
+
+
+def straight_part(values: Any, *, significance: float = STRAIGHT_PART_SIGNIFICANCE,
+                  bootstrap: int = 100, rng: Any = 0, block_length: int | None = None,
+                  min_tail: int = 50) -> StraightPart:
+    """The straight part of ``D(x)``, as the paper reads Fig. 2, by a rule that does not aim low.
+
+    Rule: every window ``[lower, upper]`` whose ends are edges of the log bins
+    (10 per decade), at least a decade wide (``upper >= 10 lower``), with
+    ``upper`` below the start of the bump (:func:`bump_start`; up to the
+    largest value when there is no bump, as for a plain cutoff) and at least
+    ``min_tail`` events, gets the power law truncated to it fitted by maximum
+    likelihood and tested by :func:`power_law_gof`.  The straight part is the
+    accepted window (p >= ``significance``, default 0.05) spanning the most
+    decades.  The rule looks at the test only, not at the level of the
+    density, so a window does not end where the data happen to be low; how
+    alpha moves with the upper end is in ``scan.by_upper()``.
+
+    Parameters
+    ----------
+    values : array_like
+        Events in the order they were made (positive integers; zeros dropped).
+    significance : float
+        Level of the goodness-of-fit test.
+    bootstrap, rng, block_length
+        Of the final fit (:func:`fit_power_law` with the window's ends; the
+        block bootstrap by default).
+    min_tail : int
+        Fewest events in a window.
+    """
+    if not 0 < significance < 1:
+        raise ValueError(f"significance must lie in (0, 1), got {significance}")
+    data = np.asarray(values)
+    data = data[data > 0].astype(np.float64)
+    bump = bump_start(data) if data.size else None
+    no_windows = np.zeros(0)
+    lowers, uppers = no_windows, no_windows
+    if data.size >= min_tail:
+        binned = log_binned(data)
+        limit = bump - 1.0 if bump is not None else float(data.max())
+        lower_edges = binned.lower
+        upper_edges = binned.upper[binned.upper <= limit]
+        pairs = [(lo, hi) for lo in lower_edges for hi in upper_edges if hi >= 10.0 * lo]
+        if pairs:
+            lowers, uppers = (np.array(v, dtype=np.float64) for v in zip(*pairs, strict=True))
+    sorted_data = np.sort(data)
+    prefix_log = np.concatenate([[0.0], np.cumsum(np.log(sorted_data))])
+    first = np.searchsorted(sorted_data, lowers - 0.5)
+    last = np.searchsorted(sorted_data, uppers + 0.5)
+    n_tail = (last - first).astype(np.int64)
+    enough = n_tail >= min_tail
+    lowers, uppers, first, last, n_tail = (v[enough] for v in (lowers, uppers, first, last, n_tail))
+    mean_log = (prefix_log[last] - prefix_log[first]) / np.maximum(n_tail, 1)
+    alphas = _mle_alpha(mean_log, lowers, uppers, True) if len(lowers) else no_windows
+    errors = np.array([_fisher_error(a, lo, hi, n, True)
+                       for a, lo, hi, n in zip(alphas, lowers, uppers, n_tail, strict=True)])
+    p_values = np.array([_gof_sorted(sorted_data, a, lo, hi, 10)[0]
+                         for a, lo, hi in zip(alphas, lowers, uppers, strict=True)])
+    bounds = ALPHA_BOUNDS_TRUNCATED
+    inside_bounds = (alphas - bounds[0] >= _BOUND_MARGIN) & (bounds[1] - alphas >= _BOUND_MARGIN)
+    accepted = (p_values >= significance) & inside_bounds  # nan p-values compare False
+    chosen = None
+    if np.any(accepted):
+        candidates = np.flatnonzero(accepted)
+        span = np.round(np.log10(uppers[candidates] / lowers[candidates]), 9)
+        # Widest first, then the most events.
+        order = np.lexsort((-n_tail[candidates], -span))
+        chosen = int(candidates[order[0]])
+    scan = WindowScan(lower=lowers, upper=uppers, alpha=alphas,
+                      alpha_error=errors.reshape(len(lowers)), n_tail=n_tail,
+                      p_value=p_values.reshape(len(lowers)), accepted=accepted, chosen=chosen,
+                      bump_start=bump, significance=float(significance))
+    if chosen is None:
+        return StraightPart(None, scan)
+    fit = fit_power_law(data, xmin=float(lowers[chosen]), xmax=float(uppers[chosen]),
+                        bootstrap=bootstrap, rng=rng, block_length=block_length)
+    return StraightPart(fit, scan)
+
+
+def straight_part_fit(values: Any, *, bootstrap: int = 100, rng: Any = 0,
+                      block_length: int | None = None,
+                      significance: float = STRAIGHT_PART_SIGNIFICANCE) -> PowerLawFit | None:
+    """The fit of :func:`straight_part` alone (None when every window is rejected)."""
+    return straight_part(values, bootstrap=bootstrap, rng=rng, block_length=block_length,
+                         significance=significance).fit

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from comparison import __version__
+from comparison.measure.packing import packing_fraction
 from comparison.runs import engines
 from comparison.runs.io import (
     CHECKPOINT_ROW_PREFIX,
@@ -44,7 +45,6 @@ from comparison.runs.io import (
     write_npz,
     write_snapshot,
 )
-from comparison.measure.packing import packing_fraction
 from engine_api import check_count
 
 __all__ = ["RunRequest", "run", "snapshot_name"]

@@ -32,8 +32,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from engine_api import InputError, Snapshot
 from comparison.runs.io import atomic_write_bytes
+from engine_api import InputError, Snapshot
 
 __all__ = ["extxyz_text", "write_extxyz"]
 
@@ -43,7 +43,7 @@ _PROPERTIES = "species:S:1:pos:R:3:radius:R:1:support_left:I:1:support_right:I:1
 def _number(value: float) -> str:
     """Shortest text that reads back as the same float64 (``repr``), ints without ``.0``."""
     text = repr(float(value))
-    return text[:-2] if text.endswith(".0") else text
+    return text.removesuffix(".0")
 
 
 def _word(text: str) -> str:
