@@ -5,7 +5,7 @@ The Python API mirrors the command line: :func:`run` is ``avalanches run``.
 
 from __future__ import annotations
 
-__version__ = "0.1.0"
+from comparison._version import __version__
 
 __all__ = ["__version__", "run"]
 

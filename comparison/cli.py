@@ -12,6 +12,7 @@ import json
 import sys
 from pathlib import Path
 
+from comparison._common import fresh_seed
 from comparison.runs.options import add_engine_options, engine_options
 
 __all__ = ["main"]
@@ -32,7 +33,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _version() -> str:
-    from comparison import __version__
+    from comparison._version import __version__
 
     return __version__
 
@@ -167,7 +168,7 @@ def _deposit(args: argparse.Namespace) -> int:
         raise UsageError(f"avalanches deposit: error: the folder {out.parent} does not exist")
     if out.exists():
         raise UsageError(f"avalanches deposit: error: {out} already exists")
-    seed = args.seed if args.seed is not None else int(np.random.SeedSequence().entropy % 2**63)
+    seed = args.seed if args.seed is not None else fresh_seed()
     if seed < 0:
         raise UsageError("avalanches deposit: error: --seed must be non-negative")
     options = engine_options(args)

@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 from scipy import integrate, optimize, special, stats
 
-from comparison.runs.io import json_ready
+from comparison._common import json_ready
 
 __all__ = ["LogBinned", "PowerLawFit", "StraightPart", "WindowScan", "alpha_bounds",
            "block_length_for", "bump_start", "estimator_correlation_time", "fit_power_law",

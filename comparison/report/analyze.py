@@ -113,18 +113,18 @@ are written as null.
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from comparison._common import format_value_error, json_ready
 from comparison.measure.arches import arch_statistics
 from comparison.measure.fits import fit_power_law
 from comparison.measure.plateau import MIN_EVENTS, steady_state
 from comparison.measure.scaling import moment_analysis
-from comparison.runs.io import json_ready, read_json, read_run_events, read_snapshot, recorded
+from comparison.runs.io import read_json, read_run_events, read_snapshot, recorded
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text"]
 
@@ -355,23 +355,13 @@ def _number(value: Any, digits: int = 4) -> str:
     return str(value)
 
 
-def _value_error(value: Any, error: Any) -> str:
-    """``value +- error`` with the error to two significant figures and the value to match."""
-    if value is None:
-        return "n/a"
-    if error is None or not error > 0:
-        return f"{value:.4g} +- n/a"
-    decimals = max(0, 1 - math.floor(math.log10(error)))
-    return f"{value:.{decimals}f} +- {error:.{decimals}f}"
-
-
 def _fit_line(name: str, fit: dict[str, Any] | None) -> str:
     if not fit or fit.get("error"):
         reason = fit.get("error") if fit else "no data"
         return f"  {name}: no fit ({reason})"
     xmax = "inf" if fit.get("xmax") is None else _number(fit["xmax"], 0)
     return (
-        f"  {name} = {_value_error(fit['alpha'], _quoted_error(fit))}"
+        f"  {name} = {format_value_error(fit['alpha'], _quoted_error(fit))}"
         f"  (95% CI {_number(fit['ci_low'], 3)}-{_number(fit['ci_high'], 3)},"
         f" block bootstrap of {fit.get('block_length')} events; correlation time"
         f" {_number(fit.get('correlation_time'), 1)} events;"
@@ -429,7 +419,7 @@ def format_text(result: dict[str, Any]) -> str:
         if steady:
             flag = "" if steady["reached"] else "  [plateau not clearly reached]"
             lines.append(
-                f"  steady {_value_error(steady['mean'], steady['error'])}"
+                f"  steady {format_value_error(steady['mean'], steady['error'])}"
                 f" from event {steady['start_event']}"
                 f" ({_number(steady['avalanches_per_grain'], 2)} avalanches per grain, {steady['rule']}),"
                 f" correlation time {_number(steady['correlation_time'], 1)} events{flag}"
@@ -450,11 +440,11 @@ def format_text(result: dict[str, Any]) -> str:
                 lines.append(f"  {name}: {moments['error']}")
                 continue
             lines.append(
-                f"  {name}: D = {_value_error(moments['D'], moments['D_error'])},"
-                f" tau = {_value_error(moments['tau'], moments['tau_error'])}"
+                f"  {name}: D = {format_value_error(moments['D'], moments['D_error'])},"
+                f" tau = {format_value_error(moments['tau'], moments['tau_error'])}"
                 f" (moments q in {moments['q_fit'][0]}-{moments['q_fit'][1]})"
             )
         for key, name in (("direct_tau_s", "tau_s"), ("direct_tau_t", "tau_t")):
-            pairs = "; ".join(f"L={w:g}: {_value_error(a, e)}" for w, a, e in group[key])
+            pairs = "; ".join(f"L={w:g}: {format_value_error(a, e)}" for w, a, e in group[key])
             lines.append(f"  direct {name}: {pairs}")
     return "\n".join(lines)

@@ -44,11 +44,11 @@ from typing import Any
 
 import numpy as np
 
+from comparison._common import json_ready
 from comparison.measure.fits import PowerLawFit, WindowScan, fit_power_law, straight_part
 from comparison.measure.plateau import MIN_EVENTS, steady_state
 from comparison.runs.io import (
     atomic_write_bytes,
-    json_ready,
     read_json,
     read_run_events,
     recorded,

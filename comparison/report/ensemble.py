@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from comparison._common import format_value_error
 from comparison.measure.fits import fit_power_law
 from comparison.measure.packing import packing_fraction
 from comparison.measure.plateau import MIN_EVENTS, steady_state
@@ -348,18 +349,8 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
                             samples=samples)
 
 
-def _value_error(value: Any, error: Any) -> str:
-    """``value +- error`` with the error to two significant figures and the value to match."""
-    if value is None or not math.isfinite(value):
-        return "n/a"
-    if error is None or not math.isfinite(error) or not error > 0:
-        return f"{value:.4g} +- n/a"
-    decimals = max(0, 1 - math.floor(math.log10(error)))
-    return f"{value:.{decimals}f} +- {error:.{decimals}f}"
-
-
 def _estimate(estimate: Estimate) -> str:
-    return f"{_value_error(estimate.mean, estimate.error)} (n = {estimate.n})"
+    return f"{format_value_error(estimate.mean, estimate.error)} (n = {estimate.n})"
 
 
 def _number(value: Any, digits: int) -> str:
@@ -372,7 +363,7 @@ def _pooled(fit: dict[str, Any], variable: str) -> str:
         return f"no fit ({fit['error']})"
     # The range and the likelihood ratio against an exponential cutoff tell whether
     # the exponent describes a scaling range or only the tail beyond the cutoff.
-    return (f"{_value_error(fit['alpha'], fit['alpha_error'])}"
+    return (f"{format_value_error(fit['alpha'], fit['alpha_error'])}"
             f" (bootstrap sd {_number(fit.get('bootstrap_error'), 3)};"
             f" {variable} >= {fit['xmin']:g}, {fit['n_tail']} of {fit['n_total']} events;"
             f" vs exp. cutoff R {_number(fit.get('lr_R'), 2)}, p {_number(fit.get('lr_p'), 3)})")
@@ -401,8 +392,8 @@ def format_text(result: EnsembleAnalysis) -> str:
             continue
         widths = ", ".join(f"{w:g}" for w in moments["sizes"])
         lines.append(f"finite-size scaling of {name} (moments, L = {widths}): "
-                     f"D = {_value_error(moments['D'], moments['D_error'])}, "
-                     f"tau = {_value_error(moments['tau'], moments['tau_error'])} "
+                     f"D = {format_value_error(moments['D'], moments['D_error'])}, "
+                     f"tau = {format_value_error(moments['tau'], moments['tau_error'])} "
                      f"(q in {moments['q_fit'][0]:g}-{moments['q_fit'][1]:g})")
     return "\n".join(lines) + "\n"
 

@@ -12,14 +12,14 @@ import math
 import os
 import platform
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
-from comparison import __version__
+from comparison._common import format_value_error
+from comparison._version import __version__
 from comparison.measure.arches import arch_statistics
 from comparison.measure.fits import fit_power_law, straight_part
 from comparison.measure.packing import packing_fraction, profile_bulk
@@ -53,17 +53,6 @@ def _save(figure: Figure, path: Path) -> str:
     return path.name
 
 
-def _fmt(value: Any, error: Any = None, digits: int = 3) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "n/a"
-    if error is None or not math.isfinite(error):
-        return f"{value:.{digits}f}"
-    if 0 < error < 10.0 ** -digits:
-        # One more digit until the error shows (0.7470 +- 0.0001, not 0.747 +- 0.000).
-        digits = min(6, -math.floor(math.log10(error)))
-    return f"{value:.{digits}f} +- {error:.{digits}f}"
-
-
 def _steady(result: dict) -> tuple[float | None, float | None]:
     steady = result["packing"]["steady"]
     if not steady:
@@ -82,7 +71,7 @@ def _tau(result: dict, key: str) -> tuple[float | None, float | None]:
 
 def _tau_text(result: dict, key: str) -> str:
     """The fitted exponent for a table, marked when it sits at the edge of the search range."""
-    text = _fmt(*_tau(result, key))
+    text = format_value_error(*_tau(result, key))
     fit = result.get(key) or {}
     return f"{text} (at the search bound)" if fit.get("at_bound") else text
 
@@ -253,7 +242,7 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
 
     def row(quantity, paper, paper_error, measured, error, where, note=""):
         rows.append((quantity, f"{paper}" if paper_error is None else f"{paper} +- {paper_error}",
-                     _fmt(measured, error) + note, where,
+                     format_value_error(measured, error) + note, where,
                      verdict(measured, error, paper, paper_error or PAPER_EXPONENT_ERROR)))
 
     def bound(result, key):
@@ -316,7 +305,7 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
                        ("steady packing fraction", _steady),
                        ("tau_s", lambda x: _tau(x, "tau_s")),
                        ("tau_t", lambda x: _tau(x, "tau_t"))):
-        reference_rows.append((label, _fmt(*get(ref)), _fmt(*get(walls))))
+        reference_rows.append((label, format_value_error(*get(ref)), format_value_error(*get(walls))))
 
     figures: dict[str, str] = {}
     figures["fig1"], fig1_how = _figure1(plan, out / "fig1-avalanche.png")
@@ -548,7 +537,7 @@ def _differences(rows, runs: Path, plan: Plan, results: dict) -> list[str]:
         for value, spec in gaps:
             spanning, _median, count = _spanning(runs, [spec], results)
             phi, phi_error = _steady(results[spec.name])
-            parts.append(f"{value}: steady {_fmt(phi, phi_error)}, "
+            parts.append(f"{value}: steady {format_value_error(phi, phi_error)}, "
                          + (f"{spanning:.0%} spanning" if count else "no steady avalanches"))
         lines.append("- Support gap (one run each, seed 1): " + "; ".join(parts)
                      + ".  A disc that stays supported across a gap does not pass the "
@@ -696,7 +685,7 @@ def _seed_mean(values: list[float]) -> str:
     if len(values) == 1:
         return f"{values[0]:.3f} (one seed)"
     error = float(np.std(values, ddof=1) / np.sqrt(len(values)))
-    return f"{_fmt(float(np.mean(values)), error)} ({', '.join(f'{v:.3f}' for v in values)})"
+    return f"{format_value_error(float(np.mean(values)), error)} ({', '.join(f'{v:.3f}' for v in values)})"
 
 
 def _arch_size_figure(runs: Path, main: dict, path: Path) -> str:
@@ -735,9 +724,9 @@ def _collapse_figure(runs: Path, plan: Plan, results: dict, path: Path) -> tuple
         moments = moment_analysis(widths, samples)
         tau, dimension = moments.tau, moments.D
         text = (f"Moment analysis of model A at L = {', '.join(map(str, widths))}: "
-                f"D = {_fmt(moments.D, moments.D_error)}, tau_s = "
-                f"{_fmt(moments.tau, moments.tau_error)}; direct fits at the same sizes: "
-                + ", ".join(f"L = {s.width}: {_fmt(*_tau(results[s.name], 'tau_s'))}"
+                f"D = {format_value_error(moments.D, moments.D_error)}, tau_s = "
+                f"{format_value_error(moments.tau, moments.tau_error)}; direct fits at the same sizes: "
+                + ", ".join(f"L = {s.width}: {format_value_error(*_tau(results[s.name], 'tau_s'))}"
                             for s in plan.scaling) + ".")
     except ValueError as error:
         tau, dimension = 1.5, 2.0
@@ -754,7 +743,7 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
         result = results[spec.name]
         phi, phi_error = _steady(result)
         tau_s, tau_s_error = _tau(result, "tau_s")
-        rows.append((choice, value, _fmt(phi, phi_error), _tau_text(result, "tau_s"),
+        rows.append((choice, value, format_value_error(phi, phi_error), _tau_text(result, "tau_s"),
                      _tau_text(result, "tau_t")))
         labels.append(f"{choice}: {value}")
         phis.append(phi if phi is not None else np.nan)
@@ -769,7 +758,7 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
     rows.append(("size definition", "moves (default)", "same run",
                  _tau_text(results[base.name], "tau_s"), "-"))
     rows.append(("size definition", "distinct grains", "same run",
-                 (_fmt(fit.alpha, fit.correlated_error)
+                 (format_value_error(fit.alpha, fit.correlated_error)
                   + (" (at the search bound)" if fit.at_bound else "")) if fit else "n/a", "-"))
     figure = _figure(9.0, 4.0)
     positions = np.arange(len(labels))

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from comparison import __version__
+from comparison._version import __version__
 from comparison.runs.io import read_events, read_json, read_snapshot, write_json
 
 __all__ = ["PLANS", "Plan", "RunSpec", "validate"]

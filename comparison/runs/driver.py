@@ -32,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from comparison import __version__
+from comparison._common import fresh_seed
+from comparison._version import __version__
 from comparison.measure.packing import packing_fraction
 from comparison.runs import engines
 from comparison.runs.io import (
@@ -65,10 +66,6 @@ class RunRequest(dict):
               snapshot_every: int | None, options: dict[str, Any]) -> RunRequest:
         return cls(engine=engine, width=width, grains=grains, events=events, seed=seed,
                    snapshot_every=snapshot_every, options=dict(sorted(options.items())))
-
-
-def _fresh_seed() -> int:
-    return int(np.random.SeedSequence().entropy % (2**63))
 
 
 def _progress_bar(total: int, initial: int, description: str, enabled: bool | None):
@@ -162,7 +159,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         raise ValueError(f"run directory {out} already exists (use --resume to continue it)")
     if out.parent.exists() and not out.parent.is_dir():
         raise ValueError(f"{out.parent} is not a folder")
-    seed = _fresh_seed() if seed is None else check_count(seed, "seed", 0)
+    seed = fresh_seed() if seed is None else check_count(seed, "seed", 0)
     request = RunRequest.build(engine=engine, width=width, grains=grains, events=events,
                                seed=seed, snapshot_every=snapshot_every, options=options)
     # Build the initial pile before creating anything, so bad options write nothing.

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import io
 import json
-import math
 import os
 import zipfile
 from collections.abc import Mapping
@@ -25,7 +24,6 @@ from engine_api import Snapshot
 __all__ = [
     "EVENT_COLUMNS",
     "atomic_write_bytes",
-    "json_ready",
     "read_events",
     "read_json",
     "read_npz",
@@ -175,27 +173,6 @@ def read_run_events(directory: str | os.PathLike[str]):
         columns = {name: np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
                    for name, dtype in EVENT_COLUMNS.items()}
     return pd.DataFrame(columns), False
-
-
-def json_ready(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays made Python, non-finite floats made None.
-
-    Recursive through dicts, lists and tuples; the result always passes
-    ``json.dumps(..., allow_nan=False)``.
-    """
-    if isinstance(value, dict):
-        return {str(k): json_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [json_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return [json_ready(v) for v in value.tolist()]
-    if isinstance(value, bool | np.bool_):
-        return bool(value)
-    if isinstance(value, int | np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    return value
 
 
 def write_json(path: str | os.PathLike[str], payload: Any) -> None:

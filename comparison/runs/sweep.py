@@ -67,7 +67,8 @@ from typing import Any
 
 import numpy as np
 
-from comparison import __version__
+from comparison._common import fresh_seed
+from comparison._version import __version__
 from comparison.runs import engines
 from comparison.runs.io import read_json, write_json
 from engine_api import check_count
@@ -219,10 +220,6 @@ def _resolve_grains(grains: Any, engine: str, widths: list[int],
     if callable(grains):
         return {width: check_count(grains(width), f"grains({width})", 1) for width in widths}
     return dict.fromkeys(widths, check_count(grains, "grains", 1))
-
-
-def _fresh_root() -> int:
-    return int(np.random.SeedSequence().entropy % (2**63))
 
 
 def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
@@ -484,7 +481,7 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
             raise ValueError(f"{out} exists, is not empty and holds no sweep.json: "
                              "not a sweep folder")
     if seed is None:
-        seed = recorded["request"]["root_seed"] if recorded is not None else _fresh_root()
+        seed = recorded["request"]["root_seed"] if recorded is not None else fresh_seed()
     request = _plan(engine=engine, widths=widths, seeds=seeds, events=events, grains=grains,
                     snapshot_every=snapshot_every, seed=seed, options=engine_options)
     request = json.loads(json.dumps(request))
