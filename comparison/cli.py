@@ -1,8 +1,10 @@
 """The ``avalanches`` command line: a friendly outer layer over the Python API.
 
-Every subcommand is a thin wrapper over a Python call.  Bad input of any kind
-(from argparse or from the strict inner layer, which raises ``ValueError``)
-gives one line on standard error and exit status 2, before anything is written.
+Every subcommand is a thin wrapper over a Python call.  Bad input (from argparse,
+after the usage line, or from the strict inner layer, which raises
+:class:`engine_api.InputError`) gives one error line on standard error and exit
+status 2, before anything is written; ``--debug`` shows its traceback.  Any other
+exception is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -10,10 +12,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import traceback
 from pathlib import Path
 
 from comparison._common import fresh_seed
 from comparison.runs.options import add_engine_options, engine_options
+from engine_api import InputError
 
 __all__ = ["main"]
 
@@ -21,15 +25,15 @@ EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 
 
-class UsageError(Exception):
-    """Bad input found by the command line itself."""
+class UsageError(InputError):
+    """Bad input found by the command line itself (the message is complete)."""
 
 
 class _Parser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line and exit status 2."""
+    """An argparse parser whose errors are the usage line, one error line and exit status 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
-        raise UsageError(f"{self.prog}: error: {message}")
+        raise UsageError(f"{self.format_usage()}{self.prog}: error: {message}")
 
 
 def _version() -> str:
@@ -57,7 +61,7 @@ def _parse_widths(text: str) -> list[int]:
     try:
         return [int(part) for part in text.split(",") if part.strip()]
     except ValueError:
-        raise ValueError(f"--widths must be integers separated by commas, got {text!r}") \
+        raise InputError(f"--widths must be integers separated by commas, got {text!r}") \
             from None
 
 
@@ -70,7 +74,7 @@ def _parse_grains(text: str | None) -> int | dict[int, int] | None:
             return {int(width): int(count) for width, count in pairs}
         return int(text)
     except ValueError:
-        raise ValueError(f"--grains must be N or WIDTH:N,WIDTH:N,..., got {text!r}") from None
+        raise InputError(f"--grains must be N or WIDTH:N,WIDTH:N,..., got {text!r}") from None
 
 
 def _add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
@@ -100,6 +104,8 @@ def _add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
 def _build_parser() -> _Parser:
     parser = _Parser(prog="avalanches", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an input error too")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     deposit = commands.add_parser("deposit", help="build an initial packing and save a snapshot")
@@ -286,15 +292,24 @@ _COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze,
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``avalanches`` console script; returns the exit status."""
     parser = _build_parser()
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in arguments[:1]
     try:
-        args = parser.parse_args(argv)
+        args, unknown = parser.parse_known_args(arguments)
+        if unknown:
+            # Reported by the subcommand's parser, so that its usage line is the one shown.
+            commands = next(a for a in parser._actions
+                            if isinstance(a, argparse._SubParsersAction))
+            commands.choices[args.command].error(f"unrecognized arguments: {' '.join(unknown)}")
         return _COMMANDS[args.command](args)
-    except UsageError as error:
-        print(error, file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except ValueError as error:
-        command = f"avalanches {args.command}" if "args" in locals() else "avalanches"
-        print(f"{command}: error: {error}", file=sys.stderr)
+    except InputError as error:
+        if debug:
+            traceback.print_exc()
+        if isinstance(error, UsageError):
+            print(str(error).rstrip("\n"), file=sys.stderr)
+        else:
+            command = f"avalanches {args.command}" if "args" in locals() else "avalanches"
+            print(f"{command}: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         if "args" in locals() and args.command == "sweep":

@@ -102,9 +102,9 @@ def check_number(value: Any, name: str, *, positive: bool) -> float:
 def _as_array(value: Any, dtype: Any, name: str, n: int | None = None) -> np.ndarray:
     array = np.ascontiguousarray(value, dtype=dtype)
     if array.ndim != 1:
-        raise ValueError(f"{name} must be one-dimensional, got shape {array.shape}")
+        raise InputError(f"{name} must be one-dimensional, got shape {array.shape}")
     if n is not None and array.shape[0] != n:
-        raise ValueError(f"{name} must have length {n}, got {array.shape[0]}")
+        raise InputError(f"{name} must have length {n}, got {array.shape[0]}")
     array.setflags(write=False)
     return array
 
@@ -115,11 +115,11 @@ def _set_geometry_fields(obj: Any) -> int:
     object.__setattr__(obj, "x", x)
     object.__setattr__(obj, "y", _as_array(obj.y, np.float64, "y", x.shape[0]))
     if obj.boundary not in BOUNDARIES:
-        raise ValueError(f"boundary must be one of {BOUNDARIES}, got {obj.boundary!r}")
+        raise InputError(f"boundary must be one of {BOUNDARIES}, got {obj.boundary!r}")
     if not obj.radius > 0:
-        raise ValueError(f"radius must be positive, got {obj.radius}")
+        raise InputError(f"radius must be positive, got {obj.radius}")
     if not obj.width > 0:
-        raise ValueError(f"width must be positive, got {obj.width}")
+        raise InputError(f"width must be positive, got {obj.width}")
     object.__setattr__(obj, "radius", float(obj.radius))
     object.__setattr__(obj, "width", float(obj.width))
     object.__setattr__(obj, "lattice", bool(obj.lattice))

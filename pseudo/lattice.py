@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from engine_api import Event, Geometry, Snapshot, check_count
+from engine_api import Event, Geometry, InputError, Snapshot, check_count
 from pseudo import _lattice_kernels as kernels
 from pseudo._random import new_state
 
@@ -73,7 +73,7 @@ _HEADROOM = 4
 
 def _choice(value: Any, table: dict[str, int], name: str) -> str:
     if not isinstance(value, str) or value not in table:
-        raise ValueError(f"{name} must be one of {', '.join(map(repr, table))}, got {value!r}")
+        raise InputError(f"{name} must be one of {', '.join(map(repr, table))}, got {value!r}")
     return value
 
 
@@ -110,10 +110,10 @@ def site_move(neighbourhood: Any, *, model: str, rng: Any = None) -> str:
     """
     picture = np.asarray(neighbourhood)
     if picture.shape != (3, 3):
-        raise ValueError(f"neighbourhood must have shape (3, 3), got {picture.shape}")
+        raise InputError(f"neighbourhood must have shape (3, 3), got {picture.shape}")
     picture = picture.astype(bool)
     if not picture[1, 1]:
-        raise ValueError("the centre site C of the neighbourhood must be occupied")
+        raise InputError("the centre site C of the neighbourhood must be occupied")
     model_code = MODELS[_choice(model, MODELS, "model")]
     generator = np.random.default_rng(rng)
     # A 5-wide lattice so that the periodic wrap does not fold L onto R.
@@ -264,14 +264,14 @@ class LatticePile:
         model = _choice(model, MODELS, "model")
         update_order = _choice(update_order, UPDATE_ORDERS, "update_order")
         if boundary != "periodic":
-            raise ValueError(
+            raise InputError(
                 f"boundary must be 'periodic' for the lattice automata, got {boundary!r}"
             )
         deposition = _choice(deposition, DEPOSITIONS, "deposition")
         removal = _choice(removal, REMOVALS, "removal")
         examine = _choice(examine, EXAMINES, "examine")
         if update_order == "queue" and examine != "neighbours":
-            raise ValueError(
+            raise InputError(
                 "update_order='queue' needs examine='neighbours' (a sweep has no queue)"
             )
         return model, update_order, deposition, removal, examine
@@ -308,7 +308,7 @@ class LatticePile:
         """
         if unknown:
             names = ", ".join(sorted(unknown))
-            raise ValueError(f"the lattice engine has no option {names}")
+            raise InputError(f"the lattice engine has no option {names}")
         grains = check_count(grains, "grains", 1)
         width = check_count(width, "width", 3)
         model, update_order, deposition, removal, examine = cls._check_options(
@@ -375,17 +375,17 @@ class LatticePile:
         xs = np.asarray(x)
         ys = np.asarray(y)
         if xs.ndim != 1 or xs.shape != ys.shape or xs.shape[0] == 0:
-            raise ValueError("x and y must be non-empty one-dimensional arrays of one length")
+            raise InputError("x and y must be non-empty one-dimensional arrays of one length")
         if not (np.issubdtype(xs.dtype, np.integer) or np.all(xs == np.round(xs))) or not (
             np.issubdtype(ys.dtype, np.integer) or np.all(ys == np.round(ys))
         ):
-            raise ValueError("site coordinates x and y must be integers")
+            raise InputError("site coordinates x and y must be integers")
         xs = xs.astype(np.int64)
         ys = ys.astype(np.int64)
         if xs.min() < 0 or xs.max() >= width or ys.min() < 0:
-            raise ValueError(f"sites must have 0 <= x < {width} and y >= 0")
+            raise InputError(f"sites must have 0 <= x < {width} and y >= 0")
         if np.unique(ys * width + xs).shape[0] != xs.shape[0]:
-            raise ValueError("two grains on one site")
+            raise InputError("two grains on one site")
         return cls(
             xs,
             ys,
@@ -497,9 +497,9 @@ class LatticePile:
             )
         hx, hy = int(hole[0]), int(hole[1])
         if not (0 <= hx < self.width and 0 <= hy < self._grid.shape[0]):
-            raise ValueError(f"hole {hole} lies outside the lattice")
+            raise InputError(f"hole {hole} lies outside the lattice")
         if self._grid[hy, hx] != kernels.VACANT:
-            raise ValueError(f"hole {hole} is occupied")
+            raise InputError(f"hole {hole} is occupied")
         s, d, t = kernels.relax(
             self._grid,
             self._gx,
@@ -642,7 +642,7 @@ class LatticePile:
         """The pile saved by :meth:`checkpoint`, ready to produce the same future events."""
         for key in ("x", "y", "parameters", "rng"):
             if key not in state:
-                raise ValueError(f"checkpoint lacks {key!r}")
+                raise InputError(f"checkpoint lacks {key!r}")
         parameters = json.loads(str(state["parameters"][()]))
         rng_state = json.loads(str(state["rng"][()]))
         bit_generator = getattr(np.random, rng_state["bit_generator"])()

@@ -26,6 +26,7 @@ from engine_api import (
     SUPPORT_WALL,
     Event,
     Geometry,
+    InputError,
     Snapshot,
     check_count,
     check_number,
@@ -104,7 +105,7 @@ class RigidParameters:
         set_(self, "friction", check_number(self.friction, "friction", positive=False))
         set_(self, "radius", check_number(self.radius, "radius", positive=True))
         if self.pour not in POURS:
-            raise ValueError(f"pour must be one of {POURS}, got {self.pour!r}")
+            raise InputError(f"pour must be one of {POURS}, got {self.pour!r}")
         set_(self, "rain_batch", check_count(self.rain_batch, "rain_batch", 0))
         set_(self, "time_step", check_number(self.time_step, "time_step", positive=True))
         set_(self, "substeps", check_count(self.substeps, "substeps", 1))
@@ -124,16 +125,16 @@ class RigidParameters:
             check_number(self.max_settle_time, "max_settle_time", positive=True),
         )
         if self.boundary != "walls":
-            raise ValueError(
+            raise InputError(
                 f"the reference engine has side walls only (pymunk has no periodic "
                 f"boundary): boundary must be 'walls', got {self.boundary!r}"
             )
         if not self.width > 2.0 * self.radius:
-            raise ValueError(
+            raise InputError(
                 f"width must exceed the diameter 2R = {2.0 * self.radius}, got {self.width}"
             )
         if not self.max_settle_time > self.rest_time:
-            raise ValueError(
+            raise InputError(
                 f"max_settle_time ({self.max_settle_time}) must exceed rest_time "
                 f"({self.rest_time})"
             )
@@ -200,7 +201,7 @@ def _generator_from_state(text: str) -> np.random.Generator:
     name = state.get("bit_generator")
     bit_generator_class = getattr(np.random, str(name), None)
     if bit_generator_class is None:
-        raise ValueError(f"unknown bit generator {name!r} in checkpoint")
+        raise InputError(f"unknown bit generator {name!r} in checkpoint")
     bit_generator = bit_generator_class()
     bit_generator.state = state
     return np.random.Generator(bit_generator)
@@ -253,7 +254,7 @@ class RigidPile:
             ("support_right", self._support_right),
         ):
             if array.shape != (n,):
-                raise ValueError(f"{name} must have shape ({n},), got {array.shape}")
+                raise InputError(f"{name} must have shape ({n},), got {array.shape}")
         self._rng = rng
         self.events = int(events)
         self.steps_total = int(steps_total)
@@ -313,7 +314,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             For an unknown option or a value out of range.
         """
         if unknown:
-            raise ValueError(
+            raise InputError(
                 f"unknown option(s) for the reference engine: {', '.join(sorted(unknown))}"
             )
         params = RigidParameters(
@@ -339,7 +340,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             hexagonal = math.pi / (2.0 * math.sqrt(3.0))
             capacity = hexagonal * params.width * max_height / (math.pi * params.radius**2)
             if not max_height > 2.0 * params.radius or params.grains > capacity:
-                raise ValueError(
+                raise InputError(
                     f"{params.grains} discs of radius {params.radius:.6g} cannot fit in a bin "
                     f"{params.width:g} wide and {max_height:g} high (at most {int(capacity)} "
                     "even at hexagonal packing)"
@@ -357,7 +358,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         )
         pile._pour()
         if max_height is not None and float(np.max(pile._y)) + params.radius > max_height:
-            raise ValueError(
+            raise InputError(
                 f"the poured pile reaches {float(np.max(pile._y)) + params.radius:.4g}, "
                 f"above max_height {max_height:g}"
             )
@@ -393,20 +394,20 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64).copy()
         if x.ndim != 1 or y.shape != x.shape:
-            raise ValueError(f"x and y must be 1-d of equal length, got {x.shape}, {y.shape}")
+            raise InputError(f"x and y must be 1-d of equal length, got {x.shape}, {y.shape}")
         names = {f.name for f in fields(RigidParameters)} - {"grains", "width"}
         unknown = sorted(set(options) - names)
         if unknown:
-            raise ValueError(f"unknown option(s) for the reference engine: {', '.join(unknown)}")
+            raise InputError(f"unknown option(s) for the reference engine: {', '.join(unknown)}")
         params = RigidParameters(grains=x.size, width=width, **options)
         frozen = np.zeros(x.size, dtype=bool) if frozen is None else np.asarray(frozen, bool)
         if frozen.shape != x.shape:
-            raise ValueError(f"frozen must have shape {x.shape}, got {frozen.shape}")
+            raise InputError(f"frozen must have shape {x.shape}, got {frozen.shape}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-            raise ValueError("x and y must be finite")
+            raise InputError("x and y must be finite")
         r = params.radius
         if np.any(x < r) or np.any(x > params.width - r) or np.any(y < r):
-            raise ValueError("every disc must lie inside the walls and above the floor")
+            raise InputError("every disc must lie inside the walls and above the floor")
         y[frozen] = r
         n = x.size
         return cls(
@@ -675,12 +676,12 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         """The pile saved by :meth:`checkpoint`; it continues bit for bit."""
         missing = [key for key in cls._CHECKPOINT_KEYS if key not in state]
         if missing:
-            raise ValueError(f"reference checkpoint lacks {', '.join(missing)}")
+            raise InputError(f"reference checkpoint lacks {', '.join(missing)}")
         params_dict = json.loads(str(np.asarray(state["parameters"])[()]))
         names = {f.name for f in fields(RigidParameters)}
         unknown = sorted(set(params_dict) - names)
         if unknown:
-            raise ValueError(f"unknown parameter(s) in reference checkpoint: {', '.join(unknown)}")
+            raise InputError(f"unknown parameter(s) in reference checkpoint: {', '.join(unknown)}")
         params = RigidParameters(**params_dict)
         return cls(
             params,

@@ -90,6 +90,16 @@ def test_killed_run_resumes_to_identical_bytes(tmp_path, how):
     assert not (out / "checkpoint.npz").exists()
 
 
+def _error_line(err: str) -> str:
+    """The one error line of a refusal: argparse's refusals print the usage before it."""
+    lines = err.splitlines()
+    usage = [k for k, line in enumerate(lines) if line.startswith("usage: ")]
+    body = lines[: usage[0]] + [line for line in lines[usage[0] + 1:]
+                                if not line.startswith(" ")] if usage else lines
+    assert len(body) == 1, err
+    return body[0]
+
+
 def _listing(folder: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
             for p in folder.rglob("*")}
@@ -109,7 +119,7 @@ def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, e
     status = main(["run", *RUN, *extra, "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert status == 2
-    assert err.count("\n") == 1 and message in err
+    assert message in _error_line(err)
     assert not out.exists()
 
 
@@ -149,7 +159,7 @@ def test_existing_directory_and_mismatched_resume_are_refused_untouched(tmp_path
 def test_bad_deposit_input_is_one_line_exit_2_and_writes_nothing(tmp_cwd, capsys, argv):
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "error" in err
+    assert "error" in _error_line(err)
     assert list(tmp_cwd.iterdir()) == []
 
 
@@ -186,3 +196,26 @@ def test_geometry_is_the_snapshot_without_supports_and_a_copy(engine):
     assert packing_fraction(geometry) == packing_fraction(snapshot)
     pile.avalanche()
     assert np.array_equal(geometry.x, snapshot.x)  # the engine moved on, the copy did not
+
+
+def test_a_bug_is_not_bad_input_and_keeps_its_traceback(monkeypatch, tmp_path):
+    import comparison.cli
+
+    def broken(_args):
+        raise ValueError("an internal inconsistency")  # not an InputError: a bug
+
+    monkeypatch.setitem(comparison.cli._COMMANDS, "export", broken)
+    with pytest.raises(ValueError, match="internal inconsistency"):
+        main(["export", str(tmp_path / "s.npz")])
+
+
+def test_debug_shows_the_traceback_of_an_input_error(tmp_cwd, capsys):
+    argv = ["run", "--engine", "pseudo", "--width", "10", "--grains", "0", "--events", "3",
+            "--out", "never", "--quiet"]
+    assert main(argv) == 2
+    assert "Traceback" not in capsys.readouterr().err
+    assert main(["--debug", *argv]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and "InputError" in err
+    assert err.rstrip().splitlines()[-1] == "avalanches run: error: grains must be at least 1, got 0"
+    assert list(tmp_cwd.iterdir()) == []

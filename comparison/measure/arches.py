@@ -24,7 +24,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from engine_api import SUPPORT_NONE, Snapshot
+from engine_api import SUPPORT_NONE, InputError, Snapshot
 from engine_api.space import minimum_image
 
 __all__ = [
@@ -48,7 +48,7 @@ def _check_supports(snapshot: Snapshot) -> None:
     for name in ("support_left", "support_right"):
         support = getattr(snapshot, name)
         if support.size and (support.max() >= n or support.min() < SUPPORT_NONE):
-            raise ValueError(
+            raise InputError(
                 f"{name} must hold grain indices below {n} or a support code >= {SUPPORT_NONE}"
             )
 
@@ -74,10 +74,10 @@ def effective_supports(
         grain resting on one grain support gets the blocking grain, if any.
     """
     if snapshot.lattice:
-        raise ValueError("effective_supports needs a disc snapshot")
+        raise InputError("effective_supports needs a disc snapshot")
     _check_supports(snapshot)
     if not contact_tolerance >= 0:
-        raise ValueError(f"contact_tolerance must be non-negative, got {contact_tolerance}")
+        raise InputError(f"contact_tolerance must be non-negative, got {contact_tolerance}")
     left = snapshot.support_left.copy()
     right = snapshot.support_right.copy()
     # Grains resting on one grain with nothing recorded on the other side.
@@ -155,16 +155,16 @@ def _mutual_pairs(n: int, support_left: np.ndarray, support_right: np.ndarray):
 
 def _lattice_sites(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray, int]:
     if not np.all(snapshot.x == np.round(snapshot.x)) or not np.all(snapshot.y == np.round(snapshot.y)):
-        raise ValueError("lattice snapshot coordinates must be integers")
+        raise InputError("lattice snapshot coordinates must be integers")
     width = round(snapshot.width)
     if width != snapshot.width:
-        raise ValueError(f"lattice width must be an integer, got {snapshot.width}")
+        raise InputError(f"lattice width must be an integer, got {snapshot.width}")
     col = snapshot.x.astype(np.int64)
     row = snapshot.y.astype(np.int64)
     if snapshot.n and (col.min() < 0 or col.max() >= width):
-        raise ValueError(f"lattice x must lie in [0, {width - 1}]")
+        raise InputError(f"lattice x must lie in [0, {width - 1}]")
     if snapshot.n and row.min() < 0:
-        raise ValueError("lattice y must be non-negative (y < 0 is the floor)")
+        raise InputError("lattice y must be non-negative (y < 0 is the floor)")
     return col, row, width
 
 
@@ -178,7 +178,7 @@ def lattice_holders(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
         ``held[k]`` over its vacant site below.
     """
     if not snapshot.lattice:
-        raise ValueError("lattice_holders needs a lattice snapshot")
+        raise InputError("lattice_holders needs a lattice snapshot")
     col, row, width = _lattice_sites(snapshot)
     n = snapshot.n
     if n == 0:
@@ -187,7 +187,7 @@ def lattice_holders(snapshot: Snapshot) -> tuple[np.ndarray, np.ndarray]:
     # Grain index per site, -1 for vacant; one spare row on top so that "up" exists.
     site = np.full((height, width), -1, dtype=np.int64)
     if np.unique(row * width + col).size != n:
-        raise ValueError("two lattice grains occupy the same site")
+        raise InputError("two lattice grains occupy the same site")
     site[row, col] = np.arange(n)
     periodic = snapshot.periodic
 

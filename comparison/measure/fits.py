@@ -55,6 +55,7 @@ import numpy as np
 from scipy import integrate, optimize, special, stats
 
 from comparison._common import json_ready
+from engine_api import InputError
 
 __all__ = ["LogBinned", "PowerLawFit", "StraightPart", "WindowScan", "alpha_bounds",
            "block_length_for", "bump_start", "estimator_correlation_time", "fit_power_law",
@@ -506,21 +507,21 @@ class PowerLawFit:
 def _check_values(values: Any, discrete: bool) -> np.ndarray:
     data = np.asarray(values)
     if data.ndim != 1:
-        raise ValueError(f"values must be one-dimensional, got shape {data.shape}")
+        raise InputError(f"values must be one-dimensional, got shape {data.shape}")
     if data.size == 0:
-        raise ValueError("values is empty")
+        raise InputError("values is empty")
     if not np.issubdtype(data.dtype, np.number) or np.issubdtype(data.dtype, np.complexfloating):
-        raise ValueError(f"values must be real numbers, got dtype {data.dtype}")
+        raise InputError(f"values must be real numbers, got dtype {data.dtype}")
     data = data.astype(np.float64)
     if not np.all(np.isfinite(data)):
-        raise ValueError("values must be finite")
+        raise InputError("values must be finite")
     if discrete:
         if np.any(data < 1):
-            raise ValueError("discrete values must be integers >= 1 (drop zero-size events first)")
+            raise InputError("discrete values must be integers >= 1 (drop zero-size events first)")
         if np.any(data != np.round(data)):
-            raise ValueError("discrete=True needs integer values")
+            raise InputError("discrete=True needs integer values")
     elif np.any(data <= 0):
-        raise ValueError("continuous values must be positive")
+        raise InputError("continuous values must be positive")
     return data
 
 
@@ -543,7 +544,7 @@ def _select_xmin(values, counts, xmax, discrete, min_tail, max_candidates, min_d
     tail_counts_ge = np.cumsum(counts[::-1])[::-1]
     candidates = _candidate_indices(tail_counts_ge, min_tail, max_candidates, min_distinct)
     if len(candidates) == 0:
-        raise ValueError(
+        raise InputError(
             f"no candidate xmin leaves at least {min_tail} events and {min_distinct} distinct "
             "values in the tail"
         )
@@ -629,30 +630,30 @@ def fit_power_law(
     """
     data = _check_values(values, discrete)
     if not isinstance(bootstrap, int | np.integer) or bootstrap < 0:
-        raise ValueError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
+        raise InputError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
     if not 0 < ci_level < 1:
-        raise ValueError(f"ci_level must lie in (0, 1), got {ci_level}")
+        raise InputError(f"ci_level must lie in (0, 1), got {ci_level}")
     if min_tail < 2:
-        raise ValueError(f"min_tail must be at least 2, got {min_tail}")
+        raise InputError(f"min_tail must be at least 2, got {min_tail}")
     if min_distinct < 2:
-        raise ValueError(f"min_distinct must be at least 2, got {min_distinct}")
+        raise InputError(f"min_distinct must be at least 2, got {min_distinct}")
     upper = math.inf if xmax is None else float(xmax)
     if xmin is not None and not float(xmin) > 0:
-        raise ValueError(f"xmin must be positive, got {xmin}")
+        raise InputError(f"xmin must be positive, got {xmin}")
     if xmin is not None and discrete and float(xmin) != round(float(xmin)):
-        raise ValueError(f"xmin must be an integer for discrete data, got {xmin}")
+        raise InputError(f"xmin must be an integer for discrete data, got {xmin}")
     if xmin is not None and not upper > float(xmin):
-        raise ValueError(f"xmax ({xmax}) must exceed xmin ({xmin})")
+        raise InputError(f"xmax ({xmax}) must exceed xmin ({xmin})")
     if block_length is not None and (not isinstance(block_length, int | np.integer)
                                      or not 1 <= block_length <= len(data)):
-        raise ValueError(f"block_length must be an integer in [1, {len(data)}], got {block_length!r}")
+        raise InputError(f"block_length must be an integer in [1, {len(data)}], got {block_length!r}")
     generator = np.random.default_rng(rng)
 
     n_total = len(data)
     inside = data[data <= upper]
     values_u, counts = np.unique(inside, return_counts=True)
     if len(values_u) < 2:
-        raise ValueError("need at least two distinct values below xmax to fit a power law")
+        raise InputError("need at least two distinct values below xmax to fit a power law")
 
     if xmin is None:
         xmin_index, alpha, ks = _select_xmin(values_u, counts, upper, discrete, min_tail,
@@ -663,7 +664,7 @@ def fit_power_law(
         xmin_index = int(np.searchsorted(values_u, xmin_value))
         n_in = int(counts[xmin_index:].sum())
         if n_in < 2 or xmin_index >= len(values_u) - 1:
-            raise ValueError(f"fewer than two distinct values in [{xmin_value}, {upper}]")
+            raise InputError(f"fewer than two distinct values in [{xmin_value}, {upper}]")
         mean_log = float(np.sum(counts[xmin_index:] * np.log(values_u[xmin_index:])) / n_in)
         alpha = float(_mle_alpha(mean_log, xmin_value, upper, discrete))
         # KS distance with the tail starting exactly at the given xmin.
@@ -945,7 +946,7 @@ def log_binned(values: Any, *, bins_per_decade: int = 10, discrete: bool = True)
     """
     data = _check_values(values, discrete)
     if bins_per_decade < 1:
-        raise ValueError(f"bins_per_decade must be at least 1, got {bins_per_decade}")
+        raise InputError(f"bins_per_decade must be at least 1, got {bins_per_decade}")
     lo, hi = float(data.min()), float(data.max())
     decades = max(math.log10(hi / lo), 1e-9)
     n_bins = max(1, math.ceil(decades * bins_per_decade))
@@ -1192,7 +1193,7 @@ def straight_part(values: Any, *, significance: float = STRAIGHT_PART_SIGNIFICAN
         Fewest events in a window.
     """
     if not 0 < significance < 1:
-        raise ValueError(f"significance must lie in (0, 1), got {significance}")
+        raise InputError(f"significance must lie in (0, 1), got {significance}")
     data = np.asarray(values)
     data = data[data > 0].astype(np.float64)
     bump = bump_start(data) if data.size else None

@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from engine_api import InputError
+
 __all__ = ["SteadyState", "block_standard_errors", "mser_truncation", "steady_state"]
 
 #: Events per batch of the MSER-5 rule.
@@ -104,11 +106,11 @@ class SteadyState:
 def _check_series(series: Any) -> np.ndarray:
     data = np.asarray(series, dtype=np.float64)
     if data.ndim != 1:
-        raise ValueError(f"series must be one-dimensional, got shape {data.shape}")
+        raise InputError(f"series must be one-dimensional, got shape {data.shape}")
     if len(data) < MIN_EVENTS:
-        raise ValueError(f"series needs at least {MIN_EVENTS} events, got {len(data)}")
+        raise InputError(f"series needs at least {MIN_EVENTS} events, got {len(data)}")
     if not np.all(np.isfinite(data)):
-        raise ValueError("series must be finite")
+        raise InputError("series must be finite")
     return data
 
 
@@ -188,7 +190,7 @@ def steady_state(series: Any, grains: int, *, initial: float | None = None) -> S
     """
     data = _check_series(series)
     if not isinstance(grains, int | np.integer) or grains <= 0:
-        raise ValueError(f"grains must be a positive integer, got {grains!r}")
+        raise InputError(f"grains must be a positive integer, got {grains!r}")
     start, interior = mser_truncation(data)
     plateau = data[start:]
     _, errors = block_standard_errors(plateau)

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from comparison.measure.fits import log_binned
+from engine_api import InputError
 
 __all__ = ["CollapseCurve", "MomentAnalysis", "collapse", "moment_analysis"]
 
@@ -104,18 +105,18 @@ class MomentAnalysis:
 def _check_samples(sizes: Sequence[float], samples: Sequence[Any]) -> tuple[np.ndarray, list[np.ndarray]]:
     size_array = np.asarray(sizes, dtype=np.float64)
     if size_array.ndim != 1 or len(size_array) != len(samples):
-        raise ValueError("sizes and samples must be sequences of the same length")
+        raise InputError("sizes and samples must be sequences of the same length")
     if len(size_array) < 2:
-        raise ValueError("finite-size scaling needs at least two system sizes")
+        raise InputError("finite-size scaling needs at least two system sizes")
     if not np.all(size_array > 0) or len(np.unique(size_array)) != len(size_array):
-        raise ValueError("system sizes must be positive and distinct")
+        raise InputError("system sizes must be positive and distinct")
     arrays = []
     for sample in samples:
         data = np.asarray(sample, dtype=np.float64)
         if data.ndim != 1 or len(data) == 0:
-            raise ValueError("each sample must be a non-empty one-dimensional array")
+            raise InputError("each sample must be a non-empty one-dimensional array")
         if not np.all(np.isfinite(data)) or np.any(data <= 0):
-            raise ValueError("avalanche sizes must be positive and finite (drop zero-size events)")
+            raise InputError("avalanche sizes must be positive and finite (drop zero-size events)")
         arrays.append(data)
     order = np.argsort(size_array)
     return size_array[order], [arrays[i] for i in order]
@@ -187,12 +188,12 @@ def moment_analysis(
     size_array, arrays = _check_samples(sizes, samples)
     orders = DEFAULT_Q if q is None else np.asarray(q, dtype=np.float64)
     if orders.ndim != 1 or len(orders) < 2 or np.any(orders <= 0):
-        raise ValueError("q must hold at least two positive orders")
+        raise InputError("q must hold at least two positive orders")
     fit_mask = (orders >= q_fit[0] - 1e-12) & (orders <= q_fit[1] + 1e-12)
     if fit_mask.sum() < 2:
-        raise ValueError(f"q_fit {q_fit} must contain at least two of the orders q")
+        raise InputError(f"q_fit {q_fit} must contain at least two of the orders q")
     if not isinstance(bootstrap, int | np.integer) or bootstrap < 0:
-        raise ValueError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
+        raise InputError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
     generator = np.random.default_rng(rng)
     log_sizes = np.log(size_array)
     tables = [_MomentTable(data, orders) for data in arrays]
@@ -281,7 +282,7 @@ def collapse(
     """
     size_array, arrays = _check_samples(sizes, samples)
     if not (math.isfinite(tau) and math.isfinite(D)):
-        raise ValueError("tau and D must be finite")
+        raise InputError("tau and D must be finite")
     curves = []
     for size, data in zip(size_array, arrays, strict=True):
         binned = log_binned(data, bins_per_decade=bins_per_decade, discrete=discrete)

@@ -46,7 +46,7 @@ from comparison.runs.io import (
     write_npz,
     write_snapshot,
 )
-from engine_api import check_count
+from engine_api import InputError, check_count
 
 __all__ = ["RunRequest", "run", "snapshot_name"]
 
@@ -135,7 +135,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
 
     if resume:
         if not (out / "run.json").is_file():
-            raise ValueError(f"cannot resume: {out} holds no run.json")
+            raise InputError(f"cannot resume: {out} holds no run.json")
         recorded = read_json(out / "run.json")
         if seed is None:
             seed = int(recorded["request"]["seed"])
@@ -148,7 +148,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
                 key for key in set(expected) | set(recorded["request"])
                 if expected.get(key) != recorded["request"].get(key)
             )
-            raise ValueError(
+            raise InputError(
                 f"cannot resume {out}: parameters differ from its run.json ({', '.join(differing)})"
             )
         if recorded.get("status") == "complete":
@@ -156,9 +156,9 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         return _continue(out, request, progress, checkpoint_seconds, on_event)
 
     if out.exists():
-        raise ValueError(f"run directory {out} already exists (use --resume to continue it)")
+        raise InputError(f"run directory {out} already exists (use --resume to continue it)")
     if out.parent.exists() and not out.parent.is_dir():
-        raise ValueError(f"{out.parent} is not a folder")
+        raise InputError(f"{out.parent} is not a folder")
     seed = fresh_seed() if seed is None else check_count(seed, "seed", 0)
     request = RunRequest.build(engine=engine, width=width, grains=grains, events=events,
                                seed=seed, snapshot_every=snapshot_every, options=options)

@@ -12,7 +12,7 @@ import importlib
 import inspect
 from typing import Any
 
-from engine_api import Pile
+from engine_api import InputError, Pile
 
 ENGINES: dict[str, tuple[str, str, dict[str, Any]]] = {
     "pseudo": ("pseudo.discs", "DiscPile", {}),
@@ -25,7 +25,7 @@ ENGINES: dict[str, tuple[str, str, dict[str, Any]]] = {
 def engine_class(name: str) -> type:
     """The class behind an engine name; ``ValueError`` for an unknown name."""
     if name not in ENGINES:
-        raise ValueError(f"unknown engine {name!r}; choose one of {', '.join(ENGINES)}")
+        raise InputError(f"unknown engine {name!r}; choose one of {', '.join(ENGINES)}")
     module_name, class_name, _ = ENGINES[name]
     return getattr(importlib.import_module(module_name), class_name)
 
@@ -42,6 +42,6 @@ def deposit(name: str, *, grains: int, width: int, rng: Any = None, **options: A
     if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in accepted.values()):
         unknown = sorted(set(options) - set(accepted))
         if unknown:
-            raise ValueError(f"engine {name!r} has no option {', '.join(unknown)}")
+            raise InputError(f"engine {name!r} has no option {', '.join(unknown)}")
     merged = {**options, **fixed_options(name)}
     return cls.deposit(grains=grains, width=width, rng=rng, **merged)

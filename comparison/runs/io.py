@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from engine_api import Snapshot
+from engine_api import InputError, Snapshot
 
 __all__ = [
     "EVENT_COLUMNS",
@@ -164,12 +164,12 @@ def read_run_events(directory: str | os.PathLike[str]):
         return read_events(table), True
     checkpoint = directory / "checkpoint.npz"
     if not checkpoint.is_file():
-        raise ValueError(f"{directory}: no avalanches.parquet and no checkpoint.npz "
+        raise InputError(f"{directory}: no avalanches.parquet and no checkpoint.npz "
                          "(is this a run directory?)")
     with np.load(checkpoint, allow_pickle=False) as data:
         missing = [name for name in EVENT_COLUMNS if CHECKPOINT_ROW_PREFIX + name not in data]
         if missing:
-            raise ValueError(f"{checkpoint}: no rows for {', '.join(missing)}")
+            raise InputError(f"{checkpoint}: no rows for {', '.join(missing)}")
         columns = {name: np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
                    for name, dtype in EVENT_COLUMNS.items()}
     return pd.DataFrame(columns), False

@@ -71,7 +71,7 @@ from comparison._common import fresh_seed
 from comparison._version import __version__
 from comparison.runs import engines
 from comparison.runs.io import read_json, write_json
-from engine_api import check_count
+from engine_api import InputError, check_count
 
 __all__ = [
     "DISC_PACKING",
@@ -196,12 +196,12 @@ def _check_widths(widths: Any) -> list[int]:
     if isinstance(widths, np.ndarray) and widths.ndim == 1:
         widths = widths.tolist()
     if isinstance(widths, (str, bytes)) or not isinstance(widths, Sequence):
-        raise ValueError(f"widths must be a sequence of integers, got {widths!r}")
+        raise InputError(f"widths must be a sequence of integers, got {widths!r}")
     if len(widths) == 0:
-        raise ValueError("widths is empty: give at least one bin width")
+        raise InputError("widths is empty: give at least one bin width")
     checked = [check_count(width, "each width", 1) for width in widths]
     if len(set(checked)) != len(checked):
-        raise ValueError(f"widths repeat a value: {checked}")
+        raise InputError(f"widths repeat a value: {checked}")
     return checked
 
 
@@ -212,7 +212,7 @@ def _resolve_grains(grains: Any, engine: str, widths: list[int],
     if isinstance(grains, Mapping):
         keys = {check_count(key, "each width in grains", 1) for key in grains}
         if keys != set(widths):
-            raise ValueError(f"grains gives widths {sorted(keys)} but the sweep has "
+            raise InputError(f"grains gives widths {sorted(keys)} but the sweep has "
                              f"widths {sorted(widths)}")
         lookup = {int(key): value for key, value in grains.items()}
         return {width: check_count(lookup[width], f"grains for width {width}", 1)
@@ -464,21 +464,21 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     out = Path(out).absolute()
     engine_options = {key: value for key, value in engine_options.items() if value is not None}
     if scheduler is not None and workers is not None:
-        raise ValueError("workers applies to the local cluster only; an existing scheduler "
+        raise InputError("workers applies to the local cluster only; an existing scheduler "
                          "(--scheduler) brings its own workers")
     if workers is not None:
         workers = check_count(workers, "workers", 1)
     if not (isinstance(checkpoint_seconds, (int, float)) and checkpoint_seconds > 0):
-        raise ValueError(f"checkpoint_seconds must be positive, got {checkpoint_seconds!r}")
+        raise InputError(f"checkpoint_seconds must be positive, got {checkpoint_seconds!r}")
 
     recorded = None
     if out.exists():
         if not out.is_dir():
-            raise ValueError(f"{out} exists and is not a folder")
+            raise InputError(f"{out} exists and is not a folder")
         if (out / "sweep.json").is_file():
             recorded = read_json(out / "sweep.json")
         elif any(out.iterdir()):
-            raise ValueError(f"{out} exists, is not empty and holds no sweep.json: "
+            raise InputError(f"{out} exists, is not empty and holds no sweep.json: "
                              "not a sweep folder")
     if seed is None:
         seed = recorded["request"]["root_seed"] if recorded is not None else fresh_seed()
@@ -487,7 +487,7 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     request = json.loads(json.dumps(request))
     if recorded is not None and recorded.get("request") != request:
         differing = _differences(request, recorded.get("request", {}))
-        raise ValueError(f"{out} holds a different sweep (sweep.json differs in "
+        raise InputError(f"{out} holds a different sweep (sweep.json differs in "
                          f"{', '.join(differing)}); choose another folder")
     _check_engine_accepts(request)
 
