@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from comparison.cli import main
+from comparison.paper import verdict
 from comparison.report.analyze import analyze_run
-from comparison.report.validate import _plan, paper_scale_folders, validate, verdict
+from comparison.report.plan import _plan, paper_scale_folders
+from comparison.report.validate import validate
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",

@@ -23,18 +23,17 @@ from comparison._version import __version__
 from comparison.measure.arches import arch_statistics
 from comparison.measure.fits import fit_power_law, straight_part
 from comparison.measure.packing import packing_fraction, profile_bulk
+from comparison.paper import PAPER_EXPONENT_ERROR, verdict
 from comparison.report.analyze import analyze_run
-from comparison.report.plots import plot_arches, plot_collapse, plot_distribution
-from comparison.report.validate import (
-    PAPER_EXPONENT_ERROR,
+from comparison.report.plan import (
     Plan,
     first_snapshot,
     last_snapshot,
     load_series,
     paper_scale_folders,
     today,
-    verdict,
 )
+from comparison.report.plots import plot_arches, plot_collapse, plot_distribution
 
 __all__ = ["write_report"]
 

@@ -1,0 +1,181 @@
+"""The validation plan: which runs ``avalanches validate`` makes, and how to read them back.
+
+A :class:`Plan` names its runs by role (the main disc run, walls, lattice A and B,
+the reference, the dynamics choices, the finite-size scaling widths, the seeds);
+:data:`PLANS` holds the ``quick`` and ``full`` plans.  The readers of a run
+directory used by the report live here too, so that the module that runs the
+plan (:mod:`comparison.report.validate`) and the one that writes the report
+(:mod:`comparison.report.sections`) both import this one and not each other.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from comparison.runs.io import read_events, read_snapshot
+
+__all__ = ["PLANS", "Plan", "RunSpec", "first_snapshot", "last_snapshot", "load_series",
+           "paper_scale_folders", "today"]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of the validation: a name and everything ``comparison.run`` needs."""
+
+    name: str
+    engine: str
+    width: int
+    grains: int
+    events: int
+    seed: int
+    options: dict[str, Any] = field(default_factory=dict)
+    snapshot_every: int | None = None
+
+    def command(self, root: Path | str = ".") -> str:
+        """The ``avalanches run`` command of this run, its output under ``root/runs``."""
+        parts = [f"avalanches run --engine {self.engine} --width {self.width}",
+                 f"--grains {self.grains} --events {self.events} --seed {self.seed}"]
+        parts += [f"--{k.replace('_', '-')} {v}" for k, v in sorted(self.options.items())]
+        if self.snapshot_every:
+            parts.append(f"--snapshot-every {self.snapshot_every}")
+        parts.append(f"--out {Path(root) / 'runs' / self.name}")
+        return " ".join(parts)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The runs of one validation, by role."""
+
+    label: str
+    main: dict[str, RunSpec]              # role -> run (discs, walls, lattice A/B, reference)
+    choices: list[tuple[str, str, RunSpec]]  # (choice, value, run) for the dynamics table
+    scaling: list[RunSpec]                # one engine at several widths
+    #: role -> the same run at other seeds (the main run first), for the roles whose
+    #: steady state the report gives as a mean over seeds
+    replicas: dict[str, list[RunSpec]] = field(default_factory=dict)
+    initial_width: int = 80
+    initial_seeds: int = 10
+    figure1: tuple[int, int, int] = (30, 340, 200)  # width, grains, avalanches before the picture
+
+    def seeds_of(self, role: str) -> list[RunSpec]:
+        """The runs of ``role`` at every seed of the plan (only the main run if none)."""
+        return self.replicas.get(role, [self.main[role]])
+
+    def runs(self) -> list[RunSpec]:
+        unique: dict[str, RunSpec] = {}
+        seeds = [spec for group in self.replicas.values() for spec in group]
+        for spec in [*self.main.values(), *seeds, *(c[2] for c in self.choices), *self.scaling]:
+            unique[spec.name] = spec
+        return list(unique.values())
+
+
+def _disc(name, width, grains, events, seed=1, **options) -> RunSpec:
+    return RunSpec(name, "pseudo", width, grains, events, seed, options, events // 3)
+
+
+def _lattice(name, model, width, events, seed=1) -> RunSpec:
+    grains = int(0.9 * width * width)
+    return RunSpec(name, f"lattice-{model}", width, grains, events, seed, {}, events // 3)
+
+
+def _reference(name, size, friction=None) -> RunSpec:
+    width, grains, events = size
+    options = {} if friction is None else {"friction": friction}
+    return RunSpec(name, "reference", width, grains, events, 1, options, events)
+
+
+def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
+          reference: tuple[int, int, int], scaling_widths: tuple[int, ...],
+          scaling_events: int, seeds: tuple[int, ...] = (1, 2)) -> Plan:
+    width, grains, events = disc
+    base = _disc("discs", width, grains, events)
+    walls = _disc("discs-walls", width, grains, events, boundary="walls")
+    ref_width, ref_grains, ref_events = reference
+    main = {
+        "discs": base,
+        "discs-walls": walls,
+        "lattice-a": _lattice("lattice-a", "a", *lattice),
+        "lattice-b": _lattice("lattice-b", "b", *lattice),
+        "reference": _reference("reference", reference),
+        "discs-walls-reference-size": _disc("discs-walls-small", ref_width, ref_grains,
+                                            max(ref_events, 300), boundary="walls"),
+    }
+    choices = [
+        ("delta", "0.05", _disc("discs-delta-0.05", width, grains, events, delta=0.05)),
+        ("delta", "0.1 (default)", base),
+        ("delta", "0.2", _disc("discs-delta-0.2", width, grains, events, delta=0.2)),
+        ("update order", "random (default)", base),
+        ("update order", "sweep", _disc("discs-sweep", width, grains, events,
+                                        update_order="sweep")),
+        ("boundary", "periodic (default)", base),
+        ("boundary", "walls", walls),
+        ("support gap", "exact contact (default)", base),
+        ("support gap", "0.01", _disc("discs-gap-0.01", width, grains, events, support_gap=0.01)),
+        ("support gap", "0.05", _disc("discs-gap-0.05", width, grains, events, support_gap=0.05)),
+        ("reference friction", "0.1", _reference("reference-mu-0.1", reference, 0.1)),
+        ("reference friction", "0.5 (default)", main["reference"]),
+        ("reference friction", "1.0", _reference("reference-mu-1.0", reference, 1.0)),
+    ]
+    scaling = [_lattice(f"lattice-a-L{w}", "a", w, scaling_events) for w in scaling_widths]
+    # The main run is seed 1; the others of each role are the same run at other seeds.
+    replicas = {
+        "discs": [base, *(_disc(f"discs-seed-{s}", width, grains, events, seed=s)
+                          for s in seeds if s != 1)],
+        "lattice-a": [main["lattice-a"], *(_lattice(f"lattice-a-seed-{s}", "a", *lattice, seed=s)
+                                           for s in seeds if s != 1)],
+        "lattice-b": [main["lattice-b"], *(_lattice(f"lattice-b-seed-{s}", "b", *lattice, seed=s)
+                                           for s in seeds if s != 1)],
+    }
+    return Plan(label, main, choices, scaling, replicas)
+
+
+#: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
+#: checked-in report comes from (see its header for the exact command).
+PLANS: dict[str, Callable[[], Plan]] = {
+    "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
+                           3000, seeds=(1, 2, 3)),
+    "full": lambda: _plan("full", (40, 1070, 4000), (64, 20000), (12, 80, 150),
+                          (24, 32, 48, 64), 10000, seeds=(1, 2, 3, 4, 5)),
+}
+
+
+def paper_scale_folders(paper_scale: list[str] | None) -> dict[str, str]:
+    """Each paper-scale run folder -> where the report's commands put it, ``paper-scale/NAME``.
+
+    ``NAME`` is the folder's own name, so that the report does not depend on where
+    the runs were kept on the machine that made it.  Folders that share a name are
+    numbered ``NAME-1``, ``NAME-2``, ... in the order of their full paths, the same
+    whatever order they are given in.
+    """
+    paths = [str(path) for path in paper_scale or []]
+    by_name: dict[str, list[str]] = {}
+    for path in sorted(set(paths)):
+        by_name.setdefault(Path(path).name or "run", []).append(path)
+    folders = {}
+    for name, group in by_name.items():
+        for index, path in enumerate(group, 1):
+            folders[path] = f"paper-scale/{name}" if len(group) == 1 else \
+                f"paper-scale/{name}-{index}"
+    return {path: folders[path] for path in paths}
+
+
+def load_series(run_dir: Path) -> np.ndarray:
+    return read_events(run_dir / "avalanches.parquet")["packing_fraction"].to_numpy()
+
+
+def last_snapshot(run_dir: Path):
+    return read_snapshot(max((run_dir / "snapshots").glob("event-*.npz")))
+
+
+def first_snapshot(run_dir: Path):
+    return read_snapshot(min((run_dir / "snapshots").glob("event-*.npz")))
+
+
+def today() -> str:
+    return _dt.date.today().isoformat()
