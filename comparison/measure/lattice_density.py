@@ -24,52 +24,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
+from comparison.measure.packing import (
+    _heights,
+    _site_band_fraction,
+    _sites,
+    column_heights,
+    default_band,
+)
 from engine_api import Geometry, Snapshot
 
 __all__ = ["DEFINITIONS", "column_heights", "lattice_density"]
 
 DEFINITIONS = ("band", "below-surface")
-
-
-def _sites(snapshot: Snapshot | Geometry) -> tuple[np.ndarray, np.ndarray, int]:
-    if not isinstance(snapshot, Snapshot | Geometry):
-        # The project turns every bad input into one ValueError (CLI exit 2).
-        raise ValueError(f"expected a Snapshot or a Geometry, got {type(snapshot).__name__}")
-    if not snapshot.lattice:
-        raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
-    if snapshot.n == 0:
-        raise ValueError("the snapshot holds no grains")
-    width = round(snapshot.width)
-    x = snapshot.x.astype(np.int64)
-    y = snapshot.y.astype(np.int64)
-    if (
-        width != snapshot.width
-        or not np.array_equal(x, snapshot.x)
-        or not np.array_equal(y, snapshot.y)
-        or x.min() < 0
-        or x.max() >= width
-        or y.min() < 0
-    ):
-        raise ValueError("lattice snapshot sites must be integers with 0 <= x < width, y >= 0")
-    return x, y, width
-
-
-def _heights(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
-    """Column heights ``1 + max y`` per column from integer sites (0 if empty)."""
-    heights = np.zeros(width, dtype=np.int64)
-    np.maximum.at(heights, x, y + 1)
-    return heights
-
-
-def column_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
-    """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
-
-    ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
-    """
-    x, y, width = _sites(snapshot)
-    return _heights(x, y, width)
 
 
 def lattice_density(
@@ -114,10 +80,7 @@ def lattice_density(
         bottom, top = float(bottom), float(top)
         if not top > bottom:
             raise ValueError(f"band top must lie above its bottom, got ({bottom}, {top})")
-        overlap = np.clip(np.minimum(top, y + 0.5) - np.maximum(bottom, y - 0.5), 0.0, 1.0)
-        return float(overlap.sum() / (width * (top - bottom)))
+        return _site_band_fraction(y, width, bottom, top)
     if definition == "below-surface":
         return float(x.shape[0] / _heights(x, y, width).sum())
-    from comparison.measure.packing import default_band
-
     return lattice_density(snapshot, band=default_band(snapshot))

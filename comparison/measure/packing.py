@@ -27,6 +27,7 @@ __all__ = [
     "Band",
     "DensityProfile",
     "band_area",
+    "column_heights",
     "default_band",
     "density_profile",
     "packing_fraction",
@@ -104,14 +105,57 @@ def surface_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
     Discs: :func:`top_surface` (the highest point of any disc over the column
     centre).  Lattice: the top edge of the highest occupied site of the column,
     ``h_i - 1/2`` with ``h_i`` of
-    :func:`comparison.measure.lattice_density.column_heights` (``-1/2`` for an empty
+    :func:`column_heights` (``-1/2`` for an empty
     column), since site ``(x, y)`` is the unit square centred on it.
     """
     if snapshot.lattice:
-        from comparison.measure.lattice_density import column_heights
-
         return column_heights(snapshot).astype(np.float64) - 0.5
     return top_surface(snapshot)
+
+
+def _sites(snapshot: Snapshot | Geometry) -> tuple[np.ndarray, np.ndarray, int]:
+    if not isinstance(snapshot, Snapshot | Geometry):
+        # The project turns every bad input into one ValueError (CLI exit 2).
+        raise ValueError(f"expected a Snapshot or a Geometry, got {type(snapshot).__name__}")
+    if not snapshot.lattice:
+        raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
+    if snapshot.n == 0:
+        raise ValueError("the snapshot holds no grains")
+    width = round(snapshot.width)
+    x = snapshot.x.astype(np.int64)
+    y = snapshot.y.astype(np.int64)
+    if (
+        width != snapshot.width
+        or not np.array_equal(x, snapshot.x)
+        or not np.array_equal(y, snapshot.y)
+        or x.min() < 0
+        or x.max() >= width
+        or y.min() < 0
+    ):
+        raise ValueError("lattice snapshot sites must be integers with 0 <= x < width, y >= 0")
+    return x, y, width
+
+
+def _heights(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
+    """Column heights ``1 + max y`` per column from integer sites (0 if empty)."""
+    heights = np.zeros(width, dtype=np.int64)
+    np.maximum.at(heights, x, y + 1)
+    return heights
+
+
+def column_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
+    """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
+
+    ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
+    """
+    x, y, width = _sites(snapshot)
+    return _heights(x, y, width)
+
+
+def _site_band_fraction(y: np.ndarray, width: int, bottom: float, top: float) -> float:
+    """Covered fraction of the band ``bottom <= y < top`` by the unit squares centred on ``y``."""
+    overlap = np.clip(np.minimum(top, y + 0.5) - np.maximum(bottom, y - 0.5), 0.0, 1.0)
+    return float(overlap.sum() / (width * (top - bottom)))
 
 
 def _floor_layer_top(snapshot: Snapshot | Geometry) -> float:
@@ -168,9 +212,8 @@ def packing_fraction(snapshot: Snapshot | Geometry, band: Band | tuple[float, fl
     elif not isinstance(band, Band):
         band = Band(*band)
     if snapshot.lattice:
-        from comparison.measure.lattice_density import lattice_density
-
-        return lattice_density(snapshot, band=band)
+        _, y, width = _sites(snapshot)
+        return _site_band_fraction(y, width, band.bottom, band.top)
     return band_area(snapshot.y, snapshot.radius, band) / (snapshot.width * band.height)
 
 
