@@ -47,6 +47,7 @@ import numpy as np
 from comparison._common import json_ready
 from comparison.measure.fits import PowerLawFit, WindowScan, fit_power_law, straight_part
 from comparison.measure.plateau import MIN_EVENTS, steady_state
+from comparison.paper import TAU_S, TAU_T
 from comparison.runs.io import (
     atomic_write_bytes,
     read_json,
@@ -59,7 +60,7 @@ __all__ = ["PooledDistributions", "PooledRun", "group_by_model", "plot_pooled", 
            "write_distributions"]
 
 #: The paper's exponents for the disc pseudo-dynamics (text and Fig. 2).
-PAPER_EXPONENTS = {"size": 1.7, "lifetime": 2.1}
+PAPER_EXPONENTS = {"size": TAU_S.value, "lifetime": TAU_T.value}
 
 QUANTITIES = (("size", "s", "avalanche size s (moves)"),
               ("lifetime", "t", "lifetime t (time steps)"),

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from comparison.paper import FIG1_GRAINS, FIG1_WIDTH, INITIAL_PACKING_WIDTH
 from comparison.runs.io import read_events, read_snapshot
 
 __all__ = ["PLANS", "Plan", "RunSpec", "first_snapshot", "last_snapshot", "load_series",
@@ -59,9 +60,10 @@ class Plan:
     #: role -> the same run at other seeds (the main run first), for the roles whose
     #: steady state the report gives as a mean over seeds
     replicas: dict[str, list[RunSpec]] = field(default_factory=dict)
-    initial_width: int = 80
+    initial_width: int = INITIAL_PACKING_WIDTH
     initial_seeds: int = 10
-    figure1: tuple[int, int, int] = (30, 340, 200)  # width, grains, avalanches before the picture
+    #: width, grains (the paper's Fig. 1), avalanches before the picture
+    figure1: tuple[int, int, int] = (FIG1_WIDTH, FIG1_GRAINS, 200)
 
     def seeds_of(self, role: str) -> list[RunSpec]:
         """The runs of ``role`` at every seed of the plan (only the main run if none)."""

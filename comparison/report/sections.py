@@ -18,12 +18,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
+from comparison import paper
 from comparison._common import format_value_error
 from comparison._version import __version__
 from comparison.measure.arches import arch_statistics
 from comparison.measure.fits import fit_power_law, straight_part
 from comparison.measure.packing import packing_fraction, profile_bulk
-from comparison.paper import PAPER_EXPONENT_ERROR, verdict
+from comparison.paper import PaperValue, verdict
 from comparison.report.analyze import analyze_run
 from comparison.report.plan import (
     Plan,
@@ -38,6 +39,10 @@ from comparison.report.plots import plot_arches, plot_collapse, plot_distributio
 __all__ = ["write_report"]
 
 DPI = 110
+
+#: The initial deposits hold the grains that cover L x L at the paper's initial packing
+#: fraction to two digits (0.82), :data:`comparison.paper.INITIAL_PACKING`.
+INITIAL_FILL = round(paper.INITIAL_PACKING.value, 2)
 
 
 def _figure(width: float = 6.0, height: float = 4.5) -> Figure:
@@ -79,7 +84,7 @@ def _initial_packings(plan: Plan) -> tuple[float, float, int]:
     from pseudo.discs import DEFAULT_RADIUS, DiscPile
 
     width = plan.initial_width
-    grains = int(round(0.82 * width * width / (math.pi * DEFAULT_RADIUS**2)))
+    grains = int(round(INITIAL_FILL * width * width / (math.pi * DEFAULT_RADIUS**2)))
     values = [packing_fraction(DiscPile.deposit(grains=grains, width=width, rng=seed).snapshot())
               for seed in range(plan.initial_seeds)]
     return float(np.mean(values)), float(np.std(values, ddof=1) / np.sqrt(len(values))), grains
@@ -239,10 +244,9 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
 
     rows: list[tuple[str, str, str, str, str]] = []
 
-    def row(quantity, paper, paper_error, measured, error, where, note=""):
-        rows.append((quantity, f"{paper}" if paper_error is None else f"{paper} +- {paper_error}",
-                     format_value_error(measured, error) + note, where,
-                     verdict(measured, error, paper, paper_error or PAPER_EXPONENT_ERROR)))
+    def row(quantity, quoted: PaperValue, measured, error, where, note=""):
+        rows.append((quantity, str(quoted), format_value_error(measured, error) + note, where,
+                     verdict(measured, error, quoted)))
 
     def bound(result, key):
         return " (at the search bound)" if (result.get(key) or {}).get("at_bound") else ""
@@ -251,50 +255,52 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         spec = main[role]
         return f"L = {spec.width}, N = {spec.grains}, {spec.events} events, seed {spec.seed}"
 
-    row("initial packing fraction (discs)", 0.822, 0.005, initial, initial_error,
+    row("initial packing fraction (discs)", paper.INITIAL_PACKING, initial, initial_error,
         f"L = {plan.initial_width}, N = {initial_grains}, {plan.initial_seeds} deposits")
-    row("initial packing fraction, literature (large systems)", 0.8180, 0.0002, initial,
+    row("initial packing fraction, literature (large systems)",
+        paper.INITIAL_PACKING_LITERATURE, initial,
         initial_error, f"L = {plan.initial_width}, {plan.initial_seeds} deposits")
-    row("steady packing fraction (discs)", 0.748, 0.005, *_over_seeds(plan, results, "discs"))
-    row("tau_s (discs)", 1.7, None, *_tau(r["discs"], "tau_s"), size("discs"),
+    row("steady packing fraction (discs)", paper.STEADY_PACKING, *_over_seeds(plan, results, "discs"))
+    row("tau_s (discs)", paper.TAU_S, *_tau(r["discs"], "tau_s"), size("discs"),
         bound(r["discs"], "tau_s"))
-    row("tau_t (discs)", 2.1, None, *_tau(r["discs"], "tau_t"), size("discs"),
+    row("tau_t (discs)", paper.TAU_T, *_tau(r["discs"], "tau_t"), size("discs"),
         bound(r["discs"], "tau_t"))
-    for column, key, paper in (("size", "tau_s", 1.7),):
+    for column, key, quoted in (("size", "tau_s", paper.TAU_S),):
         alpha, alpha_error, window, band = _straight_fit(runs / main["discs"].name, r["discs"],
                                                          column)
         if window is not None:
-            row(f"{key} (discs), straight part below the system-spanning peak", paper, None,
+            row(f"{key} (discs), straight part below the system-spanning peak", quoted,
                 alpha, alpha_error,
                 f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}{_band_text(band)}")
     for pool in paper_scale:
         scale = (f"L = {pool.width}, N = {pool.grains}, {pool.n_events} steady avalanches "
                  f"pooled from {len(pool.runs)} run{'s' if len(pool.runs) > 1 else ''}")
         which = "paper's N" + (f", {pool.label}" if pool.label else "")
-        row(f"steady packing fraction (discs, {which})", 0.748, 0.005,
+        row(f"steady packing fraction (discs, {which})", paper.STEADY_PACKING,
             *pool.steady_packing(), scale)
-        for column, key, paper in (("size", "tau_s", 1.7), ("lifetime", "tau_t", 2.1)):
+        for column, key, quoted in (("size", "tau_s", paper.TAU_S),
+                                     ("lifetime", "tau_t", paper.TAU_T)):
             fits = pool.fits(column)
             if fits["ks"] is not None:
-                row(f"{key} (discs, {which})", paper, None, fits["ks"].alpha,
+                row(f"{key} (discs, {which})", quoted, fits["ks"].alpha,
                     fits["ks"].correlated_error, scale,
                     " (at the search bound)" if fits["ks"].at_bound else "")
             if fits["straight"] is not None:
                 window = (f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
                           + _band_text(fits["scan"].alpha_range()))
                 row(f"{key} (discs, {which}), straight part below the system-spanning peak",
-                    paper, None, fits["straight"].alpha, fits["straight"].correlated_error,
+                    quoted, fits["straight"].alpha, fits["straight"].correlated_error,
                     f"{scale}; {window}")
     lattice_initial, lattice_initial_error, _ = _initial_lattice(plan)
     lattice_spec = main["lattice-a"]
-    row("initial density (lattice)", 0.907, 0.005, lattice_initial, lattice_initial_error,
+    row("initial density (lattice)", paper.INITIAL_DENSITY_LATTICE, lattice_initial, lattice_initial_error,
         f"L = {lattice_spec.width}, N = {lattice_spec.grains}, {plan.initial_seeds} deposits")
-    row("steady density, model A", 0.590, 0.005, *_over_seeds(plan, results, "lattice-a"))
-    row("steady density, model B", 0.618, 0.005, *_over_seeds(plan, results, "lattice-b"))
-    row("tau_s, model A", 1.48, None, *_tau(r["lattice-a"], "tau_s"), size("lattice-a"))
-    row("tau_t, model A", 1.99, None, *_tau(r["lattice-a"], "tau_t"), size("lattice-a"))
-    row("tau_s, model B", 1.34, None, *_tau(r["lattice-b"], "tau_s"), size("lattice-b"))
-    row("tau_t, model B", 1.50, None, *_tau(r["lattice-b"], "tau_t"), size("lattice-b"))
+    row("steady density, model A", paper.STEADY_DENSITY_A, *_over_seeds(plan, results, "lattice-a"))
+    row("steady density, model B", paper.STEADY_DENSITY_B, *_over_seeds(plan, results, "lattice-b"))
+    row("tau_s, model A", paper.TAU_S_A, *_tau(r["lattice-a"], "tau_s"), size("lattice-a"))
+    row("tau_t, model A", paper.TAU_T_A, *_tau(r["lattice-a"], "tau_t"), size("lattice-a"))
+    row("tau_s, model B", paper.TAU_S_B, *_tau(r["lattice-b"], "tau_s"), size("lattice-b"))
+    row("tau_t, model B", paper.TAU_T_B, *_tau(r["lattice-b"], "tau_t"), size("lattice-b"))
 
     # The reference against the disc engine with walls at the same L and N.
     ref, walls = r["reference"], r["discs-walls-reference-size"]
@@ -510,9 +516,9 @@ def _spanning(runs: Path, specs, results: dict) -> tuple[float, float, int]:
 def _differences(rows, runs: Path, plan: Plan, results: dict) -> list[str]:
     """The differences from the paper, and what the runs say about them, from measured values."""
     lines = []
-    for quantity, paper, measured, where, result in rows:
+    for quantity, quoted, measured, where, result in rows:
         if result.startswith("differs"):
-            lines.append(f"- **{quantity}**: paper {paper}, measured {measured} ({where}); "
+            lines.append(f"- **{quantity}**: paper {quoted}, measured {measured} ({where}); "
                          f"{result}.")
     unmeasured = [f"{quantity} ({result})" for quantity, *_, result in rows
                   if result.startswith("no error")]
@@ -645,8 +651,10 @@ def _profile_figure(runs: Path, plan: Plan, paper_scale, path: Path) -> str:
             ax.plot(profile.centres / diameter, profile.phi, "-", lw=1.0,
                     label=f"paper scale{options}, seed {run.seed}, L = {pool.width}, "
                           f"N = {pool.grains}")
-    ax.axhline(0.748, color="k", ls=":", lw=1.0, label="paper, steady 0.748")
-    ax.axhline(0.822, color="grey", ls=":", lw=1.0, label="paper, deposit 0.822")
+    ax.axhline(paper.STEADY_PACKING.value, color="k", ls=":", lw=1.0,
+               label=f"paper, steady {paper.STEADY_PACKING.value}")
+    ax.axhline(paper.INITIAL_PACKING.value, color="grey", ls=":", lw=1.0,
+               label=f"paper, deposit {paper.INITIAL_PACKING.value}")
     ax.set_ylim(0.5, 0.95)
     ax.set_xlabel("height above the floor (diameters)")
     ax.set_ylabel("packing fraction in a slab")
@@ -763,13 +771,14 @@ def _choices(runs: Path, plan: Plan, results: dict, path: Path):
     positions = np.arange(len(labels))
     ax = figure.add_subplot(1, 2, 1)
     ax.errorbar(phis, positions, xerr=phi_errors, fmt="o")
-    ax.axvline(0.748, color="grey", ls="--", label="paper 0.748")
+    ax.axvline(paper.STEADY_PACKING.value, color="grey", ls="--",
+               label=f"paper {paper.STEADY_PACKING.value}")
     ax.set_yticks(positions, labels, fontsize=7)
     ax.set_xlabel("steady packing fraction")
     ax.legend(fontsize=7)
     ax = figure.add_subplot(1, 2, 2)
     ax.errorbar(taus, positions, xerr=tau_errors, fmt="o")
-    ax.axvline(1.7, color="grey", ls="--", label="paper 1.7")
+    ax.axvline(paper.TAU_S.value, color="grey", ls="--", label=f"paper {paper.TAU_S.value}")
     ax.set_yticks(positions, [])
     ax.set_xlabel("tau_s (moves)")
     ax.legend(fontsize=7)

@@ -6,12 +6,10 @@ the number of events and a verdict.  Runs are kept under ``OUT/runs/NAME`` and
 reused when their parameters match (a second ``validate`` only redoes what
 changed; an interrupted one resumes from the checkpoints).
 
-Verdict rule: a measured value *agrees* with the paper when it lies within two
-combined standard errors, ``|m - p| <= 2 sqrt(sigma_m^2 + sigma_p^2)``.  The
-paper quotes its packing fractions with +- 0.005 and its exponents as
-"approximately"; for the exponents sigma_p = 0.05 (half a unit of the last
-digit printed) is assumed.  A value measured without an error gets no verdict
-of agreement ("no error measured"): its error is unknown, not zero.
+The plan (which runs, by role) is :mod:`comparison.report.plan`; the report's
+sections are :mod:`comparison.report.sections`; the paper's numbers and the
+verdict rule (agreement within two combined standard errors) are
+:mod:`comparison.paper`.
 
 Paths: every command the report prints is relative to the report's folder
 (runs in ``runs/NAME``, the paper-scale runs in ``paper-scale/NAME``), so that
