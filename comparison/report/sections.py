@@ -11,7 +11,11 @@ from __future__ import annotations
 import math
 import os
 import platform
+from collections.abc import Callable
+from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -80,11 +84,19 @@ def _tau_text(result: dict, key: str) -> str:
     return f"{text} (at the search bound)" if fit.get("at_bound") else text
 
 
-def _initial_packings(plan: Plan) -> tuple[float, float, int]:
-    from pseudo.discs import DEFAULT_RADIUS, DiscPile
+def _initial_grains(plan: Plan) -> int:
+    """Grains of the initial disc deposits: L x L covered at :data:`INITIAL_FILL`."""
+    from pseudo.discs import DEFAULT_RADIUS
 
     width = plan.initial_width
-    grains = int(round(INITIAL_FILL * width * width / (math.pi * DEFAULT_RADIUS**2)))
+    return int(round(INITIAL_FILL * width * width / (math.pi * DEFAULT_RADIUS**2)))
+
+
+def _initial_packings(plan: Plan) -> tuple[float, float, int]:
+    from pseudo.discs import DiscPile
+
+    width = plan.initial_width
+    grains = _initial_grains(plan)
     values = [packing_fraction(DiscPile.deposit(grains=grains, width=width, rng=seed).snapshot())
               for seed in range(plan.initial_seeds)]
     return float(np.mean(values)), float(np.std(values, ddof=1) / np.sqrt(len(values))), grains
@@ -229,114 +241,247 @@ def _band_text(alphas) -> str:
     return "" if alphas is None else f"; alpha {alphas[0]:.2f}-{alphas[1]:.2f} over accepted upper ends"
 
 
-def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path:
-    """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures.
+@dataclass
+class ReportInputs:
+    """What every section reads: the report's folder, the plan, and the runs' analyses.
 
-    ``paper_scale`` holds :class:`comparison.report.distributions.PooledDistributions` of disc
-    runs at the paper's N, one per model: their rows join the summary and their
-    distributions get a figure each.
+    Attributes
+    ----------
+    out : Path
+        The report's folder; the runs are in ``out/runs/NAME``, the figures go to ``out``.
+    plan : Plan
+    results : dict
+        Run name -> :func:`comparison.report.analyze.analyze_run` of ``out/runs/NAME``.
+    command : str
+        The command that remakes the report from its folder (printed in the header).
+    paper_scale : sequence of PooledDistributions
+        Disc runs at the paper's N, one pool per model.
     """
-    runs = out / "runs"
-    results = {spec.name: analyze_run(runs / spec.name) for spec in plan.runs()}
-    main = plan.main
-    r = {role: results[spec.name] for role, spec in main.items()}
-    initial, initial_error, initial_grains = _initial_packings(plan)
 
-    rows: list[tuple[str, str, str, str, str]] = []
+    out: Path
+    plan: Plan
+    results: dict[str, dict]
+    command: str
+    paper_scale: tuple = ()
 
-    def row(quantity, quoted: PaperValue, measured, error, where, note=""):
-        rows.append((quantity, str(quoted), format_value_error(measured, error) + note, where,
-                     verdict(measured, error, quoted)))
+    @property
+    def runs(self) -> Path:
+        return self.out / "runs"
 
-    def bound(result, key):
-        return " (at the search bound)" if (result.get(key) or {}).get("at_bound") else ""
+    def of(self, role: str) -> dict:
+        """The analysis of the main run of ``role``."""
+        return self.results[self.plan.main[role].name]
 
-    def size(role):
-        spec = main[role]
+    def size(self, role: str) -> str:
+        spec = self.plan.main[role]
         return f"L = {spec.width}, N = {spec.grains}, {spec.events} events, seed {spec.seed}"
 
-    row("initial packing fraction (discs)", paper.INITIAL_PACKING, initial, initial_error,
-        f"L = {plan.initial_width}, N = {initial_grains}, {plan.initial_seeds} deposits")
-    row("initial packing fraction, literature (large systems)",
-        paper.INITIAL_PACKING_LITERATURE, initial,
-        initial_error, f"L = {plan.initial_width}, {plan.initial_seeds} deposits")
-    row("steady packing fraction (discs)", paper.STEADY_PACKING, *_over_seeds(plan, results, "discs"))
-    row("tau_s (discs)", paper.TAU_S, *_tau(r["discs"], "tau_s"), size("discs"),
-        bound(r["discs"], "tau_s"))
-    row("tau_t (discs)", paper.TAU_T, *_tau(r["discs"], "tau_t"), size("discs"),
-        bound(r["discs"], "tau_t"))
+    @cached_property
+    def summary(self) -> list[SummaryRow]:
+        """The summary table's rows (measured once: the differences section reads them too)."""
+        return summary_rows(self)
+
+
+class SummaryRow(NamedTuple):
+    """One row of the summary: the paper's value beside the measured one, and the verdict."""
+
+    quantity: str
+    paper: str
+    measured: str
+    where: str
+    verdict: str
+
+
+def _summary_row(quantity: str, quoted: PaperValue, measured: float | None,
+                 error: float | None, where: str, note: str = "") -> SummaryRow:
+    return SummaryRow(quantity, str(quoted), format_value_error(measured, error) + note, where,
+                      verdict(measured, error, quoted))
+
+
+def _bound(result: dict, key: str) -> str:
+    return " (at the search bound)" if (result.get(key) or {}).get("at_bound") else ""
+
+
+def summary_rows(inputs: ReportInputs) -> list[SummaryRow]:
+    """Every number of the paper beside the value measured from the plan's runs."""
+    plan, results, runs = inputs.plan, inputs.results, inputs.runs
+    main = plan.main
+    discs = inputs.of("discs")
+    initial, initial_error, initial_grains = _initial_packings(plan)
+    rows = [
+        _summary_row("initial packing fraction (discs)", paper.INITIAL_PACKING, initial,
+                     initial_error,
+                     f"L = {plan.initial_width}, N = {initial_grains}, "
+                     f"{plan.initial_seeds} deposits"),
+        _summary_row("initial packing fraction, literature (large systems)",
+                     paper.INITIAL_PACKING_LITERATURE, initial, initial_error,
+                     f"L = {plan.initial_width}, {plan.initial_seeds} deposits"),
+        _summary_row("steady packing fraction (discs)", paper.STEADY_PACKING,
+                     *_over_seeds(plan, results, "discs")),
+        _summary_row("tau_s (discs)", paper.TAU_S, *_tau(discs, "tau_s"), inputs.size("discs"),
+                     _bound(discs, "tau_s")),
+        _summary_row("tau_t (discs)", paper.TAU_T, *_tau(discs, "tau_t"), inputs.size("discs"),
+                     _bound(discs, "tau_t")),
+    ]
     for column, key, quoted in (("size", "tau_s", paper.TAU_S),):
-        alpha, alpha_error, window, band = _straight_fit(runs / main["discs"].name, r["discs"],
-                                                         column)
+        alpha, alpha_error, window, band = _straight_fit(runs / main["discs"].name, discs, column)
         if window is not None:
-            row(f"{key} (discs), straight part below the system-spanning peak", quoted,
+            rows.append(_summary_row(
+                f"{key} (discs), straight part below the system-spanning peak", quoted,
                 alpha, alpha_error,
-                f"{size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}{_band_text(band)}")
-    for pool in paper_scale:
-        scale = (f"L = {pool.width}, N = {pool.grains}, {pool.n_events} steady avalanches "
-                 f"pooled from {len(pool.runs)} run{'s' if len(pool.runs) > 1 else ''}")
-        which = "paper's N" + (f", {pool.label}" if pool.label else "")
-        row(f"steady packing fraction (discs, {which})", paper.STEADY_PACKING,
-            *pool.steady_packing(), scale)
-        for column, key, quoted in (("size", "tau_s", paper.TAU_S),
-                                     ("lifetime", "tau_t", paper.TAU_T)):
-            fits = pool.fits(column)
-            if fits["ks"] is not None:
-                row(f"{key} (discs, {which})", quoted, fits["ks"].alpha,
-                    fits["ks"].correlated_error, scale,
-                    " (at the search bound)" if fits["ks"].at_bound else "")
-            if fits["straight"] is not None:
-                window = (f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
-                          + _band_text(fits["scan"].alpha_range()))
-                row(f"{key} (discs, {which}), straight part below the system-spanning peak",
-                    quoted, fits["straight"].alpha, fits["straight"].correlated_error,
-                    f"{scale}; {window}")
+                f"{inputs.size('discs')}; {window[0]:g} <= {column} <= {window[1]:g}"
+                f"{_band_text(band)}"))
+    for pool in inputs.paper_scale:
+        rows += _paper_scale_rows(pool)
     lattice_initial, lattice_initial_error, _ = _initial_lattice(plan)
     lattice_spec = main["lattice-a"]
-    row("initial density (lattice)", paper.INITIAL_DENSITY_LATTICE, lattice_initial, lattice_initial_error,
-        f"L = {lattice_spec.width}, N = {lattice_spec.grains}, {plan.initial_seeds} deposits")
-    row("steady density, model A", paper.STEADY_DENSITY_A, *_over_seeds(plan, results, "lattice-a"))
-    row("steady density, model B", paper.STEADY_DENSITY_B, *_over_seeds(plan, results, "lattice-b"))
-    row("tau_s, model A", paper.TAU_S_A, *_tau(r["lattice-a"], "tau_s"), size("lattice-a"))
-    row("tau_t, model A", paper.TAU_T_A, *_tau(r["lattice-a"], "tau_t"), size("lattice-a"))
-    row("tau_s, model B", paper.TAU_S_B, *_tau(r["lattice-b"], "tau_s"), size("lattice-b"))
-    row("tau_t, model B", paper.TAU_T_B, *_tau(r["lattice-b"], "tau_t"), size("lattice-b"))
+    model_a, model_b = inputs.of("lattice-a"), inputs.of("lattice-b")
+    rows += [
+        _summary_row("initial density (lattice)", paper.INITIAL_DENSITY_LATTICE,
+                     lattice_initial, lattice_initial_error,
+                     f"L = {lattice_spec.width}, N = {lattice_spec.grains}, "
+                     f"{plan.initial_seeds} deposits"),
+        _summary_row("steady density, model A", paper.STEADY_DENSITY_A,
+                     *_over_seeds(plan, results, "lattice-a")),
+        _summary_row("steady density, model B", paper.STEADY_DENSITY_B,
+                     *_over_seeds(plan, results, "lattice-b")),
+        _summary_row("tau_s, model A", paper.TAU_S_A, *_tau(model_a, "tau_s"),
+                     inputs.size("lattice-a")),
+        _summary_row("tau_t, model A", paper.TAU_T_A, *_tau(model_a, "tau_t"),
+                     inputs.size("lattice-a")),
+        _summary_row("tau_s, model B", paper.TAU_S_B, *_tau(model_b, "tau_s"),
+                     inputs.size("lattice-b")),
+        _summary_row("tau_t, model B", paper.TAU_T_B, *_tau(model_b, "tau_t"),
+                     inputs.size("lattice-b")),
+    ]
+    return rows
 
-    # The reference against the disc engine with walls at the same L and N.
-    ref, walls = r["reference"], r["discs-walls-reference-size"]
-    reference_rows = []
+
+def _paper_scale_rows(pool) -> list[SummaryRow]:
+    """The summary rows of one pool of disc runs at the paper's N."""
+    scale = (f"L = {pool.width}, N = {pool.grains}, {pool.n_events} steady avalanches "
+             f"pooled from {len(pool.runs)} run{'s' if len(pool.runs) > 1 else ''}")
+    which = "paper's N" + (f", {pool.label}" if pool.label else "")
+    rows = [_summary_row(f"steady packing fraction (discs, {which})", paper.STEADY_PACKING,
+                         *pool.steady_packing(), scale)]
+    for column, key, quoted in (("size", "tau_s", paper.TAU_S),
+                                ("lifetime", "tau_t", paper.TAU_T)):
+        fits = pool.fits(column)
+        if fits["ks"] is not None:
+            rows.append(_summary_row(f"{key} (discs, {which})", quoted, fits["ks"].alpha,
+                                     fits["ks"].correlated_error, scale,
+                                     " (at the search bound)" if fits["ks"].at_bound else ""))
+        if fits["straight"] is not None:
+            window = (f"{fits['straight'].xmin:g} <= {column} <= {fits['straight'].xmax:g}"
+                      + _band_text(fits["scan"].alpha_range()))
+            rows.append(_summary_row(
+                f"{key} (discs, {which}), straight part below the system-spanning peak",
+                quoted, fits["straight"].alpha, fits["straight"].correlated_error,
+                f"{scale}; {window}"))
+    return rows
+
+
+def header_section(inputs: ReportInputs) -> list[str]:
+    """Title, the command that made the report, and the verdict rule."""
+    return [
+        "# Validation report: internal avalanches (Manna and Khakhar 1998)",
+        "",
+        f"Produced by `{inputs.command}` (from the report's folder) with internal-avalanches "
+        f"{__version__} on {today()} "
+        f"({os.cpu_count()} cores, Python {platform.python_version()}), "
+        f"plan `{inputs.plan.label}`.",
+        "Every number below is read from the runs listed under *Provenance*; each run is "
+        "reproduced by the command printed beside it.",
+        "",
+        "Verdict: *agrees* when the measured value lies within two combined standard errors "
+        f"of the paper's (the paper's +- {paper.STEADY_PACKING.error} on densities; "
+        f"+- {paper.PAPER_EXPONENT_ERROR} assumed on exponents, "
+        "which it quotes as 'approximately'); *no error measured* when the value has no "
+        "error, whose difference from the paper is then given without a verdict.",
+        "",
+    ]
+
+
+def summary_section(inputs: ReportInputs) -> list[str]:
+    """The table of the paper's numbers beside the measured ones."""
+    return [
+        "## Summary",
+        "",
+        "| quantity | paper | measured | system | verdict |",
+        "|---|---|---|---|---|",
+        *[f"| {q} | {p} | {m} | {w} | {v} |" for q, p, m, w, v in inputs.summary],
+        "",
+    ]
+
+
+def reference_section(inputs: ReportInputs) -> list[str]:
+    """The rigid-body reference beside the disc engine with walls at the same L and N."""
+    main = inputs.plan.main
+    ref, walls = inputs.of("reference"), inputs.of("discs-walls-reference-size")
+    rows = []
     for label, get in (("poured / deposited packing fraction",
                         lambda x: (x["packing"]["initial"], None)),
                        ("steady packing fraction", _steady),
                        ("tau_s", lambda x: _tau(x, "tau_s")),
                        ("tau_t", lambda x: _tau(x, "tau_t"))):
-        reference_rows.append((label, format_value_error(*get(ref)), format_value_error(*get(walls))))
+        rows.append((label, format_value_error(*get(ref)), format_value_error(*get(walls))))
+    return [
+        "### Rigid-body reference beside the disc engine with walls (same L and N)",
+        "",
+        f"Reference: L = {main['reference'].width}, N = {main['reference'].grains}, "
+        f"{main['reference'].events} events; disc engine with walls: "
+        f"{main['discs-walls-reference-size'].events} events.",
+        "",
+        "| quantity | reference (pymunk) | disc pseudo-dynamics, walls |",
+        "|---|---|---|",
+        *[f"| {q} | {a} | {b} |" for q, a, b in rows],
+        "",
+    ]
 
-    figures: dict[str, str] = {}
-    figures["fig1"], fig1_how = _figure1(plan, out / "fig1-avalanche.png")
-    figures["fig2"] = _write_distribution_figure(runs / main["discs"].name, r["discs"],
-                                                 out / "fig2-distributions-discs.png",
-                                                 "discs")
-    figures["fig2-lattice"] = _lattice_distributions(runs, main, r,
-                                                     out / "fig2-distributions-lattice.png")
-    figure = _figure(6.5, 6.5)
-    plot_arches(last_snapshot(runs / main["lattice-a"].name), ax=figure.add_subplot())
-    figures["fig4"] = _save(figure, out / "fig4-lattice-a-arches.png")
-    figure = _figure(7.0, 6.0)
-    plot_arches(last_snapshot(runs / main["discs"].name), ax=figure.add_subplot())
-    figures["arches-discs"] = _save(figure, out / "arches-discs-steady.png")
-    figures["packing"] = _packing_figure(runs, plan, results, out / "packing-series.png")
-    figures["profile"] = _profile_figure(runs, plan, paper_scale, out / "density-profile.png")
-    band_rows = _band_and_profile_rows(runs, plan)
-    folders = paper_scale_folders([run.path for pool in paper_scale for run in pool.runs])
-    paper_scale_lines: list[str] = []
-    for index, pool in enumerate(paper_scale):
+
+def figures_heading(inputs: ReportInputs) -> list[str]:  # noqa: ARG001 (a section's signature)
+    return ["## Figures", ""]
+
+
+def figure1_section(inputs: ReportInputs) -> list[str]:
+    """The paper's Fig. 1, a typical avalanche, drawn from a new pile."""
+    name, how = _figure1(inputs.plan, inputs.out / "fig1-avalanche.png")
+    return [
+        "### Fig. 1 of the paper: a typical avalanche",
+        "",
+        f"![a typical avalanche]({name})",
+        "",
+        f"Open circles: undisturbed grains; blue: displaced; black: the removed grain (at the "
+        f"floor); hatched orange: where it was re-deposited.  Made from {how}.",
+        "",
+    ]
+
+
+def figure2_section(inputs: ReportInputs) -> list[str]:
+    """The paper's Fig. 2: D(s) and D(t) of the discs, the lattice, and at the paper's N."""
+    out, runs, main = inputs.out, inputs.runs, inputs.plan.main
+    discs = _write_distribution_figure(runs / main["discs"].name, inputs.of("discs"),
+                                       out / "fig2-distributions-discs.png", "discs")
+    lattice = _lattice_distributions(runs, main, {role: inputs.of(role) for role in main},
+                                     out / "fig2-distributions-lattice.png")
+    lines = [
+        "### Fig. 2 of the paper: avalanche size and lifetime distributions",
+        "",
+        f"![D(s) and D(t), discs]({discs})",
+        "",
+        f"![D(s) and D(t), lattice A and B]({lattice})",
+        "",
+        "Log-binned distributions of the steady-state events with the fitted power law "
+        "(discrete maximum likelihood, lower cutoff by the Kolmogorov-Smirnov distance).",
+        "",
+    ]
+    for index, pool in enumerate(inputs.paper_scale):
         from comparison.report.distributions import plot_pooled
 
         name = "fig2-paper-scale.png" if index == 0 else f"fig2-paper-scale-{index + 1}.png"
         plot_pooled(pool, out / name)
         options = f" with {pool.label}" if pool.label else " (default dynamics)"
-        paper_scale_lines += [
+        lines += [
             f"![D(s), D(t), D(n) at the paper's N{options}]({name})",
             "",
             f"Disc engine at the paper's size{options}: {pool.n_events} steady-state "
@@ -347,72 +492,48 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
             "errors by block bootstrap).  Dashed: the paper's slopes.",
             "",
         ]
-    figures["arch-sizes"] = _arch_size_figure(runs, main, out / "arch-sizes.png")
-    figures["collapse"], collapse_text = _collapse_figure(runs, plan, results,
-                                                          out / "fss-collapse.png")
-    choices_rows, figures["choices"] = _choices(runs, plan, results, out / "dynamics-choices.png")
+    return lines
 
-    lines = [
-        "# Validation report: internal avalanches (Manna and Khakhar 1998)",
-        "",
-        f"Produced by `{command}` (from the report's folder) with internal-avalanches {__version__} on {today()} "
-        f"({os.cpu_count()} cores, Python {platform.python_version()}), plan `{plan.label}`.",
-        "Every number below is read from the runs listed under *Provenance*; each run is "
-        "reproduced by the command printed beside it.",
-        "",
-        "Verdict: *agrees* when the measured value lies within two combined standard errors "
-        "of the paper's (the paper's +- 0.005 on densities; +- 0.05 assumed on exponents, "
-        "which it quotes as 'approximately'); *no error measured* when the value has no "
-        "error, whose difference from the paper is then given without a verdict.",
-        "",
-        "## Summary",
-        "",
-        "| quantity | paper | measured | system | verdict |",
-        "|---|---|---|---|---|",
-        *[f"| {q} | {p} | {m} | {w} | {v} |" for q, p, m, w, v in rows],
-        "",
-        "### Rigid-body reference beside the disc engine with walls (same L and N)",
-        "",
-        f"Reference: L = {main['reference'].width}, N = {main['reference'].grains}, "
-        f"{main['reference'].events} events; disc engine with walls: "
-        f"{main['discs-walls-reference-size'].events} events.",
-        "",
-        "| quantity | reference (pymunk) | disc pseudo-dynamics, walls |",
-        "|---|---|---|",
-        *[f"| {q} | {a} | {b} |" for q, a, b in reference_rows],
-        "",
-        "## Figures",
-        "",
-        "### Fig. 1 of the paper: a typical avalanche",
-        "",
-        f"![a typical avalanche]({figures['fig1']})",
-        "",
-        f"Open circles: undisturbed grains; blue: displaced; black: the removed grain (at the "
-        f"floor); hatched orange: where it was re-deposited.  Made from {fig1_how}.",
-        "",
-        "### Fig. 2 of the paper: avalanche size and lifetime distributions",
-        "",
-        f"![D(s) and D(t), discs]({figures['fig2']})",
-        "",
-        f"![D(s) and D(t), lattice A and B]({figures['fig2-lattice']})",
-        "",
-        "Log-binned distributions of the steady-state events with the fitted power law "
-        "(discrete maximum likelihood, lower cutoff by the Kolmogorov-Smirnov distance).",
-        "",
-        *paper_scale_lines,
+
+def figure4_section(inputs: ReportInputs) -> list[str]:
+    """The paper's Fig. 4: a steady configuration of model A with its arches, and the discs'."""
+    out, runs, main = inputs.out, inputs.runs, inputs.plan.main
+    figure = _figure(6.5, 6.5)
+    plot_arches(last_snapshot(runs / main["lattice-a"].name), ax=figure.add_subplot())
+    lattice = _save(figure, out / "fig4-lattice-a-arches.png")
+    figure = _figure(7.0, 6.0)
+    plot_arches(last_snapshot(runs / main["discs"].name), ax=figure.add_subplot())
+    discs = _save(figure, out / "arches-discs-steady.png")
+    return [
         "### Fig. 4 of the paper: a steady configuration of model A, arches highlighted",
         "",
-        f"![model A arches]({figures['fig4']})",
+        f"![model A arches]({lattice})",
         "",
-        f"![disc arches]({figures['arches-discs']})",
+        f"![disc arches]({discs})",
         "",
+    ]
+
+
+def packing_series_section(inputs: ReportInputs) -> list[str]:
+    """Packing fraction and lattice density against avalanches per grain, every seed."""
+    name = _packing_figure(inputs.runs, inputs.plan, inputs.results,
+                           inputs.out / "packing-series.png")
+    return [
         "### Packing fraction against avalanches per grain",
         "",
-        f"![packing fraction series]({figures['packing']})",
+        f"![packing fraction series]({name})",
         "",
+    ]
+
+
+def profile_section(inputs: ReportInputs) -> list[str]:
+    """phi(y) of the disc runs, and the bulk band beside the profile's middle half."""
+    name = _profile_figure(inputs.runs, inputs.plan, inputs.paper_scale,
+                           inputs.out / "density-profile.png")
+    return [
         "### Where the pile loosens: packing fraction against height",
         "",
-        f"![density profile]({figures['profile']})",
+        f"![density profile]({name})",
         "",
         "Area fraction in horizontal slabs one diameter high (`comparison.measure.packing."
         "density_profile`), of the deposits and of the last snapshots of every seed of the "
@@ -424,18 +545,29 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         "",
         "| run | state | band (mean over seeds; each seed) | profile, middle half | seeds |",
         "|---|---|---|---|---|",
-        *band_rows,
+        *_band_and_profile_rows(inputs.runs, inputs.plan),
         "",
-        "### Arch size distributions",
-        "",
-        f"![arch sizes]({figures['arch-sizes']})",
-        "",
-        "### Finite-size scaling",
-        "",
-        f"![collapse]({figures['collapse']})",
-        "",
-        collapse_text,
-        "",
+    ]
+
+
+def arch_sizes_section(inputs: ReportInputs) -> list[str]:
+    """Arch size distributions of the steady states."""
+    name = _arch_size_figure(inputs.runs, inputs.plan.main, inputs.out / "arch-sizes.png")
+    return ["### Arch size distributions", "", f"![arch sizes]({name})", ""]
+
+
+def scaling_section(inputs: ReportInputs) -> list[str]:
+    """Finite-size scaling of model A: the collapse and the moment analysis."""
+    name, text = _collapse_figure(inputs.runs, inputs.plan, inputs.results,
+                                  inputs.out / "fss-collapse.png")
+    return ["### Finite-size scaling", "", f"![collapse]({name})", "", text, ""]
+
+
+def dynamics_choices_section(inputs: ReportInputs) -> list[str]:
+    """One dynamics choice at a time: the steady packing fraction and the exponents."""
+    rows, name = _choices(inputs.runs, inputs.plan, inputs.results,
+                          inputs.out / "dynamics-choices.png")
+    return [
         "## Dynamics choices (one choice at a time, same L, N, events, seed)",
         "",
         "The support gap is the largest gap at which a disc still counts as supported during "
@@ -444,14 +576,29 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         "",
         "| choice | value | steady packing fraction | tau_s | tau_t |",
         "|---|---|---|---|---|",
-        *[f"| {c} | {v} | {p} | {s} | {t} |" for c, v, p, s, t in choices_rows],
+        *[f"| {c} | {v} | {p} | {s} | {t} |" for c, v, p, s, t in rows],
         "",
-        f"![dynamics choices]({figures['choices']})",
+        f"![dynamics choices]({name})",
         "",
+    ]
+
+
+def differences_section(inputs: ReportInputs) -> list[str]:
+    """The differences from the paper, and what the runs say about them."""
+    return [
         "## Where the code differs from the paper",
         "",
-        *_differences(rows, runs, plan, results),
+        *_differences(inputs.summary, inputs.runs, inputs.plan, inputs.results),
         "",
+    ]
+
+
+def provenance_section(inputs: ReportInputs) -> list[str]:
+    """The command of every run, relative to the report's folder, and of the deposits."""
+    plan, paper_scale = inputs.plan, inputs.paper_scale
+    folders = paper_scale_folders([run.path for pool in paper_scale for run in pool.runs])
+    lattice_spec = plan.main["lattice-a"]
+    return [
         "## Provenance",
         "",
         "The runs are not kept with the report.  Every command below is run from the "
@@ -470,7 +617,7 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
           f"{'' if run.complete else ' so far (in progress; `--resume` continues it)'} |"
           for pool in paper_scale for run in pool.runs],
         "",
-        f"Initial packing fraction: `DiscPile.deposit(grains={initial_grains}, "
+        f"Initial packing fraction: `DiscPile.deposit(grains={_initial_grains(plan)}, "
         f"width={plan.initial_width}, rng=seed)` for seeds 0 to {plan.initial_seeds - 1}.  "
         f"Initial lattice density: `comparison.runs.engines.deposit(\"{lattice_spec.engine}\", "
         f"grains={lattice_spec.grains}, width={lattice_spec.width}, rng=seed)` for seeds 0 "
@@ -478,6 +625,39 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
         "Figures and tables: the command at the top, which reuses these runs.",
         "",
     ]
+
+
+#: The report, section by section, in order.  Each section is a function of the
+#: :class:`ReportInputs` that returns its Markdown lines (and writes its figures);
+#: a new section is one more function here.
+SECTIONS: tuple[Callable[[ReportInputs], list[str]], ...] = (
+    header_section,
+    summary_section,
+    reference_section,
+    figures_heading,
+    figure1_section,
+    figure2_section,
+    figure4_section,
+    packing_series_section,
+    profile_section,
+    arch_sizes_section,
+    scaling_section,
+    dynamics_choices_section,
+    differences_section,
+    provenance_section,
+)
+
+
+def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path:
+    """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures.
+
+    ``paper_scale`` holds :class:`comparison.report.distributions.PooledDistributions` of disc
+    runs at the paper's N, one per model: their rows join the summary and their
+    distributions get a figure each.  The report is the lines of :data:`SECTIONS`.
+    """
+    results = {spec.name: analyze_run(out / "runs" / spec.name) for spec in plan.runs()}
+    inputs = ReportInputs(out, plan, results, command, tuple(paper_scale))
+    lines = [line for section in SECTIONS for line in section(inputs)]
     (out / "report.md").write_text("\n".join(lines))
     return out / "report.md"
 
