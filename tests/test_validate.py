@@ -129,6 +129,16 @@ def test_second_validate_reuses_the_runs(tiny_report):
     assert table.stat().st_mtime_ns == stamp
 
 
+def test_two_reports_of_the_same_runs_are_the_same_bytes(tiny_report):
+    out, plan = tiny_report
+    validate(out, plan=plan, progress=False)
+    first = (out / "report.md").read_bytes()
+    validate(out, plan=plan, progress=False)
+    assert (out / "report.md").read_bytes() == first
+    # The moment analysis, whose bootstrap errors made two reports differ, is in it.
+    assert b"Moment analysis of model A at L = 8, 10: D = " in first
+
+
 def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_report,
                                                                          tmp_path):
     from comparison.report.distributions import pool_runs

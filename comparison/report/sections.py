@@ -897,6 +897,12 @@ def _arch_size_figure(runs: Path, main: dict, path: Path) -> str:
     return _save(figure, path)
 
 
+#: Resamples and seed of the moment analysis's bootstrap errors: fixed, so that two
+#: reports of the same runs print the same errors (the seed is printed with them).
+MOMENT_BOOTSTRAP = 100
+MOMENT_BOOTSTRAP_SEED = 0
+
+
 def _collapse_figure(runs: Path, plan: Plan, results: dict, path: Path) -> tuple[str, str]:
     from comparison.measure.scaling import collapse, moment_analysis
 
@@ -908,11 +914,14 @@ def _collapse_figure(runs: Path, plan: Plan, results: dict, path: Path) -> tuple
     figure = _figure(6.0, 4.5)
     ax = figure.add_subplot()
     try:
-        moments = moment_analysis(widths, samples)
+        moments = moment_analysis(widths, samples, bootstrap=MOMENT_BOOTSTRAP,
+                                  rng=MOMENT_BOOTSTRAP_SEED)
         tau, dimension = moments.tau, moments.D
         text = (f"Moment analysis of model A at L = {', '.join(map(str, widths))}: "
                 f"D = {format_value_error(moments.D, moments.D_error)}, tau_s = "
-                f"{format_value_error(moments.tau, moments.tau_error)}; direct fits at the same sizes: "
+                f"{format_value_error(moments.tau, moments.tau_error)} (errors from "
+                f"{MOMENT_BOOTSTRAP} bootstrap resamples, seed {MOMENT_BOOTSTRAP_SEED}); "
+                "direct fits at the same sizes: "
                 + ", ".join(f"L = {s.width}: {format_value_error(*_tau(results[s.name], 'tau_s'))}"
                             for s in plan.scaling) + ".")
     except ValueError as error:
