@@ -129,6 +129,32 @@ def test_analyze_several_widths_gives_finite_size_scaling(tmp_path):
     json.dumps(result, allow_nan=False)
 
 
+def _names(value) -> set[str]:
+    """The name of every key of a JSON value, at any depth."""
+    if isinstance(value, dict):
+        return set(value).union(*(_names(inner) for inner in value.values()))
+    if isinstance(value, list):
+        return set().union(*(_names(inner) for inner in value))
+    return set()
+
+
+def test_every_key_of_the_json_output_is_documented(tmp_path):
+    from pathlib import Path
+
+    page = (Path(__file__).resolve().parents[1] / "docs" / "analyze-json.md").read_text()
+    words = {word for span in re.findall(r"`([^`]+)`", page)
+             for word in re.findall(r"[A-Za-z_][A-Za-z_0-9.]*", span)}
+    documented = words | {part for word in words for part in word.split(".")}
+    runs = [make_run(tmp_path / f"L{w}", width=w, seed=w, events=1500, tau=1.5, cutoff=w**2)
+            for w in (8, 16)]
+    result = analyze([str(r) for r in runs], bootstrap=5)
+    assert result["scaling"], "the two widths must give a scaling object to check"
+    assert sorted(_names(result) - documented) == []
+    # The run object's packing keys are set out by their paths.
+    packing = {f"packing.{key}" for key in result["runs"][0]["packing"]}
+    assert sorted(packing - documented) == []
+
+
 def test_analyze_rejects_what_is_not_a_run(tmp_path):
     with pytest.raises(ValueError, match="not a run directory"):
         analyze([str(tmp_path / "missing")])

@@ -1,6 +1,6 @@
 """``avalanches analyze``: the paper's measurements on run directories.
 
-For every run directory (written by :mod:`comparison.run`: ``run.json``,
+For every run directory (written by :mod:`comparison.runs.driver`: ``run.json``,
 ``avalanches.parquet``, ``snapshots/event-XXXXXXX.npz``) :func:`analyze`
 measures, the same way for every source:
 
@@ -20,94 +20,10 @@ given set of runs is always the same.  Successive avalanches of one pile are
 correlated, so the resamples are blocks of consecutive events at least twice
 the measured correlation time long (:func:`comparison.measure.fits.fit_power_law`).
 
-JSON schema (``schema_version`` 1)
-----------------------------------
-Top level:
-
-==================  =========  ==============================================
-key                 type       meaning
-==================  =========  ==============================================
-``schema``          str        ``"internal-avalanches/analyze"``
-``schema_version``  int        1; bumped when a key changes meaning or goes
-``runs``            list       one *run* object per directory, in input order
-``scaling``         list       one *scaling* object per engine group with
-                               at least two widths (may be empty)
-==================  =========  ==============================================
-
-*run* object:
-
-========================  =========  ========================================
-key                       type       meaning
-========================  =========  ========================================
-``path``                  str        the directory as given
-``engine``                str|null   engine name (``run.json`` "request")
-``width``                 num|null   bin width L (cell units / sites)
-``grains``                int|null   number of grains N
-``seed``                  any        root seed (``run.json`` "request")
-``events``                int        rows of ``avalanches.parquet`` (of
-                                     ``checkpoint.npz`` for a run in progress)
-``complete``              bool       false for a run in progress: the rows up
-                                     to its last checkpoint
-``packing.initial``       num        packing fraction of the deposit
-``packing.initial_from``  str        ``"snapshot"`` (first snapshot, by
-                                     :func:`comparison.measure.packing.packing_fraction`)
-                                     or ``"first_event"`` (first row, when the
-                                     snapshot has no bulk band)
-``packing.profile``       obj        ``{"initial", "last"}``: the bulk of the
-                                     first and last snapshots read from the
-                                     density profile
-                                     (:func:`comparison.measure.packing.profile_bulk`),
-                                     beside the band value; null where there is
-                                     no snapshot or the pile is too low
-``packing.note``          str|null   why there is no plateau, if there is none
-``packing.steady``        obj|null   :class:`~comparison.measure.plateau.SteadyState`
-                                     fields (``initial, start_event,
-                                     avalanches_per_grain, mean, error,
-                                     naive_error, correlation_time, n_plateau,
-                                     reached, rule``); null if too few events
-``fit_events``            int        events from the plateau start on (all
-                                     events when ``packing.steady`` is null)
-``tau_s``, ``tau_t``      obj|null   fit of ``size`` / ``lifetime``:
-                                     :class:`~comparison.measure.fits.PowerLawFit`
-                                     fields (``alpha, alpha_error, ci_low,
-                                     ci_high, ci_level, bootstrap,
-                                     bootstrap_error, xmin, xmax (null = none),
-                                     xmin_fixed, n_tail, n_total, ks_distance,
-                                     log_likelihood, cutoff_alpha,
-                                     cutoff_lambda, lr_R, lr_p, discrete,
-                                     at_bound, correlation_time,
-                                     block_length, correlated_error``)
-                                     plus ``zeros`` (events left out for being
-                                     0) and ``error`` (null, or why no fit).
-                                     ``correlation_time``: integrated
-                                     autocorrelation time (events, 0.5 when
-                                     independent) of the fitted series, in
-                                     event order;  ``block_length``: events
-                                     per block of the bootstrap (at least
-                                     twice ``correlation_time``);
-                                     ``correlated_error``: the block-
-                                     bootstrap standard deviation of alpha,
-                                     the error to quote (``alpha_error`` is
-                                     the Fisher error for independent
-                                     events).  Added in schema 1 without a
-                                     version bump: no key changed meaning.
-``arches_initial``        obj|null   arch statistics of the first snapshot
-``arches_final``          obj|null   arch statistics of the last snapshot
-========================  =========  ========================================
-
-Arch statistics: ``snapshot`` (file name), ``n_grains, n_arches,
-grains_in_arches, fraction_in_arches, mean_size, max_size, mean_span,
-size_values, size_counts, lattice, definition`` (see
-:class:`~comparison.measure.arches.ArchStatistics`; discs use mutual stability with
-blocked rolls, :func:`comparison.measure.arches.effective_supports`).
-
-*scaling* object: ``engine`` (str), ``widths`` (list), ``runs`` (indices
-into ``runs``), ``size_moments`` and ``lifetime_moments``
-(:class:`~comparison.measure.scaling.MomentAnalysis` fields ``sizes, n_events, q,
-sigma, sigma_error, D, D_error, tau, tau_error, q_fit, bootstrap``, or null
-with ``error``), and ``direct_tau_s``, ``direct_tau_t`` (lists of
-``[width, alpha, alpha_error]`` from the per-run fits; the Fisher error, as
-before the block bootstrap: see each run's ``correlated_error``).  Non-finite numbers
+The JSON output (:data:`SCHEMA`, :data:`SCHEMA_VERSION` 1): a top-level object with
+``runs`` (one object per directory: engine, size, packing, plateau, fits of
+``tau_s`` and ``tau_t``, arches) and ``scaling`` (the moment analysis per engine
+group); every key is set out in ``docs/analyze-json.md``.  Non-finite numbers
 are written as null.
 """
 
