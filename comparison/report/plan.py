@@ -154,6 +154,9 @@ def paper_scale_folders(paper_scale: list[str] | None) -> dict[str, str]:
     the runs were kept on the machine that made it.  Folders that share a name are
     numbered ``NAME-1``, ``NAME-2``, ... in the order of their full paths, the same
     whatever order they are given in.
+
+    >>> paper_scale_folders(["b/seed-1", "a/seed-1", "c/seed-2"])
+    {'b/seed-1': 'paper-scale/seed-1-2', 'a/seed-1': 'paper-scale/seed-1-1', 'c/seed-2': 'paper-scale/seed-2'}
     """
     paths = [str(path) for path in paper_scale or []]
     by_name: dict[str, list[str]] = {}
