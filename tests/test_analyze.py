@@ -12,7 +12,7 @@ from comparison.bench.analysis import synthetic_disc_snapshot, synthetic_lattice
 from comparison.measure.arches import arch_statistics
 from comparison.report.analyze import SCHEMA, SCHEMA_VERSION, analyze, format_text
 from comparison.runs.io import write_events, write_json, write_snapshot
-from engine_api import SUPPORT_FLOOR, Snapshot
+from engine_api import SUPPORT_FLOOR, InputError, Snapshot
 
 F = SUPPORT_FLOOR
 R = 1.0 / np.sqrt(2.0) + 1e-6
@@ -156,12 +156,12 @@ def test_every_key_of_the_json_output_is_documented(tmp_path):
 
 
 def test_analyze_rejects_what_is_not_a_run(tmp_path):
-    with pytest.raises(ValueError, match="not a run directory"):
+    with pytest.raises(InputError, match="not a run directory"):
         analyze([str(tmp_path / "missing")])
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ValueError, match=r"no run\.json"):
+    with pytest.raises(InputError, match=r"no run\.json"):
         analyze([str(tmp_path / "empty")])
-    with pytest.raises(ValueError, match="at least one"):
+    with pytest.raises(InputError, match="at least one"):
         analyze([])
 
 

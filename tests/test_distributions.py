@@ -13,6 +13,7 @@ from comparison.report.analyze import analyze
 from comparison.report.distributions import pool_runs, write_distributions
 from comparison.runs.driver import run
 from comparison.runs.io import read_events, read_run_events, write_json
+from engine_api import InputError
 
 SMALL = {"engine": "pseudo", "width": 12, "grains": 90, "events": 120}
 
@@ -95,10 +96,10 @@ def test_runs_of_different_models_are_not_pooled(tmp_path):
     meta = json.loads((second / "run.json").read_text())
     meta["parameters"]["delta"] = 0.2
     write_json(second / "run.json", meta)
-    with pytest.raises(ValueError, match="differs in delta"):
+    with pytest.raises(InputError, match="differs in delta"):
         pool_runs([str(first), str(second)])
     third = make_run(tmp_path / "c", seed=2, width=30)
-    with pytest.raises(ValueError, match="L, N"):
+    with pytest.raises(InputError, match="L, N"):
         pool_runs([str(first), str(third)])
 
 
@@ -138,6 +139,6 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
     assert main(["distributions", str(short), "--out", str(out)]) == 2
     assert "too few" in capsys.readouterr().err
     assert not out.exists()
-    with pytest.raises(ValueError, match="at least one run"):
+    with pytest.raises(InputError, match="at least one run"):
         write_distributions([], out, command="")
     assert not out.exists()

@@ -10,7 +10,7 @@ import pytest
 from comparison.measure.packing import packing_fraction
 from comparison.report.ensemble import analyze_sweep, format_text, is_sweep, plot_ensemble_collapse
 from comparison.runs.io import write_events, write_json, write_snapshot
-from engine_api import Snapshot
+from engine_api import InputError, Snapshot
 
 WIDTHS = (10, 20, 40)
 GRAINS = 100
@@ -148,11 +148,11 @@ def test_same_sweep_same_numbers_and_a_readable_report(sweep_folder, result):
 def test_collapse_plot_has_one_curve_per_width(result):
     ax = plot_ensemble_collapse(result, "size")
     assert len(ax.get_legend().get_texts()) == len(WIDTHS)
-    with pytest.raises(ValueError, match="quantity must be"):
+    with pytest.raises(InputError, match="quantity must be"):
         plot_ensemble_collapse(result, "mass")
 
 
 def test_not_a_sweep_is_refused(tmp_path):
     assert not is_sweep(tmp_path)
-    with pytest.raises(ValueError, match="not a sweep folder"):
+    with pytest.raises(InputError, match="not a sweep folder"):
         analyze_sweep(tmp_path)

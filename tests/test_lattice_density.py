@@ -7,7 +7,7 @@ import pytest
 
 from comparison.measure.lattice_density import column_heights, lattice_density
 from comparison.measure.packing import Band, default_band, packing_fraction, profile_bulk
-from engine_api import Snapshot
+from engine_api import InputError, Snapshot
 
 
 def lattice_snapshot(xs, ys, width) -> Snapshot:
@@ -95,19 +95,19 @@ def test_explicit_band_is_the_covered_area_fraction() -> None:
         bottom, top = 4.0, 6.0
 
     assert lattice_density(snapshot, band=Band()) == pytest.approx(9 / 10)
-    with pytest.raises(ValueError, match="above its bottom"):
+    with pytest.raises(InputError, match="above its bottom"):
         lattice_density(snapshot, band=(6.0, 4.0))
-    with pytest.raises(ValueError, match="explicit band"):
+    with pytest.raises(InputError, match="explicit band"):
         lattice_density(snapshot, definition="below-surface", band=(4.0, 6.0))
 
 
 def test_bad_input() -> None:
     thin = lattice_snapshot([0, 1, 2], [0, 0, 0], 3)
-    with pytest.raises(ValueError, match="band is empty"):
+    with pytest.raises(InputError, match="band is empty"):
         lattice_density(thin)
-    with pytest.raises(ValueError, match="definition"):
+    with pytest.raises(InputError, match="definition"):
         lattice_density(thin, definition="bulk")
-    with pytest.raises(ValueError, match="too low"):
+    with pytest.raises(InputError, match="too low"):
         profile_bulk(thin)
     discs = Snapshot(
         x=np.array([0.5]),
@@ -119,7 +119,7 @@ def test_bad_input() -> None:
         support_right=np.array([-1]),
         source="pseudo",
     )
-    with pytest.raises(ValueError, match="lattice snapshot"):
+    with pytest.raises(InputError, match="lattice snapshot"):
         lattice_density(discs)
-    with pytest.raises(ValueError, match="integers"):
+    with pytest.raises(InputError, match="integers"):
         lattice_density(lattice_snapshot([0.5], [0.0], 3))

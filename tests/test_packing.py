@@ -14,7 +14,7 @@ from comparison.measure.packing import (
     packing_fraction,
     profile_bulk,
 )
-from engine_api import Snapshot
+from engine_api import InputError, Snapshot
 
 R = 1 / math.sqrt(2) + 1e-6
 
@@ -73,7 +73,7 @@ def test_profile_reads_the_middle_half_and_misses_loose_layers_near_the_floor():
 
 
 def test_a_pile_too_low_has_no_profile_bulk():
-    with pytest.raises(ValueError, match="too low"):
+    with pytest.raises(InputError, match="too low"):
         profile_bulk(square_stack(width=20, layers=3))
 
 

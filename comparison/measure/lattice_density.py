@@ -31,7 +31,7 @@ from comparison.measure.packing import (
     column_heights,
     default_band,
 )
-from engine_api import Geometry, Snapshot
+from engine_api import Geometry, InputError, Snapshot
 
 __all__ = ["DEFINITIONS", "column_heights", "lattice_density"]
 
@@ -67,19 +67,19 @@ def lattice_density(
 
     Raises
     ------
-    ValueError
+    InputError
         Not a lattice snapshot, an unknown definition, or a band with no rows.
     """
     if definition not in DEFINITIONS:
-        raise ValueError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
+        raise InputError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
     x, y, width = _sites(snapshot)
     if band is not None:
         if definition != "band":
-            raise ValueError("an explicit band goes with definition='band' only")
+            raise InputError("an explicit band goes with definition='band' only")
         bottom, top = (band.bottom, band.top) if hasattr(band, "bottom") else band
         bottom, top = float(bottom), float(top)
         if not top > bottom:
-            raise ValueError(f"band top must lie above its bottom, got ({bottom}, {top})")
+            raise InputError(f"band top must lie above its bottom, got ({bottom}, {top})")
         return _site_band_fraction(y, width, bottom, top)
     if definition == "below-surface":
         return float(x.shape[0] / _heights(x, y, width).sum())

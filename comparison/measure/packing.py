@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine_api import Geometry, Snapshot
+from engine_api import Geometry, InputError, Snapshot
 
 __all__ = [
     "Band",
@@ -46,7 +46,7 @@ class Band:
 
     def __post_init__(self) -> None:
         if not self.top > self.bottom:
-            raise ValueError(
+            raise InputError(
                 f"the band is empty (bottom {self.bottom:.4g} >= top {self.top:.4g}); "
                 "the pile is too low for a bulk band"
             )
@@ -115,12 +115,12 @@ def surface_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
 
 def _sites(snapshot: Snapshot | Geometry) -> tuple[np.ndarray, np.ndarray, int]:
     if not isinstance(snapshot, Snapshot | Geometry):
-        # The project turns every bad input into one ValueError (CLI exit 2).
-        raise ValueError(f"expected a Snapshot or a Geometry, got {type(snapshot).__name__}")
+        # Bad input is an InputError: one line and exit status 2 on the command line.
+        raise InputError(f"expected a Snapshot or a Geometry, got {type(snapshot).__name__}")
     if not snapshot.lattice:
-        raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
+        raise InputError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
     if snapshot.n == 0:
-        raise ValueError("the snapshot holds no grains")
+        raise InputError("the snapshot holds no grains")
     width = round(snapshot.width)
     x = snapshot.x.astype(np.int64)
     y = snapshot.y.astype(np.int64)
@@ -132,7 +132,7 @@ def _sites(snapshot: Snapshot | Geometry) -> tuple[np.ndarray, np.ndarray, int]:
         or x.max() >= width
         or y.min() < 0
     ):
-        raise ValueError("lattice snapshot sites must be integers with 0 <= x < width, y >= 0")
+        raise InputError("lattice snapshot sites must be integers with 0 <= x < width, y >= 0")
     return x, y, width
 
 
@@ -184,7 +184,7 @@ def default_band(snapshot: Snapshot | Geometry) -> Band:
 
     Raises
     ------
-    ValueError
+    InputError
         If the pile is too low for the band to hold anything.
     """
     diameter = 2.0 * snapshot.radius
@@ -257,7 +257,7 @@ def density_profile(snapshot: Snapshot | Geometry, bin_height: float | None = No
         bin_height = 1.0 if snapshot.lattice else radius
     bin_height = float(bin_height)
     if not bin_height > 0:
-        raise ValueError(f"bin_height must be positive, got {bin_height}")
+        raise InputError(f"bin_height must be positive, got {bin_height}")
     floor = -0.5 if snapshot.lattice else 0.0
     top = float(snapshot.y.max() + radius)
     edges = np.arange(floor, top + bin_height, bin_height)
@@ -284,7 +284,7 @@ def profile_bulk(snapshot: Snapshot | Geometry) -> float:
 
     Raises
     ------
-    ValueError
+    InputError
         If no whole slab fits in the middle half (a pile under about four
         diameters).
     """
@@ -295,6 +295,6 @@ def profile_bulk(snapshot: Snapshot | Geometry) -> float:
     low, high = (floor + fraction * (surface - floor) for fraction in PROFILE_BULK_RANGE)
     inside = (profile.edges[:-1] >= low) & (profile.edges[1:] <= high)
     if not inside.any():
-        raise ValueError(f"the pile is too low for a profile bulk (lowest surface point at "
+        raise InputError(f"the pile is too low for a profile bulk (lowest surface point at "
                          f"{surface:.3g}, slabs of {diameter:.3g})")
     return float(profile.phi[inside].mean())

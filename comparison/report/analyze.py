@@ -41,6 +41,7 @@ from comparison.measure.fits import fit_power_law
 from comparison.measure.plateau import MIN_EVENTS, steady_state
 from comparison.measure.scaling import moment_analysis
 from comparison.runs.io import read_json, read_run_events, read_snapshot, recorded
+from engine_api import InputError
 
 __all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text"]
 
@@ -72,7 +73,7 @@ def _initial_packing(first_snapshot: Path | None, series: np.ndarray) -> tuple[f
             try:
                 return float(packing_fraction(read_snapshot(first_snapshot))), "snapshot"
             except (ValueError, ImportError):
-                # A pile too low for a bulk band (ValueError), or a source whose
+                # A pile too low for a bulk band (InputError, a ValueError), or a source whose
                 # density module is not installed: the first event stands in.
                 pass
     return float(series[0]), "first_event"
@@ -114,26 +115,26 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
 
     Raises
     ------
-    ValueError
+    InputError
         If the directory or ``run.json`` is missing, there are no events
         (neither ``avalanches.parquet`` nor ``checkpoint.npz``), or the event table
         lacks a column.
     """
     directory = Path(path)
     if not directory.is_dir():
-        raise ValueError(f"{path}: not a run directory")
+        raise InputError(f"{path}: not a run directory")
     if not (directory / "run.json").is_file():
-        raise ValueError(f"{path}: no run.json (is this a run directory?)")
+        raise InputError(f"{path}: no run.json (is this a run directory?)")
     generator = np.random.default_rng(rng)
     meta = read_json(directory / "run.json")
     if not isinstance(meta, dict):
-        raise ValueError(f"{path}: run.json is not a JSON object")
+        raise InputError(f"{path}: run.json is not a JSON object")
     events, complete = read_run_events(directory)
     for column in ("size", "lifetime", "packing_fraction"):
         if column not in events.columns:
-            raise ValueError(f"{path}: avalanches.parquet has no column {column!r}")
+            raise InputError(f"{path}: avalanches.parquet has no column {column!r}")
     if len(events) == 0:
-        raise ValueError(f"{path}: avalanches.parquet has no events")
+        raise InputError(f"{path}: avalanches.parquet has no events")
     grains = recorded(meta, "grains")
     width = recorded(meta, "width")
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
@@ -244,13 +245,13 @@ def analyze(paths: list[str], *, bootstrap: int = 200, rng: Any = 0) -> dict[str
 
     Raises
     ------
-    ValueError
+    InputError
         For an empty list or a directory that is not a run.
     """
     if isinstance(paths, str | os.PathLike):
         paths = [paths]
     if len(paths) == 0:
-        raise ValueError("analyze needs at least one run directory")
+        raise InputError("analyze needs at least one run directory")
     generator = np.random.default_rng(rng)
     # One child generator per run: a run's bootstrap draws depend on rng and on
     # its position in the list, not on how many draws the runs before it took.

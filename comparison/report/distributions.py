@@ -55,6 +55,7 @@ from comparison.runs.io import (
     recorded,
     write_json,
 )
+from engine_api import InputError
 
 __all__ = ["PooledDistributions", "PooledRun", "group_by_model", "plot_pooled", "pool_runs",
            "write_distributions"]
@@ -170,7 +171,7 @@ class PooledDistributions:
 
 def _run_meta(path: str) -> dict[str, Any]:
     if not (Path(path) / "run.json").is_file():
-        raise ValueError(f"{path} is not a run directory (no run.json)")
+        raise InputError(f"{path} is not a run directory (no run.json)")
     return read_json(Path(path) / "run.json")
 
 
@@ -183,12 +184,12 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
 
     Raises
     ------
-    ValueError
+    InputError
         No paths, a path that is not a run, runs of different models (engine or
         any parameter), or a run too short to find its plateau.
     """
     if len(paths) == 0:
-        raise ValueError("need at least one run directory")
+        raise InputError("need at least one run directory")
     runs = []
     parts: dict[str, list[np.ndarray]] = {column: [] for column, _, _ in QUANTITIES}
     model = None
@@ -205,19 +206,19 @@ def pool_runs(paths: list[str], *, bootstrap: int = 100) -> PooledDistributions:
             differing = sorted(key for key in set(model[1]) | set(this_model[1])
                                if model[1].get(key) != this_model[1].get(key))
             what = ", ".join(differing) if this_model[0] == model[0] else "engine"
-            raise ValueError(f"{path} is not a run of the same model as {paths[0]} "
+            raise InputError(f"{path} is not a run of the same model as {paths[0]} "
                              f"(differs in {what}); pool only runs that differ in their seed")
         if this_size != size:
-            raise ValueError(f"{path} has L, N = {this_size}, {paths[0]} has {size}; "
+            raise InputError(f"{path} has L, N = {this_size}, {paths[0]} has {size}; "
                              "pool only runs that differ in their seed")
         events, complete = read_run_events(directory)
         series = events["packing_fraction"].to_numpy(dtype=np.float64)
         if series.shape[0] < MIN_EVENTS or not np.all(np.isfinite(series)):
-            raise ValueError(f"{path}: {series.shape[0]} events, too few (or without a "
+            raise InputError(f"{path}: {series.shape[0]} events, too few (or without a "
                              f"packing fraction) to find the plateau; at least {MIN_EVENTS}")
         grains = recorded(meta, "grains")
         if not isinstance(grains, int) or grains <= 0:
-            raise ValueError(f"{path}: run.json gives no number of grains")
+            raise InputError(f"{path}: run.json gives no number of grains")
         steady = steady_state(series, grains)
         start = steady.start_event
         for column, _, _ in QUANTITIES:
@@ -346,7 +347,7 @@ def write_distributions(paths: list[str], out: str | Path, *, command: str,
     summary = pool.summary()
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out} exists and is not a folder")
+        raise InputError(f"{out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     plot_pooled(pool, out / "distributions.png")
     summary["command"] = command

@@ -44,6 +44,7 @@ from comparison.measure.packing import packing_fraction
 from comparison.measure.plateau import MIN_EVENTS, steady_state
 from comparison.measure.scaling import collapse, moment_analysis
 from comparison.runs.io import read_events, read_json, read_snapshot
+from engine_api import InputError
 
 __all__ = [
     "EnsembleAnalysis",
@@ -280,14 +281,14 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
 
     Raises
     ------
-    ValueError
+    InputError
         If ``path`` is not a sweep folder or none of its runs is complete.
     """
     folder = Path(path)
     if not is_sweep(folder):
-        raise ValueError(f"{path} is not a sweep folder (no sweep.json)")
+        raise InputError(f"{path} is not a sweep folder (no sweep.json)")
     if not isinstance(bootstrap, int | np.integer) or bootstrap < 0:
-        raise ValueError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
+        raise InputError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
     recorded = read_json(folder / "sweep.json")
     request = recorded["request"]
     widths = sorted(int(width) for width in request["widths"])
@@ -329,7 +330,7 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
             samples[column].append(pooled_values[pooled_values > 0])
         scaling_widths.append(width)
     if not sizes:
-        raise ValueError(f"{path}: no run of the sweep is complete yet")
+        raise InputError(f"{path}: no run of the sweep is complete yet")
 
     moments = {}
     scaling_rng = generators[-1]
@@ -415,17 +416,17 @@ def plot_ensemble_collapse(result: EnsembleAnalysis, quantity: str = "size", ax=
 
     Raises
     ------
-    ValueError
+    InputError
         For another quantity, or when the moment analysis gave no exponents.
     """
     # matplotlib is imported only when a figure is asked for.
     from comparison.report.plots import plot_collapse
 
     if quantity not in ("size", "lifetime"):
-        raise ValueError(f"quantity must be 'size' or 'lifetime', got {quantity!r}")
+        raise InputError(f"quantity must be 'size' or 'lifetime', got {quantity!r}")
     moments = result.size_moments if quantity == "size" else result.lifetime_moments
     if moments.get("error") or moments.get("tau") is None or moments.get("D") is None:
-        raise ValueError(f"no finite-size scaling of the {quantity}: "
+        raise InputError(f"no finite-size scaling of the {quantity}: "
                          f"{moments.get('error') or 'exponents not finite'}")
     curves = collapse(moments["sizes"], result.samples[quantity], tau=moments["tau"],
                       D=moments["D"])

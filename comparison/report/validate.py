@@ -27,6 +27,7 @@ from pathlib import Path
 from comparison._version import __version__
 from comparison.report.plan import PLANS, Plan, RunSpec, paper_scale_folders
 from comparison.runs.io import read_json, write_json
+from engine_api import InputError
 
 __all__ = ["validate"]
 
@@ -54,9 +55,9 @@ def _run_one(spec: RunSpec, root: str, progress: bool | None) -> str:
 
 def _check_out(out: Path) -> None:
     if out.exists() and not out.is_dir():
-        raise ValueError(f"{out} exists and is not a folder")
+        raise InputError(f"{out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not (out / MARKER).is_file():
-        raise ValueError(f"{out} holds something other than a validation report; "
+        raise InputError(f"{out} holds something other than a validation report; "
                          "choose an empty or new folder")
 
 
@@ -87,7 +88,7 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
     """
     out = Path(out)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+        raise InputError(f"jobs must be a positive integer, got {jobs!r}")
     _check_out(out)
     pooled = []
     if paper_scale:
