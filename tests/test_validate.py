@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 
 from comparison.cli import main
+from comparison.paper import verdict
 from comparison.report.analyze import analyze_run
-from comparison.report.validate import _plan, paper_scale_folders, validate, verdict
+from comparison.report.plan import _plan, paper_scale_folders
+from comparison.report.validate import validate
 
 SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",
@@ -125,6 +127,16 @@ def test_second_validate_reuses_the_runs(tiny_report):
     stamp = table.stat().st_mtime_ns
     validate(out, plan=plan, progress=False)
     assert table.stat().st_mtime_ns == stamp
+
+
+def test_two_reports_of_the_same_runs_are_the_same_bytes(tiny_report):
+    out, plan = tiny_report
+    validate(out, plan=plan, progress=False)
+    first = (out / "report.md").read_bytes()
+    validate(out, plan=plan, progress=False)
+    assert (out / "report.md").read_bytes() == first
+    # The moment analysis, whose bootstrap errors made two reports differ, is in it.
+    assert b"Moment analysis of model A at L = 8, 10: D = " in first
 
 
 def test_paper_scale_runs_join_the_summary_the_figures_and_the_provenance(tiny_report,

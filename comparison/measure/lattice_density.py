@@ -24,52 +24,18 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from engine_api import Geometry, Snapshot
+from comparison.measure.packing import (
+    _heights,
+    _site_band_fraction,
+    _sites,
+    column_heights,
+    default_band,
+)
+from engine_api import Geometry, InputError, Snapshot
 
 __all__ = ["DEFINITIONS", "column_heights", "lattice_density"]
 
 DEFINITIONS = ("band", "below-surface")
-
-
-def _sites(snapshot: Snapshot | Geometry) -> tuple[np.ndarray, np.ndarray, int]:
-    if not isinstance(snapshot, Snapshot | Geometry):
-        # The project turns every bad input into one ValueError (CLI exit 2).
-        raise ValueError(f"expected a Snapshot or a Geometry, got {type(snapshot).__name__}")
-    if not snapshot.lattice:
-        raise ValueError("lattice_density needs a lattice snapshot (snapshot.lattice is False)")
-    if snapshot.n == 0:
-        raise ValueError("the snapshot holds no grains")
-    width = round(snapshot.width)
-    x = snapshot.x.astype(np.int64)
-    y = snapshot.y.astype(np.int64)
-    if (
-        width != snapshot.width
-        or not np.array_equal(x, snapshot.x)
-        or not np.array_equal(y, snapshot.y)
-        or x.min() < 0
-        or x.max() >= width
-        or y.min() < 0
-    ):
-        raise ValueError("lattice snapshot sites must be integers with 0 <= x < width, y >= 0")
-    return x, y, width
-
-
-def _heights(x: np.ndarray, y: np.ndarray, width: int) -> np.ndarray:
-    """Column heights ``1 + max y`` per column from integer sites (0 if empty)."""
-    heights = np.zeros(width, dtype=np.int64)
-    np.maximum.at(heights, x, y + 1)
-    return heights
-
-
-def column_heights(snapshot: Snapshot | Geometry) -> np.ndarray:
-    """Surface height ``h_i`` of each column (int64, shape (L,)), in sites.
-
-    ``h_i = 1 + (highest occupied row in column i)``, ``0`` for an empty column.
-    """
-    x, y, width = _sites(snapshot)
-    return _heights(x, y, width)
 
 
 def lattice_density(
@@ -101,23 +67,20 @@ def lattice_density(
 
     Raises
     ------
-    ValueError
+    InputError
         Not a lattice snapshot, an unknown definition, or a band with no rows.
     """
     if definition not in DEFINITIONS:
-        raise ValueError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
+        raise InputError(f"definition must be one of {DEFINITIONS}, got {definition!r}")
     x, y, width = _sites(snapshot)
     if band is not None:
         if definition != "band":
-            raise ValueError("an explicit band goes with definition='band' only")
+            raise InputError("an explicit band goes with definition='band' only")
         bottom, top = (band.bottom, band.top) if hasattr(band, "bottom") else band
         bottom, top = float(bottom), float(top)
         if not top > bottom:
-            raise ValueError(f"band top must lie above its bottom, got ({bottom}, {top})")
-        overlap = np.clip(np.minimum(top, y + 0.5) - np.maximum(bottom, y - 0.5), 0.0, 1.0)
-        return float(overlap.sum() / (width * (top - bottom)))
+            raise InputError(f"band top must lie above its bottom, got ({bottom}, {top})")
+        return _site_band_fraction(y, width, bottom, top)
     if definition == "below-surface":
         return float(x.shape[0] / _heights(x, y, width).sum())
-    from comparison.measure.packing import default_band
-
     return lattice_density(snapshot, band=default_band(snapshot))
