@@ -69,6 +69,7 @@ import numpy as np
 
 from comparison._common import fresh_seed
 from comparison._version import __version__
+from comparison.paper import INITIAL_DENSITY_LATTICE, INITIAL_PACKING
 from comparison.runs import engines
 from comparison.runs.io import read_json, write_json
 from engine_api import InputError, check_count
@@ -86,10 +87,11 @@ __all__ = [
 
 SWEEP_FORMAT = 1
 
-#: Area fraction of a fresh disc deposit (paper: 0.822 +- 0.005 at L = 80).
-DISC_PACKING = 0.82
+#: Area fraction of a fresh disc deposit, the paper's 0.822 at L = 80 to two digits (the
+#: default grain counts of every sweep made so far come from 0.82).
+DISC_PACKING = round(INITIAL_PACKING.value, 2)
 #: Site density of a fresh lattice deposit (paper: 0.907 +- 0.005).
-LATTICE_DENSITY = 0.907
+LATTICE_DENSITY = INITIAL_DENSITY_LATTICE.value
 
 #: Environment of every worker process started by the sweep: one thread each.
 WORKER_ENVIRONMENT: dict[str, str] = {
