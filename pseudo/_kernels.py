@@ -14,7 +14,8 @@ readable on its own:
 * :func:`fall_height`: how far a disc falls before it meets a disc or the floor,
 * :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall,
 
-and :func:`try_move` combines them into one update.  Each finds its candidate
+and :func:`try_move` combines them into one update (with the rule for a disc
+balanced exactly on top of its support, which the paper does not treat).  Each finds its candidate
 discs in the grid (:func:`gather`) and applies the rule in its ``*_among``
 twin (:func:`supports_among`, :func:`fall_among`, :func:`roll_among`,
 :func:`try_move_among`), which takes the candidates as a list: :func:`relax`
@@ -320,12 +321,14 @@ def roll(n, xn, yn, pivot, direction, max_angle, x, y, cell, radius, width, peri
     diameter = 2.0 * radius
     phi0, phi_end = _roll_range(xn, yn, x[pivot], y[pivot], direction, max_angle, width,
                                 periodic)
-    # A roll by an arc of at most 2 - 2R can only meet discs whose centres are within
-    # 2 of the moving centre: the 5 x 5 cells around it.  Longer rolls (deposition
-    # rolls until something stops them) search the 7 x 7 cells around the pivot,
-    # which hold every disc within 4R of it.
+    # A roll that pulls the centre onto the circle of radius 2R (by ``pull``) and then
+    # follows an arc of length ``arc``, with pull + arc at most 2 - 2R, can only meet
+    # discs whose centres are within 2 of the moving centre: the 5 x 5 cells around
+    # it.  Longer rolls (deposition rolls until something stops them) search the
+    # 7 x 7 cells around the pivot, which hold every disc within 4R of it.
     near = np.empty(MAX_GATHER, dtype=np.int64)
-    if diameter * abs(phi_end - phi0) <= 2.0 - diameter:
+    pull = _pull(xn, yn, x[pivot], y[pivot], diameter, width, periodic)
+    if diameter * abs(phi_end - phi0) + pull <= 2.0 - diameter:
         count = gather(xn, yn, 2, n, cell, width, periodic, near)
     else:
         count = gather(x[pivot], y[pivot], 3, n, cell, width, periodic, near)
@@ -349,19 +352,37 @@ def _roll_range(xn, yn, px, py, direction, max_angle, width, periodic):
 
 
 @njit(cache=True)
+def _pull(xn, yn, px, py, diameter, width, periodic):
+    """How far a roll around the pivot at ``(px, py)`` first pulls the centre ``(xn, yn)``
+    inwards: its distance from the pivot minus ``2R`` (at most the support gap), or 0."""
+    dx = wrap_dx(xn - px, width, periodic)
+    dy = yn - py
+    pull = math.sqrt(dx * dx + dy * dy) - diameter
+    return max(0.0, pull)
+
+
+@njit(cache=True)
 def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
                periodic):
     """:func:`roll` among the candidate blockers ``near[:count]``, which must include
-    every disc the roll can meet (ties go to the earlier one)."""
+    every disc the roll can meet (ties go to the earlier one).
+
+    A support may lie up to the support gap beyond contact; the roll then starts from
+    the point of the circle of radius 2R around the pivot nearest ``(xn, yn)`` (a pull
+    towards the pivot by ``_pull``, at most the gap), and every disc within
+    ``2R + pull + arc`` of ``(xn, yn)`` can stop it.
+    """
     diameter = 2.0 * radius
     px = x[pivot]
     py = y[pivot]
     phi0, phi_end = _roll_range(xn, yn, px, py, direction, max_angle, width, periodic)
     best = abs(phi_end - phi0)
     blocker = NONE
-    # Discs further from the mover than the arc plus a diameter cannot stop it.
+    # Discs further from the mover than the pull plus the arc plus a diameter cannot
+    # stop it.
     arc = diameter * best
-    reach = diameter + arc + CONTACT_TOL if arc <= 2.0 - diameter else 3.0 * diameter
+    margin = arc + _pull(xn, yn, px, py, diameter, width, periodic)
+    reach = diameter + margin + CONTACT_TOL if margin <= 2.0 - diameter else 3.0 * diameter
     reach2 = reach * reach
     for i in range(count):
         t = near[i]
@@ -457,6 +478,21 @@ def lift(n, x, y, cell):
 
 
 @njit(cache=True)
+def _deposition_rolls_right(x0, steps):
+    """The fair coin of a disc released at ``x0`` and balanced on its pivot at roll ``steps``.
+
+    ``True`` when ``counter_uniform01(k) < 0.5`` with the 64-bit counter
+    ``k = (bits(x0) XOR 0x8CB92BA72F3D8DD7) + steps * 0x9E3779B97F4A7C15`` (mod 2^64),
+    ``bits(x0)`` the IEEE-754 bit pattern of the float64 ``x0``.  The release abscissa
+    is drawn from the run's seed, so the coin is reproducible from it without drawing
+    anything from the run's generator (whose stream every other event depends on).
+    """
+    bits = np.array([x0], dtype=np.float64).view(np.uint64)[0]
+    key = (bits ^ DEPOSITION_COIN_SALT) + np.uint64(steps) * _KEY_MIX
+    return counter_uniform01(key) < 0.5
+
+
+@njit(cache=True)
 def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, width, periodic,
                 max_steps=MAX_DEPOSITION_STEPS):
     """Random ballistic deposition with restructuring of disc ``n`` released at ``x0``.
@@ -475,6 +511,11 @@ def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, wid
     * it meets a disc on the same side as the pivot: that disc becomes the pivot;
     * it meets a wall: the wall is its support on that side;
     * it reaches the horizontal through the pivot: it falls again.
+
+    A disc balanced on its pivot (the same x, exactly; the literature is silent on
+    it) rolls first towards the side of the coin :func:`_deposition_rolls_right`
+    (of the release abscissa ``x0`` and the roll count ``steps``, 1 for the first
+    roll), and the other way if that roll is blocked at once.
 
     Returns
     -------
@@ -505,10 +546,21 @@ def deposit_one(n, x0, top, x, y, cell, support_left, support_right, radius, wid
         if steps > max_steps:
             return ERROR_CYCLING
         offset = wrap_dx(xn - x[pivot], width, periodic)
-        direction = 1 if offset >= 0.0 else -1
-        xn, yn, blocker = roll(
+        direction = 1 if offset > 0.0 else -1
+        balanced = offset == 0.0
+        if balanced and _deposition_rolls_right(x0, steps):
+            direction = 1
+        x_roll, y_roll, blocker = roll(
             n, xn, yn, pivot, direction, np.inf, x, y, cell, radius, width, periodic
         )
+        if balanced and x_roll == xn and y_roll == yn:
+            # Balanced and blocked that way at once: the other way.
+            direction = -direction
+            x_roll, y_roll, blocker = roll(
+                n, xn, yn, pivot, direction, np.inf, x, y, cell, radius, width, periodic
+            )
+        xn = x_roll
+        yn = y_roll
         if blocker == WALL:
             if direction > 0:
                 left, right = pivot, WALL
@@ -566,7 +618,8 @@ def deposit_many(first, x_release, top, x, y, cell, support_left, support_right,
 
 
 @njit(cache=True)
-def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL):
+def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL,
+             step_seed=0):
     """One pseudo-dynamics update of disc ``n`` (Manna and Khakhar 1998).
 
     With ``n_L``, ``n_R`` its supports (:func:`find_supports`):
@@ -576,19 +629,48 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     (iv) two supports (discs or a wall), or the floor: it stays.  A wall alone does
     not hold a disc up: the disc slides down it, i.e. falls.
 
+    A disc *balanced* on its single disc support (the support's x equals its own,
+    exactly) is a case the paper does not treat: :func:`find_supports` calls that
+    support "left", but nothing favours rolling right.  Here it rolls towards the
+    side given by the fair coin :func:`balanced_rolls_right` of ``(step_seed, n)``;
+    if the roll that way is blocked at once (no move), it rolls the other way; it
+    stays only if both ways are blocked.
+
     Returns ``(moved, x_new, y_new)``; the grid is not touched.  The rule itself is
-    :func:`try_move_among`; this wrapper finds the discs it can meet.
+    :func:`try_move_among`; this wrapper finds the discs it can meet.  Whether a disc
+    moves does not depend on ``step_seed`` (only the side a balanced disc takes).
     """
     near = np.empty(MAX_GATHER, dtype=np.int64)
     count = gather(x[n], y[n], 2, n, cell, width, periodic, near)
-    return try_move_among(x[n], y[n], near, count, x, y, radius, width, periodic, delta,
-                          support_gap)
+    return try_move_among(x[n], y[n], n, np.uint64(step_seed), near, count, x, y, radius,
+                          width, periodic, delta, support_gap)
+
+
+#: Salt that keys the coin of a balanced disc apart from the update-order keys.
+BALANCED_COIN_SALT = np.uint64(0xD1B54A32D192ED03)
+#: Salt of the deposition's coin (see :func:`deposit_one`).
+DEPOSITION_COIN_SALT = np.uint64(0x8CB92BA72F3D8DD7)
 
 
 @njit(cache=True)
-def try_move_among(xn, yn, near, count, x, y, radius, width, periodic, delta, support_gap):
-    """:func:`try_move` of the disc at ``(xn, yn)`` among the discs ``near[:count]``, which
-    must include every disc within ``2R + max(delta, support_gap)`` of it."""
+def balanced_rolls_right(step_seed, n):
+    """The fair coin of disc ``n`` balanced on its support in the step ``step_seed``.
+
+    ``True`` (roll right first) when ``counter_uniform01(k) < 0.5`` with the 64-bit
+    counter ``k = (step_seed XOR 0xD1B54A32D192ED03) + (n + 1) * 0x9E3779B97F4A7C15``
+    (mod 2^64), i.e. when the top bit of ``splitmix64_mix(k)`` is 0.  ``step_seed`` is
+    the step's seed of :func:`relax`, the one its order keys (:func:`_random_key`)
+    use; the salt keeps the coin apart from those keys.
+    """
+    key = (step_seed ^ BALANCED_COIN_SALT) + np.uint64(n + 1) * _KEY_MIX
+    return counter_uniform01(key) < 0.5
+
+
+@njit(cache=True)
+def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, periodic, delta,
+                   support_gap):
+    """:func:`try_move` of disc ``n`` at ``(xn, yn)`` among the discs ``near[:count]``, which
+    must include every disc within ``2R + support_gap + delta`` of it."""
     left, right = supports_among(xn, yn, near, count, x, y, radius, width, periodic,
                                  support_gap)
     if left == FLOOR:
@@ -604,11 +686,19 @@ def try_move_among(xn, yn, near, count, x, y, radius, width, periodic, delta, su
         return y_new < yn, xn, y_new
     theta = delta / (2.0 * radius)
     if left_disc:
-        x_new, y_new, _blocker = roll_among(xn, yn, left, 1, theta, near, count, x, y, radius,
-                                            width, periodic)
+        pivot = left
+        direction = 1
+        if x[left] == xn and not balanced_rolls_right(step_seed, n):
+            direction = -1
     else:
-        x_new, y_new, _blocker = roll_among(xn, yn, right, -1, theta, near, count, x, y,
-                                            radius, width, periodic)
+        pivot = right
+        direction = -1
+    x_new, y_new, _blocker = roll_among(xn, yn, pivot, direction, theta, near, count, x, y,
+                                        radius, width, periodic)
+    if x_new == xn and y_new == yn and x[pivot] == xn:
+        # Balanced and blocked that way: the other way.
+        x_new, y_new, _blocker = roll_among(xn, yn, pivot, -direction, theta, near, count, x,
+                                            y, radius, width, periodic)
     if y_new <= radius + CONTACT_TOL:
         y_new = radius
     return (x_new != xn or y_new != yn), x_new, y_new
@@ -674,34 +764,60 @@ def _random_key(step_seed, n):
 
 
 @njit(cache=True)
-def _order_key(order, step_seed, n, x, y, width):
+def _order_key(order, step_seed, n, x, y):
+    """The primary and secondary order keys of disc ``n`` in a step (ties: lower index).
+
+    ``ORDER_RANDOM``: ``(_random_key(step_seed, n), 0)``.  ``ORDER_SWEEP``: ``(y_n, x_n)``,
+    the current centre (x in [0, L) when periodic): bottom to top, discs at exactly
+    the same height left to right, and at the same point (impossible without overlap)
+    by index.
+    """
     if order == ORDER_RANDOM:
-        return _random_key(step_seed, n)
-    # Bottom to top, ties left to right.
-    return y[n] * (4.0 * width) + x[n]
+        return _random_key(step_seed, n), 0.0
+    return y[n], x[n]
 
 
 @njit(cache=True)
-def _heap_push(keys, items, size, key, item):
+def _precedes(key_a, second_a, item_a, key_b, second_b, item_b):
+    """Lexicographic order of ``(key, second, item)`` triples."""
+    if key_a != key_b:
+        return key_a < key_b
+    if second_a != second_b:
+        return second_a < second_b
+    return item_a < item_b
+
+
+@njit(cache=True)
+def _heap_swap(keys, seconds, items, i, j):
+    keys[i], keys[j] = keys[j], keys[i]
+    seconds[i], seconds[j] = seconds[j], seconds[i]
+    items[i], items[j] = items[j], items[i]
+
+
+@njit(cache=True)
+def _heap_push(keys, seconds, items, size, key, second, item):
     i = size
     keys[i] = key
+    seconds[i] = second
     items[i] = item
     while i > 0:
         parent = (i - 1) >> 1
-        if keys[parent] <= keys[i]:
+        if not _precedes(keys[i], seconds[i], items[i], keys[parent], seconds[parent],
+                         items[parent]):
             break
-        keys[parent], keys[i] = keys[i], keys[parent]
-        items[parent], items[i] = items[i], items[parent]
+        _heap_swap(keys, seconds, items, parent, i)
         i = parent
     return size + 1
 
 
 @njit(cache=True)
-def _heap_pop(keys, items, size):
+def _heap_pop(keys, seconds, items, size):
     key = keys[0]
+    second = seconds[0]
     item = items[0]
     size -= 1
     keys[0] = keys[size]
+    seconds[0] = seconds[size]
     items[0] = items[size]
     i = 0
     while True:
@@ -709,14 +825,15 @@ def _heap_pop(keys, items, size):
         if left >= size:
             break
         child = left
-        if left + 1 < size and keys[left + 1] < keys[left]:
+        if left + 1 < size and _precedes(keys[left + 1], seconds[left + 1], items[left + 1],
+                                         keys[left], seconds[left], items[left]):
             child = left + 1
-        if keys[i] <= keys[child]:
+        if not _precedes(keys[child], seconds[child], items[child], keys[i], seconds[i],
+                         items[i]):
             break
-        keys[child], keys[i] = keys[i], keys[child]
-        items[child], items[i] = items[i], items[child]
+        _heap_swap(keys, seconds, items, child, i)
         i = child
-    return key, item, size
+    return key, second, item, size
 
 
 @njit(cache=True)
@@ -728,7 +845,15 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     the current configuration, in the order of the step, and moves at most once
     (:func:`try_move`).  ``order`` is ``ORDER_RANDOM`` (a fresh uniformly random
     order of all discs every step: random sequential update) or ``ORDER_SWEEP``
-    (bottom to top, ties left to right).
+    (bottom to top: increasing ``y``, equal ``y`` by increasing ``x``, equal both by
+    increasing index; the keys are taken from the centres when a disc enters the
+    step's agenda, see :func:`_order_key`).  A disc's turn in the step is still to
+    come when its key follows the key of the disc being examined.
+
+    Each step starts by drawing its seed ``step_seed = next_u64(rng_state)`` (one
+    draw per step, whatever the order); the random order keys
+    (:func:`_random_key`) and the coin of a disc balanced on its support
+    (:func:`balanced_rolls_right`) are counter-based functions of it.
 
     Only discs that can move are visited, so the cost grows with the avalanche
     and not with N, and the result is that of examining all N discs.  A disc can
@@ -754,16 +879,20 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     following = np.empty(n_grains, dtype=np.int64)
     near = np.empty(MAX_GATHER, dtype=np.int64)
     heap_keys = np.empty(n_grains, dtype=np.float64)
+    heap_seconds = np.empty(n_grains, dtype=np.float64)
     heap_items = np.empty(n_grains, dtype=np.int64)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
     agenda_reach = 2.0 * radius + agenda_gap
     agenda_reach2 = agenda_reach * agenda_reach
-    # One gather around a disc before its move must hold the discs its move can meet
-    # (within 2R + delta), its supports (2R + support_gap) and its contacts after the
-    # move (2R + agenda_gap + delta): the 5 x 5 cells hold every disc within 2.
-    half = 2 if agenda_reach + delta < 2.0 else 3
+    # One gather around a disc before its move must hold its supports (within
+    # 2R + support_gap), the discs its move can meet (a fall by delta, or a roll that
+    # pulls the centre in by up to support_gap and then follows an arc of delta:
+    # within 2R + support_gap + delta) and its contacts after the move, whose centre
+    # lies within support_gap + delta of the old one (2R + agenda_gap + support_gap
+    # + delta): the 5 x 5 cells hold every disc within 2, the 7 x 7 every one within 3.
+    half = 2 if agenda_reach + support_gap + delta < 2.0 else 3
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
                                following, 0, agenda_gap)
     size = 0
@@ -780,18 +909,21 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         for i in range(next_count):
             k = following[i]
             mark[k] = in_agenda
-            heap_size = _heap_push(heap_keys, heap_items, heap_size,
-                                   _order_key(order, step_seed, k, x, y, width), k)
+            k_key, k_second = _order_key(order, step_seed, k, x, y)
+            heap_size = _heap_push(heap_keys, heap_seconds, heap_items, heap_size, k_key,
+                                   k_second, k)
         next_count = 0
         moved_this_step = False
         while heap_size > 0:
-            key, n, heap_size = _heap_pop(heap_keys, heap_items, heap_size)
+            key, second, n, heap_size = _heap_pop(heap_keys, heap_seconds, heap_items,
+                                                  heap_size)
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
             count = gather(x_old, y_old, half, n, cell, width, periodic, near)
-            moved, x_new, y_new = try_move_among(x_old, y_old, near, count, x, y, radius,
-                                                 width, periodic, delta, support_gap)
+            moved, x_new, y_new = try_move_among(x_old, y_old, n, step_seed, near, count, x,
+                                                 y, radius, width, periodic, delta,
+                                                 support_gap)
             if not moved:
                 continue
             lift(n, x, y, cell)
@@ -816,10 +948,11 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 # A disc not yet examined whose turn is still to come is examined in
                 # this step; one already examined, or whose turn has passed, in the next.
                 if mark[k] != examined:
-                    k_key = _order_key(order, step_seed, k, x, y, width)
-                    if k_key > key:
+                    k_key, k_second = _order_key(order, step_seed, k, x, y)
+                    if _precedes(key, second, n, k_key, k_second, k):
                         mark[k] = in_agenda
-                        heap_size = _heap_push(heap_keys, heap_items, heap_size, k_key, k)
+                        heap_size = _heap_push(heap_keys, heap_seconds, heap_items,
+                                               heap_size, k_key, k_second, k)
                         continue
                 mark[k] = in_next
                 following[next_count] = k

@@ -63,8 +63,9 @@ def max_delta(radius: float) -> float:
 
 
 #: ``"random"``: random sequential update, a new permutation of the candidates every
-#: step (the default).  ``"sweep"``: candidates in order of height, lowest first,
-#: ties left to right; deterministic given the configuration.
+#: step (the default).  ``"sweep"``: candidates in order of height ``y``, lowest first;
+#: exactly equal heights by ``x`` (left to right, x in [0, L)), then by disc index;
+#: deterministic given the configuration.
 UPDATE_ORDERS = {"random": _kernels.ORDER_RANDOM, "sweep": _kernels.ORDER_SWEEP}
 
 #: Densest packing of equal discs, pi / (2 sqrt 3), to reject impossible requests.
