@@ -1,4 +1,13 @@
-"""Benchmarks of the disc engine: deposition throughput and avalanche moves per second."""
+"""Benchmarks of the disc engine: deposition throughput and avalanche moves per second.
+
+Avalanches are timed on steady-state piles (a fresh deposit is denser and its
+avalanches differ), made here by running avalanches first.  Each steady pile is
+then relaxed twice from the same state, by the avalanche kernel in use and by the
+previous one (:mod:`pseudo._kernels_fixed`, kept for this comparison), so that
+the ratio of their speeds is measured in one run on the same events.  Times are
+given as wall time and as this process's CPU time: on a shared machine the CPU
+time is the steadier of the two.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +15,14 @@ import time
 
 import numpy as np
 
+from pseudo import _kernels_fixed
 from pseudo.discs import DiscPile
+
+
+class _FixedKernelPile(DiscPile):
+    """A pile relaxed by the previous avalanche kernel."""
+
+    _relax = staticmethod(_kernels_fixed.relax)
 
 
 def _best_of(repeats: int, work) -> float:
@@ -18,9 +34,36 @@ def _best_of(repeats: int, work) -> float:
     return best
 
 
+def _steady_pile(grains: int, width: int, warm_up: int) -> DiscPile:
+    pile = DiscPile.deposit(grains=grains, width=width, rng=2)
+    for _ in range(warm_up):
+        pile.avalanche()
+    return pile
+
+
+def _time_avalanches(pile: DiscPile, events: int) -> dict:
+    wall, cpu = time.perf_counter(), time.process_time()
+    moves = 0
+    for _ in range(events):
+        moves += pile.avalanche().size
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {"moves": moves, "wall": wall, "cpu": cpu}
+
+
+def _compile() -> None:
+    for cls in (DiscPile, _FixedKernelPile):
+        cls.from_checkpoint(DiscPile.deposit(grains=50, width=10, rng=0).checkpoint()).avalanche()
+
+
 def benchmarks(quick: bool = False) -> list[dict]:
-    """Deposition (discs/s at two N) and avalanches (moves/s, avalanches/s) on one core."""
-    DiscPile.deposit(grains=50, width=10, rng=0).avalanche()  # compile outside the clock
+    """Deposition (discs/s at two N) and avalanches (moves/s) on steady piles, on one core.
+
+    Full: N = 600, 3000 and 10^4 (L = 30, 70, 140) after 1500, 2000 and 2000
+    avalanches, timed over 400, 60 and 15 avalanches by both kernels, and a
+    1000-avalanche steady run at N = 10^4 by the current kernel.  Quick: N = 600 and
+    3000 only, after fewer avalanches.
+    """
+    _compile()
     results = []
     sizes = (2_000, 10_000) if quick else (10_000, 100_000)
     for grains in sizes:
@@ -29,16 +72,31 @@ def benchmarks(quick: bool = False) -> list[dict]:
                            lambda g=grains, w=width: DiscPile.deposit(grains=g, width=w, rng=1))
         results.append({"name": f"disc deposition N={grains} L={width}",
                         "value": grains / seconds, "unit": "discs/s", "seconds": seconds})
-    grains, width, events = (600, 30, 100) if quick else (3_000, 70, 1_000)
-    pile = DiscPile.deposit(grains=grains, width=width, rng=2)
-    for _ in range(grains // 2):  # walk towards the steady state first
-        pile.avalanche()
-    start = time.perf_counter()
-    moves = 0
-    for _ in range(events):
-        moves += pile.avalanche().size
-    seconds = time.perf_counter() - start
-    results.append({"name": f"disc avalanches N={grains} L={width} delta={pile.params.delta}",
-                    "value": moves / seconds, "unit": "moves/s", "events": events,
-                    "avalanches_per_second": events / seconds, "mean_size": moves / events})
+    cases = ([(600, 30, 600, 200), (3_000, 70, 500, 30)] if quick else
+             [(600, 30, 1_500, 400), (3_000, 70, 2_000, 60), (10_000, 140, 2_000, 15)])
+    for grains, width, warm_up, events in cases:
+        steady = _steady_pile(grains, width, warm_up).checkpoint()
+        timings = {}
+        for label, cls in (("fixed kernel", _FixedKernelPile), ("kernel", DiscPile)):
+            timings[label] = _time_avalanches(cls.from_checkpoint(steady), events)
+        for label, timing in timings.items():
+            results.append({
+                "name": f"disc avalanches N={grains} L={width} steady, {label}",
+                "value": timing["moves"] / timing["cpu"], "unit": "moves/s (cpu)",
+                "moves_per_wall_second": timing["moves"] / timing["wall"],
+                "events": events, "warm_up": warm_up, "mean_size": timing["moves"] / events,
+            })
+        results.append({
+            "name": f"disc avalanches N={grains} speed-up over the fixed kernel",
+            "value": (timings["fixed kernel"]["cpu"] / timings["kernel"]["cpu"]
+                      * timings["kernel"]["moves"] / timings["fixed kernel"]["moves"]),
+            "unit": "x (cpu)",
+            "wall_ratio": (timings["fixed kernel"]["wall"] / timings["kernel"]["wall"]
+                           * timings["kernel"]["moves"] / timings["fixed kernel"]["moves"]),
+        })
+        if grains == 10_000:
+            timing = _time_avalanches(DiscPile.from_checkpoint(steady), 1_000)
+            results.append({"name": "disc 1000-avalanche steady run N=10000 L=140, kernel",
+                            "value": timing["wall"], "unit": "s (wall)",
+                            "cpu_seconds": timing["cpu"], "moves": timing["moves"]})
     return results

@@ -15,15 +15,20 @@ readable on its own:
 * :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall,
 
 and :func:`try_move` combines them into one update (with the rule for a disc
-balanced exactly on top of its support, which the paper does not treat).  Each finds its candidate
-discs in the grid (:func:`gather`) and applies the rule in its ``*_among``
-twin (:func:`supports_among`, :func:`fall_among`, :func:`roll_among`,
-:func:`try_move_among`), which takes the candidates as a list: :func:`relax`
-gathers once per examined disc and hands the same list to the rule and to its
-agenda, which is where most of its speed comes from.
+balanced exactly on top of its support, which the paper does not treat).  Each finds
+its candidate discs in the grid (:func:`gather`) and applies the rule in its
+``*_among`` twin (:func:`supports_among`, :func:`fall_among`, :func:`roll_among`,
+:func:`try_move_among`), which takes the candidates as a list.
+:func:`try_move_among` is the one place to read the update rule.
 
-:func:`deposit_one` (ballistic deposition with restructuring) and
-:func:`relax` (an avalanche in time steps) are built from those.
+:func:`deposit_one` (ballistic deposition with restructuring) is built from those.
+:func:`relax` (an avalanche in time steps) is the hot path: it applies the same
+rule, with the same arithmetic, written out in its own body on the discs it
+gathered once per examined disc, with scalar helpers (:func:`_blocking_sweep`,
+:func:`_wall_sweep`) shared with :func:`roll_among`; the agenda heap is written out
+there too.  No array is passed to a compiled function inside its loop: each such
+call costs atomic reference-count updates, which took a sixth of the time.  Its
+equality with :func:`try_move` applied to every disc is tested.
 
 Every function here trusts its arguments; the public wrappers check them.
 """
@@ -361,6 +366,57 @@ def _pull(xn, yn, px, py, diameter, width, periodic):
     return max(0.0, pull)
 
 
+@njit(cache=True, inline="always")
+def _blocking_sweep(phi0, direction, ddx, ddy, diameter):
+    """Angle a roll from ``phi0`` turns before it meets a disc at ``(ddx, ddy)`` from the
+    pivot (``0`` when it touches it already and moves into it; ``inf`` if never).
+
+    The arc of radius 2R around the pivot lies within 2R of that disc on the angles
+    ``psi -+ alpha``, ``psi`` its direction and ``cos(alpha) = d / 4R``.
+    """
+    d = math.sqrt(ddx * ddx + ddy * ddy)
+    if d >= 2.0 * diameter or d < 1e-12:
+        return np.inf
+    psi = math.atan2(ddy, ddx)
+    # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping on the
+    # roll range [0, pi].
+    if psi < -0.5 * math.pi:
+        psi += 2.0 * math.pi
+    alpha = math.acos(d / (2.0 * diameter))
+    low = psi - alpha
+    high = psi + alpha
+    if direction > 0:
+        if phi0 > high + ANGLE_TOL:
+            return phi0 - high
+        if phi0 >= low + ANGLE_TOL:
+            return 0.0
+        return np.inf
+    if phi0 < low - ANGLE_TOL:
+        return low - phi0
+    if phi0 <= high - ANGLE_TOL:
+        return 0.0
+    return np.inf
+
+
+@njit(cache=True, inline="always")
+def _wall_sweep(phi0, direction, px, radius, width):
+    """Angle a roll around a pivot at abscissa ``px`` turns before it meets a wall."""
+    diameter = 2.0 * radius
+    if direction > 0:
+        reach = (width - radius - px) / diameter
+        if reach < 1.0:
+            phi_wall = math.acos(max(reach, -1.0))
+            if phi_wall <= phi0 + ANGLE_TOL:
+                return max(phi0 - phi_wall, 0.0)
+        return np.inf
+    reach = (radius - px) / diameter
+    if reach > -1.0:
+        phi_wall = math.acos(min(reach, 1.0))
+        if phi_wall >= phi0 - ANGLE_TOL:
+            return max(phi_wall - phi0, 0.0)
+    return np.inf
+
+
 @njit(cache=True)
 def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
                periodic):
@@ -392,54 +448,16 @@ def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, w
         mover_dy = y[t] - yn
         if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
             continue
-        ddx = wrap_dx(x[t] - px, width, periodic)
-        ddy = y[t] - py
-        d = math.sqrt(ddx * ddx + ddy * ddy)
-        if d >= 2.0 * diameter or d < 1e-12:
-            continue
-        psi = math.atan2(ddy, ddx)
-        # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping
-        # on the roll range [0, pi].
-        if psi < -0.5 * math.pi:
-            psi += 2.0 * math.pi
-        alpha = math.acos(d / (2.0 * diameter))
-        low = psi - alpha
-        high = psi + alpha
-        if direction > 0:
-            if phi0 > high + ANGLE_TOL:
-                sweep = phi0 - high
-            elif phi0 >= low + ANGLE_TOL:
-                sweep = 0.0
-            else:
-                continue
-        elif phi0 < low - ANGLE_TOL:
-            sweep = low - phi0
-        elif phi0 <= high - ANGLE_TOL:
-            sweep = 0.0
-        else:
-            continue
+        sweep = _blocking_sweep(phi0, direction, wrap_dx(x[t] - px, width, periodic),
+                                y[t] - py, diameter)
         if sweep < best:
             best = sweep
             blocker = t
     if not periodic:
-        if direction > 0:
-            reach = (width - radius - px) / diameter
-            if reach < 1.0:
-                phi_wall = math.acos(max(reach, -1.0))
-                if phi_wall <= phi0 + ANGLE_TOL:
-                    sweep = max(phi0 - phi_wall, 0.0)
-                    if sweep < best:
-                        best = sweep
-                        blocker = WALL
-        else:
-            reach = (radius - px) / diameter
-            if reach > -1.0:
-                phi_wall = math.acos(min(reach, 1.0))
-                if phi_wall >= phi0 - ANGLE_TOL:
-                    sweep = max(phi_wall - phi0, 0.0)
-                    if sweep < best:
-                        best = sweep
-                        blocker = WALL
+        sweep = _wall_sweep(phi0, direction, px, radius, width)
+        if sweep < best:
+            best = sweep
+            blocker = WALL
     if best == 0.0:
         return xn, yn, blocker
     phi = phi0 - direction * best
@@ -772,9 +790,7 @@ def _order_key(order, step_seed, n, x, y):
     the same height left to right, and at the same point (impossible without overlap)
     by index.
     """
-    if order == ORDER_RANDOM:
-        return _random_key(step_seed, n), 0.0
-    return y[n], x[n]
+    return _order_key_of(order, step_seed, n, x[n], y[n])
 
 
 @njit(cache=True)
@@ -787,53 +803,12 @@ def _precedes(key_a, second_a, item_a, key_b, second_b, item_b):
     return item_a < item_b
 
 
-@njit(cache=True)
-def _heap_swap(keys, seconds, items, i, j):
-    keys[i], keys[j] = keys[j], keys[i]
-    seconds[i], seconds[j] = seconds[j], seconds[i]
-    items[i], items[j] = items[j], items[i]
-
-
-@njit(cache=True)
-def _heap_push(keys, seconds, items, size, key, second, item):
-    i = size
-    keys[i] = key
-    seconds[i] = second
-    items[i] = item
-    while i > 0:
-        parent = (i - 1) >> 1
-        if not _precedes(keys[i], seconds[i], items[i], keys[parent], seconds[parent],
-                         items[parent]):
-            break
-        _heap_swap(keys, seconds, items, parent, i)
-        i = parent
-    return size + 1
-
-
-@njit(cache=True)
-def _heap_pop(keys, seconds, items, size):
-    key = keys[0]
-    second = seconds[0]
-    item = items[0]
-    size -= 1
-    keys[0] = keys[size]
-    seconds[0] = seconds[size]
-    items[0] = items[size]
-    i = 0
-    while True:
-        left = 2 * i + 1
-        if left >= size:
-            break
-        child = left
-        if left + 1 < size and _precedes(keys[left + 1], seconds[left + 1], items[left + 1],
-                                         keys[left], seconds[left], items[left]):
-            child = left + 1
-        if not _precedes(keys[child], seconds[child], items[child], keys[i], seconds[i],
-                         items[i]):
-            break
-        _heap_swap(keys, seconds, items, child, i)
-        i = child
-    return key, second, item, size
+@njit(cache=True, inline="always")
+def _order_key_of(order, step_seed, n, xn, yn):
+    """:func:`_order_key` of disc ``n`` at ``(xn, yn)`` (scalars only)."""
+    if order == ORDER_RANDOM:
+        return _random_key(step_seed, n), 0.0
+    return yn, xn
 
 
 @njit(cache=True)
@@ -843,12 +818,12 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
 
     Time proceeds in steps.  Within a step every disc is examined once, against
     the current configuration, in the order of the step, and moves at most once
-    (:func:`try_move`).  ``order`` is ``ORDER_RANDOM`` (a fresh uniformly random
-    order of all discs every step: random sequential update) or ``ORDER_SWEEP``
-    (bottom to top: increasing ``y``, equal ``y`` by increasing ``x``, equal both by
-    increasing index; the keys are taken from the centres when a disc enters the
-    step's agenda, see :func:`_order_key`).  A disc's turn in the step is still to
-    come when its key follows the key of the disc being examined.
+    by the rule of :func:`try_move`.  ``order`` is ``ORDER_RANDOM`` (a fresh
+    uniformly random order of all discs every step: random sequential update) or
+    ``ORDER_SWEEP`` (bottom to top: increasing ``y``, equal ``y`` by increasing
+    ``x``, equal both by increasing index; the keys are taken from the centres when
+    a disc enters the step's agenda, see :func:`_order_key`).  A disc's turn in the
+    step is still to come when its key follows the key of the disc being examined.
 
     Each step starts by drawing its seed ``step_seed = next_u64(rng_state)`` (one
     draw per step, whatever the order); the random order keys
@@ -863,6 +838,13 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     in this step, the others (and ``n`` itself) in the next.  The first step's
     agenda is the contacts of the removed disc.
 
+    The body is :func:`try_move_among` (the rule) and the agenda written out in one
+    function, with the same arithmetic in the same order, so that both give the same
+    bits: every array is touched here and only scalars go down to the helpers
+    (passing an array to a compiled function costs two atomic reference-count
+    updates, which dominated the time when each rule was its own function).  The
+    equality with the rule applied to all discs is tested (``tests/test_avalanches``).
+
     ``mark`` (int64, N) and ``token`` (a counter larger than every value in
     ``mark``) de-duplicate the agendas without clearing arrays; ``moved_once``
     (int64, N) marks the discs moved in this avalanche; ``moved_list``
@@ -876,15 +858,24 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         ``moved_list``).
     """
     n_grains = x.shape[0]
+    rows = cell.shape[0]
+    diameter = 2.0 * radius
+    four_r2 = diameter * diameter
+    theta = delta / diameter
+    support_reach = diameter + support_gap
+    support_reach2 = support_reach * support_reach
     following = np.empty(n_grains, dtype=np.int64)
     near = np.empty(MAX_GATHER, dtype=np.int64)
+    # Separations of the gathered discs from the examined one (minimum image).
+    near_dx = np.empty(MAX_GATHER, dtype=np.float64)
+    near_dy = np.empty(MAX_GATHER, dtype=np.float64)
     heap_keys = np.empty(n_grains, dtype=np.float64)
     heap_seconds = np.empty(n_grains, dtype=np.float64)
     heap_items = np.empty(n_grains, dtype=np.int64)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
-    agenda_reach = 2.0 * radius + agenda_gap
+    agenda_reach = diameter + agenda_gap
     agenda_reach2 = agenda_reach * agenda_reach
     # One gather around a disc before its move must hold its supports (within
     # 2R + support_gap), the discs its move can meet (a fall by delta, or a roll that
@@ -909,26 +900,209 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         for i in range(next_count):
             k = following[i]
             mark[k] = in_agenda
-            k_key, k_second = _order_key(order, step_seed, k, x, y)
-            heap_size = _heap_push(heap_keys, heap_seconds, heap_items, heap_size, k_key,
-                                   k_second, k)
+            k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
+            # Heap push (sift up); the order is the strict total order _precedes.
+            j = heap_size
+            heap_size += 1
+            while j > 0:
+                parent = (j - 1) >> 1
+                if not _precedes(k_key, k_second, k, heap_keys[parent], heap_seconds[parent],
+                                 heap_items[parent]):
+                    break
+                heap_keys[j] = heap_keys[parent]
+                heap_seconds[j] = heap_seconds[parent]
+                heap_items[j] = heap_items[parent]
+                j = parent
+            heap_keys[j] = k_key
+            heap_seconds[j] = k_second
+            heap_items[j] = k
         next_count = 0
         moved_this_step = False
         while heap_size > 0:
-            key, second, n, heap_size = _heap_pop(heap_keys, heap_seconds, heap_items,
-                                                  heap_size)
+            # Heap pop: the root, then the last entry sifted down from the root.
+            key = heap_keys[0]
+            second = heap_seconds[0]
+            n = heap_items[0]
+            heap_size -= 1
+            last_key = heap_keys[heap_size]
+            last_second = heap_seconds[heap_size]
+            last_item = heap_items[heap_size]
+            j = 0
+            while True:
+                child = 2 * j + 1
+                if child >= heap_size:
+                    break
+                if child + 1 < heap_size and _precedes(
+                        heap_keys[child + 1], heap_seconds[child + 1], heap_items[child + 1],
+                        heap_keys[child], heap_seconds[child], heap_items[child]):
+                    child += 1
+                if not _precedes(heap_keys[child], heap_seconds[child], heap_items[child],
+                                 last_key, last_second, last_item):
+                    break
+                heap_keys[j] = heap_keys[child]
+                heap_seconds[j] = heap_seconds[child]
+                heap_items[j] = heap_items[child]
+                j = child
+            heap_keys[j] = last_key
+            heap_seconds[j] = last_second
+            heap_items[j] = last_item
+
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
-            count = gather(x_old, y_old, half, n, cell, width, periodic, near)
-            moved, x_new, y_new = try_move_among(x_old, y_old, n, step_seed, near, count, x,
-                                                 y, radius, width, periodic, delta,
-                                                 support_gap)
-            if not moved:
-                continue
-            lift(n, x, y, cell)
-            if not place(n, x_new, y_new, x, y, cell):
+            # Gather the discs of the (2 half + 1)^2 cells around it, row by row from
+            # the bottom, left to right (the order ties are broken in), with their
+            # separations from it.
+            col = cell_column(x_old, width)
+            row = int(math.floor(y_old))
+            count = 0
+            for drow in range(-half, half + 1):
+                r = row + drow
+                if r < 0 or r >= rows:
+                    continue
+                for dcol in range(-half, half + 1):
+                    c = neighbour_column(col, dcol, width, periodic)
+                    if c < 0:
+                        continue
+                    k = cell[r, c]
+                    if k >= 0 and k != n:
+                        near[count] = k
+                        near_dx[count] = wrap_dx(x[k] - x_old, width, periodic)
+                        near_dy[count] = y[k] - y_old
+                        count += 1
+
+            # --- the rule of try_move_among, written out on the gathered discs ---
+            x_new = x_old
+            y_new = y_old
+            if y_old <= radius + CONTACT_TOL:
+                continue  # on the floor
+            left = NONE
+            right = NONE
+            left_offset = np.inf
+            right_offset = np.inf
+            for i in range(count):
+                dy = near_dy[i]
+                if dy >= 0.0:
+                    continue
+                dx = near_dx[i]
+                if dx * dx + dy * dy > support_reach2:
+                    continue
+                if dx <= 0.0:
+                    if -dx < left_offset:
+                        left_offset = -dx
+                        left = near[i]
+                elif dx < right_offset:
+                    right_offset = dx
+                    right = near[i]
+            if not periodic:
+                if left == NONE and x_old - radius <= CONTACT_TOL:
+                    left = WALL
+                if right == NONE and x_old + radius >= width - CONTACT_TOL:
+                    right = WALL
+            left_disc = left >= 0
+            right_disc = right >= 0
+            if left != NONE and right != NONE and (left_disc or right_disc):
+                continue  # two supports
+            if not left_disc and not right_disc:
+                # (i) no disc support: fall by at most delta.
+                best = y_old - delta
+                if best <= radius:
+                    best = radius
+                for i in range(count):
+                    if near_dy[i] >= 0.0:
+                        continue
+                    gap2 = four_r2 - near_dx[i] * near_dx[i]
+                    if gap2 <= 0.0:
+                        continue
+                    contact = y[near[i]] + math.sqrt(gap2)
+                    if contact > best:
+                        best = contact
+                if best > y_old:
+                    best = y_old
+                y_new = best
+                if y_new <= radius + CONTACT_TOL:
+                    y_new = radius
+                if not y_new < y_old:
+                    continue
+            else:
+                # (ii), (iii) one disc support: roll over it by at most theta, away from
+                # it; balanced exactly on it, to the side of the coin, then the other.
+                if left_disc:
+                    pivot = left
+                    direction = 1
+                    if x[left] == x_old and not balanced_rolls_right(step_seed, n):
+                        direction = -1
+                else:
+                    pivot = right
+                    direction = -1
+                px = x[pivot]
+                py = y[pivot]
+                balanced = px == x_old
+                rel_x = wrap_dx(x_old - px, width, periodic)
+                rel_y = y_old - py
+                pull = math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter
+                pull = max(0.0, pull)
+                for attempt in range(2 if balanced else 1):
+                    if attempt == 1:
+                        direction = -direction
+                    phi0, phi_end = _roll_range(x_old, y_old, px, py, direction, theta, width,
+                                                periodic)
+                    best = abs(phi_end - phi0)
+                    blocker = NONE
+                    # Discs further from the mover than the pull plus the arc plus a
+                    # diameter cannot stop it.
+                    margin = diameter * best + pull
+                    if margin <= 2.0 - diameter:
+                        reach = diameter + margin + CONTACT_TOL
+                    else:
+                        reach = 3.0 * diameter
+                    reach2 = reach * reach
+                    for i in range(count):
+                        t = near[i]
+                        if t == pivot:
+                            continue
+                        if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > reach2:
+                            continue
+                        sweep = _blocking_sweep(phi0, direction,
+                                                wrap_dx(x[t] - px, width, periodic),
+                                                y[t] - py, diameter)
+                        if sweep < best:
+                            best = sweep
+                            blocker = t
+                    if not periodic:
+                        sweep = _wall_sweep(phi0, direction, px, radius, width)
+                        if sweep < best:
+                            best = sweep
+                            blocker = WALL
+                    if best == 0.0:
+                        x_new = x_old  # blocked at once
+                        y_new = y_old
+                    else:
+                        phi = phi0 - direction * best
+                        x_new = wrap_x(px + diameter * math.cos(phi), width, periodic)
+                        if blocker == NONE and (phi <= 0.0 or phi >= math.pi):
+                            y_new = py
+                        else:
+                            y_new = py + diameter * math.sin(phi)
+                    if x_new != x_old or y_new != y_old:
+                        break
+                if y_new <= radius + CONTACT_TOL:
+                    y_new = radius
+                if x_new == x_old and y_new == y_old:
+                    continue
+            # --- the move ---
+            old_col = cell_column(x_old, width)
+            old_row = int(math.floor(y_old))
+            if cell[old_row, old_col] == n:
+                cell[old_row, old_col] = -1
+            new_row = int(math.floor(y_new))
+            new_col = cell_column(x_new, width)
+            if new_row >= rows or (cell[new_row, new_col] >= 0
+                                   and cell[new_row, new_col] != n):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
+            cell[new_row, new_col] = n
+            x[n] = x_new
+            y[n] = y_new
             size += 1
             moved_this_step = True
             if moved_once[n] != avalanche_token:
@@ -942,17 +1116,31 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 k = near[i]
                 if mark[k] == in_agenda or mark[k] == in_next:
                     continue
-                if not (touches(k, x_old, y_old, x, y, agenda_reach2, width, periodic)
-                        or touches(k, x_new, y_new, x, y, agenda_reach2, width, periodic)):
-                    continue
+                if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > agenda_reach2:
+                    dx = wrap_dx(x[k] - x_new, width, periodic)
+                    dy = y[k] - y_new
+                    if dx * dx + dy * dy > agenda_reach2:
+                        continue
                 # A disc not yet examined whose turn is still to come is examined in
                 # this step; one already examined, or whose turn has passed, in the next.
                 if mark[k] != examined:
-                    k_key, k_second = _order_key(order, step_seed, k, x, y)
+                    k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
                     if _precedes(key, second, n, k_key, k_second, k):
                         mark[k] = in_agenda
-                        heap_size = _heap_push(heap_keys, heap_seconds, heap_items,
-                                               heap_size, k_key, k_second, k)
+                        j = heap_size
+                        heap_size += 1
+                        while j > 0:
+                            parent = (j - 1) >> 1
+                            if not _precedes(k_key, k_second, k, heap_keys[parent],
+                                             heap_seconds[parent], heap_items[parent]):
+                                break
+                            heap_keys[j] = heap_keys[parent]
+                            heap_seconds[j] = heap_seconds[parent]
+                            heap_items[j] = heap_items[parent]
+                            j = parent
+                        heap_keys[j] = k_key
+                        heap_seconds[j] = k_second
+                        heap_items[j] = k
                         continue
                 mark[k] = in_next
                 following[next_count] = k

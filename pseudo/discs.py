@@ -235,6 +235,9 @@ class DiscPile:
     """
 
     source: ClassVar[str] = "pseudo"
+    #: The avalanche kernel (a subclass may pick another with the same signature, as
+    #: the benchmark does to compare kernels on one pile).
+    _relax: ClassVar = staticmethod(_kernels.relax)
 
     def __init__(self, parameters: DiscParameters, x: np.ndarray, y: np.ndarray,
                  rng: np.random.Generator, *, support_left: np.ndarray | None = None,
@@ -424,7 +427,7 @@ class DiscPile:
         x_release = self._release_positions(p, self._rng, 1)
         hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
         _kernels.lift(removed, self._x, self._y, self._cell)
-        status, size, lifetime, distinct, self._token = _kernels.relax(
+        status, size, lifetime, distinct, self._token = self._relax(
             hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
             p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
             self._token, self._moved_once, self._moved_list, p.support_gap,

@@ -14,6 +14,7 @@ plain Python integers, so that a change of the draw is caught.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -110,20 +111,18 @@ def test_a_support_gap_run_never_overlaps():
 
 
 def _sweep_order(x, y) -> list[int]:
-    """The order in which a sweep step examines the given discs (the kernels' heap)."""
-    count = len(x)
+    """The order in which a sweep step examines the given discs: by the kernels' keys
+    under their strict order ``_precedes`` (relax pops its agenda in that order)."""
     x = np.array(x, float)
     y = np.array(y, float)
-    keys, seconds, items = np.empty(count), np.empty(count), np.empty(count, np.int64)
-    size = 0
-    for n in range(count):
-        key, second = _kernels._order_key(_kernels.ORDER_SWEEP, np.uint64(0), n, x, y)
-        size = _kernels._heap_push(keys, seconds, items, size, key, second, n)
-    order = []
-    while size > 0:
-        _, _, n, size = _kernels._heap_pop(keys, seconds, items, size)
-        order.append(int(n))
-    return order
+
+    def entry(n):
+        return (*_kernels._order_key(_kernels.ORDER_SWEEP, np.uint64(0), n, x, y), n)
+
+    def compare(a, b):
+        return -1 if _kernels._precedes(*entry(a), *entry(b)) else 1
+
+    return sorted(range(len(x)), key=functools.cmp_to_key(compare))
 
 
 def test_sweep_examines_bottom_to_top_then_left_to_right_then_by_index():
