@@ -155,6 +155,13 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
             )
         if recorded.get("status") == "complete":
             return out
+        current_kernel = getattr(engines.engine_class(engine), "KERNEL_VERSION", None)
+        # Runs recorded before kernel versions existed were made by version 1.
+        recorded_kernel = recorded.get("kernel_version",
+                                       None if current_kernel is None else 1)
+        if recorded_kernel != current_kernel:
+            raise ValueError(f"cannot resume {out}: it was made by kernel version "
+                             f"{recorded_kernel}, this code runs version {current_kernel}")
         return _continue(out, request, progress, checkpoint_seconds, on_event)
 
     if out.exists():
@@ -173,6 +180,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         "request": request,
         "parameters": pile.parameters(),
         "package_version": __version__,
+        "kernel_version": getattr(pile, "KERNEL_VERSION", None),
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "status": "running",
         "command": _command_line(request, out),

@@ -417,6 +417,92 @@ def _wall_sweep(phi0, direction, px, radius, width):
     return np.inf
 
 
+@njit(cache=True, inline="always")
+def _arc_ends(rel_x, rel_y, direction, cos_theta, sin_theta, diameter):
+    """Ends of a roll by the angle theta around a pivot, as points relative to it.
+
+    The roll starts from ``u``, the point of the circle of radius 2R around the pivot
+    nearest the centre at ``(rel_x, rel_y)`` (the centre itself when it touches the
+    pivot; pulled in when the support lies within the support gap), and turns
+    clockwise (``direction = +1``, rightwards) or anticlockwise by theta, the
+    rotation with the precomputed ``cos_theta``, ``sin_theta``: its free end ``e``.
+    Where ``e`` would pass below the horizontal through the pivot, the roll ends
+    on it, at ``(direction 2R, 0)`` (``level`` is then true).
+    """
+    scale = diameter / math.sqrt(rel_x * rel_x + rel_y * rel_y)
+    ux = rel_x * scale
+    uy = rel_y * scale
+    ex = cos_theta * ux + direction * sin_theta * uy
+    ey = cos_theta * uy - direction * sin_theta * ux
+    level = ey < 0.0
+    if level:
+        ex = direction * diameter
+        ey = 0.0
+    return ux, uy, ex, ey, level
+
+
+@njit(cache=True, inline="always")
+def _progress(qx, qy, ux, uy, direction):
+    """How far along a roll from ``u`` the point ``q`` of its circle lies:
+    ``(2R)^2 sin(angle turned)``, increasing along the roll (arcs below pi/2)."""
+    return direction * (qx * uy - qy * ux)
+
+
+@njit(cache=True, inline="always")
+def _disc_stop(ux, uy, qx, qy, direction, diameter):
+    """Where a roll from ``u`` first touches the disc whose centre is ``q`` (both
+    relative to the pivot), as ``(progress, x, y)``.
+
+    The roll touches it where the circles of radius 2R around the pivot and around
+    ``q`` meet, the paper's two-contact point
+
+        q/2 + g perp(q) sqrt(4R^2/|q|^2 - 1/4),   perp(q) = (-q_y, q_x),
+
+    with ``g = direction`` the root the roll reaches first.  A disc that touches
+    ``u`` already (gap below ``CONTACT_TOL``) blocks the roll at once (progress 0)
+    when the motion, along the tangent ``direction (u_y, -u_x)``, points into it, and
+    not otherwise; one it overlaps blocks it at once.  ``progress`` is ``inf`` when
+    the roll cannot meet the disc.
+    """
+    q2 = qx * qx + qy * qy
+    four_d2 = 4.0 * diameter * diameter
+    if q2 >= four_d2 or q2 < 1e-24:
+        return np.inf, 0.0, 0.0
+    sx = qx - ux
+    sy = qy - uy
+    s2 = sx * sx + sy * sy
+    touch = diameter + CONTACT_TOL
+    if s2 <= touch * touch:
+        overlap = diameter - CONTACT_TOL
+        if direction * (uy * sx - ux * sy) > 0.0 or s2 < overlap * overlap:
+            return 0.0, ux, uy
+        return np.inf, 0.0, 0.0
+    h = math.sqrt(diameter * diameter / q2 - 0.25)
+    cx = 0.5 * qx - direction * h * qy
+    cy = 0.5 * qy + direction * h * qx
+    if cx * ux + cy * uy <= 0.0:
+        return np.inf, 0.0, 0.0
+    progress = _progress(cx, cy, ux, uy, direction)
+    if progress < 0.0:
+        return np.inf, 0.0, 0.0
+    return progress, cx, cy
+
+
+@njit(cache=True, inline="always")
+def _wall_stop(ux, uy, px, direction, radius, width, diameter):
+    """Where a roll from ``u`` around a pivot at abscissa ``px`` meets the wall it
+    moves towards (centre at ``x = L - R`` or ``x = R``), as ``(progress, x, y)``
+    relative to the pivot; progress 0 if it is there already, ``inf`` if never."""
+    wx = (width - radius - px) if direction > 0 else (radius - px)
+    if wx * direction >= diameter:
+        return np.inf, 0.0, 0.0
+    wy = math.sqrt(max(diameter * diameter - wx * wx, 0.0))
+    progress = _progress(wx, wy, ux, uy, direction)
+    if progress <= 0.0:
+        return 0.0, ux, uy
+    return progress, wx, wy
+
+
 @njit(cache=True)
 def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
                periodic):
@@ -467,6 +553,65 @@ def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, w
     else:
         y_new = py + diameter * math.sin(phi)
     return x_new, y_new, blocker
+
+
+@njit(cache=True)
+def roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, delta, near, count,
+                        x, y, radius, width, periodic):
+    """The avalanche roll of the disc at ``(xn, yn)`` over ``pivot`` by at most theta,
+    among the candidate blockers ``near[:count]`` (ties go to the earlier one).
+
+    The same motion as :func:`roll_among` with ``max_angle = theta``, computed
+    without angles: the free end is a rotation by theta (:func:`_arc_ends`), a disc
+    stops the roll at the two-contact point (:func:`_disc_stop`), a wall where the
+    centre reaches it (:func:`_wall_stop`), and the first stop is the one of least
+    :func:`_progress`.  Only discs within ``2R + pull + delta`` of ``(xn, yn)`` can
+    stop it (the pull onto the circle is at most the support gap).
+
+    Returns ``(x_new, y_new)``; the old centre when the roll is blocked at once.
+    """
+    diameter = 2.0 * radius
+    px = x[pivot]
+    py = y[pivot]
+    rel_x = wrap_dx(xn - px, width, periodic)
+    rel_y = yn - py
+    ux, uy, ex, ey, level = _arc_ends(rel_x, rel_y, direction, cos_theta, sin_theta,
+                                      diameter)
+    pull = max(0.0, math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter)
+    reach = diameter + pull + delta + CONTACT_TOL
+    reach2 = reach * reach
+    best = _progress(ex, ey, ux, uy, direction)
+    stop_x = ex
+    stop_y = ey
+    stopped = False
+    for i in range(count):
+        t = near[i]
+        if t == pivot:
+            continue
+        mover_dx = wrap_dx(x[t] - xn, width, periodic)
+        mover_dy = y[t] - yn
+        if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
+            continue
+        progress, cx, cy = _disc_stop(ux, uy, wrap_dx(x[t] - px, width, periodic), y[t] - py,
+                                      direction, diameter)
+        if progress < best:
+            best = progress
+            stop_x = cx
+            stop_y = cy
+            stopped = True
+    if not periodic:
+        progress, cx, cy = _wall_stop(ux, uy, px, direction, radius, width, diameter)
+        if progress < best:
+            best = progress
+            stop_x = cx
+            stop_y = cy
+            stopped = True
+    if stopped and best == 0.0:
+        return xn, yn
+    x_new = wrap_x(px + stop_x, width, periodic)
+    if level and not stopped:
+        return x_new, py
+    return x_new, py + stop_y
 
 
 @njit(cache=True)
@@ -659,7 +804,10 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     moves does not depend on ``step_seed`` (only the side a balanced disc takes).
     """
     near = np.empty(MAX_GATHER, dtype=np.int64)
-    count = gather(x[n], y[n], 2, n, cell, width, periodic, near)
+    # The discs a move can meet lie within 2R + support_gap + delta: the 5 x 5 cells
+    # hold every disc within 2, the 7 x 7 every one within 3.
+    half = 2 if 2.0 * radius + support_gap + delta + CONTACT_TOL < 2.0 else 3
+    count = gather(x[n], y[n], half, n, cell, width, periodic, near)
     return try_move_among(x[n], y[n], n, np.uint64(step_seed), near, count, x, y, radius,
                           width, periodic, delta, support_gap)
 
@@ -703,6 +851,8 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
             y_new = radius
         return y_new < yn, xn, y_new
     theta = delta / (2.0 * radius)
+    cos_theta = math.cos(theta)
+    sin_theta = math.sin(theta)
     if left_disc:
         pivot = left
         direction = 1
@@ -711,12 +861,12 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
     else:
         pivot = right
         direction = -1
-    x_new, y_new, _blocker = roll_among(xn, yn, pivot, direction, theta, near, count, x, y,
-                                        radius, width, periodic)
+    x_new, y_new = roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, delta,
+                                       near, count, x, y, radius, width, periodic)
     if x_new == xn and y_new == yn and x[pivot] == xn:
         # Balanced and blocked that way: the other way.
-        x_new, y_new, _blocker = roll_among(xn, yn, pivot, -direction, theta, near, count, x,
-                                            y, radius, width, periodic)
+        x_new, y_new = roll_by_theta_among(xn, yn, pivot, -direction, cos_theta, sin_theta,
+                                           delta, near, count, x, y, radius, width, periodic)
     if y_new <= radius + CONTACT_TOL:
         y_new = radius
     return (x_new != xn or y_new != yn), x_new, y_new
@@ -862,6 +1012,8 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     diameter = 2.0 * radius
     four_r2 = diameter * diameter
     theta = delta / diameter
+    cos_theta = math.cos(theta)
+    sin_theta = math.sin(theta)
     support_reach = diameter + support_gap
     support_reach2 = support_reach * support_reach
     following = np.empty(n_grains, dtype=np.int64)
@@ -1040,50 +1192,47 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 balanced = px == x_old
                 rel_x = wrap_dx(x_old - px, width, periodic)
                 rel_y = y_old - py
-                pull = math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter
-                pull = max(0.0, pull)
+                pull = max(0.0, math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter)
+                roll_reach = diameter + pull + delta + CONTACT_TOL
+                roll_reach2 = roll_reach * roll_reach
                 for attempt in range(2 if balanced else 1):
                     if attempt == 1:
                         direction = -direction
-                    phi0, phi_end = _roll_range(x_old, y_old, px, py, direction, theta, width,
-                                                periodic)
-                    best = abs(phi_end - phi0)
-                    blocker = NONE
-                    # Discs further from the mover than the pull plus the arc plus a
-                    # diameter cannot stop it.
-                    margin = diameter * best + pull
-                    if margin <= 2.0 - diameter:
-                        reach = diameter + margin + CONTACT_TOL
-                    else:
-                        reach = 3.0 * diameter
-                    reach2 = reach * reach
+                    # roll_by_theta_among, written out.
+                    ux, uy, ex, ey, level = _arc_ends(rel_x, rel_y, direction, cos_theta,
+                                                      sin_theta, diameter)
+                    best = _progress(ex, ey, ux, uy, direction)
+                    stop_x = ex
+                    stop_y = ey
+                    stopped = False
                     for i in range(count):
                         t = near[i]
                         if t == pivot:
                             continue
-                        if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > reach2:
+                        if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > roll_reach2:
                             continue
-                        sweep = _blocking_sweep(phi0, direction,
-                                                wrap_dx(x[t] - px, width, periodic),
-                                                y[t] - py, diameter)
-                        if sweep < best:
-                            best = sweep
-                            blocker = t
+                        progress, cx, cy = _disc_stop(ux, uy,
+                                                      wrap_dx(x[t] - px, width, periodic),
+                                                      y[t] - py, direction, diameter)
+                        if progress < best:
+                            best = progress
+                            stop_x = cx
+                            stop_y = cy
+                            stopped = True
                     if not periodic:
-                        sweep = _wall_sweep(phi0, direction, px, radius, width)
-                        if sweep < best:
-                            best = sweep
-                            blocker = WALL
-                    if best == 0.0:
+                        progress, cx, cy = _wall_stop(ux, uy, px, direction, radius, width,
+                                                      diameter)
+                        if progress < best:
+                            best = progress
+                            stop_x = cx
+                            stop_y = cy
+                            stopped = True
+                    if stopped and best == 0.0:
                         x_new = x_old  # blocked at once
                         y_new = y_old
                     else:
-                        phi = phi0 - direction * best
-                        x_new = wrap_x(px + diameter * math.cos(phi), width, periodic)
-                        if blocker == NONE and (phi <= 0.0 or phi >= math.pi):
-                            y_new = py
-                        else:
-                            y_new = py + diameter * math.sin(phi)
+                        x_new = wrap_x(px + stop_x, width, periodic)
+                        y_new = py if (level and not stopped) else py + stop_y
                     if x_new != x_old or y_new != y_old:
                         break
                 if y_new <= radius + CONTACT_TOL:

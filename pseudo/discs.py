@@ -235,6 +235,12 @@ class DiscPile:
     """
 
     source: ClassVar[str] = "pseudo"
+    #: Version of the avalanche arithmetic: the same version, seed and options give the
+    #: same bytes.  1: rolls by angles (atan2, acos), with the fixed support-gap roll,
+    #: sweep order and balanced disc; 2: rolls by a precomputed rotation and the
+    #: two-contact point (:func:`pseudo._kernels.roll_by_theta_among`), equal to 1 up to
+    #: rounding.  Recorded in ``run.json``; a run is resumed only by its own version.
+    KERNEL_VERSION: ClassVar[int] = 2
     #: The avalanche kernel (a subclass may pick another with the same signature, as
     #: the benchmark does to compare kernels on one pile).
     _relax: ClassVar = staticmethod(_kernels.relax)

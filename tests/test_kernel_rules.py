@@ -248,3 +248,49 @@ def test_a_deposited_balanced_disc_blocked_on_one_side_rolls_to_the_other(blocke
 def test_a_deposited_balanced_disc_blocked_on_both_sides_stays_on_top():
     xn, yn = _deposit_on_balanced(5.0, True, True)
     assert xn == 5.0 and abs(yn - TOP_Y) < ROUNDING
+
+
+# -- the avalanche roll by rotation against the roll by angles --------------------------
+
+#: The two rolls decide contact with different tolerances (1e-9 cells as a gap, 1e-9
+#: rad as an angle) and round differently; where they agree on the stop they agree to
+#: rounding, far below this.
+ROLL_AGREEMENT = 1e-9
+
+
+def test_the_rotation_roll_ends_where_the_angle_roll_ends():
+    """Random hand-free configurations: a disc on one support (touching it or within a
+    gap), other discs around it placed without overlap; both rolls of kernel version
+    2 (``roll_by_theta_among``) and 1 (``roll_among`` with max_angle theta) end at the
+    same point, and in particular stop on the same discs."""
+    rng = np.random.default_rng(5)
+    width, delta = 12, 0.3
+    theta = delta / DIAMETER
+    compared = stopped = 0
+    for _ in range(3000):
+        gap = rng.choice([0.0, rng.uniform(0.0, 0.05)])
+        pivot = np.array([6.0, 3.0])
+        angle = rng.uniform(0.05, np.pi - 0.05)
+        mover = pivot + (DIAMETER + gap) * np.array([np.cos(angle), np.sin(angle)])
+        xs, ys = [pivot[0], mover[0]], [pivot[1], mover[1]]
+        for _ in range(6):
+            candidate = mover + rng.uniform(-2.2, 2.2, size=2)
+            if all(math.hypot(candidate[0] - a, candidate[1] - b) > DIAMETER
+                   for a, b in zip(xs, ys, strict=True)):
+                xs.append(candidate[0])
+                ys.append(candidate[1])
+        x, y = np.array(xs), np.array(ys)
+        near = np.arange(len(xs), dtype=np.int64)
+        near = near[near != 1]
+        direction = 1 if mover[0] >= pivot[0] else -1
+        by_angle = _kernels.roll_among(x[1], y[1], 0, direction, theta, near, near.size, x, y,
+                                       RADIUS, width, True)
+        by_rotation = _kernels.roll_by_theta_among(x[1], y[1], 0, direction, math.cos(theta),
+                                                   math.sin(theta), delta, near, near.size,
+                                                   x, y, RADIUS, width, True)
+        assert math.hypot(by_angle[0] - by_rotation[0], by_angle[1] - by_rotation[1]) \
+            < ROLL_AGREEMENT
+        compared += 1
+        stopped += by_angle[2] >= 0
+    # Enough of the rolls were stopped by a disc for the comparison to test the stops.
+    assert stopped > compared // 10
