@@ -82,7 +82,14 @@ def wrap_dx(dx, width, periodic):
 def wrap_x(xv, width, periodic):
     """Put x back into [0, width) in a periodic bin."""
     if periodic:
-        xv = xv % width
+        # x lies within one width of the bin: the value of Python's ``xv % width``
+        # without its fmod call (xv - width is exact there, xv + width is the rounded
+        # sum the modulo returns too, and adding 0.0 turns -0.0 into 0.0 as it does).
+        if xv < 0.0:
+            xv += width
+        elif xv >= width:
+            xv -= width
+        xv = xv + 0.0
         if xv >= width:
             xv = 0.0
     return xv
