@@ -12,7 +12,9 @@ readable on its own:
 
 * :func:`find_supports`: which contacting discs hold a disc up,
 * :func:`fall_height`: how far a disc falls before it meets a disc or the floor,
-* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall,
+* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall
+  (by angles, for deposition's long rolls; an avalanche's roll by at most theta is
+  :func:`roll_by_theta_among`, the same motion by a precomputed rotation),
 
 and :func:`try_move` combines them into one update (with the rule for a disc
 balanced exactly on top of its support, which the paper does not treat).  Each finds
