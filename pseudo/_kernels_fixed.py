@@ -1,4 +1,11 @@
-"""Numba kernels of the disc pseudo-dynamics (private; see :mod:`pseudo.discs`).
+"""Kernel version 1 of the disc pseudo-dynamics, kept beside :mod:`pseudo._kernels`.
+
+Only the benchmark (``avalanches bench`` times both kernels on the same steady
+piles) and the change detector (``tests/test_kernel_hash.py``) use it; the engine
+runs :mod:`pseudo._kernels` (version 2).  Delete it once the comparison is no
+longer wanted.  Its text below is that of version 1, unchanged.
+
+Numba kernels of the disc pseudo-dynamics (private; see :mod:`pseudo.discs`).
 
 Geometry of hard discs of radius ``R`` on a square cell grid of unit cells,
 periodic in x with width ``L`` (or with walls at x = 0 and x = L), with a
