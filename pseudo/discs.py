@@ -63,8 +63,9 @@ def max_delta(radius: float) -> float:
 
 
 #: ``"random"``: random sequential update, a new permutation of the candidates every
-#: step (the default).  ``"sweep"``: candidates in order of height, lowest first,
-#: ties left to right; deterministic given the configuration.
+#: step (the default).  ``"sweep"``: candidates in order of height ``y``, lowest first;
+#: exactly equal heights by ``x`` (left to right, x in [0, L)), then by disc index;
+#: deterministic given the configuration.
 UPDATE_ORDERS = {"random": _kernels.ORDER_RANDOM, "sweep": _kernels.ORDER_SWEEP}
 
 #: Densest packing of equal discs, pi / (2 sqrt 3), to reject impossible requests.
@@ -234,6 +235,15 @@ class DiscPile:
     """
 
     source: ClassVar[str] = "pseudo"
+    #: Version of the avalanche arithmetic: the same version, seed and options give the
+    #: same bytes.  1: rolls by angles (atan2, acos), with the fixed support-gap roll,
+    #: sweep order and balanced disc; 2: rolls by a precomputed rotation and the
+    #: two-contact point (:func:`pseudo._kernels.roll_by_theta_among`), equal to 1 up to
+    #: rounding.  Recorded in ``run.json``; a run is resumed only by its own version.
+    KERNEL_VERSION: ClassVar[int] = 2
+    #: The avalanche kernel (a subclass may pick another with the same signature, as
+    #: the benchmark does to compare kernels on one pile).
+    _relax: ClassVar = staticmethod(_kernels.relax)
 
     def __init__(self, parameters: DiscParameters, x: np.ndarray, y: np.ndarray,
                  rng: np.random.Generator, *, support_left: np.ndarray | None = None,
@@ -423,7 +433,7 @@ class DiscPile:
         x_release = self._release_positions(p, self._rng, 1)
         hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
         _kernels.lift(removed, self._x, self._y, self._cell)
-        status, size, lifetime, distinct, self._token = _kernels.relax(
+        status, size, lifetime, distinct, self._token = self._relax(
             hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
             p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
             self._token, self._moved_once, self._moved_list, p.support_gap,
