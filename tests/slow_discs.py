@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import disc_rules
 import numpy as np
 
 FLOOR, WALL, NONE = -1, -2, -3
@@ -153,40 +154,143 @@ def deposit(x_release, radius, width, periodic):
     return xs, ys, lefts, rights
 
 
-def relax_full_sweep(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, rng_state):
-    """An avalanche with every disc examined in every step, in the step's random order.
+def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap,
+                   step_seed, kernel_rounding=False):
+    """Where disc ``n`` goes in one update of an avalanche, or ``None`` if it stays.
 
-    This is the literal reading of the rule: each time step visits all N discs in a
-    uniformly random order (the order keys of :func:`pseudo._kernels._random_key`),
-    each against the current configuration, and the avalanche ends after a step in
-    which nothing moved.  The kernel visits only discs that can move; it must give
-    the same configuration, size and lifetime.
+    The rules of ``disc_rules`` (its module docstring): supports all pairs, a fall by
+    at most ``delta`` to the first contact ``y_k + sqrt(4R^2 - dx^2)``, or a roll by at
+    most ``theta = delta / 2R`` over the single support, which stops at the first
+    point touching both the pivot and another disc (``disc_rules.blocked_arc``), at a
+    wall, or on the horizontal through the pivot.  ``step_seed`` is the step's seed,
+    for the coin of a balanced disc.
+
+    ``kernel_rounding`` reproduces the two rounding degeneracies of the kernels
+    (``disc_rules.classify``) so that everything else can be compared exactly: a disc
+    only grazed stops the roll, and a roll that reaches the horizontal keeps the
+    height ``y_r + 2R sin(phi)`` of its end angle unless that angle is 0 or pi
+    (a left roll can end one rounding short of pi, level with its pivot).
     """
-    from pseudo import _kernels
+    left, right = disc_rules.supports_of(n, x, y, present, radius, width, periodic,
+                                         support_gap)
+    if left == FLOOR or (left != NONE and right != NONE and (left >= 0 or right >= 0)):
+        return None
+    if left < 0 and right < 0:
+        landing = disc_rules.fall_height(n, delta, x, y, present, radius, width, periodic)
+        if landing <= radius + TOL:
+            landing = radius
+        return (x[n], landing) if landing < y[n] else None
+    theta = delta / (2.0 * radius)
+    if left >= 0:
+        pivot, direction = left, 1
+        if x[left] == x[n] and not disc_rules.balanced_rolls_right(step_seed, n):
+            direction = -1
+    else:
+        pivot, direction = right, -1
+    end = _roll_by(n, pivot, direction, theta, x, y, present, radius, width, periodic,
+                   kernel_rounding)
+    if end is None and x[pivot] == x[n]:
+        end = _roll_by(n, pivot, -direction, theta, x, y, present, radius, width, periodic,
+                       kernel_rounding)
+    if end is None:
+        return None
+    x_new, y_new = end
+    return x_new, (radius if y_new <= radius + TOL else y_new)
 
-    del hole_x, hole_y  # every disc is visited anyway
-    n_grains = x.shape[0]
-    in_grid = [bool(_in_grid(n, x, y, cell)) for n in range(n_grains)]
+
+#: A roll's end and the paper's two-contact point for the disc that stopped it are
+#: computed by different formulas; rounding separates them by ~1e-15.
+TWO_CONTACT = 1e-12
+
+
+def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, periodic,
+             kernel_rounding):
+    """End of a roll of ``n`` over ``pivot`` by at most ``max_angle``, or ``None``."""
+    if disc_rules.roll_blocked(n, pivot, direction, x, y, present, radius, width, periodic,
+                               kernel_rounding):
+        return None
+    d2r = 2.0 * radius
+    phi0 = disc_rules.roll_angle(n, pivot, x, y, width, periodic)
+    phi_end = max(phi0 - max_angle, 0.0) if direction > 0 else min(phi0 + max_angle, math.pi)
+    best = abs(phi_end - phi0)
+    to_horizontal = phi_end in (0.0, math.pi)
+    blocker = NONE
+    for t in range(x.shape[0]):
+        if t in (n, pivot) or not present[t]:
+            continue
+        entry, _leave, depth = disc_rules.blocked_arc(pivot, t, phi0, direction, x, y, radius,
+                                                      width, periodic)
+        if depth < disc_rules.GRAZE_DEPTH and not kernel_rounding:
+            continue
+        if disc_rules.ANGLE < entry < best:
+            best, blocker = entry, t
+    if not periodic:
+        sweep = disc_rules.wall_sweep(pivot, phi0, direction, x, radius, width)
+        if sweep >= -disc_rules.ANGLE and max(sweep, 0.0) < best:
+            best, blocker = max(sweep, 0.0), WALL
+    if best == 0.0:
+        return None
+    phi = phi0 - direction * best
+    x_new = x[pivot] + d2r * math.cos(phi)
+    if blocker != NONE:
+        y_new = y[pivot] + d2r * math.sin(phi)
+    elif kernel_rounding:
+        y_new = y[pivot] if (phi <= 0.0 or phi >= math.pi) else y[pivot] + d2r * math.sin(phi)
+    else:
+        y_new = y[pivot] if to_horizontal else y[pivot] + d2r * math.sin(phi)
+    if blocker >= 0:
+        qx, qy = x_new - x[pivot], y_new - y[pivot]
+        if periodic:
+            qx = disc_rules.separation(x[pivot], x_new, width, periodic)
+        assert min(math.hypot(qx - px, qy - py) for px, py in disc_rules.two_contact_points(
+            pivot, blocker, x, y, radius, width, periodic)) < TWO_CONTACT
+    if periodic:
+        x_new %= width
+        if x_new >= width:
+            x_new = 0.0
+    return x_new, y_new
+
+
+def relax_all_discs(removed, x, y, radius, width, periodic, delta, support_gap, sweep_order,
+                    seed, kernel_rounding=False):
+    """An avalanche with every disc examined in every step, in the step's order.
+
+    This is the literal reading of the rule: each time step visits all discs (but
+    ``removed``, already taken out) once, each against the current configuration, in
+    a uniformly random order (``sweep_order`` false) or bottom to top (increasing y,
+    then x, then index, from the centres at the start of the step), and the
+    avalanche ends after a step in which nothing moved.  ``x`` and ``y`` are updated
+    in place.  The step seeds are splitmix64 draws from the integer ``seed``
+    (``disc_rules.next_step_seed``), the random order sorts the discs by
+    ``disc_rules.random_order_key``.  The kernel visits only discs that can move; it
+    must give the same configuration, size, lifetime and number of discs moved.
+    ``kernel_rounding``: see :func:`avalanche_move`.
+
+    Returns
+    -------
+    (size, lifetime, distinct) : tuple of int
+    """
+    present = np.ones(x.shape[0], dtype=bool)
+    present[removed] = False
+    discs = [n for n in range(x.shape[0]) if present[n]]
+    state = seed
     size = lifetime = 0
     moved_discs = set()
     while True:
-        step_seed = np.uint64(_kernels.next_u64(rng_state))
-        order = sorted((n for n in range(n_grains) if in_grid[n]),
-                       key=lambda n: _kernels._random_key(step_seed, n))
+        state, step_seed = disc_rules.next_step_seed(state)
+        if sweep_order:
+            order = sorted(discs, key=lambda n: (y[n], x[n], n))
+        else:
+            order = sorted(discs, key=lambda n: (disc_rules.random_order_key(step_seed, n), n))
         moved_this_step = False
         for n in order:
-            moved, x_new, y_new = _kernels.try_move(n, x, y, cell, radius, width, periodic,
-                                                    delta)
-            if moved:
-                _kernels.lift(n, x, y, cell)
-                assert _kernels.place(n, x_new, y_new, x, y, cell)
+            end = avalanche_move(n, x, y, present, radius, width, periodic, delta,
+                                 support_gap, step_seed, kernel_rounding)
+            if end is not None:
+                x[n], y[n] = end
                 size += 1
                 moved_discs.add(n)
                 moved_this_step = True
         if not moved_this_step:
             return size, lifetime, len(moved_discs)
         lifetime += 1
-
-
-def _in_grid(n, x, y, cell):
-    return cell[int(math.floor(y[n])), min(int(math.floor(x[n])), cell.shape[1] - 1)] == n

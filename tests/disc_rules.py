@@ -1,0 +1,368 @@
+"""The avalanche rules of the disc pseudo-dynamics, written again for the tests.
+
+Nothing here comes from :mod:`pseudo`: no grid, no angular intervals, no random
+generator of the package.  Every function looks at every disc it is given (all
+pairs); the roll is described by its start point and its direction of motion
+by the angles at which the rolling centre enters and leaves each other disc,
+in the kernels' floating-point arithmetic where a roll's end is computed (see
+:func:`blocked_arc`), and checked against the paper's two-contact points.  The rules are those the
+kernels' docstrings state (``find_supports``, ``try_move``, ``roll_among``,
+``relax``):
+
+* supports: discs with centres strictly below, within ``2R + support_gap``;
+  left when at or left of the centre, right otherwise, the one nearest the
+  vertical on each side; the floor when ``y <= R + 1e-9``; a touched wall on a
+  side with no disc support;
+* the floor, or two supports of which one at least is a disc: stays;
+* no disc support: falls by at most ``delta``;
+* one disc support: rolls away from it over it, by at most ``delta / 2R``; the
+  roll starts from the point of the circle of radius 2R around the support
+  nearest the centre (a support up to ``support_gap`` away pulls the disc in
+  first), and it is blocked at once when another disc is met within 1e-9 rad of
+  that start, or overlaps it and is not left within 1e-9 rad, or a wall is met;
+* a disc balanced exactly on its single support (the same x) rolls to the side
+  of a fair coin (:func:`balanced_rolls_right`) and, if blocked that way, the
+  other way; it stays only if both ways are blocked.
+
+The functions are plain Python that numba can also compile
+(``register_jitable``): the slow reference relaxation (``slow_discs``) calls them
+as Python, the invariant checker (:data:`check_pile`) compiled, so that a fuzz of
+a million events stays affordable.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numba.extending import register_jitable
+
+FLOOR, WALL, NONE = -1, -2, -3
+
+#: Height below which a disc rests on the floor, and the support reach beyond
+#: ``2R + support_gap`` (the kernels' contact tolerance; positions are placed at
+#: contact by closed formulas, so real gaps are 1e-15 or macroscopic).
+CONTACT = 1e-9
+#: The kernels' contact tolerance as an angle on the circle of radius 2R around a pivot
+#: (``ANGLE_TOL`` of ``pseudo/_kernels.py``, documented there): a disc met within this
+#: angle of the start of a roll blocks it at once, one left within it does not.
+ANGLE = 1e-9
+#: A disc whose centre lies within this of 4R from the pivot can overlap the rolling
+#: disc by no more than this anywhere on the roll: it is only grazed (three centres in
+#: a line, common in the triangular motifs of a deposit, to rounding; rounding over
+#: many moves leaves such centres up to ~1e-14 short of 4R).  By the rules it does not
+#: stop the roll; the kernels' angular intervals let it (see :func:`classify`).
+GRAZE_DEPTH = 1e-12
+#: A single support less than this below the centre: the disc sits level with it (to
+#: rounding), where the rules say rolling has given way to falling.
+LEVEL = 1e-12
+
+#: splitmix64 (Steele, Lea and Flood 2014), as documented in ``pseudo/_random.py``,
+#: in Python integers modulo 2**64.
+MASK64 = (1 << 64) - 1
+GOLDEN = 0x9E3779B97F4A7C15
+#: Salt of the balanced disc's coin (documented in ``try_move``).
+BALANCED_SALT = 0xD1B54A32D192ED03
+
+
+def splitmix64_mix(z: int) -> int:
+    """The splitmix64 output function of a 64-bit integer."""
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK64
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK64
+    return z ^ (z >> 31)
+
+
+def next_step_seed(state: int) -> tuple[int, int]:
+    """``(new_state, output)`` of one splitmix64 draw: the state advances by the golden
+    gamma and the output is the mix of the new state."""
+    state = (state + GOLDEN) & MASK64
+    return state, splitmix64_mix(state)
+
+
+def random_order_key(step_seed: int, n: int) -> int:
+    """The 53-bit order key of disc ``n`` in a step (the top 53 bits of
+    ``mix((step_seed + (n + 1) * golden) mod 2**64)``; smaller goes first)."""
+    return splitmix64_mix((step_seed + (n + 1) * GOLDEN) & MASK64) >> 11
+
+
+def balanced_rolls_right(step_seed: int, n: int) -> bool:
+    """The fair coin of disc ``n`` balanced on its support: right when the top bit of
+    ``mix(((step_seed XOR salt) + (n + 1) * golden) mod 2**64)`` is 0."""
+    key = ((step_seed ^ BALANCED_SALT) + (n + 1) * GOLDEN) & MASK64
+    return splitmix64_mix(key) >> 63 == 0
+
+
+@register_jitable
+def separation(x_from, x_to, width, periodic):
+    """Horizontal ``x_to - x_from``, by the nearest periodic image when periodic."""
+    dx = x_to - x_from
+    if periodic:
+        dx -= width * math.floor(dx / width + 0.5)
+    return dx
+
+
+@register_jitable
+def supports_of(n, x, y, present, radius, width, periodic, support_gap):
+    """``(left, right)`` supports of disc ``n`` among the discs flagged ``present``."""
+    if y[n] <= radius + CONTACT:
+        return FLOOR, FLOOR
+    reach = 2.0 * radius + support_gap
+    left = NONE
+    right = NONE
+    left_offset = math.inf
+    right_offset = math.inf
+    for k in range(x.shape[0]):
+        if k == n or not present[k] or y[k] >= y[n]:
+            continue
+        dx = separation(x[n], x[k], width, periodic)
+        if math.hypot(dx, y[k] - y[n]) > reach:
+            continue
+        if dx <= 0.0:
+            if -dx < left_offset:
+                left, left_offset = k, -dx
+        elif dx < right_offset:
+            right, right_offset = k, dx
+    if not periodic:
+        if left == NONE and x[n] - radius <= CONTACT:
+            left = WALL
+        if right == NONE and x[n] + radius >= width - CONTACT:
+            right = WALL
+    return left, right
+
+
+@register_jitable
+def roll_angle(n, pivot, x, y, width, periodic):
+    """Angle of the centre of ``n`` seen from ``pivot`` (0 right, pi/2 straight above)."""
+    return math.atan2(y[n] - y[pivot], separation(x[pivot], x[n], width, periodic))
+
+
+@register_jitable
+def blocked_arc(pivot, t, phi_start, direction, x, y, radius, width, periodic):
+    """``(entry, leave, depth)``: a centre rolled over ``pivot`` from the angle
+    ``phi_start`` (``direction`` +1 clockwise, -1 anticlockwise) lies inside the circle
+    of radius 2R around ``t`` for rolled angles between ``entry`` and ``leave``
+    (negative: behind the start), overlapping ``t`` by at most ``depth``;
+    ``entry = inf`` when no point of the circle does.
+
+    The arc inside is ``psi -+ alpha``, ``psi`` the direction of ``t`` from the pivot
+    and ``cos(alpha) = d / 4R``: its ends are the points at 2R from both, the paper's
+    two-contact points (:func:`two_contact_points`).  Written with the kernels'
+    arithmetic (``psi`` in ``[-pi/2, 3pi/2)``): a roll's end is compared bit for bit,
+    and rounding decides the degenerate cases of :func:`classify`.
+    """
+    diameter = 2.0 * radius
+    tx = separation(x[pivot], x[t], width, periodic)
+    ty = y[t] - y[pivot]
+    distance = math.sqrt(tx * tx + ty * ty)
+    if distance >= 2.0 * diameter or distance < 1e-12:
+        return math.inf, math.inf, 0.0
+    psi = math.atan2(ty, tx)
+    if psi < -0.5 * math.pi:
+        psi += 2.0 * math.pi
+    alpha = math.acos(distance / (2.0 * diameter))
+    if direction > 0:
+        return phi_start - (psi + alpha), phi_start - (psi - alpha), 2.0 * diameter - distance
+    return (psi - alpha) - phi_start, (psi + alpha) - phi_start, 2.0 * diameter - distance
+
+
+def two_contact_points(pivot, t, x, y, radius, width, periodic):
+    """The two centres at 2R from both ``pivot`` and ``t``, relative to the pivot (the
+    paper's ``x' = (x_t + x_r)/2 + g (y_t - y_r) s``, ``y' = (y_t + y_r)/2 - g (x_t - x_r)
+    s``, ``s = sqrt(4R^2/d^2 - 1/4)``, ``g = +1, -1``)."""
+    tx = separation(x[pivot], x[t], width, periodic)
+    ty = y[t] - y[pivot]
+    root = math.sqrt(4.0 * radius * radius / (tx * tx + ty * ty) - 0.25)
+    return [(0.5 * tx + g * ty * root, 0.5 * ty - g * tx * root) for g in (1.0, -1.0)]
+
+
+@register_jitable
+def wall_sweep(pivot, phi_start, direction, x, radius, width):
+    """Angle a roll over ``pivot`` from ``phi_start`` turns before it meets the wall it
+    rolls towards (negative: the contact point lies behind), or ``inf``."""
+    diameter = 2.0 * radius
+    if direction > 0:
+        reach = (width - radius - x[pivot]) / diameter
+        if reach >= 1.0:
+            return math.inf
+        return phi_start - math.acos(max(reach, -1.0))
+    reach = (radius - x[pivot]) / diameter
+    if reach <= -1.0:
+        return math.inf
+    return math.acos(min(reach, 1.0)) - phi_start
+
+
+@register_jitable
+def roll_blocked(n, pivot, direction, x, y, present, radius, width, periodic,
+                 grazed_block=False):
+    """Whether the roll of ``n`` over ``pivot`` (``direction`` +1 right, -1 left) cannot
+    start: a disc is met within ``ANGLE`` of the start, or overlaps the start and is
+    not left within ``ANGLE``, or a wall is met within ``ANGLE`` or already reached.
+    A support beyond contact pulls ``n`` in first: the start is the angle of ``n``
+    seen from the pivot, on the circle of radius 2R.  Grazed discs (``GRAZE_DEPTH``)
+    count only when ``grazed_block``."""
+    phi_start = roll_angle(n, pivot, x, y, width, periodic)
+    for t in range(x.shape[0]):
+        if t in (n, pivot) or not present[t]:
+            continue
+        entry, leave, depth = blocked_arc(pivot, t, phi_start, direction, x, y, radius,
+                                          width, periodic)
+        if depth < GRAZE_DEPTH and not grazed_block:
+            continue
+        if entry <= ANGLE <= leave:
+            return True
+    if not periodic:
+        sweep = wall_sweep(pivot, phi_start, direction, x, radius, width)
+        if -ANGLE <= sweep <= 0.0:
+            return True
+    return False
+
+
+@register_jitable
+def fall_height(n, delta, x, y, present, radius, width, periodic):
+    """Height after a fall of ``n`` by at most ``delta``: the paper's first contact
+    ``y_k + sqrt(4R^2 - dx^2)`` with a disc below, the floor, or ``y - delta``."""
+    diameter = 2.0 * radius
+    landing = max(y[n] - delta, radius)
+    for k in range(x.shape[0]):
+        if k == n or not present[k] or y[k] >= y[n]:
+            continue
+        dx = separation(x[n], x[k], width, periodic)
+        if abs(dx) < diameter:
+            landing = max(landing, y[k] + math.sqrt(diameter * diameter - dx * dx))
+    return min(landing, y[n])
+
+
+@register_jitable
+def is_stable(n, x, y, present, radius, width, periodic, delta, support_gap,
+              grazed_block=False):
+    """Whether disc ``n`` stays where it is under the avalanche rules (module docstring):
+    on the floor, on two supports, or with its only possible motion blocked."""
+    left, right = supports_of(n, x, y, present, radius, width, periodic, support_gap)
+    if left == FLOOR:
+        return True
+    if left != NONE and right != NONE and (left >= 0 or right >= 0):
+        return True
+    if left < 0 and right < 0:
+        return fall_height(n, delta, x, y, present, radius, width, periodic) >= y[n]
+    if left >= 0:
+        if x[left] == x[n]:  # balanced: either way is open to it
+            return (roll_blocked(n, left, 1, x, y, present, radius, width, periodic, grazed_block)
+                    and roll_blocked(n, left, -1, x, y, present, radius, width, periodic,
+                                     grazed_block))
+        return roll_blocked(n, left, 1, x, y, present, radius, width, periodic, grazed_block)
+    return roll_blocked(n, right, -1, x, y, present, radius, width, periodic, grazed_block)
+
+
+#: What :func:`classify` finds.
+AT_REST, MOVES, LEVEL_WITH_SUPPORT, GRAZED_ONLY = 0, 1, 2, 3
+
+
+@register_jitable
+def classify(n, x, y, present, radius, width, periodic, delta, support_gap):
+    """``AT_REST`` or ``MOVES`` by :func:`is_stable`, or one of two rounding degeneracies
+    of a disc that moves by the rules but that the kernels keep at rest:
+
+    ``LEVEL_WITH_SUPPORT``
+        its single support lies less than ``LEVEL`` below its centre: a roll that ended
+        on the horizontal through the pivot one rounding short of it;
+    ``GRAZED_ONLY``
+        its roll is held only by discs it grazes (see ``GRAZE_DEPTH``).
+    """
+    if is_stable(n, x, y, present, radius, width, periodic, delta, support_gap):
+        return AT_REST
+    left, right = supports_of(n, x, y, present, radius, width, periodic, support_gap)
+    single = left if left >= 0 else right
+    if single >= 0 and (left < 0 or right < 0) and y[n] - y[single] < LEVEL:
+        return LEVEL_WITH_SUPPORT
+    if is_stable(n, x, y, present, radius, width, periodic, delta, support_gap, True):
+        return GRAZED_ONLY
+    return MOVES
+
+
+OK, OVERLAP_FOUND, UNSTABLE, BAD_SUPPORT, OUTSIDE, LEVEL_FOUND, GRAZED_FOUND = range(7)
+
+
+def _check_pile(x, y, support_left, support_right, radius, width, periodic, delta,
+                support_gap, overlap, tally):
+    """First violated invariant of a pile at rest, as ``(code, disc, other, value)``.
+
+    Codes: ``OVERLAP_FOUND`` (discs ``disc``, ``other`` closer than ``2R - overlap``,
+    ``value`` their gap), ``OUTSIDE`` (a centre outside the bin), ``UNSTABLE`` (a disc
+    :func:`classify` says moves), ``BAD_SUPPORT`` (``support_left`` or
+    ``support_right``, the engine's record, names a disc that is not the support of
+    :func:`supports_of`, and not a tie with it); ``OK`` when none.
+
+    ``tally`` (int64, 2) decides the two degeneracies of :func:`classify`: when
+    ``tally[0] < 0`` they are violations (``LEVEL_FOUND``, ``GRAZED_FOUND``);
+    otherwise they are counted, ``LEVEL_WITH_SUPPORT`` in ``tally[0]`` and
+    ``GRAZED_ONLY`` in ``tally[1]``.
+    """
+    count = x.shape[0]
+    present = np.ones(count, dtype=np.bool_)
+    diameter = 2.0 * radius
+    for n in range(count):
+        low = 0.0 if periodic else radius - CONTACT
+        high = width if periodic else width - radius + CONTACT
+        if not (low <= x[n] <= high) or not (y[n] >= radius - CONTACT):
+            return OUTSIDE, n, n, x[n]
+        if periodic and x[n] == width:
+            return OUTSIDE, n, n, x[n]
+    for i in range(count):
+        for j in range(i + 1, count):
+            gap = math.hypot(separation(x[i], x[j], width, periodic), y[j] - y[i]) - diameter
+            if gap < -overlap:
+                return OVERLAP_FOUND, i, j, gap
+    strict = tally[0] < 0
+    for n in range(count):
+        state = classify(n, x, y, present, radius, width, periodic, delta, support_gap)
+        if state == MOVES:
+            return UNSTABLE, n, n, 0.0
+        if state == LEVEL_WITH_SUPPORT:
+            if strict:
+                return LEVEL_FOUND, n, n, 0.0
+            tally[0] += 1
+        if state == GRAZED_ONLY:
+            if strict:
+                return GRAZED_FOUND, n, n, 0.0
+            tally[1] += 1
+    for n in range(count):
+        left, right = supports_of(n, x, y, present, radius, width, periodic, support_gap)
+        for side in range(2):
+            recorded = support_left[n] if side == 0 else support_right[n]
+            own = left if side == 0 else right
+            if recorded == own:
+                continue
+            if recorded < 0 or own < 0:
+                return BAD_SUPPORT, n, recorded, 0.0
+            # Two discs equally near the vertical on one side: either is the support,
+            # provided it really is in contact, below, on that side.
+            dx_recorded = abs(separation(x[n], x[recorded], width, periodic))
+            dx_own = abs(separation(x[n], x[own], width, periodic))
+            distance = math.hypot(separation(x[n], x[recorded], width, periodic),
+                                  y[recorded] - y[n])
+            if (dx_recorded != dx_own or y[recorded] >= y[n]
+                    or distance > diameter + support_gap + CONTACT):
+                return BAD_SUPPORT, n, recorded, dx_recorded - dx_own
+    return OK, -1, -1, 0.0
+
+
+#: :func:`_check_pile` compiled (all pairs, so O(N^2) per call).
+check_pile = njit(_check_pile)
+
+MESSAGES = {
+    OVERLAP_FOUND: "discs {disc} and {other} overlap: gap {value:.3e}",
+    OUTSIDE: "disc {disc} lies outside the bin (x = {value!r})",
+    UNSTABLE: "disc {disc} is not at rest under the avalanche rules",
+    BAD_SUPPORT: "disc {disc}: recorded support {other} is not its support",
+    LEVEL_FOUND: "disc {disc} sits level with its single support, kept from falling",
+    GRAZED_FOUND: "disc {disc} is held only by a disc it grazes",
+}
+
+
+def describe(result) -> str:
+    """The message of a :func:`check_pile` result (empty when ``OK``)."""
+    code, disc, other, value = result
+    if code == OK:
+        return ""
+    return MESSAGES[code].format(disc=disc, other=other, value=value)

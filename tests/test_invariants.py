@@ -1,0 +1,116 @@
+"""Invariants of the disc pseudo-dynamics after every event, over the whole option matrix.
+
+After every avalanche (and on the deposit itself) a pile must have: no overlap beyond
+1e-9 of a diameter; every disc at rest by the rules (``disc_rules.is_stable``: on the
+floor, on two supports, or with its fall or its roll blocked), checked all pairs by the
+tests' own code; every disc still in the bin and in the grid exactly once; the floor
+discs not moved (but the removed one); the recorded supports real contacts within the
+support gap, the ones the rules name.  Hypothesis draws the options: delta from 0.02 to
+its largest value, the support gap from exact contact to 0.1, both update orders, both
+boundaries, widths 7 to 12, 4 to 12 discs per column, any seed.
+"""
+
+from __future__ import annotations
+
+import time
+
+import disc_rules
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from engine_api import BOUNDARIES
+from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscPile, max_delta
+
+#: The acceptance bound: no overlap beyond a relative 1e-9 of a diameter.
+OVERLAP = 1e-9 * 2 * DEFAULT_RADIUS
+#: The exact-contact support gap (the engine's default and smallest value).
+EXACT_CONTACT = 1e-9
+
+
+@st.composite
+def pile_options(draw):
+    width = draw(st.integers(7, 12))
+    return {
+        "grains": draw(st.integers(4 * width, 12 * width)),
+        "width": width,
+        "boundary": draw(st.sampled_from(BOUNDARIES)),
+        "update_order": draw(st.sampled_from(sorted(UPDATE_ORDERS))),
+        "delta": draw(st.floats(0.02, max_delta(DEFAULT_RADIUS))),
+        "support_gap": draw(st.one_of(st.just(EXACT_CONTACT),
+                                      st.floats(EXACT_CONTACT, 0.1))),
+        "rng": draw(st.integers(0, 2**32 - 1)),
+    }
+
+
+def check_events(options: dict, events: int, degeneracies: np.ndarray) -> None:
+    """Deposit a pile with ``options`` and check it, then after each of ``events`` events.
+
+    The two rounding degeneracies of the kernels (``disc_rules.classify``) are counted
+    into ``degeneracies`` rather than failed on; every other violation fails.
+    """
+    pile = DiscPile.deposit(**options)
+    p = pile.params
+    _check(pile, options, -1, degeneracies)
+    for index in range(events):
+        x_before, y_before = pile._x.copy(), pile._y.copy()
+        on_floor = np.flatnonzero(y_before == p.radius)
+        event = pile.avalanche()
+        where = f"event {index} of {options}"
+        assert y_before[event.removed] == p.radius, where
+        kept = on_floor[on_floor != event.removed]
+        np.testing.assert_array_equal(pile._x[kept], x_before[kept], err_msg=where)
+        np.testing.assert_array_equal(pile._y[kept], y_before[kept], err_msg=where)
+        assert event.size >= event.grains == event.moved.size, where
+        assert (event.lifetime == 0) == (event.size == 0) and event.lifetime <= event.size
+        moved = np.flatnonzero((pile._x != x_before) | (pile._y != y_before))
+        # A disc can move and come back bit for bit only in a degenerate cycle; the
+        # re-deposited disc moves too.
+        assert set(moved) <= set(event.moved) | {event.removed}, where
+        _check(pile, options, index, degeneracies)
+
+
+def _check(pile: DiscPile, options: dict, index: int, degeneracies: np.ndarray) -> None:
+    p = pile.params
+    where = f"event {index} of {options}"
+    assert pile._x.shape == pile._y.shape == (p.grains,), where
+    # Every disc in the grid exactly once, nothing else there.
+    in_grid = np.sort(pile._cell[pile._cell >= 0])
+    np.testing.assert_array_equal(in_grid, np.arange(p.grains), err_msg=where)
+    left, right = pile.supports()
+    result = disc_rules.check_pile(pile._x, pile._y, left, right, p.radius, p.width,
+                                   p.periodic, p.delta, p.support_gap, OVERLAP, degeneracies)
+    assert result[0] == disc_rules.OK, f"{where}: {disc_rules.describe(result)}"
+
+
+@settings(max_examples=40, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(options=pile_options())
+def test_invariants_hold_after_every_event(options):
+    check_events(options, events=12, degeneracies=np.zeros(2, dtype=np.int64))
+
+
+#: The fuzz: examples times events per example, at least a million events in all.
+FUZZ_EXAMPLES = 1000
+FUZZ_EVENTS = 1000
+
+
+@pytest.mark.slow
+def test_fuzz_a_million_events():
+    events = [0]
+    degeneracies = np.zeros(2, dtype=np.int64)
+
+    @settings(max_examples=FUZZ_EXAMPLES, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(options=pile_options())
+    def fuzz(options):
+        check_events(options, FUZZ_EVENTS, degeneracies)
+        events[0] += FUZZ_EVENTS
+
+    start = time.perf_counter()
+    fuzz()
+    print(f"\nfuzz: {events[0]} events in {time.perf_counter() - start:.0f} s; discs kept at "
+          f"rest level with their support {degeneracies[0]} times, held by a grazed disc "
+          f"{degeneracies[1]} times (summed over events)")
+    assert events[0] >= 10**6
