@@ -1,13 +1,13 @@
 """The avalanche rules of the disc pseudo-dynamics, written again for the tests.
 
-Nothing here comes from :mod:`pseudo`: no grid, no angular intervals, no random
-generator of the package.  Every function looks at every disc it is given (all
-pairs); the roll is described by its start point and its direction of motion
-by the angles at which the rolling centre enters and leaves each other disc,
-in the kernels' floating-point arithmetic where a roll's end is computed (see
-:func:`blocked_arc`), and checked against the paper's two-contact points.  The rules are those the
+Nothing here comes from :mod:`pseudo`: no grid, no candidate lists, no random
+generator of the package (splitmix64 is written again from its documented
+algorithm, in Python integers).  Every function looks at every disc (all pairs).
+A roll is described by the angles at which the rolling centre enters and leaves
+each other disc (:func:`blocked_arc`), computed in the kernels' floating-point
+order so that a roll's end can be compared bit for bit.  The rules are those the
 kernels' docstrings state (``find_supports``, ``try_move``, ``roll_among``,
-``relax``):
+``relax``, ``deposit_one``):
 
 * supports: discs with centres strictly below, within ``2R + support_gap``;
   left when at or left of the centre, right otherwise, the one nearest the
@@ -33,6 +33,7 @@ a million events stays affordable.
 from __future__ import annotations
 
 import math
+import struct
 
 import numpy as np
 from numba import njit
@@ -64,6 +65,8 @@ MASK64 = (1 << 64) - 1
 GOLDEN = 0x9E3779B97F4A7C15
 #: Salt of the balanced disc's coin (documented in ``try_move``).
 BALANCED_SALT = 0xD1B54A32D192ED03
+#: Salt of the coin of a disc deposited balanced on its pivot (``deposit_one``).
+DEPOSITION_SALT = 0x8CB92BA72F3D8DD7
 
 
 def splitmix64_mix(z: int) -> int:
@@ -90,6 +93,15 @@ def balanced_rolls_right(step_seed: int, n: int) -> bool:
     """The fair coin of disc ``n`` balanced on its support: right when the top bit of
     ``mix(((step_seed XOR salt) + (n + 1) * golden) mod 2**64)`` is 0."""
     key = ((step_seed ^ BALANCED_SALT) + (n + 1) * GOLDEN) & MASK64
+    return splitmix64_mix(key) >> 63 == 0
+
+
+def deposition_rolls_right(x_release: float, rolls: int) -> bool:
+    """The coin of a disc released at ``x_release`` and balanced on its pivot at its
+    ``rolls``-th roll: right when the top bit of ``mix(((bits(x_release) XOR salt) +
+    rolls * golden) mod 2**64)`` is 0, ``bits`` the IEEE-754 pattern of the float64."""
+    (bits,) = struct.unpack("<Q", struct.pack("<d", x_release))
+    key = ((bits ^ DEPOSITION_SALT) + rolls * GOLDEN) & MASK64
     return splitmix64_mix(key) >> 63 == 0
 
 
@@ -147,7 +159,7 @@ def blocked_arc(pivot, t, phi_start, direction, x, y, radius, width, periodic):
 
     The arc inside is ``psi -+ alpha``, ``psi`` the direction of ``t`` from the pivot
     and ``cos(alpha) = d / 4R``: its ends are the points at 2R from both, the paper's
-    two-contact points (:func:`two_contact_points`).  Written with the kernels'
+    two-contact points.  Written with the kernels'
     arithmetic (``psi`` in ``[-pi/2, 3pi/2)``): a roll's end is compared bit for bit,
     and rounding decides the degenerate cases of :func:`classify`.
     """
@@ -164,16 +176,6 @@ def blocked_arc(pivot, t, phi_start, direction, x, y, radius, width, periodic):
     if direction > 0:
         return phi_start - (psi + alpha), phi_start - (psi - alpha), 2.0 * diameter - distance
     return (psi - alpha) - phi_start, (psi + alpha) - phi_start, 2.0 * diameter - distance
-
-
-def two_contact_points(pivot, t, x, y, radius, width, periodic):
-    """The two centres at 2R from both ``pivot`` and ``t``, relative to the pivot (the
-    paper's ``x' = (x_t + x_r)/2 + g (y_t - y_r) s``, ``y' = (y_t + y_r)/2 - g (x_t - x_r)
-    s``, ``s = sqrt(4R^2/d^2 - 1/4)``, ``g = +1, -1``)."""
-    tx = separation(x[pivot], x[t], width, periodic)
-    ty = y[t] - y[pivot]
-    root = math.sqrt(4.0 * radius * radius / (tx * tx + ty * ty) - 0.25)
-    return [(0.5 * tx + g * ty * root, 0.5 * ty - g * tx * root) for g in (1.0, -1.0)]
 
 
 @register_jitable

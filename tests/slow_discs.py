@@ -1,10 +1,12 @@
 """Plain-Python versions of the disc rules, written independently of the kernels.
 
-No grid: every disc is checked against every other.  The roll finds its stop from
-the paper's two-contact formula (both roots ``g = +-1``) and a tangent test for
-contacts that already touch, rather than the kernels' angular intervals, so an
-agreement between the two is a check of the geometry as well as of the grid
-search.  Slow: for tests on small packings only.
+No grid: every disc is checked against every other.  The deposition's roll finds
+its stop from the paper's two-contact formula (both roots ``g = +-1``) and a
+tangent test for contacts that already touch, rather than the kernels' angular
+intervals, so an agreement between the two is a check of the geometry as well as
+of the grid search.  The avalanche (:func:`relax_all_discs`) examines every disc
+in every step, by the rules of ``disc_rules``.  Slow: for tests on small packings
+only.
 """
 
 from __future__ import annotations
@@ -122,6 +124,7 @@ def deposit(x_release, radius, width, periodic):
     for x0 in x_release:
         xn, yn = float(x0), math.inf
         pivot = NONE
+        rolls = 0
         while True:
             if pivot == NONE:
                 yn, hit = _fall(xn, yn, xs, ys, radius, width, periodic)
@@ -129,8 +132,19 @@ def deposit(x_release, radius, width, periodic):
                     yn, left, right = radius, FLOOR, FLOOR
                     break
                 pivot = hit
-            direction = 1 if _dx(xn, xs[pivot], width, periodic) >= 0 else -1
-            xn, yn, blocker = _roll(xn, yn, pivot, direction, xs, ys, radius, width, periodic)
+            rolls += 1
+            offset = _dx(xn, xs[pivot], width, periodic)
+            direction = 1 if offset > 0 else -1
+            if offset == 0.0 and disc_rules.deposition_rolls_right(float(x0), rolls):
+                direction = 1
+            x_roll, y_roll, blocker = _roll(xn, yn, pivot, direction, xs, ys, radius, width,
+                                            periodic)
+            if offset == 0.0 and (x_roll, y_roll) == (xn, yn):
+                # Balanced and blocked that way at once: the other way.
+                direction = -direction
+                x_roll, y_roll, blocker = _roll(xn, yn, pivot, direction, xs, ys, radius,
+                                                width, periodic)
+            xn, yn = x_roll, y_roll
             if blocker == WALL:
                 left, right = (pivot, WALL) if direction > 0 else (WALL, pivot)
                 break
@@ -162,7 +176,8 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
     at most ``delta`` to the first contact ``y_k + sqrt(4R^2 - dx^2)``, or a roll by at
     most ``theta = delta / 2R`` over the single support, which stops at the first
     point touching both the pivot and another disc (``disc_rules.blocked_arc``), at a
-    wall, or on the horizontal through the pivot.  ``step_seed`` is the step's seed,
+    wall, or on the horizontal through the pivot; a disc already level with its
+    single support (``disc_rules.LEVEL``) falls.  ``step_seed`` is the step's seed,
     for the coin of a balanced disc.
 
     ``kernel_rounding`` reproduces the two rounding degeneracies of the kernels
@@ -175,7 +190,11 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
                                          support_gap)
     if left == FLOOR or (left != NONE and right != NONE and (left >= 0 or right >= 0)):
         return None
-    if left < 0 and right < 0:
+    single = left if left >= 0 else right
+    level = (not kernel_rounding and (left < 0 or right < 0)
+             and y[n] - y[single] < disc_rules.LEVEL)
+    if (left < 0 and right < 0) or level:
+        # No disc support, or one it sits level with: rolling has given way to falling.
         landing = disc_rules.fall_height(n, delta, x, y, present, radius, width, periodic)
         if landing <= radius + TOL:
             landing = radius
@@ -198,8 +217,8 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
     return x_new, (radius if y_new <= radius + TOL else y_new)
 
 
-#: A roll's end and the paper's two-contact point for the disc that stopped it are
-#: computed by different formulas; rounding separates them by ~1e-15.
+#: A roll's end lies at 2R from its pivot and from the disc that stopped it, up to the
+#: rounding of the angles it is computed from (~1e-15).
 TWO_CONTACT = 1e-12
 
 
@@ -239,11 +258,11 @@ def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, perio
     else:
         y_new = y[pivot] if to_horizontal else y[pivot] + d2r * math.sin(phi)
     if blocker >= 0:
-        qx, qy = x_new - x[pivot], y_new - y[pivot]
-        if periodic:
-            qx = disc_rules.separation(x[pivot], x_new, width, periodic)
-        assert min(math.hypot(qx - px, qy - py) for px, py in disc_rules.two_contact_points(
-            pivot, blocker, x, y, radius, width, periodic)) < TWO_CONTACT
+        # The end is a two-contact point: at 2R from the pivot and from the blocker.
+        for k in (pivot, blocker):
+            distance = math.hypot(disc_rules.separation(x_new, x[k], width, periodic),
+                                  y[k] - y_new)
+            assert abs(distance - d2r) < TWO_CONTACT, (n, k, distance - d2r)
     if periodic:
         x_new %= width
         if x_new >= width:

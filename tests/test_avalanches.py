@@ -1,76 +1,63 @@
-"""Internal avalanches of the disc pseudo-dynamics: invariants, equivalences, runs."""
+"""Internal avalanches of the disc pseudo-dynamics: equivalences, runs.
+
+The invariants after every event are in ``test_invariants.py``.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import min_gap
-from slow_discs import relax_full_sweep
+from slow_discs import relax_all_discs
 
-from engine_api import SUPPORT_FLOOR
 from pseudo import _kernels
 from pseudo._random import new_state
-from pseudo.discs import DiscPile
+from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscParameters, DiscPile, max_delta
 
-#: No overlap beyond a relative 1e-9 of a diameter (the deposition's own bound).
-OVERLAP = 1e-9 * 2 * (1 / np.sqrt(2))
-
-
-def _movable(pile: DiscPile) -> np.ndarray:
-    p = pile.params
-    return _kernels.movable_grains(pile._x, pile._y, pile._cell, p.radius, p.width,
-                                   p.periodic, p.delta, p.support_gap)
+#: The exact-contact support gap (the engine's default and smallest value).
+EXACT_CONTACT = 1e-9
 
 
-@pytest.mark.parametrize(("boundary", "order", "delta", "gap"), [
-    ("periodic", "random", 0.1, 1e-9), ("walls", "random", 0.1, 1e-9),
-    ("periodic", "sweep", 0.1, 1e-9), ("periodic", "random", 0.4, 1e-9),
-    ("periodic", "random", 0.1, 0.01),
-])
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_invariants_after_every_event(boundary, order, delta, gap, seed):
-    pile = DiscPile.deposit(grains=220, width=14, rng=seed, boundary=boundary,
-                            update_order=order, delta=delta, support_gap=gap)
-    radius = pile.params.radius
-    for _ in range(25):
-        before = pile.snapshot()
-        floor_before = np.flatnonzero(before.y == radius)
-        event = pile.avalanche()
-        after = pile.snapshot()
-        assert after.n == before.n
-        assert min_gap(after) > -OVERLAP
-        assert _movable(pile).size == 0, "a disc could still move after the avalanche"
-        # Floor discs never move (the removed one is re-deposited elsewhere).
-        kept = floor_before[floor_before != event.removed]
-        np.testing.assert_array_equal(after.x[kept], before.x[kept])
-        np.testing.assert_array_equal(after.y[kept], before.y[kept])
-        assert before.y[event.removed] == radius
-        assert event.size >= event.grains == event.moved.size
-        assert event.lifetime <= event.size
-        assert (event.lifetime == 0) == (event.size == 0)
-        # Supports recorded in the snapshot are real contacts.
-        for supports in (after.support_left, after.support_right):
-            discs = np.flatnonzero(supports >= 0)
-            k = supports[discs]
-            dx = after.x[k] - after.x[discs]
-            if after.periodic:
-                dx = (dx + 0.5 * after.width) % after.width - 0.5 * after.width
-            gaps = np.hypot(dx, after.y[k] - after.y[discs]) - 2 * radius
-            assert np.all(gaps > -OVERLAP) and np.all(gaps <= gap + 1e-12)
-        assert np.all(after.support_left[after.y == radius] == SUPPORT_FLOOR)
+#: Every option the comparison runs: (boundary, update order, delta, support gap).
+LARGEST_DELTA = max_delta(DEFAULT_RADIUS)
+COMPARED = [
+    ("periodic", "random", 0.1, EXACT_CONTACT),
+    ("walls", "random", 0.1, EXACT_CONTACT),
+    ("periodic", "sweep", 0.1, EXACT_CONTACT),
+    ("walls", "sweep", 0.3, EXACT_CONTACT),
+    ("periodic", "random", LARGEST_DELTA, EXACT_CONTACT),
+    ("walls", "sweep", LARGEST_DELTA, 0.1),
+    ("periodic", "random", 0.1, 0.02),
+    ("walls", "random", 0.2, 0.1),
+    ("periodic", "sweep", 0.05, 0.02),
+    ("periodic", "random", LARGEST_DELTA, 0.1),
+]
+COMPARED_SEEDS = range(4)
 
 
-def test_agenda_relaxation_equals_examining_every_disc_every_step():
-    """The kernel visits only discs near a change; the literal rule visits all N."""
-    sizes = [_compare_with_full_sweep(seed) for seed in range(8)]
+@pytest.mark.parametrize(("boundary", "order", "delta", "gap"), COMPARED)
+def test_agenda_relaxation_equals_examining_every_disc_every_step(boundary, order, delta, gap):
+    """The kernel visits only discs near a change; the literal rule visits all N, all pairs.
+
+    The reference (``slow_discs.relax_all_discs``) shares no code with the package: its
+    own supports, falls, rolls, order keys and coin (``disc_rules``).  It computes a
+    roll's end with the kernels' floating-point formula (``disc_rules.blocked_arc``)
+    and reproduces their two rounding degeneracies (``kernel_rounding``), so that the
+    configurations can be compared bit for bit: 1e-16 apart, the two would part at
+    the first such degeneracy.
+    """
+    sizes = [_compare_with_all_discs(seed, boundary, order, delta, gap)
+             for seed in COMPARED_SEEDS]
     # A removed disc may hold nothing up once a third contact takes over its role;
     # most removals must give a real avalanche for the comparison to mean anything.
-    assert sum(size > 0 for size in sizes) >= 5
+    assert sum(size > 0 for size in sizes) >= 2, sizes
 
 
-def _compare_with_full_sweep(seed: int) -> int:
-    pile = DiscPile.deposit(grains=160, width=12, rng=seed)
-    for _ in range(seed):  # start from a configuration that has seen avalanches
+def _compare_with_all_discs(seed: int, boundary: str, order: str, delta: float,
+                            gap: float) -> int:
+    grains, width = (60, 8) if seed % 2 == 0 else (100, 10)
+    pile = DiscPile.deposit(grains=grains, width=width, rng=seed, boundary=boundary,
+                            update_order=order, delta=delta, support_gap=gap)
+    for _ in range(3 * seed):  # start from a configuration that has seen avalanches
         pile.avalanche()
     p = pile.params
     # A floor disc that holds something up, so that the avalanche is not empty.
@@ -79,18 +66,49 @@ def _compare_with_full_sweep(seed: int) -> int:
     removed = int(holders[seed % len(holders)])
     hole = (float(pile._x[removed]), float(pile._y[removed]))
     _kernels.lift(removed, pile._x, pile._y, pile._cell)
-    x_slow, y_slow, cell_slow = pile._x.copy(), pile._y.copy(), pile._cell.copy()
+    x_slow, y_slow = pile._x.copy(), pile._y.copy()
     status, size, lifetime, distinct, _ = _kernels.relax(
         hole[0], hole[1], pile._x, pile._y, pile._cell, p.radius, p.width, p.periodic, p.delta,
-        _kernels.ORDER_RANDOM, new_state(seed + 100), np.zeros(p.grains, np.int64), 0,
-        np.zeros(p.grains, np.int64), np.empty(p.grains, np.int64))
+        UPDATE_ORDERS[order], new_state(seed + 100), np.zeros(p.grains, np.int64), 0,
+        np.zeros(p.grains, np.int64), np.empty(p.grains, np.int64), p.support_gap)
     assert status == _kernels.OK
-    slow = relax_full_sweep(hole[0], hole[1], x_slow, y_slow, cell_slow, p.radius, p.width,
-                            p.periodic, p.delta, new_state(seed + 100))
+    slow = relax_all_discs(removed, x_slow, y_slow, p.radius, p.width, p.periodic, p.delta,
+                           p.support_gap, order == "sweep", seed + 100, kernel_rounding=True)
     assert (size, lifetime, distinct) == slow
     np.testing.assert_array_equal(pile._x, x_slow)
     np.testing.assert_array_equal(pile._y, y_slow)
     return size
+
+
+def _stack(width: int = 10) -> DiscPile:
+    """Disc 1 exactly on top of floor disc 0 and disc 2 exactly on top of disc 1."""
+    x = [5.0, 5.0, 5.0]
+    y = [DEFAULT_RADIUS, 3 * DEFAULT_RADIUS, 5 * DEFAULT_RADIUS]
+    return DiscPile(DiscParameters(grains=3, width=width), np.array(x), np.array(y),
+                    np.random.default_rng(0))
+
+
+def test_a_balanced_disc_rolls_to_the_same_side_in_the_kernel_and_the_reference():
+    """Take the top disc off a column of three: the middle one, balanced on the floor
+    disc, rolls to the side of its coin, drawn from the step's seed."""
+    sides = []
+    for seed in range(16):
+        pile = _stack()
+        p = pile.params
+        _kernels.lift(2, pile._x, pile._y, pile._cell)
+        x_slow, y_slow = pile._x.copy(), pile._y.copy()
+        status, size, lifetime, distinct, _ = _kernels.relax(
+            5.0, 5 * DEFAULT_RADIUS, pile._x, pile._y, pile._cell, p.radius, p.width,
+            p.periodic, p.delta, _kernels.ORDER_RANDOM, new_state(seed), np.zeros(3, np.int64),
+            0, np.zeros(3, np.int64), np.empty(3, np.int64), p.support_gap)
+        slow = relax_all_discs(2, x_slow, y_slow, p.radius, p.width, p.periodic, p.delta,
+                               p.support_gap, False, seed)
+        assert status == _kernels.OK and (size, lifetime, distinct) == slow
+        np.testing.assert_array_equal(pile._x, x_slow)
+        np.testing.assert_array_equal(pile._y, y_slow)
+        assert pile._y[1] == DEFAULT_RADIUS  # it rolled down to the floor
+        sides.append(bool(pile._x[1] > 5.0))
+    assert 0 < sum(sides) < len(sides), "the coin gave one side for every seed"
 
 
 def test_same_seed_same_events_different_seeds_differ():

@@ -19,9 +19,11 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from slow_discs import avalanche_move
 
 from engine_api import BOUNDARIES
-from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscPile, max_delta
+from pseudo import _kernels
+from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscParameters, DiscPile, max_delta
 
 #: The acceptance bound: no overlap beyond a relative 1e-9 of a diameter.
 OVERLAP = 1e-9 * 2 * DEFAULT_RADIUS
@@ -78,13 +80,17 @@ def _check(pile: DiscPile, options: dict, index: int, degeneracies: np.ndarray) 
     # Every disc in the grid exactly once, nothing else there.
     in_grid = np.sort(pile._cell[pile._cell >= 0])
     np.testing.assert_array_equal(in_grid, np.arange(p.grains), err_msg=where)
+    # The kernel's own view: nothing it would move.
+    movable = _kernels.movable_grains(pile._x, pile._y, pile._cell, p.radius, p.width,
+                                      p.periodic, p.delta, p.support_gap)
+    assert movable.size == 0, f"{where}: the kernel would still move {movable}"
     left, right = pile.supports()
     result = disc_rules.check_pile(pile._x, pile._y, left, right, p.radius, p.width,
                                    p.periodic, p.delta, p.support_gap, OVERLAP, degeneracies)
     assert result[0] == disc_rules.OK, f"{where}: {disc_rules.describe(result)}"
 
 
-@settings(max_examples=40, deadline=None, derandomize=True, database=None,
+@settings(max_examples=50, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(options=pile_options())
 def test_invariants_hold_after_every_event(options):
@@ -114,3 +120,61 @@ def test_fuzz_a_million_events():
           f"rest level with their support {degeneracies[0]} times, held by a grazed disc "
           f"{degeneracies[1]} times (summed over events)")
     assert events[0] >= 10**6
+
+
+# -- the two rounding degeneracies the invariant test counts instead of failing on ------
+
+DIAMETER = 2 * DEFAULT_RADIUS
+
+
+def _hand_built(x: list[float], y: list[float]) -> DiscPile:
+    return DiscPile(DiscParameters(grains=len(x), width=10), np.array(x), np.array(y),
+                    np.random.default_rng(0))
+
+
+def _kernel_moves(pile: DiscPile, n: int) -> bool:
+    p = pile.params
+    return bool(_kernels.try_move(n, pile._x, pile._y, pile._cell, p.radius, p.width,
+                                  p.periodic, p.delta, p.support_gap)[0])
+
+
+def _state(pile: DiscPile, n: int) -> int:
+    p = pile.params
+    return disc_rules.classify(n, pile._x, pile._y, np.ones(p.grains, dtype=np.bool_),
+                               p.radius, p.width, p.periodic, p.delta, p.support_gap)
+
+
+def _level_pile() -> DiscPile:
+    """Disc 1 beside disc 0, one ulp higher: what a left roll ending at pi - 1 ulp leaves."""
+    return _hand_built([5.0, 5.0 - DIAMETER], [3.0, float(np.nextafter(3.0, 4.0))])
+
+
+def _grazed_pile() -> DiscPile:
+    """Disc 1 on disc 0 at 120 degrees, disc 2 beyond it in line, 4R (1 - 1e-15) from 0."""
+    angle = 2 * np.pi / 3
+    far = 2 * DIAMETER * (1 - 1e-15)
+    return _hand_built([5.0, 5.0 + DIAMETER * np.cos(angle), 5.0 + far * np.cos(angle)],
+                       [3.0, 3.0 + DIAMETER * np.sin(angle), 3.0 + far * np.sin(angle)])
+
+
+def test_the_two_degeneracies_are_recognised_and_move_by_the_rules():
+    assert _state(_level_pile(), 1) == disc_rules.LEVEL_WITH_SUPPORT
+    assert _state(_grazed_pile(), 1) == disc_rules.GRAZED_ONLY
+    for pile in (_level_pile(), _grazed_pile()):
+        p = pile.params
+        present = np.ones(p.grains, dtype=np.bool_)
+        end = avalanche_move(1, pile._x, pile._y, present, p.radius, p.width, p.periodic,
+                             p.delta, p.support_gap, 0)
+        assert end is not None and end[1] < pile._y[1]
+
+
+@pytest.mark.xfail(reason="kernel: a disc one rounding above the horizontal through its "
+                          "only support has an empty roll range and never falls")
+def test_a_disc_level_with_its_only_support_falls():
+    assert _kernel_moves(_level_pile(), 1)
+
+
+@pytest.mark.xfail(reason="kernel: a disc whose centre lies 4R from the pivot (to "
+                          "rounding) blocks a roll that only grazes it")
+def test_a_roll_that_only_grazes_a_disc_goes_on():
+    assert _kernel_moves(_grazed_pile(), 1)
