@@ -31,7 +31,7 @@ COMPARED = [
     ("periodic", "sweep", 0.05, 0.02),
     ("periodic", "random", LARGEST_DELTA, 0.1),
 ]
-COMPARED_SEEDS = range(4)
+COMPARED_SEEDS = range(6)
 
 
 @pytest.mark.parametrize(("boundary", "order", "delta", "gap"), COMPARED)
