@@ -65,11 +65,11 @@ def check_events(options: dict, events: int, degeneracies: np.ndarray) -> None:
         np.testing.assert_array_equal(pile._x[kept], x_before[kept], err_msg=where)
         np.testing.assert_array_equal(pile._y[kept], y_before[kept], err_msg=where)
         assert event.size >= event.grains == event.moved.size, where
-        assert (event.lifetime == 0) == (event.size == 0) and event.lifetime <= event.size
-        moved = np.flatnonzero((pile._x != x_before) | (pile._y != y_before))
-        # A disc can move and come back bit for bit only in a degenerate cycle; the
-        # re-deposited disc moves too.
-        assert set(moved) <= set(event.moved) | {event.removed}, where
+        assert (event.lifetime == 0) == (event.size == 0), where
+        assert event.lifetime <= event.size, where
+        # Every displaced disc is reported as moved (or is the re-deposited one).
+        displaced = np.flatnonzero((pile._x != x_before) | (pile._y != y_before))
+        assert set(displaced) <= set(event.moved) | {event.removed}, where
         _check(pile, options, index, degeneracies)
 
 
