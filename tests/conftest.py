@@ -25,3 +25,10 @@ def min_gap(snapshot) -> float:
 def tmp_cwd(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     return tmp_path
+
+
+def pytest_configure(config):
+    # Hypothesis's report of a falsifying example imports a module that warns of its own
+    # deprecation; with warnings as errors that hides the example behind an INTERNALERROR.
+    config.addinivalue_line(
+        "filterwarnings", "ignore:mypy_extensions.TypedDict is deprecated:DeprecationWarning")

@@ -19,10 +19,15 @@ kernels' docstrings state (``find_supports``, ``try_move``, ``roll_among``,
   roll starts from the point of the circle of radius 2R around the support
   nearest the centre (a support up to ``support_gap`` away pulls the disc in
   first), and it is blocked at once when another disc is met within 1e-9 rad of
-  that start, or overlaps it and is not left within 1e-9 rad, or a wall is met;
+  that start, or overlaps it and is not left within 1e-9 rad, or the wall it
+  rolls towards is already reached;
 * a disc balanced exactly on its single support (the same x) rolls to the side
   of a fair coin (:func:`balanced_rolls_right`) and, if blocked that way, the
   other way; it stays only if both ways are blocked.
+
+:func:`classify` also names two rounding degeneracies in which the kernels keep a
+disc at rest that these rules would move (a disc left one rounding above the
+horizontal through its only support, a roll held by a disc it only grazes).
 
 The functions are plain Python that numba can also compile
 (``register_jitable``): the slow reference relaxation (``slow_discs``) calls them
@@ -199,7 +204,9 @@ def roll_blocked(n, pivot, direction, x, y, present, radius, width, periodic,
                  grazed_block=False):
     """Whether the roll of ``n`` over ``pivot`` (``direction`` +1 right, -1 left) cannot
     start: a disc is met within ``ANGLE`` of the start, or overlaps the start and is
-    not left within ``ANGLE``, or a wall is met within ``ANGLE`` or already reached.
+    not left within ``ANGLE``, or the wall it rolls towards is already reached (its
+    contact point at most ``ANGLE`` behind the start; one ahead, however close, lets
+    the roll go that far).
     A support beyond contact pulls ``n`` in first: the start is the angle of ``n``
     seen from the pivot, on the circle of radius 2R.  Grazed discs (``GRAZE_DEPTH``)
     count only when ``grazed_block``."""
