@@ -48,8 +48,9 @@ def test_agenda_relaxation_equals_examining_every_disc_every_step(boundary, orde
     sizes = [_compare_with_all_discs(seed, boundary, order, delta, gap)
              for seed in COMPARED_SEEDS]
     # A removed disc may hold nothing up once a third contact takes over its role;
-    # most removals must give a real avalanche for the comparison to mean anything.
-    assert sum(size > 0 for size in sizes) >= 2, sizes
+    # most removals (four of six) must give a real avalanche for the comparison to
+    # mean anything.
+    assert sum(size > 0 for size in sizes) >= 4, sizes
 
 
 def _compare_with_all_discs(seed: int, boundary: str, order: str, delta: float,
