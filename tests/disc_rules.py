@@ -3,9 +3,9 @@
 Nothing here comes from :mod:`pseudo`: no grid, no candidate lists, no random
 generator of the package (splitmix64 is written again from its documented
 algorithm, in Python integers).  Every function looks at every disc (all pairs).
-A roll is described by the angles at which the rolling centre enters and leaves
-each other disc (:func:`blocked_arc`), computed in the kernels' floating-point
-order so that a roll's end can be compared bit for bit.  The rules are those the
+A roll stops at the paper's two-contact point of the first disc it meets
+(:func:`disc_stop`), computed in the kernels' floating-point order so that a
+roll's end can be compared bit for bit.  The rules are those the
 kernels' docstrings state (``find_supports``, ``try_move``, ``roll_among``,
 ``relax``, ``deposit_one``):
 
@@ -18,9 +18,9 @@ kernels' docstrings state (``find_supports``, ``try_move``, ``roll_among``,
 * one disc support: rolls away from it over it, by at most ``delta / 2R``; the
   roll starts from the point of the circle of radius 2R around the support
   nearest the centre (a support up to ``support_gap`` away pulls the disc in
-  first), and it is blocked at once when another disc is met within 1e-9 rad of
-  that start, or overlaps it and is not left within 1e-9 rad, or the wall it
-  rolls towards is already reached;
+  first), turns by at most ``theta`` (a rotation), and is blocked at once when
+  another disc overlaps that start, or touches it (gap below 1e-9) and the motion
+  points into it, or the wall it rolls towards is already reached;
 * a disc balanced exactly on its single support (the same x) rolls to the side
   of a fair coin (:func:`balanced_rolls_right`) and, if blocked that way, the
   other way; it stays only if both ways are blocked.
@@ -46,19 +46,17 @@ from numba.extending import register_jitable
 
 FLOOR, WALL, NONE = -1, -2, -3
 
-#: Height below which a disc rests on the floor, and the support reach beyond
-#: ``2R + support_gap`` (the kernels' contact tolerance; positions are placed at
-#: contact by closed formulas, so real gaps are 1e-15 or macroscopic).
+#: Height below which a disc rests on the floor, the support reach beyond
+#: ``2R + support_gap``, and the gap below which a disc touches the start of a roll
+#: (the kernels' contact tolerance; positions are placed at contact by closed
+#: formulas, so real gaps are 1e-15 or macroscopic).
 CONTACT = 1e-9
-#: The kernels' contact tolerance as an angle on the circle of radius 2R around a pivot
-#: (``ANGLE_TOL`` of ``pseudo/_kernels.py``, documented there): a disc met within this
-#: angle of the start of a roll blocks it at once, one left within it does not.
-ANGLE = 1e-9
 #: A disc whose centre lies within this of 4R from the pivot can overlap the rolling
 #: disc by no more than this anywhere on the roll: it is only grazed (three centres in
 #: a line, common in the triangular motifs of a deposit, to rounding; rounding over
 #: many moves leaves such centres up to ~1e-14 short of 4R).  By the rules it does not
-#: stop the roll; the kernels' angular intervals let it (see :func:`classify`).
+#: stop the roll; in the kernels it does when rounding tilts the sign of the motion
+#: into it (see :func:`classify`).
 GRAZE_DEPTH = 1e-12
 #: A single support less than this below the centre: the disc sits level with it (to
 #: rounding), where the rules say rolling has given way to falling.
@@ -149,80 +147,116 @@ def supports_of(n, x, y, present, radius, width, periodic, support_gap):
 
 
 @register_jitable
-def roll_angle(n, pivot, x, y, width, periodic):
-    """Angle of the centre of ``n`` seen from ``pivot`` (0 right, pi/2 straight above)."""
-    return math.atan2(y[n] - y[pivot], separation(x[pivot], x[n], width, periodic))
+def roll_start(n, pivot, x, y, radius, width, periodic):
+    """Where a roll of ``n`` over ``pivot`` starts, relative to the pivot: the point of
+    the circle of radius 2R around it nearest the centre of ``n`` (the centre itself
+    when it touches the pivot, pulled in when the support lies within the gap)."""
+    rel_x = separation(x[pivot], x[n], width, periodic)
+    rel_y = y[n] - y[pivot]
+    scale = 2.0 * radius / math.sqrt(rel_x * rel_x + rel_y * rel_y)
+    return rel_x * scale, rel_y * scale
 
 
 @register_jitable
-def blocked_arc(pivot, t, phi_start, direction, x, y, radius, width, periodic):
-    """``(entry, leave, depth)``: a centre rolled over ``pivot`` from the angle
-    ``phi_start`` (``direction`` +1 clockwise, -1 anticlockwise) lies inside the circle
-    of radius 2R around ``t`` for rolled angles between ``entry`` and ``leave``
-    (negative: behind the start), overlapping ``t`` by at most ``depth``;
-    ``entry = inf`` when no point of the circle does.
+def progress(qx, qy, ux, uy, direction):
+    """How far along a roll from ``u`` (``direction`` +1 clockwise, -1 anticlockwise)
+    the point ``q`` of its circle lies: ``(2R)^2 sin(angle turned)``."""
+    return direction * (qx * uy - qy * ux)
 
-    The arc inside is ``psi -+ alpha``, ``psi`` the direction of ``t`` from the pivot
-    and ``cos(alpha) = d / 4R``: its ends are the points at 2R from both, the paper's
-    two-contact points.  Written with the kernels'
-    arithmetic (``psi`` in ``[-pi/2, 3pi/2)``): a roll's end is compared bit for bit,
-    and rounding decides the degenerate cases of :func:`classify`.
+
+@register_jitable
+def touching_stop(ux, uy, qx, qy, direction, radius):
+    """Whether a disc centred at ``q`` (relative to the pivot) stops at once a roll that
+    starts from ``u``: it overlaps the start, or touches it (gap below ``CONTACT``) and
+    the motion, along the tangent ``direction (u_y, -u_x)``, points into it."""
+    diameter = 2.0 * radius
+    sx = qx - ux
+    sy = qy - uy
+    gap2 = sx * sx + sy * sy
+    touch = diameter + CONTACT
+    overlap = diameter - CONTACT
+    return gap2 <= touch * touch and (direction * (uy * sx - ux * sy) > 0.0
+                                      or gap2 < overlap * overlap)
+
+
+@register_jitable
+def disc_stop(ux, uy, qx, qy, direction, radius):
+    """``(progress, x, y)`` where a roll from ``u`` first touches the disc centred at
+    ``q`` (both relative to the pivot), ``progress = inf`` if never, 0 if at once.
+
+    It touches it where the circles of radius 2R around the pivot and around ``q``
+    meet, the paper's two-contact point ``q/2 + g perp(q) sqrt(4R^2/|q|^2 - 1/4)``,
+    ``perp(q) = (-q_y, q_x)``, ``g = direction`` the root the roll reaches first.
+    Written in the kernels' floating-point order: a roll's end is compared bit for
+    bit, and rounding decides the degenerate cases of :func:`classify`.
     """
     diameter = 2.0 * radius
-    tx = separation(x[pivot], x[t], width, periodic)
-    ty = y[t] - y[pivot]
-    distance = math.sqrt(tx * tx + ty * ty)
-    if distance >= 2.0 * diameter or distance < 1e-12:
-        return math.inf, math.inf, 0.0
-    psi = math.atan2(ty, tx)
-    if psi < -0.5 * math.pi:
-        psi += 2.0 * math.pi
-    alpha = math.acos(distance / (2.0 * diameter))
-    if direction > 0:
-        return phi_start - (psi + alpha), phi_start - (psi - alpha), 2.0 * diameter - distance
-    return (psi - alpha) - phi_start, (psi + alpha) - phi_start, 2.0 * diameter - distance
+    q2 = qx * qx + qy * qy
+    if q2 >= 4.0 * diameter * diameter or q2 < 1e-24:
+        return math.inf, 0.0, 0.0
+    sx = qx - ux
+    sy = qy - uy
+    touch = diameter + CONTACT
+    if sx * sx + sy * sy <= touch * touch:
+        if touching_stop(ux, uy, qx, qy, direction, radius):
+            return 0.0, ux, uy
+        return math.inf, 0.0, 0.0
+    root = math.sqrt(diameter * diameter / q2 - 0.25)
+    cx = 0.5 * qx - direction * root * qy
+    cy = 0.5 * qy + direction * root * qx
+    if cx * ux + cy * uy <= 0.0:
+        return math.inf, 0.0, 0.0
+    ahead = progress(cx, cy, ux, uy, direction)
+    if ahead < 0.0:
+        return math.inf, 0.0, 0.0
+    return ahead, cx, cy
 
 
 @register_jitable
-def wall_sweep(pivot, phi_start, direction, x, radius, width):
-    """Angle a roll over ``pivot`` from ``phi_start`` turns before it meets the wall it
-    rolls towards (negative: the contact point lies behind), or ``inf``."""
+def wall_stop(ux, uy, pivot_x, direction, radius, width):
+    """``(progress, x, y)`` where a roll from ``u`` around a pivot at ``pivot_x`` puts the
+    centre on the wall it moves towards (``x = L - R`` or ``R``); 0 if it is there
+    already, ``inf`` if never (walled bins)."""
     diameter = 2.0 * radius
-    if direction > 0:
-        reach = (width - radius - x[pivot]) / diameter
-        if reach >= 1.0:
-            return math.inf
-        return phi_start - math.acos(max(reach, -1.0))
-    reach = (radius - x[pivot]) / diameter
-    if reach <= -1.0:
-        return math.inf
-    return math.acos(min(reach, 1.0)) - phi_start
+    wx = (width - radius - pivot_x) if direction > 0 else (radius - pivot_x)
+    if wx * direction >= diameter:
+        return math.inf, 0.0, 0.0
+    wy = math.sqrt(max(diameter * diameter - wx * wx, 0.0))
+    ahead = progress(wx, wy, ux, uy, direction)
+    if ahead <= 0.0:
+        return 0.0, ux, uy
+    return ahead, wx, wy
+
+
+@register_jitable
+def grazed(pivot, t, x, y, radius, width, periodic):
+    """Whether disc ``t`` lies within ``GRAZE_DEPTH`` of 4R from ``pivot`` (a roll over
+    the pivot can overlap it by no more than that)."""
+    qx = separation(x[pivot], x[t], width, periodic)
+    qy = y[t] - y[pivot]
+    return 4.0 * radius - math.sqrt(qx * qx + qy * qy) < GRAZE_DEPTH
 
 
 @register_jitable
 def roll_blocked(n, pivot, direction, x, y, present, radius, width, periodic,
                  grazed_block=False):
     """Whether the roll of ``n`` over ``pivot`` (``direction`` +1 right, -1 left) cannot
-    start: a disc is met within ``ANGLE`` of the start, or overlaps the start and is
-    not left within ``ANGLE``, or the wall it rolls towards is already reached (its
-    contact point at most ``ANGLE`` behind the start; one ahead, however close, lets
-    the roll go that far).
-    A support beyond contact pulls ``n`` in first: the start is the angle of ``n``
-    seen from the pivot, on the circle of radius 2R.  Grazed discs (``GRAZE_DEPTH``)
-    count only when ``grazed_block``."""
-    phi_start = roll_angle(n, pivot, x, y, width, periodic)
+    start: a disc overlaps its start point or touches it and is moved into
+    (:func:`touching_stop`), or the wall it rolls towards is already reached.
+    Grazed discs (:func:`grazed`) count only when ``grazed_block``."""
+    ux, uy = roll_start(n, pivot, x, y, radius, width, periodic)
     for t in range(x.shape[0]):
         if t in (n, pivot) or not present[t]:
             continue
-        entry, leave, depth = blocked_arc(pivot, t, phi_start, direction, x, y, radius,
-                                          width, periodic)
-        if depth < GRAZE_DEPTH and not grazed_block:
+        if not grazed_block and grazed(pivot, t, x, y, radius, width, periodic):
             continue
-        if entry <= ANGLE <= leave:
+        ahead, _, _ = disc_stop(ux, uy, separation(x[pivot], x[t], width, periodic),
+                                y[t] - y[pivot], direction, radius)
+        if ahead == 0.0:
             return True
     if not periodic:
-        sweep = wall_sweep(pivot, phi_start, direction, x, radius, width)
-        if -ANGLE <= sweep <= 0.0:
+        ahead, _, _ = wall_stop(ux, uy, x[pivot], direction, radius, width)
+        if ahead == 0.0:
             return True
     return False
 
@@ -273,10 +307,13 @@ def classify(n, x, y, present, radius, width, periodic, delta, support_gap):
     of a disc that moves by the rules but that the kernels keep at rest:
 
     ``LEVEL_WITH_SUPPORT``
-        its single support lies less than ``LEVEL`` below its centre: a roll that ended
-        on the horizontal through the pivot one rounding short of it;
+        its single support lies less than ``LEVEL`` below its centre: level with it to
+        rounding, where the rules say it falls (the kernels see a support and a roll
+        with nowhere to go);
     ``GRAZED_ONLY``
-        its roll is held only by discs it grazes (see ``GRAZE_DEPTH``).
+        its roll is held only by discs it grazes (see ``GRAZE_DEPTH``): the kernels stop
+        a roll at a touching disc whenever the motion points into it, however nearly
+        tangent, so that rounding decides.
     """
     if is_stable(n, x, y, present, radius, width, periodic, delta, support_gap):
         return AT_REST

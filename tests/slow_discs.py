@@ -175,16 +175,15 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
     The rules of ``disc_rules`` (its module docstring): supports all pairs, a fall by
     at most ``delta`` to the first contact ``y_k + sqrt(4R^2 - dx^2)``, or a roll by at
     most ``theta = delta / 2R`` over the single support, which stops at the first
-    point touching both the pivot and another disc (``disc_rules.blocked_arc``), at a
+    point touching both the pivot and another disc (``disc_rules.disc_stop``), at a
     wall, or on the horizontal through the pivot; a disc already level with its
     single support (``disc_rules.LEVEL``) falls.  ``step_seed`` is the step's seed,
     for the coin of a balanced disc.
 
-    ``kernel_rounding`` reproduces the two rounding degeneracies of the kernels
-    (``disc_rules.classify``) so that everything else can be compared exactly: a disc
-    only grazed stops the roll, and a roll that reaches the horizontal keeps the
-    height ``y_r + 2R sin(phi)`` of its end angle unless that angle is 0 or pi
-    (a left roll can end one rounding short of pi, level with its pivot).
+    ``kernel_rounding`` treats a disc the roll only grazes (``disc_rules.grazed``) like
+    any other, as the kernels do: whether it stops the roll then rests on the sign
+    rounding gives to the motion into it (``disc_rules.classify``).  Without it such
+    discs are passed by, as the rules say.
     """
     left, right = disc_rules.supports_of(n, x, y, present, radius, width, periodic,
                                          support_gap)
@@ -218,45 +217,47 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
 
 
 #: A roll's end lies at 2R from its pivot and from the disc that stopped it, up to the
-#: rounding of the angles it is computed from (~1e-15).
+#: rounding of the formulas it is computed from (~1e-15).
 TWO_CONTACT = 1e-12
 
 
 def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, periodic,
              kernel_rounding):
-    """End of a roll of ``n`` over ``pivot`` by at most ``max_angle``, or ``None``."""
-    if disc_rules.roll_blocked(n, pivot, direction, x, y, present, radius, width, periodic,
-                               kernel_rounding):
-        return None
+    """End of a roll of ``n`` over ``pivot`` by at most ``max_angle``, or ``None``.
+
+    The start is turned by ``max_angle`` (a rotation; below the horizontal through
+    the pivot it ends on it, at ``(x_r +- 2R, y_r)``), unless a disc or the wall
+    stops it first: the stop of least ``disc_rules.progress``.
+    """
     d2r = 2.0 * radius
-    phi0 = disc_rules.roll_angle(n, pivot, x, y, width, periodic)
-    phi_end = max(phi0 - max_angle, 0.0) if direction > 0 else min(phi0 + max_angle, math.pi)
-    best = abs(phi_end - phi0)
-    to_horizontal = phi_end in (0.0, math.pi)
+    ux, uy = disc_rules.roll_start(n, pivot, x, y, radius, width, periodic)
+    cos_theta, sin_theta = math.cos(max_angle), math.sin(max_angle)
+    end_x = cos_theta * ux + direction * sin_theta * uy
+    end_y = cos_theta * uy - direction * sin_theta * ux
+    level = end_y < 0.0
+    if level:
+        end_x, end_y = direction * d2r, 0.0
+    best = disc_rules.progress(end_x, end_y, ux, uy, direction)
     blocker = NONE
     for t in range(x.shape[0]):
         if t in (n, pivot) or not present[t]:
             continue
-        entry, _leave, depth = disc_rules.blocked_arc(pivot, t, phi0, direction, x, y, radius,
-                                                      width, periodic)
-        if depth < disc_rules.GRAZE_DEPTH and not kernel_rounding:
+        if not kernel_rounding and disc_rules.grazed(pivot, t, x, y, radius, width, periodic):
             continue
-        if disc_rules.ANGLE < entry < best:
-            best, blocker = entry, t
+        ahead, cx, cy = disc_rules.disc_stop(ux, uy,
+                                             disc_rules.separation(x[pivot], x[t], width,
+                                                                   periodic),
+                                             y[t] - y[pivot], direction, radius)
+        if ahead < best:
+            best, end_x, end_y, blocker = ahead, cx, cy, t
     if not periodic:
-        sweep = disc_rules.wall_sweep(pivot, phi0, direction, x, radius, width)
-        if sweep >= -disc_rules.ANGLE and max(sweep, 0.0) < best:
-            best, blocker = max(sweep, 0.0), WALL
-    if best == 0.0:
+        ahead, cx, cy = disc_rules.wall_stop(ux, uy, x[pivot], direction, radius, width)
+        if ahead < best:
+            best, end_x, end_y, blocker = ahead, cx, cy, WALL
+    if blocker != NONE and best == 0.0:
         return None
-    phi = phi0 - direction * best
-    x_new = x[pivot] + d2r * math.cos(phi)
-    if blocker != NONE:
-        y_new = y[pivot] + d2r * math.sin(phi)
-    elif kernel_rounding:
-        y_new = y[pivot] if (phi <= 0.0 or phi >= math.pi) else y[pivot] + d2r * math.sin(phi)
-    else:
-        y_new = y[pivot] if to_horizontal else y[pivot] + d2r * math.sin(phi)
+    x_new = x[pivot] + end_x
+    y_new = y[pivot] if (level and blocker == NONE) else y[pivot] + end_y
     if blocker >= 0:
         # The end is a two-contact point: at 2R from the pivot and from the blocker.
         for k in (pivot, blocker):
@@ -264,7 +265,7 @@ def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, perio
                                   y[k] - y_new)
             assert abs(distance - d2r) < TWO_CONTACT, (n, k, distance - d2r)
     if periodic:
-        x_new %= width
+        x_new = x_new % width + 0.0
         if x_new >= width:
             x_new = 0.0
     return x_new, y_new

@@ -40,8 +40,8 @@ def test_agenda_relaxation_equals_examining_every_disc_every_step(boundary, orde
 
     The reference (``slow_discs.relax_all_discs``) shares no code with the package: its
     own supports, falls, rolls, order keys and coin (``disc_rules``).  It computes a
-    roll's end with the kernels' floating-point formula (``disc_rules.blocked_arc``)
-    and reproduces their two rounding degeneracies (``kernel_rounding``), so that the
+    roll's end with the kernels' floating-point formulas (``disc_rules.disc_stop``)
+    and lets a grazed disc stop a roll as they do (``kernel_rounding``), so that the
     configurations can be compared bit for bit: 1e-16 apart, the two would part at
     the first such degeneracy.
     """

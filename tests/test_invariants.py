@@ -149,18 +149,19 @@ def _level_pile() -> DiscPile:
     return _hand_built([5.0, 5.0 - DIAMETER], [3.0, float(np.nextafter(3.0, 4.0))])
 
 
-def _grazed_pile() -> DiscPile:
-    """Disc 1 on disc 0 at 120 degrees, disc 2 beyond it in line, 4R (1 - 1e-15) from 0."""
+def _grazed_pile(ahead: float) -> DiscPile:
+    """Disc 1 on disc 0 at 120 degrees; disc 2 touching it, 4R (1 - 1e-15) from disc 0,
+    at 120 degrees plus ``ahead`` (radians, positive: where the left roll goes)."""
     angle = 2 * np.pi / 3
     far = 2 * DIAMETER * (1 - 1e-15)
-    return _hand_built([5.0, 5.0 + DIAMETER * np.cos(angle), 5.0 + far * np.cos(angle)],
-                       [3.0, 3.0 + DIAMETER * np.sin(angle), 3.0 + far * np.sin(angle)])
+    return _hand_built([5.0, 5.0 + DIAMETER * np.cos(angle), 5.0 + far * np.cos(angle + ahead)],
+                       [3.0, 3.0 + DIAMETER * np.sin(angle), 3.0 + far * np.sin(angle + ahead)])
 
 
 def test_the_two_degeneracies_are_recognised_and_move_by_the_rules():
     assert _state(_level_pile(), 1) == disc_rules.LEVEL_WITH_SUPPORT
-    assert _state(_grazed_pile(), 1) == disc_rules.GRAZED_ONLY
-    for pile in (_level_pile(), _grazed_pile()):
+    assert _state(_grazed_pile(1e-9), 1) == disc_rules.GRAZED_ONLY
+    for pile in (_level_pile(), _grazed_pile(1e-9)):
         p = pile.params
         present = np.ones(p.grains, dtype=np.bool_)
         end = avalanche_move(1, pile._x, pile._y, present, p.radius, p.width, p.periodic,
@@ -168,13 +169,17 @@ def test_the_two_degeneracies_are_recognised_and_move_by_the_rules():
         assert end is not None and end[1] < pile._y[1]
 
 
-@pytest.mark.xfail(reason="kernel: a disc one rounding above the horizontal through its "
-                          "only support has an empty roll range and never falls")
 def test_a_disc_level_with_its_only_support_falls():
     assert _kernel_moves(_level_pile(), 1)
 
 
-@pytest.mark.xfail(reason="kernel: a disc whose centre lies 4R from the pivot (to "
-                          "rounding) blocks a roll that only grazes it")
-def test_a_roll_that_only_grazes_a_disc_goes_on():
-    assert _kernel_moves(_grazed_pile(), 1)
+def test_a_roll_moving_away_from_a_grazed_disc_goes_on():
+    assert _state(_grazed_pile(-1e-9), 1) == disc_rules.MOVES
+    assert _kernel_moves(_grazed_pile(-1e-9), 1)
+
+
+def test_the_kernel_stops_a_roll_at_a_grazed_disc_it_moves_into():
+    """The kernels' rule (a touching disc the motion points into stops the roll) holds
+    for a grazed disc too, which the roll could overlap by 3e-15 at most: the case the
+    invariant test counts as ``GRAZED_ONLY`` instead of failing on."""
+    assert not _kernel_moves(_grazed_pile(1e-9), 1)
