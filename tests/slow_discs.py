@@ -1,16 +1,19 @@
 """Plain-Python versions of the disc rules, written independently of the kernels.
 
-No grid: every disc is checked against every other.  The roll finds its stop from
-the paper's two-contact formula (both roots ``g = +-1``) and a tangent test for
-contacts that already touch, rather than the kernels' angular intervals, so an
-agreement between the two is a check of the geometry as well as of the grid
-search.  Slow: for tests on small packings only.
+No grid: every disc is checked against every other.  The deposition's roll finds
+its stop from the paper's two-contact formula (both roots ``g = +-1``) and a
+tangent test for contacts that already touch, rather than the kernels' angular
+intervals, so an agreement between the two is a check of the geometry as well as
+of the grid search.  The avalanche (:func:`relax_all_discs`) examines every disc
+in every step, by the rules of ``disc_rules``.  Slow: for tests on small packings
+only.
 """
 
 from __future__ import annotations
 
 import math
 
+import disc_rules
 import numpy as np
 
 FLOOR, WALL, NONE = -1, -2, -3
@@ -121,6 +124,7 @@ def deposit(x_release, radius, width, periodic):
     for x0 in x_release:
         xn, yn = float(x0), math.inf
         pivot = NONE
+        rolls = 0
         while True:
             if pivot == NONE:
                 yn, hit = _fall(xn, yn, xs, ys, radius, width, periodic)
@@ -128,8 +132,19 @@ def deposit(x_release, radius, width, periodic):
                     yn, left, right = radius, FLOOR, FLOOR
                     break
                 pivot = hit
-            direction = 1 if _dx(xn, xs[pivot], width, periodic) >= 0 else -1
-            xn, yn, blocker = _roll(xn, yn, pivot, direction, xs, ys, radius, width, periodic)
+            rolls += 1
+            offset = _dx(xn, xs[pivot], width, periodic)
+            direction = 1 if offset > 0 else -1
+            if offset == 0.0 and disc_rules.deposition_rolls_right(float(x0), rolls):
+                direction = 1
+            x_roll, y_roll, blocker = _roll(xn, yn, pivot, direction, xs, ys, radius, width,
+                                            periodic)
+            if offset == 0.0 and (x_roll, y_roll) == (xn, yn):
+                # Balanced and blocked that way at once: the other way.
+                direction = -direction
+                x_roll, y_roll, blocker = _roll(xn, yn, pivot, direction, xs, ys, radius,
+                                                width, periodic)
+            xn, yn = x_roll, y_roll
             if blocker == WALL:
                 left, right = (pivot, WALL) if direction > 0 else (WALL, pivot)
                 break
@@ -153,40 +168,149 @@ def deposit(x_release, radius, width, periodic):
     return xs, ys, lefts, rights
 
 
-def relax_full_sweep(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, rng_state):
-    """An avalanche with every disc examined in every step, in the step's random order.
+def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap,
+                   step_seed, kernel_rounding=False):
+    """Where disc ``n`` goes in one update of an avalanche, or ``None`` if it stays.
 
-    This is the literal reading of the rule: each time step visits all N discs in a
-    uniformly random order (the order keys of :func:`pseudo._kernels._random_key`),
-    each against the current configuration, and the avalanche ends after a step in
-    which nothing moved.  The kernel visits only discs that can move; it must give
-    the same configuration, size and lifetime.
+    The rules of ``disc_rules`` (its module docstring): supports all pairs, a fall by
+    at most ``delta`` to the first contact ``y_k + sqrt(4R^2 - dx^2)``, or a roll by at
+    most ``theta = delta / 2R`` over the single support, which stops at the first
+    point touching both the pivot and another disc (``disc_rules.disc_stop``), at a
+    wall, or on the horizontal through the pivot; a disc already level with its
+    single support (``disc_rules.LEVEL``) falls.  ``step_seed`` is the step's seed,
+    for the coin of a balanced disc.
+
+    ``kernel_rounding`` treats a disc the roll only grazes (``disc_rules.grazed``) like
+    any other, as the kernels do: whether it stops the roll then rests on the sign
+    rounding gives to the motion into it (``disc_rules.classify``).  Without it such
+    discs are passed by, as the rules say.
     """
-    from pseudo import _kernels
+    left, right = disc_rules.supports_of(n, x, y, present, radius, width, periodic,
+                                         support_gap)
+    if left == FLOOR or (left != NONE and right != NONE and (left >= 0 or right >= 0)):
+        return None
+    single = left if left >= 0 else right
+    level = (not kernel_rounding and (left < 0 or right < 0)
+             and y[n] - y[single] < disc_rules.LEVEL)
+    if (left < 0 and right < 0) or level:
+        # No disc support, or one it sits level with: rolling has given way to falling.
+        landing = disc_rules.fall_height(n, delta, x, y, present, radius, width, periodic)
+        if landing <= radius + TOL:
+            landing = radius
+        return (x[n], landing) if landing < y[n] else None
+    theta = delta / (2.0 * radius)
+    if left >= 0:
+        pivot, direction = left, 1
+        if x[left] == x[n] and not disc_rules.balanced_rolls_right(step_seed, n):
+            direction = -1
+    else:
+        pivot, direction = right, -1
+    end = _roll_by(n, pivot, direction, theta, x, y, present, radius, width, periodic,
+                   kernel_rounding)
+    if end is None and x[pivot] == x[n]:
+        end = _roll_by(n, pivot, -direction, theta, x, y, present, radius, width, periodic,
+                       kernel_rounding)
+    if end is None:
+        return None
+    x_new, y_new = end
+    return x_new, (radius if y_new <= radius + TOL else y_new)
 
-    del hole_x, hole_y  # every disc is visited anyway
-    n_grains = x.shape[0]
-    in_grid = [bool(_in_grid(n, x, y, cell)) for n in range(n_grains)]
+
+#: A roll's end lies at 2R from its pivot and from the disc that stopped it, up to the
+#: rounding of the formulas it is computed from (~1e-15).
+TWO_CONTACT = 1e-12
+
+
+def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, periodic,
+             kernel_rounding):
+    """End of a roll of ``n`` over ``pivot`` by at most ``max_angle``, or ``None``.
+
+    The start is turned by ``max_angle`` (a rotation; below the horizontal through
+    the pivot it ends on it, at ``(x_r +- 2R, y_r)``), unless a disc or the wall
+    stops it first: the stop of least ``disc_rules.progress``.
+    """
+    d2r = 2.0 * radius
+    ux, uy = disc_rules.roll_start(n, pivot, x, y, radius, width, periodic)
+    cos_theta, sin_theta = math.cos(max_angle), math.sin(max_angle)
+    end_x = cos_theta * ux + direction * sin_theta * uy
+    end_y = cos_theta * uy - direction * sin_theta * ux
+    level = end_y < 0.0
+    if level:
+        end_x, end_y = direction * d2r, 0.0
+    best = disc_rules.progress(end_x, end_y, ux, uy, direction)
+    blocker = NONE
+    for t in range(x.shape[0]):
+        if t in (n, pivot) or not present[t]:
+            continue
+        if not kernel_rounding and disc_rules.grazed(pivot, t, x, y, radius, width, periodic):
+            continue
+        ahead, cx, cy = disc_rules.disc_stop(ux, uy,
+                                             disc_rules.separation(x[pivot], x[t], width,
+                                                                   periodic),
+                                             y[t] - y[pivot], direction, radius)
+        if ahead < best:
+            best, end_x, end_y, blocker = ahead, cx, cy, t
+    if not periodic:
+        ahead, cx, cy = disc_rules.wall_stop(ux, uy, x[pivot], direction, radius, width)
+        if ahead < best:
+            best, end_x, end_y, blocker = ahead, cx, cy, WALL
+    if blocker != NONE and best == 0.0:
+        return None
+    x_new = x[pivot] + end_x
+    y_new = y[pivot] if (level and blocker == NONE) else y[pivot] + end_y
+    if blocker >= 0:
+        # The end is a two-contact point: at 2R from the pivot and from the blocker.
+        for k in (pivot, blocker):
+            distance = math.hypot(disc_rules.separation(x_new, x[k], width, periodic),
+                                  y[k] - y_new)
+            assert abs(distance - d2r) < TWO_CONTACT, (n, k, distance - d2r)
+    if periodic:
+        x_new = x_new % width + 0.0
+        if x_new >= width:
+            x_new = 0.0
+    return x_new, y_new
+
+
+def relax_all_discs(removed, x, y, radius, width, periodic, delta, support_gap, sweep_order,
+                    seed, kernel_rounding=False):
+    """An avalanche with every disc examined in every step, in the step's order.
+
+    This is the literal reading of the rule: each time step visits all discs (but
+    ``removed``, already taken out) once, each against the current configuration, in
+    a uniformly random order (``sweep_order`` false) or bottom to top (increasing y,
+    then x, then index, from the centres at the start of the step), and the
+    avalanche ends after a step in which nothing moved.  ``x`` and ``y`` are updated
+    in place.  The step seeds are splitmix64 draws from the integer ``seed``
+    (``disc_rules.next_step_seed``), the random order sorts the discs by
+    ``disc_rules.random_order_key``.  The kernel visits only discs that can move; it
+    must give the same configuration, size, lifetime and number of discs moved.
+    ``kernel_rounding``: see :func:`avalanche_move`.
+
+    Returns
+    -------
+    (size, lifetime, distinct) : tuple of int
+    """
+    present = np.ones(x.shape[0], dtype=bool)
+    present[removed] = False
+    discs = [n for n in range(x.shape[0]) if present[n]]
+    state = seed
     size = lifetime = 0
     moved_discs = set()
     while True:
-        step_seed = np.uint64(_kernels.next_u64(rng_state))
-        order = sorted((n for n in range(n_grains) if in_grid[n]),
-                       key=lambda n: _kernels._random_key(step_seed, n))
+        state, step_seed = disc_rules.next_step_seed(state)
+        if sweep_order:
+            order = sorted(discs, key=lambda n: (y[n], x[n], n))
+        else:
+            order = sorted(discs, key=lambda n: (disc_rules.random_order_key(step_seed, n), n))
         moved_this_step = False
         for n in order:
-            moved, x_new, y_new = _kernels.try_move(n, x, y, cell, radius, width, periodic,
-                                                    delta)
-            if moved:
-                _kernels.lift(n, x, y, cell)
-                assert _kernels.place(n, x_new, y_new, x, y, cell)
+            end = avalanche_move(n, x, y, present, radius, width, periodic, delta,
+                                 support_gap, step_seed, kernel_rounding)
+            if end is not None:
+                x[n], y[n] = end
                 size += 1
                 moved_discs.add(n)
                 moved_this_step = True
         if not moved_this_step:
             return size, lifetime, len(moved_discs)
         lifetime += 1
-
-
-def _in_grid(n, x, y, cell):
-    return cell[int(math.floor(y[n])), min(int(math.floor(x[n])), cell.shape[1] - 1)] == n
