@@ -15,7 +15,7 @@ import hashlib
 
 import pytest
 
-from comparison.driver import run
+from comparison.runs.driver import run
 from pseudo import _kernels_fixed
 from pseudo.discs import DiscPile
 

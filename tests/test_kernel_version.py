@@ -7,8 +7,8 @@ import json
 import pytest
 
 from comparison.cli import main
-from comparison.driver import run
-from comparison.io import read_json, write_json
+from comparison.runs.driver import run
+from comparison.runs.io import read_json, write_json
 from pseudo.discs import DiscPile
 
 ARGS = ["run", "--engine", "pseudo", "--width", "12", "--grains", "120", "--events", "30",
