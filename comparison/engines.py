@@ -19,6 +19,8 @@ ENGINES: dict[str, tuple[str, str, dict[str, Any]]] = {
     "lattice-a": ("pseudo.lattice", "LatticePile", {"model": "A"}),
     "lattice-b": ("pseudo.lattice", "LatticePile", {"model": "B"}),
     "reference": ("reference.pile", "RigidPile", {}),
+    "pymunk": ("reference.pile", "RigidPile", {}),
+    "lammps": ("reference.lammps", "LammpsPile", {}),
 }
 
 

@@ -28,6 +28,11 @@ ENGINE_OPTIONS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("removal", {"help": "lattice engines: removal rule (floor, column)"}),
     ("friction", {"type": float, "help": "Coulomb friction coefficient (reference engine)"}),
     ("pour", {"help": "reference engine: sequential (one disc at a time) or rain (batches)"}),
+    ("contact", {"help": "lammps engine: normal contact law (hooke, hertz)"}),
+    ("restitution", {"type": float, "help": "lammps engine: coefficient of restitution"}),
+    ("stiffness", {"type": float, "help": "lammps engine: normal stiffness in mg/d"}),
+    ("rolling_friction", {"type": float, "help": "lammps engine: rolling friction (0: none)"}),
+    ("time_step", {"type": float, "help": "reference engines: time step in tau"}),
 )
 
 

@@ -1,0 +1,480 @@
+"""Every call into LAMMPS, in a process of its own.
+
+LAMMPS keeps the tangential contact history of granular pairs in an internal
+fix; after a ``clear``, or in a second LAMMPS instance in the same process, a
+``read_restart`` silently loses it (resting discs then carry forces of order
+``mg`` instead of ``0.01 mg``).  Each :class:`reference.lammps.LammpsPile`
+therefore drives one *worker process* (``python -m reference._lammps``) that
+holds one LAMMPS instance for its whole life: a pile built by ``deposit`` and
+a pile restored by ``from_checkpoint`` each start a new worker, so every run and
+every resume has a process of its own, also inside a Dask worker that runs many
+runs one after another.
+
+Protocol: the parent writes pickled ``(method, keywords)`` requests on the
+worker's standard input; the worker answers each with a pickled
+``("ok", result)`` or ``("error", kind, message)`` on a private copy of its
+standard output (file descriptor 1 itself is pointed at standard error before
+LAMMPS is loaded, so nothing LAMMPS prints can corrupt the channel).  The
+worker exits when its standard input closes (the parent ended or was killed).
+
+The physics (contact laws, rest criterion, sticky floor) is documented in
+:mod:`reference.lammps`; this module only carries it out.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import pickle
+import subprocess
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["LammpsUnavailableError", "Worker", "load_lammps", "top_contact_height"]
+
+#: Atom types: mobile discs, discs frozen on the floor, a disc taken out
+#: (excluded from every interaction and from integration until it is re-dropped).
+TYPE_MOBILE, TYPE_FROZEN, TYPE_ABSENT = 1, 2, 3
+
+
+class LammpsUnavailableError(ImportError):
+    """The LAMMPS Python module or its MPI library cannot be loaded."""
+
+
+def load_lammps():
+    """The ``lammps`` class, after loading the MPI library it links against.
+
+    The ``lammps[mpi]`` wheel links ``libmpi.so.12`` from the environment's
+    ``lib/`` folder, which is not on the loader's path: it is loaded first with
+    ``RTLD_GLOBAL`` so that the LAMMPS library finds its symbols.
+    """
+    for prefix in dict.fromkeys((sys.prefix, sys.base_prefix)):
+        library = Path(prefix) / "lib" / "libmpi.so.12"
+        if library.is_file():
+            try:
+                ctypes.CDLL(str(library), mode=ctypes.RTLD_GLOBAL)
+            except OSError as error:
+                raise LammpsUnavailableError(f"cannot load {library.name}: {error}") from None
+            break
+    try:
+        from lammps import lammps
+    except (ImportError, OSError) as error:
+        message = str(error).splitlines()[0] if str(error) else type(error).__name__
+        raise LammpsUnavailableError(
+            f"cannot load LAMMPS (install the 'lammps[mpi]' package): {message}"
+        ) from None
+    return lammps
+
+
+def top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float,
+                       period: float | None) -> float:
+    """Height of a disc centre falling vertically at ``x0`` at its first contact.
+
+    The highest ``y_j + sqrt(4R^2 - dx_j^2)`` over the discs with ``|dx_j| < 2R``
+    (``dx`` the minimum image when ``period`` is given), or ``R`` (the floor).
+    """
+    diameter = 2.0 * radius
+    dx = np.asarray(x) - x0
+    if period is not None:
+        dx -= period * np.round(dx / period)
+    near = np.abs(dx) < diameter
+    if not near.any():
+        return radius
+    return float(np.max(np.asarray(y)[near] + np.sqrt(diameter * diameter - dx[near] ** 2)))
+
+
+# -- the parent's side ------------------------------------------------------------------
+
+
+class Worker:
+    """A worker process holding one LAMMPS instance; :meth:`call` runs a method in it."""
+
+    def __init__(self) -> None:
+        env = dict(os.environ)
+        # The worker must import this package from where the parent found it.
+        package_root = str(Path(__file__).resolve().parent.parent)
+        env["PYTHONPATH"] = os.pathsep.join(
+            [package_root, *filter(None, [env.get("PYTHONPATH")])]
+        )
+        # One thread: the machine's cores belong to the runs, not to one run.
+        env["OMP_NUM_THREADS"] = "1"
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "reference._lammps"],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
+        )
+
+    def call(self, method: str, **keywords: Any) -> Any:
+        """Run ``method`` of the worker's simulation; errors come back as exceptions."""
+        if self._process.poll() is not None:
+            raise RuntimeError(f"the LAMMPS worker has exited (status {self._process.returncode})")
+        try:
+            pickle.dump((method, keywords), self._process.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+            self._process.stdin.flush()
+            reply = pickle.load(self._process.stdout)
+        except (BrokenPipeError, EOFError) as error:
+            raise RuntimeError(f"the LAMMPS worker died during {method}: {error!r}") from None
+        if reply[0] == "ok":
+            return reply[1]
+        _, kind, message = reply
+        if kind == "ValueError":
+            raise ValueError(message)
+        if kind == "LammpsUnavailableError":
+            raise LammpsUnavailableError(message)
+        raise RuntimeError(f"LAMMPS worker failed in {method}: {message}")
+
+    def close(self) -> None:
+        """End the worker (closing its input ends its loop)."""
+        process = self._process
+        if process.poll() is None:
+            try:
+                process.stdin.close()
+                process.wait(timeout=10)
+            except (OSError, subprocess.TimeoutExpired):
+                process.kill()
+                process.wait()
+        for stream in (process.stdin, process.stdout):
+            if stream is not None and not stream.closed:
+                stream.close()
+
+    def __del__(self) -> None:
+        # At interpreter shutdown there is nothing left to report an error to.
+        with contextlib.suppress(Exception):
+            self.close()
+
+
+# -- the worker's side ------------------------------------------------------------------
+
+
+class Simulation:
+    """The LAMMPS instance of one pile and the loops that drive it.
+
+    ``params`` is the dict of :class:`reference.lammps.LammpsParameters` plus the
+    derived quantities the parent computed (``time_step``, ``kn``, ``gamma_n``,
+    ``box_top``, ``check_steps``, ...), so that the worker decides nothing.
+    """
+
+    def __init__(self) -> None:
+        self.lmp = None
+        self.p: dict[str, Any] = {}
+
+    # -- building ----------------------------------------------------------------
+
+    def _commands(self, text: str) -> None:
+        for line in text.strip().splitlines():
+            self.lmp.command(line.strip())
+
+    def _contact_arguments(self) -> tuple[str, str]:
+        """(pair_style line, the wall/gran model arguments) for the chosen contact law."""
+        p = self.p
+        kn, kt, gn, gt, mu = p["kn"], p["kt"], p["gamma_n"], p["gamma_t"], p["friction"]
+        if p["rolling_friction"] > 0:
+            # pair granular carries rolling resistance; "mass_velocity" damping is
+            # the damping of gran/hooke/history (force -meff gamma_n v_n).
+            # Hertz: "viscoelastic" scales the damping by the contact radius as
+            # gran/hertz/history does.
+            damping = "mass_velocity" if p["contact"] == "hooke" else "viscoelastic"
+            normal = f"hooke {kn!r} {gn!r}" if p["contact"] == "hooke" else \
+                f"hertz {kn!r} {gn!r}"
+            model = (f"{normal} tangential linear_history {kt!r} {gt / gn!r} {mu!r} "
+                     f"rolling sds {p['k_roll']!r} {p['gamma_roll']!r} "
+                     f"{p['rolling_friction']!r} damping {damping}")
+            return ("pair_style granular", f"pair_coeff * * {model}"), f"granular {model}"
+        style = "gran/hooke/history" if p["contact"] == "hooke" else "gran/hertz/history"
+        coefficients = f"{kn!r} {kt!r} {gn!r} {gt!r} {mu!r} 1"
+        return (f"pair_style {style} {coefficients}", "pair_coeff * *"), \
+            f"{style.removeprefix('gran/')} {coefficients}"
+
+    def _settings(self) -> None:
+        """Everything a restart file does not hold: neighbours, fixes, time step."""
+        p = self.p
+        _, wall_model = self._contact_arguments()
+        diameter = 2.0 * p["radius_max"]
+        side_walls = ""
+        if p["boundary"] == "walls":
+            side_walls = f"fix sidewalls all wall/gran {wall_model} xplane 0.0 {p['width']!r}"
+        self._commands(f"""
+            comm_modify vel yes
+            neighbor {p['skin'] * diameter!r} bin
+            neigh_modify delay 0 every 1 check yes exclude type 1 3 exclude type 2 3 exclude type 3 3
+            fix integrate mobile nve/sphere disc
+            fix freeze floor freeze
+            fix floorwall all wall/gran {wall_model} yplane 0.0 NULL
+            {side_walls}
+            fix gravity all gravity {p['gravity']!r} vector 0 -1 0
+            fix plane all enforce2d
+            timestep {p['time_step']!r}
+            thermo 0
+        """)
+
+    def start(self, params: dict[str, Any]) -> None:
+        """An empty bin: box, contact law, fixes."""
+        self.p = params
+        self.lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        p = params
+        x_boundary = "p" if p["boundary"] == "periodic" else "f"
+        pair_style, pair_coeff = self._contact_arguments()[0]
+        # The box reaches below the floor by a diameter so that a disc pressed
+        # into the floor wall stays inside it.
+        self._commands(f"""
+            units lj
+            dimension 2
+            atom_style sphere
+            atom_modify map array
+            boundary {x_boundary} f p
+            region box block 0.0 {p['width']!r} {-2.0 * p['radius_max']!r} {p['box_top']!r} -0.5 0.5
+            create_box 3 box
+            {pair_style}
+            {pair_coeff}
+            group mobile type 1
+            group floor type 2
+        """)
+        self._settings()
+        self._first_run = True
+
+    def restore(self, params: dict[str, Any], restart: bytes) -> None:
+        """The bin saved by :meth:`write_restart`, in this fresh instance."""
+        self.p = params
+        self.lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "pile.restart"
+            path.write_bytes(restart)
+            self.lmp.command(f"read_restart {path}")
+        self._settings()
+        self._first_run = True
+
+    def write_restart(self) -> bytes:
+        """The LAMMPS restart file (positions, velocities, spins, contact history)."""
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "pile.restart"
+            self.lmp.command(f"write_restart {path}")
+            return path.read_bytes()
+
+    # -- state -------------------------------------------------------------------
+
+    def _local(self, name: str) -> np.ndarray:
+        """A per-atom array of the owned atoms (LAMMPS may hand out ghosts too)."""
+        nlocal = self.lmp.extract_global("nlocal")
+        return self.lmp.numpy.extract_atom(name)[:nlocal]
+
+    def _by_id(self, name: str) -> np.ndarray:
+        order = np.argsort(self._local("id"))
+        return np.array(self._local(name))[order]
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Centres (x wrapped into [0, L)), radii, types and velocities, by atom id."""
+        n = self.lmp.get_natoms()
+        if n == 0:
+            empty = np.zeros(0)
+            return {"x": empty, "y": empty, "radius": empty,
+                    "type": np.zeros(0, np.int64), "v": np.zeros((0, 2))}
+        position = self._by_id("x")
+        x = position[:, 0].copy()
+        if self.p["boundary"] == "periodic":
+            width = self.p["width"]
+            x = np.mod(x, width)
+            x[x >= width] -= width
+        return {
+            "x": x,
+            "y": position[:, 1].copy(),
+            "radius": self._by_id("radius").copy(),
+            "type": self._by_id("type").astype(np.int64),
+            "v": self._by_id("v")[:, :2].copy(),
+        }
+
+    def _regroup(self) -> None:
+        self._commands("""
+            group mobile clear
+            group mobile type 1
+            group floor clear
+            group floor type 2
+        """)
+
+    def _place(self, index: int, x0: float, radius: float) -> tuple[float, float]:
+        """Put disc ``index`` (absent or new) at rest above the first disc below ``x0``."""
+        state = self.state()
+        present = state["type"] != TYPE_ABSENT
+        if index < present.size:
+            present[index] = False
+        period = self.p["width"] if self.p["boundary"] == "periodic" else None
+        # With radii of different sizes, contact is at the sum of the radii; the
+        # search uses the largest radius so the drop never starts in contact.
+        reach = 0.5 * (radius + self.p["radius_max"])
+        y0 = top_contact_height(state["x"][present], state["y"][present], x0, reach, period)
+        y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"] + radius - reach
+        if y0 + radius > self.p["box_top"]:
+            raise RuntimeError(f"the pile reached the top of the LAMMPS box ({self.p['box_top']})")
+        return x0, y0
+
+    def add_discs(self, x0: list[float], radius: list[float]) -> None:
+        """Release new discs at rest above the pile at ``x0`` (ids follow on)."""
+        for x_drop, r_new in zip(x0, radius, strict=True):
+            index = self.lmp.get_natoms()
+            x_new, y_new = self._place(index, x_drop, r_new)
+            atom = index + 1
+            self._commands(f"""
+                create_atoms 1 single {x_new!r} {y_new!r} 0.0
+                set atom {atom} diameter {2.0 * r_new!r}
+                set atom {atom} mass {self.p['mass']!r}
+            """)
+        self._regroup()
+        self._first_run = True
+
+    def add_discs_at(self, x: list[float], y: list[float], frozen: list[bool],
+                     radius: list[float]) -> None:
+        """Place discs by hand, at rest (frozen ones on the floor)."""
+        for x_new, y_new, stuck, r_new in zip(x, y, frozen, radius, strict=True):
+            atom = self.lmp.get_natoms() + 1
+            self._commands(f"""
+                create_atoms {TYPE_FROZEN if stuck else TYPE_MOBILE} single {x_new!r} {y_new!r} 0.0
+                set atom {atom} diameter {2.0 * r_new!r}
+                set atom {atom} mass {self.p['mass']!r}
+            """)
+        self._regroup()
+        self._first_run = True
+
+    def take_out(self, index: int) -> None:
+        """Disc ``index`` leaves the bin: no contacts, not integrated, at rest."""
+        atom = index + 1
+        self._commands(f"""
+            set atom {atom} type {TYPE_ABSENT}
+            set atom {atom} vx 0.0 vy 0.0 omega 0.0 0.0 0.0
+        """)
+        self._regroup()
+        self._first_run = True
+
+    def drop(self, index: int, x0: float) -> None:
+        """Release the absent disc ``index`` at rest above the pile at ``x0``."""
+        radius = float(self.state()["radius"][index])
+        x_new, y_new = self._place(index, x0, radius)
+        atom = index + 1
+        self._commands(f"""
+            set atom {atom} x {x_new!r} y {y_new!r}
+            set atom {atom} type {TYPE_MOBILE}
+            set atom {atom} vx 0.0 vy 0.0 omega 0.0 0.0 0.0
+        """)
+        self._regroup()
+        self._first_run = True
+
+    # -- relaxation --------------------------------------------------------------
+
+    def _run(self, steps: int) -> None:
+        # After a restart, a new atom, a type change or a jump in position the
+        # neighbour lists and forces must be rebuilt ("pre yes"); within a
+        # relaxation they are kept, so a chunked run equals one long run.
+        pre = "yes" if self._first_run else "no"
+        self.lmp.command(f"run {steps} pre {pre} post no")
+        self._first_run = False
+
+    def _freeze_touching(self) -> bool:
+        """Freeze every mobile disc that touches the floor (centre below its radius)."""
+        ids = self._local("id")
+        y = self._local("x")[:, 1]
+        touching = np.flatnonzero((self._local("type") == TYPE_MOBILE) &
+                                  (y < self._local("radius")))
+        if touching.size == 0:
+            return False
+        for atom in np.sort(ids[touching]):
+            self._commands(f"""
+                set atom {atom} type {TYPE_FROZEN}
+                set atom {atom} vx 0.0 vy 0.0 omega 0.0 0.0 0.0
+            """)
+        self._regroup()
+        return True
+
+    def relax(self) -> dict[str, Any]:
+        """Step until rest or ``max_settle_steps``.
+
+        Every ``check_steps`` steps: freeze discs touching the floor, then test
+        the mobile discs.  The bin is at rest at check ``t0`` when every check in
+        ``[t0, t0 + rest_steps]`` finds every mobile disc slower than
+        ``rest_speed`` and no mobile disc farther than ``rest_speed * rest_time``
+        from where it was at ``t0``.  Returns steps simulated, the lifetime
+        (steps until ``t0``) and whether rest was reached.
+        """
+        p = self.p
+        check, rest_steps, max_steps = p["check_steps"], p["rest_steps"], p["max_settle_steps"]
+        rest_speed_sq = p["rest_speed_abs"] ** 2
+        rest_distance_sq = (p["rest_speed_abs"] * rest_steps * p["time_step"]) ** 2
+        steps = 0
+        quiet_since = None
+        anchor = None
+        at_rest = False
+        while steps < max_steps:
+            self._run(check)
+            steps += check
+            self._freeze_touching()
+            mobile = self._local("type") == TYPE_MOBILE
+            velocity = self._local("v")[:, :2][mobile]
+            position = self._local("x")[:, :2][mobile]
+            mobile_ids = self._local("id")[mobile]
+            order = np.argsort(mobile_ids)
+            position, mobile_ids = position[order], mobile_ids[order]
+            quiet = velocity.size == 0 or float(np.max(np.sum(velocity**2, axis=1))) < \
+                rest_speed_sq
+            if quiet and quiet_since is not None and np.array_equal(anchor[0], mobile_ids):
+                shift = position - anchor[1]
+                if p["boundary"] == "periodic":
+                    shift[:, 0] -= p["width"] * np.round(shift[:, 0] / p["width"])
+                quiet = shift.size == 0 or float(np.max(np.sum(shift**2, axis=1))) <= \
+                    rest_distance_sq
+            elif quiet and quiet_since is not None:
+                quiet = False  # a disc froze: the quiet span starts again
+            if not quiet:
+                quiet_since = None
+                continue
+            if quiet_since is None:
+                quiet_since = steps
+                anchor = (mobile_ids.copy(), position.copy())
+            if steps - quiet_since >= rest_steps:
+                at_rest = True
+                break
+        lifetime = quiet_since if at_rest else steps
+        return {"steps": steps, "lifetime": lifetime, "at_rest": at_rest}
+
+    def advance(self, steps: int) -> None:
+        """Run ``steps`` steps without any check (tests: drift after rest)."""
+        self._run(int(steps))
+
+    def avalanche(self, index: int, x0: float) -> dict[str, Any]:
+        """Take disc ``index`` out, relax, read the state, re-drop it at ``x0``, relax."""
+        self.take_out(index)
+        first = self.relax()
+        after_avalanche = self.state()
+        self.drop(index, x0)
+        second = self.relax()
+        return {"avalanche": first, "redeposit": second, "after_avalanche": after_avalanche,
+                "after_redeposit": self.state()}
+
+
+def _serve() -> None:
+    """The worker's loop: requests on stdin, replies on a private copy of stdout."""
+    channel = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # anything printed by LAMMPS or Python goes to standard error
+    requests = sys.stdin.buffer
+    simulation = Simulation()
+    while True:
+        try:
+            method, keywords = pickle.load(requests)
+        except EOFError:
+            return
+        try:
+            if method.startswith("_") or not hasattr(simulation, method):
+                raise RuntimeError(f"no worker method {method!r}")
+            reply = ("ok", getattr(simulation, method)(**keywords))
+        except (ValueError, LammpsUnavailableError) as error:
+            reply = ("error", type(error).__name__, str(error))
+        except Exception as error:  # noqa: BLE001 - a bug: its traceback goes back whole
+            reply = ("error", type(error).__name__,
+                     f"{error}\n{traceback.format_exc()}")
+        pickle.dump(reply, channel, protocol=pickle.HIGHEST_PROTOCOL)
+        channel.flush()
+
+
+if __name__ == "__main__":
+    _serve()

@@ -1,0 +1,733 @@
+"""The DEM reference: frictional discs in LAMMPS (GRANULAR), periodic in x, sticky floor.
+
+Units (those of the disc pseudo-dynamics)
+-----------------------------------------
+Lengths in cells of the search grid, disc radius ``R = 1/sqrt(2) + 1e-6``
+(diameter ``d = 2R``), mass ``m = 1``, gravity ``g = 2R`` along ``-y``, so that
+the time unit is ``tau = sqrt(2R/g) = 1`` and the speed unit ``sqrt(2Rg)`` is
+one diameter per ``tau``.  Stiffnesses are in ``mg/d``, speeds in
+``sqrt(2Rg)``, times in ``tau``.
+
+Contacts
+--------
+Soft discs (LAMMPS ``atom_style sphere`` in ``dimension 2``, integrated by
+``fix nve/sphere disc``: moment of inertia ``m R^2 / 2``) with a spring-dashpot
+normal force and a tangential spring with history capped by Coulomb friction
+(Cundall-Strack):
+
+* ``contact="hooke"`` (default, ``pair_style gran/hooke/history``):
+  ``F_n = k_n delta - m_eff gamma_n v_n``, ``k_n = stiffness * mg/d``.
+  Linear springs make the contact time independent of the impact speed, so
+  one time step fits every collision of a pour or an avalanche.
+* ``contact="hertz"`` (``gran/hertz/history``): the same times
+  ``sqrt(delta / delta_ref)``, ``delta_ref = mg / k_n`` (the overlap a disc's
+  own weight makes under the Hookean spring): equal to the Hookean force at
+  ``delta_ref``, stiffer below a loaded pile.
+
+Tangential stiffness ``k_t = 2/7 k_n`` and damping ``gamma_t = gamma_n / 2``
+(LAMMPS's defaults; ``2/7`` keeps the normal and tangential oscillations of a
+disc in step).  ``gamma_n`` follows from the coefficient of restitution ``e`` of
+a binary Hookean contact, ``gamma_n = -2 ln(e) w0 / sqrt(pi^2 + ln(e)^2)``,
+``w0 = sqrt(k_n / m_eff)``, ``m_eff = m/2``.  Friction ``mu`` acts in every
+disc-disc, disc-floor and disc-wall contact.
+
+Rolling resistance (``rolling_friction = mu_r > 0``) switches to
+``pair_style granular`` with the spring-dashpot-slider rolling model ``sds``
+(rolling stiffness ``k_t``, damping ``gamma_t``, rolling friction ``mu_r``).
+It is off by default: the paper's discs, the pseudo-dynamics and the pymunk
+reference have none, and the comparison needs the same physics; frictional
+discs without it roll freely over a pile, which is the point of measuring
+the option rather than building it in.
+
+Time step: ``time_step`` (tau); by default ``t_c / 25`` where ``t_c`` is the
+duration of a binary Hookean contact, ``pi / sqrt(w0^2 - gamma_n^2 / 4)``
+(for Hertz, ``t_c`` of the tangent stiffness at an overlap of 1 % of ``d``).
+A ``time_step`` above ``t_c / 10`` is refused: velocity Verlet on a
+spring-dashpot resolves a contact with a handful of steps only at the edge of
+stability, and overlaps then grow without bound.
+
+Geometry
+--------
+Periodic in x by default (``boundary="periodic"``, the paper's bin); side
+walls at ``x = 0`` and ``x = L`` with ``boundary="walls"`` (granular walls
+with the discs' contact law).  An integer width in cells is never a whole
+number of diameters (``d = sqrt(2)`` nearly), so a periodic bin cannot hold
+commensurate hexagonal rows exactly; how close a packing comes to order is
+measured, not assumed.  The floor ``y = 0`` is a granular wall and sticky as
+in Manna and Khakhar (1998): a disc whose centre is below its radius (it
+touches the floor) is frozen there at the next rest check (at most
+``check_interval`` later; until then it is held by the floor wall's
+friction) and never moves again (excluded from integration, zero velocity,
+``fix freeze``).
+
+Rest criterion
+--------------
+Every ``check_interval`` the mobile discs are tested; the bin is at rest from
+check ``t0`` on if every check in ``[t0, t0 + rest_time]`` finds every mobile
+disc slower than ``rest_speed`` and none farther than
+``rest_speed * rest_time`` from where it was at ``t0``.  The lifetime is the
+number of time steps until ``t0``.  The allowed drift: a disc at rest moves
+less than ``rest_speed`` (0.01 d) per tau afterwards; a rest speed of 0.05
+lets slow rolling through (0.1 d of drift in the next tau, enough to miscount
+an avalanche's grains at the 0.1 d threshold).  A relaxation that has not come
+to rest after ``max_settle_time`` ends there (``last_relaxation`` records it).
+
+Pouring, undermining, supports
+------------------------------
+* ``pour="rain"`` (default): ``rain_batch`` discs (default ``L / (4R)``, half a
+  row) released at rest at uniform ``x``, each ``drop_gap * d`` above the first
+  disc it would meet falling vertically (among the pile and the batch), then
+  the bin relaxed to rest; ``pour="sequential"``: one disc at a time (ballistic
+  deposition with restructuring; N relaxations, minutes at N = 1000, which is
+  why it is not the default).
+* One :meth:`LammpsPile.avalanche`: a disc chosen uniformly among the frozen
+  floor discs is taken out, the bin relaxed to rest (the avalanche: size =
+  grains = discs whose centre moved more than ``move_threshold * d``,
+  lifetime in time steps), then the same disc is released at a uniform ``x``
+  above the pile as in the pour and the bin relaxed to rest again.
+* Supports come from the contact network at rest: a contact is a pair whose
+  centres are closer than the sum of the radii (exactly where LAMMPS applies a
+  force).  For each mobile disc, the candidates on the left are the contacts
+  with a lower disc to the left (minimum image), and the left wall; on the right
+  those with a lower disc at ``dx >= 0`` and the right wall.  The support on a
+  side is the candidate with the largest overlap, which is the largest elastic
+  normal force (the damping force vanishes at rest); no candidate gives
+  ``SUPPORT_NONE``; frozen discs have ``SUPPORT_FLOOR``.
+
+Exact resume
+------------
+LAMMPS runs in a worker process of its own per pile (:mod:`reference._lammps`).
+A checkpoint is the LAMMPS restart file (positions, velocities, spins, contact
+history) plus the generator state; :meth:`LammpsPile.from_checkpoint` starts a
+fresh worker and reads it.  Every relaxation starts by rebuilding neighbour
+lists and forces ("run pre yes"), in an uninterrupted run as after a restart,
+so that the future of a restored pile equals that of the one never saved.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, ClassVar, Self
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from engine_api import (
+    BOUNDARIES,
+    SUPPORT_FLOOR,
+    SUPPORT_NONE,
+    SUPPORT_WALL,
+    Event,
+    Geometry,
+    Snapshot,
+)
+from reference._lammps import TYPE_FROZEN, Worker
+
+__all__ = ["CONTACTS", "DEFAULT_RADIUS", "POURS", "LammpsParameters", "LammpsPile", "Relaxation"]
+
+#: Disc radius of the disc engine (paper: ``R = 1/sqrt(2) +``), cell units.
+DEFAULT_RADIUS = 1.0 / math.sqrt(2.0) + 1.0e-6
+
+POURS = ("sequential", "rain")
+CONTACTS = ("hooke", "hertz")
+
+#: Largest time step as a fraction of the contact time (module docstring).
+MAX_STEP_PER_CONTACT = 0.1
+#: Default time step as a fraction of the contact time.
+DEFAULT_STEP_PER_CONTACT = 1.0 / 25.0
+#: Overlap (fraction of d) at which the Hertzian contact time is taken.
+HERTZ_REFERENCE_OVERLAP = 0.01
+
+
+def _check_number(name: str, value: Any, *, low: float, low_open: bool,
+                  high: float = math.inf, high_open: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    below = number <= low if low_open else number < low
+    above = number >= high if high_open else number > high
+    if below or above:
+        left, right = "(" if low_open else "[", ")" if high_open else "]"
+        raise ValueError(f"{name} must lie in {left}{low:g}, {high:g}{right}, got {value!r}")
+    return number
+
+
+def _check_int(name: str, value: Any, minimum: int) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be at least {minimum}, got {value}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class LammpsParameters:
+    """Every parameter that changes the LAMMPS reference's results (module docstring).
+
+    Parameters
+    ----------
+    grains : int
+        Number of discs N.
+    width : float
+        Bin width L (cells).
+    friction : float
+        Coulomb friction mu (default 0.5, the middle of the friction study
+        0.1, 0.5, 1.0 and of glass or steel beads).
+    restitution : float
+        Coefficient of restitution e of a binary contact, in (0, 1] (default
+        0.1: strongly inelastic, close to the critical damping at which piles
+        settle fastest, and like the pseudo-dynamics, which has no bouncing).
+    stiffness : float
+        Normal stiffness k_n in mg/d (default 1e4: a disc's own weight
+        overlaps by 1e-4 d, the bottom of a pile of 100 rows by well under
+        1 % of d, while the contact time stays 0.02 tau).
+    contact : {"hooke", "hertz"}
+        Normal contact law (default Hookean, one contact time for every
+        collision).
+    rolling_friction : float
+        Rolling friction mu_r (default 0: none, as in the paper and pymunk).
+    boundary : {"periodic", "walls"}
+        Side boundary (default periodic, the paper's bin).
+    pour : {"sequential", "rain"}
+        How the initial packing is made (default rain: N relaxations of a
+        sequential pour take minutes at N = 1000).
+    rain_batch : int
+        Discs per rain batch; 0 means ``max(1, int(L / (4R)))`` (half a row).
+    radius : float
+        Disc radius R (cells).
+    time_step : float
+        Integration step (tau); 0 means ``t_c / 25`` (module docstring).
+    rest_speed : float
+        Rest speed (sqrt(2Rg)); default 0.01, the drift it allows is 0.01 d
+        per tau.
+    rest_time : float
+        Quiet span of the rest criterion (tau); default 0.5, longer than the
+        period of a disc rocking in a notch.
+    check_interval : float
+        Time between rest checks and floor-freeze checks (tau); default 0.05,
+        about two contact times: coarse enough to cost nothing, fine enough
+        that a disc reaching the floor is frozen within 0.05 d of travel.
+    move_threshold : float
+        Displacement (fraction of d) above which a disc counts as displaced by
+        an avalanche (default 0.1, as in the pymunk reference: ten times the
+        drift the rest criterion allows).
+    drop_gap : float
+        Release height above the first contact below (fraction of d; default
+        0.1, as in the pymunk reference: a gentle drop).
+    max_settle_time : float
+        Longest relaxation (tau) before giving up on rest (default 500).
+    skin : float
+        Neighbour-list skin (fraction of d; default 0.1: lists rebuilt about
+        every 0.05 d of travel).
+    """
+
+    grains: int
+    width: float
+    friction: float = 0.5
+    restitution: float = 0.1
+    stiffness: float = 1.0e4
+    contact: str = "hooke"
+    rolling_friction: float = 0.0
+    boundary: str = "periodic"
+    pour: str = "rain"
+    rain_batch: int = 0
+    radius: float = DEFAULT_RADIUS
+    time_step: float = 0.0
+    rest_speed: float = 0.01
+    rest_time: float = 0.5
+    check_interval: float = 0.05
+    move_threshold: float = 0.1
+    drop_gap: float = 0.1
+    max_settle_time: float = 500.0
+    skin: float = 0.1
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        set_(self, "grains", _check_int("grains", self.grains, 1))
+        set_(self, "rain_batch", _check_int("rain_batch", self.rain_batch, 0))
+        for name, low, low_open, high, high_open in (
+            ("width", 0.0, True, math.inf, True),
+            ("friction", 0.0, False, math.inf, True),
+            ("restitution", 0.0, True, 1.0, False),
+            ("stiffness", 0.0, True, math.inf, True),
+            ("rolling_friction", 0.0, False, math.inf, True),
+            ("radius", 0.0, True, math.inf, True),
+            ("time_step", 0.0, False, math.inf, True),
+            ("rest_speed", 0.0, True, math.inf, True),
+            ("rest_time", 0.0, True, math.inf, True),
+            ("check_interval", 0.0, True, math.inf, True),
+            ("move_threshold", 0.0, True, math.inf, True),
+            ("drop_gap", 0.0, False, math.inf, True),
+            ("max_settle_time", 0.0, True, math.inf, True),
+            ("skin", 0.0, True, math.inf, True),
+        ):
+            set_(self, name, _check_number(name, getattr(self, name), low=low,
+                                           low_open=low_open, high=high, high_open=high_open))
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
+        if self.pour not in POURS:
+            raise ValueError(f"pour must be one of {POURS}, got {self.pour!r}")
+        if self.contact not in CONTACTS:
+            raise ValueError(f"contact must be one of {CONTACTS}, got {self.contact!r}")
+        if not self.width > 2.0 * self.radius:
+            raise ValueError(
+                f"width must exceed the diameter 2R = {2.0 * self.radius:g}, got {self.width:g}"
+            )
+        contact_time = self.contact_time
+        if self.time_step == 0.0:
+            set_(self, "time_step", contact_time * DEFAULT_STEP_PER_CONTACT)
+        elif self.time_step > MAX_STEP_PER_CONTACT * contact_time:
+            raise ValueError(
+                f"time_step {self.time_step:g} is unstable for this contact: it must not "
+                f"exceed {MAX_STEP_PER_CONTACT:g} x the contact time {contact_time:.4g}"
+            )
+        if not self.max_settle_time > self.rest_time + self.check_interval:
+            raise ValueError(
+                f"max_settle_time ({self.max_settle_time:g}) must exceed rest_time + "
+                f"check_interval ({self.rest_time + self.check_interval:g})"
+            )
+
+    # -- derived quantities (module docstring) --------------------------------------
+
+    @property
+    def mass(self) -> float:
+        return 1.0
+
+    @property
+    def gravity(self) -> float:
+        """g = 2R, so that tau = sqrt(2R/g) = 1."""
+        return 2.0 * self.radius
+
+    @property
+    def diameter(self) -> float:
+        return 2.0 * self.radius
+
+    @property
+    def kn(self) -> float:
+        """Hookean normal stiffness, ``stiffness * m g / d``."""
+        return self.stiffness * self.mass * self.gravity / self.diameter
+
+    @property
+    def gamma_n(self) -> float:
+        """Normal damping (1/tau) giving restitution ``e`` in a binary Hookean contact."""
+        omega0 = math.sqrt(self.kn / (0.5 * self.mass))
+        log_e = math.log(self.restitution)
+        return -2.0 * log_e * omega0 / math.sqrt(math.pi**2 + log_e**2)
+
+    @property
+    def contact_time(self) -> float:
+        """Duration of a binary contact, ``pi / sqrt(w0^2 - gamma_n^2 / 4)`` (tau)."""
+        stiffness = self.kn
+        if self.contact == "hertz":
+            # Tangent stiffness 3/2 k_n sqrt(delta / delta_ref) at 1 % of d.
+            reference = self.mass * self.gravity / self.kn
+            stiffness *= 1.5 * math.sqrt(HERTZ_REFERENCE_OVERLAP * self.diameter / reference)
+        omega_sq = stiffness / (0.5 * self.mass)
+        damping = self.gamma_n
+        return math.pi / math.sqrt(omega_sq - 0.25 * damping * damping)
+
+    @property
+    def batch(self) -> int:
+        """Discs per rain batch."""
+        return self.rain_batch or max(1, int(self.width / (4.0 * self.radius)))
+
+    def worker_parameters(self) -> dict[str, Any]:
+        """What the LAMMPS worker needs, every derived number computed here."""
+        dt = self.time_step
+        kn, gamma_n = self.kn, self.gamma_n
+        if self.contact == "hertz":
+            # LAMMPS Hertz: F = sqrt(delta R_eff) (k delta - m_eff gamma v_n); equal to
+            # the Hookean force and damping at delta_ref = mg / k_n.
+            reference = self.mass * self.gravity / self.kn
+            scale = 1.0 / math.sqrt(0.5 * self.radius * reference)
+            kn, gamma_n = kn * scale, gamma_n * scale
+        check_steps = max(1, round(self.check_interval / dt))
+        rest_steps = check_steps * max(1, math.ceil(self.rest_time / (check_steps * dt) - 1e-9))
+        # Room above the pile: a pile at packing fraction 0.4, one rain batch
+        # stacked on it, and ten diameters.
+        rows_of_batch = self.batch / max(1.0, self.width / self.diameter) + 2.0
+        pile_height = self.grains * math.pi * self.radius**2 / (0.4 * self.width)
+        box_top = pile_height + (rows_of_batch + 10.0) * self.diameter
+        return {
+            "boundary": self.boundary,
+            "width": self.width,
+            "radius_max": self.radius,
+            "mass": self.mass,
+            "gravity": self.gravity,
+            "contact": self.contact,
+            "kn": kn,
+            "kt": 2.0 / 7.0 * kn,
+            "gamma_n": gamma_n,
+            "gamma_t": 0.5 * gamma_n,
+            "friction": self.friction,
+            "rolling_friction": self.rolling_friction,
+            "k_roll": 2.0 / 7.0 * kn,
+            "gamma_roll": 0.5 * gamma_n,
+            "time_step": dt,
+            "skin": self.skin,
+            "drop_gap": self.drop_gap,
+            "box_top": box_top,
+            "check_steps": check_steps,
+            "rest_steps": rest_steps,
+            "max_settle_steps": check_steps * max(1, math.ceil(
+                self.max_settle_time / (check_steps * dt))),
+            "rest_speed_abs": self.rest_speed * self.diameter,  # sqrt(2Rg) = d / tau
+        }
+
+
+@dataclass(frozen=True)
+class Relaxation:
+    """What one relaxation to rest took: time steps, lifetime (steps until rest), at rest."""
+
+    steps: int
+    lifetime: int
+    at_rest: bool
+    time_step: float
+
+    @property
+    def lifetime_time(self) -> float:
+        """Time until rest (tau)."""
+        return self.lifetime * self.time_step
+
+
+def _generator_state(rng: np.random.Generator) -> np.ndarray:
+    return np.array(json.dumps(rng.bit_generator.state, sort_keys=True))
+
+
+def _generator_from_state(text: str) -> np.random.Generator:
+    state = json.loads(text)
+    bit_generator_class = getattr(np.random, str(state.get("bit_generator")), None)
+    if bit_generator_class is None:
+        raise ValueError(f"unknown bit generator {state.get('bit_generator')!r} in checkpoint")
+    bit_generator = bit_generator_class()
+    bit_generator.state = state
+    return np.random.Generator(bit_generator)
+
+
+def contacts(x: np.ndarray, y: np.ndarray, radius: float, width: float,
+             periodic: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Every pair of discs closer than 2R: ``(i, j, dx, overlap)`` with ``dx = x_j - x_i``.
+
+    ``dx`` is the minimum image when ``periodic``; ``i < j``.
+    """
+    n = x.size
+    if n < 2:
+        empty = np.zeros(0, np.int64)
+        return empty, empty, np.zeros(0), np.zeros(0)
+    diameter = 2.0 * radius
+    points = np.column_stack([x, y - min(0.0, float(y.min()))])
+    if periodic:
+        height = float(points[:, 1].max()) + 4.0 * diameter
+        tree = cKDTree(np.mod(points, [width, height * 2.0]), boxsize=[width, height * 2.0])
+    else:
+        tree = cKDTree(points)
+    pairs = tree.query_pairs(diameter, output_type="ndarray")
+    i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+    dx = x[j] - x[i]
+    if periodic:
+        dx -= width * np.round(dx / width)
+    dy = y[j] - y[i]
+    distance = np.hypot(dx, dy)
+    touching = distance < diameter
+    return i[touching], j[touching], dx[touching], diameter - distance[touching]
+
+
+class LammpsPile:
+    """Frictional soft discs in LAMMPS, periodic in x (or walled), sticky floor.
+
+    Build one with :meth:`deposit`, :meth:`from_positions` or
+    :meth:`from_checkpoint`; see the module docstring for the physics.
+
+    Attributes
+    ----------
+    source : str
+        ``"lammps"``.
+    last_relaxation : dict
+        For the last :meth:`avalanche`: ``avalanche`` and ``redeposit``
+        :class:`Relaxation` records.
+    steps_total : int
+        Time steps simulated since the deposit started (all phases).
+    """
+
+    source: ClassVar[str] = "lammps"
+
+    def __init__(self, params: LammpsParameters, worker: Worker, rng: np.random.Generator,
+                 *, events: int = 0, steps_total: int = 0) -> None:
+        self.params = params
+        self._worker = worker
+        self._rng = rng
+        self.events = int(events)
+        self.steps_total = int(steps_total)
+        self.last_relaxation: dict[str, Relaxation] = {}
+        self._read_state()
+
+    # -- construction ---------------------------------------------------------------
+
+    @classmethod
+    def deposit(cls, *, grains: int, width: float, rng: Any = None, **options: Any) -> LammpsPile:
+        """Pour ``grains`` discs into a bin of width ``width`` (module docstring).
+
+        ``options`` are :class:`LammpsParameters` fields; ``ValueError`` on bad
+        input, before any process is started.
+        """
+        params = cls._parameters(grains=grains, width=width, **options)
+        generator = np.random.default_rng(rng)
+        worker = Worker()
+        try:
+            worker.call("start", params=params.worker_parameters())
+            pile = cls(params, worker, generator)
+            pile._pour()
+        except BaseException:
+            worker.close()
+            raise
+        return pile
+
+    @classmethod
+    def from_positions(cls, x: Any, y: Any, *, width: float, frozen: Any = None,
+                       rng: Any = None, **options: Any) -> LammpsPile:
+        """Discs placed by hand at rest (not relaxed; call :meth:`settle`).
+
+        ``frozen`` marks discs stuck on the floor (their ``y`` must be ``R``).
+        """
+        x = np.asarray(x, dtype=np.float64)
+        y = np.asarray(y, dtype=np.float64)
+        if x.ndim != 1 or y.shape != x.shape:
+            raise ValueError(f"x and y must be 1-d of equal length, got {x.shape}, {y.shape}")
+        params = cls._parameters(grains=x.size, width=width, **options)
+        frozen = np.zeros(x.size, bool) if frozen is None else np.asarray(frozen, bool)
+        r = params.radius
+        if np.any(y < r - 1e-12) or (params.boundary == "walls" and (
+                np.any(x < r) or np.any(x > params.width - r))):
+            raise ValueError("every disc must lie inside the walls and above the floor")
+        worker = Worker()
+        try:
+            worker.call("start", params=params.worker_parameters())
+            worker.call("add_discs_at", x=x.tolist(), y=y.tolist(), frozen=frozen.tolist(),
+                        radius=[r] * x.size)
+            return cls(params, worker, np.random.default_rng(rng))
+        except BaseException:
+            worker.close()
+            raise
+
+    @staticmethod
+    def _parameters(**options: Any) -> LammpsParameters:
+        names = {f.name for f in fields(LammpsParameters)}
+        unknown = sorted(set(options) - names)
+        if unknown:
+            raise ValueError(f"unknown option(s) for the lammps engine: {', '.join(unknown)}")
+        return LammpsParameters(**options)
+
+    def close(self) -> None:
+        """End the LAMMPS worker process (also done when the pile is collected)."""
+        self._worker.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.close()
+
+    # -- running ----------------------------------------------------------------------
+
+    def _drop_x(self) -> float:
+        p = self.params
+        if p.boundary == "periodic":
+            return float(self._rng.uniform(0.0, p.width))
+        return float(self._rng.uniform(p.radius, p.width - p.radius))
+
+    def _relaxation(self, record: dict[str, Any]) -> Relaxation:
+        self.steps_total += int(record["steps"])
+        return Relaxation(int(record["steps"]), int(record["lifetime"]),
+                          bool(record["at_rest"]), self.params.time_step)
+
+    def _pour(self) -> None:
+        p = self.params
+        batch = 1 if p.pour == "sequential" else p.batch
+        placed = 0
+        while placed < p.grains:
+            count = min(batch, p.grains - placed)
+            x0 = [self._drop_x() for _ in range(count)]
+            self._worker.call("add_discs", x0=x0, radius=[p.radius] * count)
+            self._relaxation(self._worker.call("relax"))
+            placed += count
+        self._read_state()
+
+    def settle(self) -> Relaxation:
+        """Relax the bin to rest as it is (no random number drawn)."""
+        relaxation = self._relaxation(self._worker.call("relax"))
+        self._read_state()
+        return relaxation
+
+    def advance(self, time: float) -> None:
+        """Run ``time`` (tau) without rest or floor checks (to measure drift after rest)."""
+        self._worker.call("advance", steps=max(1, round(time / self.params.time_step)))
+        self._read_state()
+
+    def _read_state(self, state: dict[str, np.ndarray] | None = None) -> None:
+        if state is None:
+            state = self._worker.call("state")
+        self._x = state["x"]
+        self._y = state["y"]
+        self._type = state["type"]
+        self._velocity = state["v"]
+        self._supports()
+
+    def _supports(self) -> None:
+        """Supports from the contact network (module docstring)."""
+        p = self.params
+        n = self._x.size
+        left = np.full(n, SUPPORT_NONE, dtype=np.int64)
+        right = np.full(n, SUPPORT_NONE, dtype=np.int64)
+        i, j, dx, overlap = contacts(self._x, self._y, p.radius, p.width,
+                                     p.boundary == "periodic")
+        # Each contact as seen from its upper disc: (disc, partner, side, overlap).
+        i_upper = self._y[i] > self._y[j]
+        disc = np.where(i_upper, i, j)
+        partner = np.where(i_upper, j, i)
+        dx_partner = np.where(i_upper, dx, -dx)
+        side = np.where(dx_partner < 0.0, 0, 1)
+        code = partner.copy()
+        if p.boundary == "walls":
+            r = p.radius
+            for on_wall, wall_side, depth in (
+                (self._x < r, 0, r - self._x),
+                (self._x > p.width - r, 1, self._x - (p.width - r)),
+            ):
+                touching = np.flatnonzero(on_wall)
+                disc = np.concatenate([disc, touching])
+                partner = np.concatenate([partner, np.full(touching.size, -1)])
+                side = np.concatenate([side, np.full(touching.size, wall_side)])
+                code = np.concatenate([code, np.full(touching.size, SUPPORT_WALL)])
+                overlap = np.concatenate([overlap, depth[touching]])
+        # Largest overlap first within each (disc, side); ties to the lower code.
+        order = np.lexsort((code, -overlap, side, disc))
+        disc, side, code = disc[order], side[order], code[order]
+        first = np.ones(disc.shape, dtype=bool)
+        first[1:] = (disc[1:] != disc[:-1]) | (side[1:] != side[:-1])
+        for target, which in ((left, 0), (right, 1)):
+            chosen = first & (side == which)
+            target[disc[chosen]] = code[chosen]
+        frozen = self._type == TYPE_FROZEN
+        left[frozen] = SUPPORT_FLOOR
+        right[frozen] = SUPPORT_FLOOR
+        self._support_left = left
+        self._support_right = right
+
+    def _displacement(self, x_before: np.ndarray, y_before: np.ndarray,
+                      x_after: np.ndarray, y_after: np.ndarray) -> np.ndarray:
+        dx = x_after - x_before
+        if self.params.boundary == "periodic":
+            dx -= self.params.width * np.round(dx / self.params.width)
+        return np.hypot(dx, y_after - y_before)
+
+    def avalanche(self) -> Event:
+        """Take a random floor disc out, relax to rest, re-drop it on top, relax.
+
+        Returns
+        -------
+        Event
+            ``size = grains`` = discs displaced by more than ``move_threshold * d``
+            by the avalanche; ``lifetime`` = its time steps until rest.
+        """
+        p = self.params
+        floor = np.flatnonzero(self._type == TYPE_FROZEN)
+        if floor.size == 0:
+            raise RuntimeError("no disc on the floor to remove")
+        removed = int(floor[self._rng.integers(floor.size)])
+        x0 = self._drop_x()
+        removed_xy = (float(self._x[removed]), float(self._y[removed]))
+        x_before, y_before = self._x, self._y
+        result = self._worker.call("avalanche", index=removed, x0=x0)
+        after = result["after_avalanche"]
+        displacement = self._displacement(x_before, y_before, after["x"], after["y"])
+        displacement[removed] = 0.0
+        moved = np.flatnonzero(displacement > p.move_threshold * p.diameter).astype(np.int64)
+        self.last_relaxation = {"avalanche": self._relaxation(result["avalanche"]),
+                                "redeposit": self._relaxation(result["redeposit"])}
+        self._read_state(result["after_redeposit"])
+        self.events += 1
+        return Event(removed=removed, size=int(moved.size), grains=int(moved.size),
+                     lifetime=self.last_relaxation["avalanche"].lifetime, moved=moved,
+                     removed_xy=removed_xy,
+                     replaced_xy=(float(self._x[removed]), float(self._y[removed])))
+
+    # -- the Pile protocol -------------------------------------------------------------
+
+    def geometry(self) -> Geometry:
+        """The centres now, without supports."""
+        return Geometry(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
+                        width=self.params.width, boundary=self.params.boundary)
+
+    def snapshot(self) -> Snapshot:
+        """The configuration at rest: centres, supports, geometry (cell units)."""
+        return Snapshot(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
+                        width=self.params.width, boundary=self.params.boundary,
+                        support_left=self._support_left.copy(),
+                        support_right=self._support_right.copy(), source=self.source)
+
+    @property
+    def frozen(self) -> np.ndarray:
+        """Which discs are stuck on the floor (bool, shape (N,)); a copy."""
+        return self._type == TYPE_FROZEN
+
+    @property
+    def velocities(self) -> np.ndarray:
+        """Velocities (units of sqrt(2Rg)), shape (N, 2); a copy."""
+        return self._velocity / self.params.diameter
+
+    def max_overlap(self) -> float:
+        """Largest overlap between two discs or a disc and the floor or a wall (fraction of d)."""
+        p = self.params
+        _, _, _, overlap = contacts(self._x, self._y, p.radius, p.width, p.boundary == "periodic")
+        depths = [overlap, p.radius - self._y]
+        if p.boundary == "walls":
+            depths += [p.radius - self._x, self._x - (p.width - p.radius)]
+        return max(0.0, float(np.max(np.concatenate(depths)))) / p.diameter
+
+    _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (
+        "restart", "rng_state", "parameters", "events", "steps_total",
+    )
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The LAMMPS restart file (bytes as uint8), the generator state and counters."""
+        restart = self._worker.call("write_restart")
+        return {
+            "restart": np.frombuffer(restart, dtype=np.uint8).copy(),
+            "rng_state": _generator_state(self._rng),
+            "parameters": np.array(json.dumps(self.parameters(), sort_keys=True)),
+            "events": np.array(self.events, dtype=np.int64),
+            "steps_total": np.array(self.steps_total, dtype=np.int64),
+        }
+
+    @classmethod
+    def from_checkpoint(cls, state: dict[str, np.ndarray]) -> LammpsPile:
+        """The pile saved by :meth:`checkpoint`, in a fresh LAMMPS process."""
+        missing = [key for key in cls._CHECKPOINT_KEYS if key not in state]
+        if missing:
+            raise ValueError(f"lammps checkpoint lacks {', '.join(missing)}")
+        params = cls._parameters(**json.loads(str(np.asarray(state["parameters"])[()])))
+        restart = np.asarray(state["restart"], dtype=np.uint8).tobytes()
+        worker = Worker()
+        try:
+            worker.call("restore", params=params.worker_parameters(), restart=restart)
+            return cls(params, worker,
+                       _generator_from_state(str(np.asarray(state["rng_state"])[()])),
+                       events=int(np.asarray(state["events"])[()]),
+                       steps_total=int(np.asarray(state["steps_total"])[()]))
+        except BaseException:
+            worker.close()
+            raise
+
+    def parameters(self) -> dict[str, Any]:
+        """Every parameter that changes results (JSON-able; valid ``deposit`` keywords).
+
+        ``time_step`` is the step actually used (resolved from the contact time
+        when it was left at 0).
+        """
+        return asdict(self.params)
