@@ -379,9 +379,13 @@ class Simulation:
                                   (y < self._local("radius")))
         if touching.size == 0:
             return False
-        for atom in np.sort(ids[touching]):
+        radius = self._local("radius")
+        for atom, r_atom in sorted(zip(ids[touching], radius[touching], strict=True)):
+            # Frozen touching the floor, centre at y = R (as the paper's floor
+            # discs), not at the depth it had pressed into the floor wall.
             self._commands(f"""
                 set atom {atom} type {TYPE_FROZEN}
+                set atom {atom} y {float(r_atom)!r}
                 set atom {atom} vx 0.0 vy 0.0 omega 0.0 0.0 0.0
             """)
         self._regroup()

@@ -55,10 +55,10 @@ number of diameters (``d = sqrt(2)`` nearly), so a periodic bin cannot hold
 commensurate hexagonal rows exactly; how close a packing comes to order is
 measured, not assumed.  The floor ``y = 0`` is a granular wall and sticky as
 in Manna and Khakhar (1998): a disc whose centre is below its radius (it
-touches the floor) is frozen there at the next rest check (at most
+touches the floor) is frozen at the next rest check (at most
 ``check_interval`` later; until then it is held by the floor wall's
-friction) and never moves again (excluded from integration, zero velocity,
-``fix freeze``).
+friction) with its centre set to ``y = R``, and never moves again (excluded
+from integration, zero velocity, ``fix freeze``).
 
 Rest criterion
 --------------

@@ -1,0 +1,306 @@
+"""The LAMMPS reference: contacts, sticky floor, supports, rest, periodic wrap, exact resume."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import comparison
+from comparison.cli import main
+from comparison.io import read_json
+from comparison.packing import packing_fraction
+from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, Pile
+from reference.lammps import DEFAULT_RADIUS, LammpsParameters, LammpsPile, contacts
+
+R = DEFAULT_RADIUS
+D = 2.0 * R
+#: Largest overlap at rest, fraction of a diameter (the engine's stated bound).
+MAX_OVERLAP = 0.01
+#: A contact at rest is within this fraction of d of touching (overlap under a
+#: few discs' weight is 1e-4 d each at the default stiffness).
+TOUCHING = 1.0e-3
+
+
+@pytest.fixture(scope="module")
+def poured() -> LammpsPile:
+    pile = LammpsPile.deposit(grains=60, width=10, rng=3)
+    yield pile
+    pile.close()
+
+
+def _minimum_image(dx: np.ndarray, width: float) -> np.ndarray:
+    return dx - width * np.round(dx / width)
+
+
+def _distance(pile: LammpsPile, i: int, j: int) -> float:
+    g = pile.geometry()
+    dx = g.x[j] - g.x[i]
+    if g.periodic:
+        dx = _minimum_image(dx, g.width)
+    return float(np.hypot(dx, g.y[j] - g.y[i]))
+
+
+def test_is_a_pile_and_its_pour_is_valid(poured):
+    assert isinstance(poured, Pile)
+    snapshot = poured.snapshot()
+    assert snapshot.n == 60 and snapshot.periodic and snapshot.source == "lammps"
+    assert np.all((snapshot.x >= 0) & (snapshot.x < 10))
+    assert np.all(snapshot.y >= R - 1e-12)
+    # A poured monodisperse pile lies between random loose packing of discs
+    # and the hexagonal crystal.
+    assert 0.7 < packing_fraction(snapshot) < 0.9069
+    assert poured.max_overlap() < MAX_OVERLAP
+
+
+def _two_floor_discs_and_one_above(width: float, left: float, right: float, drop: float):
+    return LammpsPile.from_positions([left, right, drop], [R, R, 4.0], width=width,
+                                     frozen=[True, True, False], rng=0)
+
+
+def test_disc_dropped_between_two_floor_discs_rests_touching_both():
+    with _two_floor_discs_and_one_above(10.0, 4.0, 4.0 + 1.6 * R, 4.0 + 0.8 * R) as pile:
+        relaxation = pile.settle()
+        assert relaxation.at_rest
+        for floor_disc in (0, 1):
+            assert abs(_distance(pile, 2, floor_disc) - D) < TOUCHING * D
+        snapshot = pile.snapshot()
+        assert (snapshot.support_left[2], snapshot.support_right[2]) == (0, 1)
+        assert list(snapshot.support_left[:2]) == [SUPPORT_FLOOR, SUPPORT_FLOOR]
+        np.testing.assert_array_equal(snapshot.x[:2], [4.0, 4.0 + 1.6 * R])
+        np.testing.assert_array_equal(snapshot.y[:2], [R, R])
+
+
+def test_periodic_wrap_a_disc_across_x_equal_l_rests_on_its_neighbour_at_x_zero():
+    width = 10.0
+    # Floor discs at x = 0.5 and x = L - 0.5 are 1.0 apart across the boundary
+    # (less than d, so the dropped disc cannot fall between them); the disc is
+    # dropped at x = 0.
+    with LammpsPile.from_positions([0.5, width - 0.5, 0.0], [R, R, 4.0], width=width,
+                                   frozen=[True, True, False], rng=0) as pile:
+        assert pile.settle().at_rest
+        snapshot = pile.snapshot()
+        assert not snapshot.support_left[2] == snapshot.support_right[2] == SUPPORT_NONE
+        assert (snapshot.support_left[2], snapshot.support_right[2]) == (1, 0)
+        for floor_disc in (0, 1):
+            assert abs(_distance(pile, 2, floor_disc) - D) < TOUCHING * D
+        # It rests above the boundary, not on the floor between the two.
+        assert snapshot.y[2] > 2.0 * R
+        assert min(snapshot.x[2], width - snapshot.x[2]) < 1e-6
+
+
+def test_with_walls_the_same_disc_falls_to_the_floor():
+    width = 10.0
+    # Without the wrap the two floor discs are far apart: the disc reaches the floor.
+    with LammpsPile.from_positions([0.5 + R, width - 0.5 - R, 5.0], [R, R, 4.0], width=width,
+                                   frozen=[True, True, False], boundary="walls",
+                                   rng=0) as pile:
+        assert pile.settle().at_rest
+        assert pile.frozen[2]
+
+
+def test_removing_the_only_support_makes_the_stacked_disc_fall():
+    # Disc 2 rests on floor discs 0 and 1; whichever of them is removed, it was
+    # the only support on its side.
+    with _two_floor_discs_and_one_above(10.0, 4.0, 4.0 + 1.6 * R, 4.0 + 0.8 * R) as pile:
+        pile.settle()
+        y_before = pile.geometry().y[2]
+        event = pile.avalanche()
+        assert event.removed in (0, 1)
+        assert 2 in event.moved and event.size == 1
+        assert pile.last_relaxation["avalanche"].lifetime > 0
+        # It fell at least to the floor level of the disc left behind.
+        assert pile.frozen[2] or pile.geometry().y[2] < y_before - 0.1 * D
+
+
+def test_floor_discs_never_move_and_grains_are_conserved():
+    with LammpsPile.deposit(grains=60, width=10, rng=5) as pile:
+        for _ in range(4):
+            before = pile.geometry()
+            frozen_before = pile.frozen
+            event = pile.avalanche()
+            after = pile.geometry()
+            assert after.n == 60 and np.all(np.isfinite(after.x)) and np.all(np.isfinite(after.y))
+            assert np.all((after.x >= 0) & (after.x < 10)) and np.all(after.y >= R - 1e-12)
+            stayed = frozen_before.copy()
+            stayed[event.removed] = False
+            assert np.all(pile.frozen[stayed])
+            np.testing.assert_array_equal(after.x[stayed], before.x[stayed])
+            np.testing.assert_array_equal(after.y[stayed], before.y[stayed])
+            assert pile.max_overlap() < MAX_OVERLAP
+            assert pile.last_relaxation["avalanche"].at_rest
+            assert pile.last_relaxation["redeposit"].at_rest
+
+
+def test_supports_are_real_contacts_below(poured):
+    snapshot = poured.snapshot()
+    mobile = ~poured.frozen
+    assert mobile.sum() > 30
+    i, j, _, _ = contacts(snapshot.x, snapshot.y, R, snapshot.width, True)
+    touching = set(zip(i.tolist(), j.tolist(), strict=True))
+    supported = 0
+    for disc in np.flatnonzero(mobile):
+        for side, support in ((0, snapshot.support_left[disc]), (1, snapshot.support_right[disc])):
+            if support < 0:
+                assert support == SUPPORT_NONE
+                continue
+            supported += 1
+            assert (min(disc, support), max(disc, support)) in touching
+            assert _distance(poured, int(disc), int(support)) < D
+            assert snapshot.y[support] < snapshot.y[disc]
+            dx = _minimum_image(snapshot.x[support] - snapshot.x[disc], snapshot.width)
+            assert (dx < 0) == (side == 0)
+    # Every mobile disc at rest stands on something: at least one support each.
+    assert np.all((snapshot.support_left[mobile] >= 0) | (snapshot.support_right[mobile] >= 0))
+    assert supported > mobile.sum()
+
+
+def test_rest_is_rest_the_drift_afterwards_stays_below_the_allowed_speed():
+    # The criterion allows rest_speed * d per tau of drift once at rest; after
+    # each avalanche of this pile, two more tau move no disc farther than that
+    # (so the 0.1 d threshold that counts grains is not crossed by creep).
+    with LammpsPile.deposit(grains=60, width=10, rng=7) as pile:
+        allowed = pile.params.rest_speed * D * 2.0
+        for _ in range(3):
+            pile.avalanche()
+            before = pile.geometry()
+            pile.advance(2.0)
+            after = pile.geometry()
+            shift = np.hypot(_minimum_image(after.x - before.x, 10.0), after.y - before.y)
+            assert shift.max() < allowed
+
+
+def test_same_seed_same_bytes_and_different_seed_differs():
+    def events(seed):
+        with LammpsPile.deposit(grains=40, width=9, rng=seed) as pile:
+            rows = [pile.avalanche() for _ in range(2)]
+            snapshot = pile.snapshot()
+        return ([(e.removed, e.size, e.lifetime) for e in rows],
+                snapshot.x.tobytes() + snapshot.y.tobytes() + snapshot.support_left.tobytes())
+
+    first, second, other = events(11), events(11), events(12)
+    assert first == second
+    assert first[1] != other[1]
+
+
+def test_checkpoint_in_a_fresh_process_continues_bit_for_bit():
+    with LammpsPile.deposit(grains=40, width=9, rng=2) as pile:
+        pile.avalanche()
+        state = pile.checkpoint()
+        expected = [pile.avalanche() for _ in range(2)]
+        final = pile.snapshot()
+    with LammpsPile.from_checkpoint(state) as restored:
+        got = [restored.avalanche() for _ in range(2)]
+        again = restored.snapshot()
+    assert [(e.removed, e.size, e.lifetime) for e in got] == \
+        [(e.removed, e.size, e.lifetime) for e in expected]
+    assert again.x.tobytes() == final.x.tobytes() and again.y.tobytes() == final.y.tobytes()
+    assert restored.steps_total == pile.steps_total
+
+
+def test_parameters_are_json_and_rebuild_the_same_parameters(poured):
+    parameters = poured.parameters()
+    assert parameters["time_step"] == pytest.approx(poured.params.contact_time / 25)
+    assert LammpsParameters(**parameters) == poured.params
+
+
+def test_restitution_sets_the_damping_of_a_binary_contact():
+    # gamma_n from e for m_eff = m/2: the damped oscillator's amplitude ratio
+    # over half a period is exp(-gamma_n t_c / 2) = e.
+    for e in (0.1, 0.5, 0.9):
+        p = LammpsParameters(grains=1, width=10, restitution=e)
+        assert np.exp(-0.5 * p.gamma_n * p.contact_time) == pytest.approx(e, rel=1e-12)
+
+
+@pytest.mark.parametrize("options", [
+    {"contact": "hertz"},
+    {"rolling_friction": 0.1},
+    {"boundary": "walls", "pour": "sequential"},
+])
+def test_other_contact_laws_and_geometries_give_valid_piles(options):
+    with LammpsPile.deposit(grains=30, width=8, rng=1, **options) as pile:
+        event = pile.avalanche()
+        assert pile.geometry().n == 30 and event.grains == event.size
+        assert pile.max_overlap() < MAX_OVERLAP
+        assert pile.last_relaxation["avalanche"].at_rest
+        assert packing_fraction(pile.geometry()) > 0.6
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    ({"friction": -0.5}, "friction"),
+    ({"stiffness": 1.0e6, "time_step": 0.001}, "unstable"),
+    ({"boundary": "wallz"}, "boundary"),
+    ({"restitution": 0.0}, "restitution"),
+    ({"contact": "jkr"}, "contact"),
+    ({"pour": "avalanche"}, "pour"),
+    ({"colour": "blue"}, "colour"),
+])
+def test_bad_input_raises_value_error_before_any_process(options, message):
+    with pytest.raises(ValueError, match=message):
+        LammpsPile.deposit(grains=10, width=8, rng=0, **options)
+
+
+RUN = ["--engine", "lammps", "--width", "9", "--grains", "40", "--seed", "21",
+       "--snapshot-every", "4"]
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--friction", "-0.5"], "friction"),
+    (["--stiffness", "1e6", "--time-step", "0.001"], "unstable"),
+    (["--boundary", "wallz"], "boundary"),
+])
+def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, extra, message):
+    out = tmp_path / "run"
+    status = main(["run", *RUN, "--events", "3", *extra, "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 2
+    assert err.count("\n") == 1 and message in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def _tree_bytes(run_dir: Path) -> dict[str, bytes]:
+    files = {"avalanches.parquet": (run_dir / "avalanches.parquet").read_bytes()}
+    for path in sorted((run_dir / "snapshots").iterdir()):
+        files[f"snapshots/{path.name}"] = path.read_bytes()
+    return files
+
+
+def _cli(*args: str, cwd: Path, stderr: Path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    with open(stderr, "w") as handle:
+        return subprocess.Popen([sys.executable, "-m", "comparison.cli", *args], cwd=cwd,
+                                env=env, stdout=subprocess.DEVNULL, stderr=handle)
+
+
+@pytest.mark.slow
+def test_killed_run_resumes_in_a_fresh_process_to_identical_bytes(tmp_path):
+    events = 24
+    reference = tmp_path / "reference"
+    comparison.run(engine="lammps", width=9, grains=40, events=events, seed=21,
+                   snapshot_every=4, out=reference, progress=False)
+    out = tmp_path / "killed"
+    log = tmp_path / "stderr.txt"
+    process = _cli("run", *RUN, "--events", str(events), "--out", str(out), "--quiet",
+                   "--checkpoint-seconds", "0.2", cwd=tmp_path, stderr=log)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        if (out / "checkpoint.npz").exists() and (out / "snapshots" /
+                                                  "event-0000008.npz").exists():
+            break
+        if process.poll() is not None:
+            pytest.fail(f"run ended before it could be killed: {log.read_text()}")
+        time.sleep(0.05)
+    process.send_signal(signal.SIGKILL)
+    process.wait(timeout=60)
+    assert not (out / "avalanches.parquet").exists()
+    assert read_json(out / "run.json")["status"] == "running"
+    resumed = _cli("run", *RUN, "--events", str(events), "--out", str(out), "--quiet",
+                   "--resume", cwd=tmp_path, stderr=log)
+    assert resumed.wait(timeout=600) == 0, log.read_text()
+    assert _tree_bytes(out) == _tree_bytes(reference)
