@@ -17,6 +17,7 @@ BENCHMARK_MODULES = (
     "comparison.bench_discs",
     "comparison.bench_lattice",
     "comparison.bench_reference",
+    "comparison.bench_lammps",
     "comparison.bench_analysis",
 )
 

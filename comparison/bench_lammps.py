@@ -1,0 +1,124 @@
+"""Speed of the LAMMPS reference beside pymunk and the pseudo-dynamics, as ratios.
+
+Each size pours a periodic LAMMPS pile with ``pour="rain"`` in about 15
+batches (the pour is set-up, not what is timed), then times ``events``
+avalanches: undermining, relaxation to rest, re-deposition and its
+relaxation, all included, with the default physics (Hookean, mu = 0.5,
+``time_step = t_c / 25``, rest speed 0.01).  In the same invocation the disc
+pseudo-dynamics (periodic, same N and L) and, up to ``_PYMUNK_MAX_GRAINS``,
+the pymunk reference (walls, its only boundary, same N and L) are timed the
+same way, and the ratios of avalanches per second are reported: on a shared
+machine only ratios measured in one run mean something.
+
+Widths follow ``L = 1.65 sqrt(N)`` cells (L = 52 at N = 1000): the pile is
+about as tall as it is wide, as in the paper's pictures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+from typing import Any
+
+__all__ = ["benchmarks"]
+
+_FULL_SIZES = (300, 1000, 3000)
+_QUICK_SIZES = (100, 300)
+_SEED = 20261215
+#: pymunk's pour at N = 3000 takes many minutes; beyond this N it is skipped.
+_PYMUNK_MAX_GRAINS = 1000
+#: Pseudo-dynamics avalanches timed per size (they take milliseconds).
+_DISC_EVENTS = 200
+
+
+def _width(grains: int) -> int:
+    return round(1.65 * math.sqrt(grains))
+
+
+def _rain_batch(grains: int) -> int:
+    return max(1, grains // 15)
+
+
+def _time_avalanches(pile: Any, events: int) -> tuple[float, int]:
+    steps_before = getattr(pile, "steps_total", 0)
+    start = time.perf_counter()
+    for _ in range(events):
+        pile.avalanche()
+    return time.perf_counter() - start, getattr(pile, "steps_total", 0) - steps_before
+
+
+def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any]]:
+    from pseudo.discs import DiscPile
+    from reference.lammps import LammpsPile
+    from reference.pile import RigidPile
+
+    width = _width(grains)
+    batch = _rain_batch(grains)
+    start = time.perf_counter()
+    with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
+                            rain_batch=batch) as pile:
+        deposit_seconds = time.perf_counter() - start
+        seconds, steps = _time_avalanches(pile, events)
+    lammps_rate = events / seconds
+    details = {"grains": grains, "width": width, "events": events, "seed": _SEED,
+               "pour": "rain", "rain_batch": batch}
+    results = [
+        {"name": f"lammps avalanches per second, N={grains}", "value": lammps_rate,
+         "unit": "avalanches/s", "engine": "lammps", "seconds": seconds, "steps": steps,
+         "deposit_seconds": deposit_seconds, **details},
+        {"name": f"lammps microseconds per disc-step, N={grains}",
+         "value": 1e6 * seconds / (steps * grains), "unit": "us", "engine": "lammps",
+         "seconds": seconds, "steps": steps, **details},
+    ]
+    disc = DiscPile.deposit(grains=grains, width=width, rng=_SEED, boundary="periodic")
+    disc_seconds, _ = _time_avalanches(disc, _DISC_EVENTS)
+    results.append({"name": f"pseudo over lammps avalanches per second, N={grains}",
+                    "value": (_DISC_EVENTS / disc_seconds) / lammps_rate, "unit": "ratio",
+                    "engine": "pseudo", "pseudo_events": _DISC_EVENTS,
+                    "pseudo_avalanches_per_second": _DISC_EVENTS / disc_seconds, **details})
+    if grains <= _PYMUNK_MAX_GRAINS:
+        rigid = RigidPile.deposit(grains=grains, width=float(width), rng=_SEED, pour="rain",
+                                  rain_batch=batch)
+        rigid_seconds, _ = _time_avalanches(rigid, pymunk_events)
+        results.append({"name": f"lammps over pymunk avalanches per second, N={grains}",
+                        "value": lammps_rate / (pymunk_events / rigid_seconds),
+                        "unit": "ratio", "engine": "pymunk", "pymunk_events": pymunk_events,
+                        "pymunk_avalanches_per_second": pymunk_events / rigid_seconds,
+                        "pymunk_boundary": "walls", **details})
+    return results
+
+
+def benchmarks(quick: bool = False) -> list[dict[str, Any]]:
+    """Avalanches per second of the LAMMPS reference and its ratios to the others.
+
+    Parameters
+    ----------
+    quick : bool
+        N = 100 and 300 with 2 avalanches each (a smoke run); otherwise
+        N = 300, 1000, 3000 with 10, 8, 4 LAMMPS avalanches and 3 pymunk
+        avalanches (about ten minutes on one loaded core, mostly the pours).
+
+    Returns
+    -------
+    list of dict
+        Per size: LAMMPS avalanches per second, microseconds per disc-step,
+        the pseudo-dynamics over LAMMPS ratio and (N <= 1000) the LAMMPS over
+        pymunk ratio, each with ``name``, ``value``, ``unit`` and details.
+    """
+    from pseudo.discs import DiscPile
+
+    DiscPile.deposit(grains=50, width=10, rng=0).avalanche()  # compile first
+    results: list[dict[str, Any]] = []
+    if quick:
+        for grains in _QUICK_SIZES:
+            results.extend(_measure(grains, 2, 2))
+        return results
+    for grains, events in zip(_FULL_SIZES, (10, 8, 4), strict=True):
+        results.extend(_measure(grains, events, 3))
+    return results
+
+
+if __name__ == "__main__":
+    print(json.dumps(benchmarks(quick="--quick" in sys.argv[1:]), indent=2))
