@@ -409,10 +409,11 @@ class Simulation:
         quiet_since = None
         anchor = None
         at_rest = False
-        while steps < max_steps:
-            self._run(check)
-            steps += check
-            self._freeze_touching()
+        while True:
+            # The first check is at step 0, so that a relaxation in which
+            # nothing moves has lifetime 0.
+            if steps > 0:
+                self._freeze_touching()
             mobile = self._local("type") == TYPE_MOBILE
             velocity = self._local("v")[:, :2][mobile]
             position = self._local("x")[:, :2][mobile]
@@ -431,13 +432,16 @@ class Simulation:
                 quiet = False  # a disc froze: the quiet span starts again
             if not quiet:
                 quiet_since = None
-                continue
-            if quiet_since is None:
+            elif quiet_since is None:
                 quiet_since = steps
                 anchor = (mobile_ids.copy(), position.copy())
-            if steps - quiet_since >= rest_steps:
+            if quiet_since is not None and steps - quiet_since >= rest_steps:
                 at_rest = True
                 break
+            if steps >= max_steps:
+                break
+            self._run(check)
+            steps += check
         lifetime = quiet_since if at_rest else steps
         return {"steps": steps, "lifetime": lifetime, "at_rest": at_rest}
 

@@ -75,6 +75,11 @@ def test_disc_dropped_between_two_floor_discs_rests_touching_both():
         assert list(snapshot.support_left[:2]) == [SUPPORT_FLOOR, SUPPORT_FLOOR]
         np.testing.assert_array_equal(snapshot.x[:2], [4.0, 4.0 + 1.6 * R])
         np.testing.assert_array_equal(snapshot.y[:2], [R, R])
+        # At rest is at rest: relaxing again takes no time and moves nothing.
+        again = pile.settle()
+        assert again.at_rest and again.lifetime == 0
+        assert np.hypot(*(pile.geometry().x[2] - snapshot.x[2],
+                          pile.geometry().y[2] - snapshot.y[2])) < 1e-3 * D
 
 
 def test_periodic_wrap_a_disc_across_x_equal_l_rests_on_its_neighbour_at_x_zero():
@@ -304,3 +309,61 @@ def test_killed_run_resumes_in_a_fresh_process_to_identical_bytes(tmp_path):
                    "--resume", cwd=tmp_path, stderr=log)
     assert resumed.wait(timeout=600) == 0, log.read_text()
     assert _tree_bytes(out) == _tree_bytes(reference)
+
+
+@pytest.mark.slow
+def test_a_lammps_sweep_with_a_killed_dask_worker_equals_serial_runs(tmp_path):
+    import threading
+
+    from distributed import Client, LocalCluster
+
+    from comparison.io import read_npz
+    from comparison.sweep import run_seed, sweep
+
+    request = {"engine": "lammps", "widths": [8, 9], "seeds": 1, "events": 30, "grains": 40,
+               "seed": 5}
+    serial = tmp_path / "serial"
+    for width in request["widths"]:
+        comparison.run(engine="lammps", width=width, grains=40, events=30,
+                       seed=run_seed(5, width, 0), out=serial / f"L{width:03d}" / "seed-00",
+                       progress=False)
+    out = tmp_path / "sweep"
+    killed: dict[str, object] = {}
+    stop = threading.Event()
+
+    def in_the_middle(run_dir: Path) -> bool:
+        if (run_dir / "avalanches.parquet").exists():
+            return False
+        try:
+            return int(read_npz(run_dir / "checkpoint.npz")["driver_events_done"]) <= 15
+        except FileNotFoundError:
+            return False
+
+    # One Dask worker (one LAMMPS process at a time); its nanny restarts it.
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                      ) as cluster, Client(cluster) as client:
+
+        def kill_the_worker_in_the_middle_of_a_run() -> None:
+            while not stop.is_set():
+                if any(in_the_middle(run_dir) for run_dir in sorted(out.glob("L*/seed-*"))):
+                    pids = client.run(os.getpid, on_error="ignore")
+                    for pid in pids.values():
+                        os.kill(pid, signal.SIGKILL)
+                        killed["pid"] = pid
+                    return
+                time.sleep(0.02)
+
+        killer = threading.Thread(target=kill_the_worker_in_the_middle_of_a_run)
+        killer.start()
+        try:
+            sweep(**request, out=out, scheduler=cluster.scheduler_address,
+                  checkpoint_seconds=0.2, progress=False)
+        finally:
+            stop.set()
+            killer.join()
+    assert killed, "no worker was caught in the middle of a run"
+    for width in request["widths"]:
+        relative = Path(f"L{width:03d}") / "seed-00"
+        assert read_json(out / relative / "run.json")["status"] == "complete"
+        assert _tree_bytes(out / relative) == _tree_bytes(serial / relative)
