@@ -371,21 +371,25 @@ class Simulation:
         self.lmp.command(f"run {steps} pre {pre} post no")
         self._first_run = False
 
-    def _freeze_touching(self) -> bool:
+    def _owned(self) -> dict[str, np.ndarray]:
+        """Views of the per-atom arrays of the owned atoms, fetched once per check."""
+        nlocal = self.lmp.extract_global("nlocal")
+        extract = self.lmp.numpy.extract_atom
+        return {name: extract(name)[:nlocal] for name in ("id", "type", "x", "v", "radius")}
+
+    def _freeze_touching(self, atoms: dict[str, np.ndarray]) -> bool:
         """Freeze every mobile disc that touches the floor (centre below its radius)."""
-        ids = self._local("id")
-        y = self._local("x")[:, 1]
-        touching = np.flatnonzero((self._local("type") == TYPE_MOBILE) &
-                                  (y < self._local("radius")))
+        touching = np.flatnonzero((atoms["type"] == TYPE_MOBILE) &
+                                  (atoms["x"][:, 1] < atoms["radius"]))
         if touching.size == 0:
             return False
-        radius = self._local("radius")
-        for atom, r_atom in sorted(zip(ids[touching], radius[touching], strict=True)):
+        for atom, r_atom in sorted(zip(atoms["id"][touching].tolist(),
+                                       atoms["radius"][touching].tolist(), strict=True)):
             # Frozen touching the floor, centre at y = R (as the paper's floor
             # discs), not at the depth it had pressed into the floor wall.
             self._commands(f"""
                 set atom {atom} type {TYPE_FROZEN}
-                set atom {atom} y {float(r_atom)!r}
+                set atom {atom} y {r_atom!r}
                 set atom {atom} vx 0.0 vy 0.0 omega 0.0 0.0 0.0
             """)
         self._regroup()
@@ -412,12 +416,13 @@ class Simulation:
         while True:
             # The first check is at step 0, so that a relaxation in which
             # nothing moves has lifetime 0.
-            if steps > 0:
-                self._freeze_touching()
-            mobile = self._local("type") == TYPE_MOBILE
-            velocity = self._local("v")[:, :2][mobile]
-            position = self._local("x")[:, :2][mobile]
-            mobile_ids = self._local("id")[mobile]
+            atoms = self._owned()
+            if steps > 0 and self._freeze_touching(atoms):
+                atoms = self._owned()
+            mobile = atoms["type"] == TYPE_MOBILE
+            velocity = atoms["v"][mobile, :2]
+            position = atoms["x"][mobile, :2]
+            mobile_ids = atoms["id"][mobile]
             order = np.argsort(mobile_ids)
             position, mobile_ids = position[order], mobile_ids[order]
             quiet = velocity.size == 0 or float(np.max(np.sum(velocity**2, axis=1))) < \

@@ -367,3 +367,12 @@ def test_a_lammps_sweep_with_a_killed_dask_worker_equals_serial_runs(tmp_path):
         relative = Path(f"L{width:03d}") / "seed-00"
         assert read_json(out / relative / "run.json")["status"] == "complete"
         assert _tree_bytes(out / relative) == _tree_bytes(serial / relative)
+
+
+def test_engine_names_say_what_they_are_and_reference_stays_the_pymunk_alias():
+    from comparison.engines import engine_class
+    from reference.pile import RigidPile
+
+    assert engine_class("lammps") is LammpsPile
+    assert engine_class("pymunk") is RigidPile
+    assert engine_class("reference") is RigidPile
