@@ -185,8 +185,13 @@ class LammpsParameters:
         settle fastest, and like the pseudo-dynamics, which has no bouncing).
     stiffness : float
         Normal stiffness k_n in mg/d (default 1e4: a disc's own weight
-        overlaps by 1e-4 d, the bottom of a pile of 100 rows by well under
-        1 % of d, while the contact time stays 0.02 tau).
+        overlaps by 1e-4 d and the contact time is 0.028 tau).  Measured on
+        rain pours at N = 1000, L = 52 (about 27 rows): median overlap at the
+        bottom 0.0016 d, largest 0.5 % of d at mu = 0.5 and 0.6 % at mu = 1.0,
+        but 1.6 % at mu = 0.1, where the pour crystallises and the load
+        gathers on a few discs wedged between floor discs; the overlap falls
+        as 1/k_n and the time step as 1/sqrt(k_n), so ``stiffness=3e4`` keeps
+        that case below 1 % at 1.7 times the cost.
     contact : {"hooke", "hertz"}
         Normal contact law (default Hookean, one contact time for every
         collision).
