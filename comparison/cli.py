@@ -208,6 +208,14 @@ def main(argv: list[str] | None = None) -> int:
         command = f"avalanches {args.command}" if "args" in locals() else "avalanches"
         print(f"{command}: error: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ImportError as error:
+        # A reference engine whose library cannot be loaded: one line, not a traceback.
+        from reference._lammps import LammpsUnavailableError
+
+        if not isinstance(error, LammpsUnavailableError):
+            raise
+        print(f"avalanches: error: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         if "args" in locals() and args.command == "sweep":
             print("avalanches: interrupted; rerun the same command to continue the sweep",

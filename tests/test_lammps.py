@@ -376,3 +376,19 @@ def test_engine_names_say_what_they_are_and_reference_stays_the_pymunk_alias():
     assert engine_class("lammps") is LammpsPile
     assert engine_class("pymunk") is RigidPile
     assert engine_class("reference") is RigidPile
+
+
+def test_a_missing_lammps_library_is_one_line(tmp_path, monkeypatch, capsys):
+    # A 'lammps' module that fails as the wheel does without its MPI library,
+    # ahead of the real one on the worker's path.
+    fake = tmp_path / "fake" / "lammps"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text(
+        "raise ImportError('libmpi.so.12: cannot open shared object file')\n")
+    monkeypatch.setenv("PYTHONPATH", str(fake.parent))
+    out = tmp_path / "run"
+    status = main(["run", *RUN, "--events", "3", "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 1
+    assert err.count("\n") == 1 and "cannot load LAMMPS" in err and "libmpi.so.12" in err
+    assert not out.exists()
