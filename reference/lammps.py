@@ -78,8 +78,8 @@ Pouring, undermining, supports
   row) released at rest at uniform ``x``, each ``drop_gap * d`` above the first
   disc it would meet falling vertically (among the pile and the batch), then
   the bin relaxed to rest; ``pour="sequential"``: one disc at a time (ballistic
-  deposition with restructuring; N relaxations, minutes at N = 1000, which is
-  why it is not the default).
+  deposition with restructuring; N relaxations, which is why it is not the
+  default).
 * One :meth:`LammpsPile.avalanche`: a disc chosen uniformly among the frozen
   floor discs is taken out, the bin relaxed to rest (the avalanche: size =
   grains = discs whose centre moved more than ``move_threshold * d``,
@@ -200,8 +200,10 @@ class LammpsParameters:
     boundary : {"periodic", "walls"}
         Side boundary (default periodic, the paper's bin).
     pour : {"sequential", "rain"}
-        How the initial packing is made (default rain: N relaxations of a
-        sequential pour take minutes at N = 1000).
+        How the initial packing is made (default rain: a sequential pour
+        relaxes the bin once per disc, ``L / (4R)`` times as often as the
+        rain, whose pour at N = 1000, L = 52 already takes 40 to 80 s on
+        one loaded core).
     rain_batch : int
         Discs per rain batch; 0 means ``max(1, int(L / (4R)))`` (half a row).
     radius : float
