@@ -17,6 +17,7 @@ BENCHMARK_MODULES = (
     "comparison.bench.discs",
     "comparison.bench.lattice",
     "comparison.bench.reference",
+    "comparison.bench.lammps",
     "comparison.bench.analysis",
 )
 
