@@ -15,6 +15,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from engine_api import InputError
+
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 _MIX2 = np.uint64(0x94D049BB133111EB)
@@ -28,7 +30,7 @@ _TWO_POW_M53 = 1.0 / 9007199254740992.0
 def new_state(seed: int) -> np.ndarray:
     """A generator state from a non-negative integer seed below 2**64."""
     if not 0 <= int(seed) < 2**64:
-        raise ValueError(f"seed must be in [0, 2**64), got {seed}")
+        raise InputError(f"seed must be in [0, 2**64), got {seed}")
     return np.array([int(seed)], dtype=np.uint64)
 
 

@@ -27,7 +27,15 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from engine_api import BOUNDARIES, Event, Geometry, Snapshot, check_count
+from engine_api import (
+    BOUNDARIES,
+    DEFAULT_RADIUS,
+    Event,
+    Geometry,
+    InputError,
+    Snapshot,
+    check_count,
+)
 from pseudo import _kernels
 from pseudo._random import new_state
 
@@ -40,9 +48,6 @@ __all__ = [
     "ballistic_deposit",
     "max_delta",
 ]
-
-#: R = 1/sqrt(2) + eps: the smallest radius that keeps one disc centre per cell.
-DEFAULT_RADIUS = 1.0 / math.sqrt(2.0) + 1e-6
 
 #: Default step length delta (cell units; about 0.07 diameters).  The paper does
 #: not print its value.  Pseudo-dynamics replaces inertia-free motion by small
@@ -115,34 +120,34 @@ class DiscParameters:
         check_count(self.width, "width", 7, integral_floats=True)
         radius = float(self.radius)
         if not radius > 1.0 / math.sqrt(2.0):
-            raise ValueError(
+            raise InputError(
                 f"radius must exceed 1/sqrt(2) = {1 / math.sqrt(2):.9f} so that a grid cell "
                 f"holds at most one disc centre; got {self.radius}"
             )
         if not radius < 1.0:
-            raise ValueError(
+            raise InputError(
                 f"radius must be below 1 so that every contact lies in the 5 x 5 neighbouring "
                 f"cells; got {self.radius}"
             )
         if self.boundary not in BOUNDARIES:
-            raise ValueError(
+            raise InputError(
                 f"boundary must be one of {', '.join(BOUNDARIES)}; got {self.boundary!r}"
             )
         delta = float(self.delta)
         largest = max_delta(radius)
         if not (delta > 0.0 and delta <= largest):
-            raise ValueError(
+            raise InputError(
                 f"delta must be positive and at most 2 - 2R = {largest:.6f} cells (a step "
                 f"must stay inside the 5 x 5 cell search); got {self.delta}"
             )
         if self.update_order not in UPDATE_ORDERS:
-            raise ValueError(
+            raise InputError(
                 f"update_order must be one of {', '.join(UPDATE_ORDERS)}; "
                 f"got {self.update_order!r}"
             )
         support_gap = float(self.support_gap)
         if not (_kernels.CONTACT_TOL <= support_gap <= 0.1):
-            raise ValueError(f"support_gap must lie in [{_kernels.CONTACT_TOL:g}, 0.1] cells; "
+            raise InputError(f"support_gap must lie in [{_kernels.CONTACT_TOL:g}, 0.1] cells; "
                              f"got {self.support_gap}")
         object.__setattr__(self, "support_gap", support_gap)
         object.__setattr__(self, "grains", int(self.grains))
@@ -205,13 +210,13 @@ def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFA
     initial_x = np.zeros(0) if initial_x is None else np.asarray(initial_x, dtype=np.float64)
     initial_y = np.zeros(0) if initial_y is None else np.asarray(initial_y, dtype=np.float64)
     if x_release.ndim != 1 or initial_x.shape != initial_y.shape:
-        raise ValueError("x_release must be 1-d and initial_x, initial_y of equal shape")
+        raise InputError("x_release must be 1-d and initial_x, initial_y of equal shape")
     first = initial_x.shape[0]
     params = DiscParameters(grains=first + x_release.shape[0], width=width, radius=radius,
                             boundary=boundary)
     low, high = (0.0, params.width) if params.periodic else (radius, params.width - radius)
     if np.any(x_release < low) or np.any(x_release > high):
-        raise ValueError(f"release positions must lie in [{low:.6g}, {high:.6g}]")
+        raise InputError(f"release positions must lie in [{low:.6g}, {high:.6g}]")
     pile = DiscPile._on_floor_of(params, initial_x, initial_y)
     on_floor = initial_y <= radius + _kernels.CONTACT_TOL
     pile._support_left[:first] = np.where(on_floor, _kernels.FLOOR, _kernels.NONE)
@@ -253,13 +258,13 @@ class DiscPile:
         x = np.ascontiguousarray(x, dtype=np.float64)
         y = np.ascontiguousarray(y, dtype=np.float64)
         if x.shape != (n,) or y.shape != (n,):
-            raise ValueError(f"x and y must have shape ({n},)")
+            raise InputError(f"x and y must have shape ({n},)")
         self._allocate(parameters, rng, rows=int(y.max(initial=0.0)) + 16)
         self._x[:] = x
         self._y[:] = y
         clash = _kernels.build_grid(self._x, self._y, self._cell)
         if clash >= 0:
-            raise ValueError(f"disc {clash} shares a grid cell with another disc (overlap)")
+            raise InputError(f"disc {clash} shares a grid cell with another disc (overlap)")
         if support_left is not None:
             self._support_left[:] = support_left
         if support_right is not None:
@@ -312,7 +317,7 @@ class DiscPile:
             max_height = float(max_height)
             capacity = _HEXAGONAL_FRACTION * params.width * max_height / (math.pi * radius**2)
             if not max_height > 2 * radius or params.grains > capacity:
-                raise ValueError(
+                raise InputError(
                     f"{params.grains} discs of radius {radius:.6g} cannot fit in a bin "
                     f"{params.width} wide and {max_height:g} high (at most {int(capacity)} "
                     "even at hexagonal packing)"
@@ -323,7 +328,7 @@ class DiscPile:
         pile._allocate(params, generator)
         pile._deposit_sequence(0, x_release)
         if max_height is not None and pile._y.max() + radius > max_height:
-            raise ValueError(
+            raise InputError(
                 f"the deposit of {params.grains} discs reaches y = {pile._y.max() + radius:.3f}, "
                 f"above max_height = {max_height:g}"
             )
@@ -338,7 +343,7 @@ class DiscPile:
                        rows=int(np.max(initial_y, initial=0.0)) + 16)
         for n, (xn, yn) in enumerate(zip(initial_x, initial_y, strict=True)):
             if not _kernels.place(n, float(xn), float(yn), pile._x, pile._y, pile._cell):
-                raise ValueError(f"initial disc {n} shares a grid cell with another disc")
+                raise InputError(f"initial disc {n} shares a grid cell with another disc")
         return pile
 
     @staticmethod
@@ -474,7 +479,7 @@ class DiscPile:
     @classmethod
     def from_checkpoint(cls, state: dict[str, np.ndarray]) -> DiscPile:
         if int(state["checkpoint_version"]) != cls.CHECKPOINT_VERSION:
-            raise ValueError("checkpoint was written by an incompatible version")
+            raise InputError("checkpoint was written by an incompatible version")
         params = DiscParameters(**json.loads(str(state["parameters"])))
         rng = np.random.default_rng()
         rng.bit_generator.state = json.loads(str(state["rng_state"]))

@@ -158,7 +158,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         recorded_kernel = recorded.get("kernel_version",
                                        None if current_kernel is None else 1)
         if recorded_kernel != current_kernel:
-            raise ValueError(f"cannot resume {out}: it was made by kernel version "
+            raise InputError(f"cannot resume {out}: it was made by kernel version "
                              f"{recorded_kernel}, this code runs version {current_kernel}")
         return _continue(out, request, progress, checkpoint_seconds, on_event)
 
