@@ -177,7 +177,7 @@ def _deposit(args: argparse.Namespace) -> int:
     seed = args.seed if args.seed is not None else fresh_seed()
     if seed < 0:
         raise UsageError("avalanches deposit: error: --seed must be non-negative")
-    options = engine_options(args)
+    options = engine_options(args, args.engine)
     if args.max_height is not None:
         options["max_height"] = args.max_height
     pile = engines.deposit(args.engine, grains=args.grains, width=args.width,
@@ -200,7 +200,7 @@ def _run(args: argparse.Namespace) -> int:
               seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
               resume=args.resume, progress=False if args.quiet else None,
               checkpoint_seconds=args.checkpoint_seconds,
-              **engine_options(args))
+              **engine_options(args, args.engine))
     print(f"run complete: {out}")
     return 0
 
@@ -251,7 +251,7 @@ def _sweep(args: argparse.Namespace) -> int:
                 events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
                 out=args.out, scheduler=args.scheduler, workers=args.workers,
                 snapshot_every=args.snapshot_every, progress=not args.quiet,
-                checkpoint_seconds=args.checkpoint_seconds, **engine_options(args))
+                checkpoint_seconds=args.checkpoint_seconds, **engine_options(args, args.engine))
     runs = len(read_json(out / "sweep.json")["runs"])
     print(f"sweep complete: {runs} runs in {out} ({time.monotonic() - started:.1f} s)")
     return 0

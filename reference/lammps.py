@@ -464,6 +464,8 @@ class LammpsPile:
     """
 
     source: ClassVar[str] = "lammps"
+    #: The parameters dataclass: ``deposit`` takes its fields as ``**options``.
+    PARAMETERS: ClassVar[type] = LammpsParameters
 
     def __init__(self, params: LammpsParameters, worker: Worker, rng: np.random.Generator,
                  *, events: int = 0, steps_total: int = 0) -> None:

@@ -32,3 +32,13 @@ def pytest_configure(config):
     # deprecation; with warnings as errors that hides the example behind an INTERNALERROR.
     config.addinivalue_line(
         "filterwarnings", "ignore:mypy_extensions.TypedDict is deprecated:DeprecationWarning")
+
+
+def error_line(err: str) -> str:
+    """The one error line of a refusal: argparse's refusals print the usage before it."""
+    lines = err.splitlines()
+    usage = [k for k, line in enumerate(lines) if line.startswith("usage: ")]
+    body = lines[: usage[0]] + [line for line in lines[usage[0] + 1:]
+                                if not line.startswith(" ")] if usage else lines
+    assert len(body) == 1, err
+    return body[0]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import error_line
 
 import comparison
 from comparison.cli import main
@@ -265,7 +266,7 @@ def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, e
     status = main(["run", *RUN, "--events", "3", *extra, "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert status == 2
-    assert err.count("\n") == 1 and message in err
+    assert message in error_line(err)
     assert list(tmp_path.iterdir()) == []
 
 

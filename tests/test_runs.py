@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import error_line
 
 import comparison
 from comparison.cli import main
@@ -90,16 +91,6 @@ def test_killed_run_resumes_to_identical_bytes(tmp_path, how):
     assert not (out / "checkpoint.npz").exists()
 
 
-def _error_line(err: str) -> str:
-    """The one error line of a refusal: argparse's refusals print the usage before it."""
-    lines = err.splitlines()
-    usage = [k for k, line in enumerate(lines) if line.startswith("usage: ")]
-    body = lines[: usage[0]] + [line for line in lines[usage[0] + 1:]
-                                if not line.startswith(" ")] if usage else lines
-    assert len(body) == 1, err
-    return body[0]
-
-
 def _listing(folder: Path) -> dict[str, tuple[int, int]]:
     return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
             for p in folder.rglob("*")}
@@ -111,7 +102,7 @@ def _listing(folder: Path) -> dict[str, tuple[int, int]]:
     (["--events", "10", "--delta", "-0.1"], "delta"),
     (["--events", "10", "--delta", "0.9"], "delta"),
     (["--events", "10", "--radius", "0.7"], "radius"),
-    (["--events", "10", "--update-order", "sideways"], "update_order"),
+    (["--events", "10", "--update-order", "sideways"], "update-order"),
     (["--events", "10", "--friction", "0.5"], "friction"),
 ])
 def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, extra, message):
@@ -119,7 +110,7 @@ def test_bad_run_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, e
     status = main(["run", *RUN, *extra, "--out", str(out), "--quiet"])
     err = capsys.readouterr().err
     assert status == 2
-    assert message in _error_line(err)
+    assert message in error_line(err)
     assert not out.exists()
 
 
@@ -159,7 +150,7 @@ def test_existing_directory_and_mismatched_resume_are_refused_untouched(tmp_path
 def test_bad_deposit_input_is_one_line_exit_2_and_writes_nothing(tmp_cwd, capsys, argv):
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert "error" in _error_line(err)
+    assert "error" in error_line(err)
     assert list(tmp_cwd.iterdir()) == []
 
 

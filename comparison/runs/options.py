@@ -1,48 +1,184 @@
 """Engine options on the command line, shared by ``run``, ``deposit`` and ``sweep``.
 
-One table of flags, so that every subcommand offers the same engine options with
-the same help, and passes on only those the user gave (each engine keeps its
-own defaults and refuses options it does not have).
+One table of flags, so that every subcommand offers the same engine options with the
+same help.  Each option names the engines it applies to; ``--help`` shows them in one
+argument group per engine family, with the choices and defaults read from the engines'
+own tables (so the help cannot drift from the code).  Only the options a user gave are
+passed on, each engine keeps its own defaults, and an option given for an engine it does
+not apply to is refused with a message naming the engines it is for.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import importlib
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ENGINE_OPTIONS", "add_engine_options", "engine_options"]
+from engine_api import InputError
 
-#: (attribute, argparse keyword arguments) for every engine option.
-ENGINE_OPTIONS: tuple[tuple[str, dict[str, Any]], ...] = (
-    ("boundary", {"choices": ["periodic", "walls"],
-                  "help": "side boundary (engine default if omitted)"}),
-    ("radius", {"type": float, "help": "disc radius in cells (must exceed 1/sqrt(2))"}),
-    ("delta", {"type": float, "help": "pseudo-dynamics step length delta in cells"}),
-    ("update_order", {"help": "order of updates within a time step (e.g. random, sweep)"}),
-    ("support_gap", {"type": float,
-                     "help": "largest gap (cells) at which a disc still supports another "
-                             "during avalanches (disc engine; default exact contact)"}),
-    ("examine", {"help": "lattice engines: which grains a step examines (neighbours, all)"}),
-    ("deposition", {"help": "lattice engines: deposition rule (model, rules-a, rules-b, "
-                            "restructuring)"}),
-    ("removal", {"help": "lattice engines: removal rule (floor, column)"}),
-    ("friction", {"type": float, "help": "Coulomb friction coefficient (reference engine)"}),
-    ("pour", {"help": "reference engine: sequential (one disc at a time) or rain (batches)"}),
-    ("contact", {"help": "lammps engine: normal contact law (hooke, hertz)"}),
-    ("restitution", {"type": float, "help": "lammps engine: coefficient of restitution"}),
-    ("stiffness", {"type": float, "help": "lammps engine: normal stiffness in mg/d"}),
-    ("rolling_friction", {"type": float, "help": "lammps engine: rolling friction (0: none)"}),
-    ("time_step", {"type": float, "help": "reference engines: time step in tau"}),
+__all__ = ["ENGINE_OPTIONS", "GROUPS", "EngineOption", "add_engine_options",
+           "engine_defaults", "engine_options"]
+
+DISCS = ("pseudo", "pymunk", "reference", "lammps")
+LATTICE = ("lattice-a", "lattice-b")
+REFERENCES = ("pymunk", "reference", "lammps")
+
+
+@dataclass(frozen=True)
+class EngineOption:
+    """One engine option: its keyword, the engines that take it, its help and its type.
+
+    ``choices`` names where the allowed values live, as ``(module, table, engines)``
+    triples: the keys (or items) of ``module.table`` are the values ``engines`` accept;
+    ``None`` for a number.
+    """
+
+    name: str
+    engines: tuple[str, ...]
+    help: str
+    type: Callable[[str], Any] = str
+    choices: tuple[tuple[str, str, tuple[str, ...]], ...] | None = None
+
+    @property
+    def flag(self) -> str:
+        return f"--{self.name.replace('_', '-')}"
+
+    def allowed(self) -> list[str] | None:
+        """Every value some engine accepts, in the order the tables give them."""
+        if self.choices is None:
+            return None
+        values: list[str] = []
+        for module, table, _ in self.choices:
+            for value in getattr(importlib.import_module(module), table):
+                if value not in values:
+                    values.append(value)
+        return values
+
+    def choices_text(self) -> str:
+        """Which engine takes which values, when the engines differ (else empty)."""
+        if self.choices is None or len(self.choices) == 1:
+            return ""
+        parts = [f"{', '.join(e for e in engines if e != 'reference')}: "
+                 f"{', '.join(getattr(importlib.import_module(module), table))}"
+                 for module, table, engines in self.choices]
+        return "; ".join(parts) + "; "
+
+
+ENGINE_OPTIONS: tuple[EngineOption, ...] = (
+    EngineOption("boundary", (*DISCS, *LATTICE), "side boundary: periodic in x, or walls",
+                 choices=(("engine_api", "BOUNDARIES", (*DISCS, *LATTICE)),)),
+    EngineOption("radius", DISCS, "disc radius in cells (the pseudo-dynamics needs "
+                 "1/sqrt(2) < R < 1)", float),
+    EngineOption("update_order", ("pseudo", *LATTICE),
+                 "order in which the grains of a time step are examined",
+                 choices=(("pseudo.discs", "UPDATE_ORDERS", ("pseudo",)),
+                          ("pseudo.lattice", "UPDATE_ORDERS", LATTICE))),
+    EngineOption("delta", ("pseudo",), "fall step delta in cells (the roll is theta = "
+                 "delta / 2R)", float),
+    EngineOption("support_gap", ("pseudo",), "largest gap (cells) at which a disc still "
+                 "supports another during avalanches", float),
+    EngineOption("examine", LATTICE, "which grains a step examines",
+                 choices=(("pseudo.lattice", "EXAMINES", LATTICE),)),
+    EngineOption("deposition", LATTICE, "deposition rule of the initial packing",
+                 choices=(("pseudo.lattice", "DEPOSITIONS", LATTICE),)),
+    EngineOption("removal", LATTICE, "which grain an avalanche removes",
+                 choices=(("pseudo.lattice", "REMOVALS", LATTICE),)),
+    EngineOption("friction", REFERENCES, "Coulomb friction coefficient mu", float),
+    EngineOption("pour", REFERENCES, "initial packing: one disc at a time, or rain "
+                 "in batches", choices=(("reference.pile", "POURS", ("pymunk", "reference")),
+                          ("reference.lammps", "POURS", ("lammps",)))),
+    EngineOption("time_step", REFERENCES, "time step in tau = sqrt(2R/g) (lammps: 0 = "
+                 "contact time / 25)", float),
+    EngineOption("contact", ("lammps",), "normal contact law (tangential history in both)",
+                 choices=(("reference.lammps", "CONTACTS", ("lammps",)),)),
+    EngineOption("restitution", ("lammps",), "normal coefficient of restitution", float),
+    EngineOption("stiffness", ("lammps",), "normal stiffness in m g / d", float),
+    EngineOption("rolling_friction", ("lammps",), "rolling friction coefficient "
+                 "(0: none)", float),
 )
+
+#: Argument groups of ``--help``: a title and the options shown in it.
+GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("every engine", ("boundary",)),
+    ("disc engines (pseudo, pymunk, lammps)", ("radius",)),
+    ("disc pseudo-dynamics and lattice automata (pseudo, lattice-a, lattice-b)",
+     ("update_order",)),
+    ("disc pseudo-dynamics (pseudo)", ("delta", "support_gap")),
+    ("lattice automata (lattice-a, lattice-b)", ("examine", "deposition", "removal")),
+    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "time_step")),
+    ("LAMMPS DEM reference (lammps)", ("contact", "restitution", "stiffness",
+                                       "rolling_friction")),
+)
+
+_BY_NAME = {option.name: option for option in ENGINE_OPTIONS}
+
+
+def engine_defaults(engine: str) -> dict[str, Any]:
+    """The default of every option of ``engine``, from its ``deposit`` signature or, where
+    ``deposit`` takes ``**options``, from the fields of its parameters dataclass."""
+    from comparison.runs.engines import ENGINES, engine_class
+
+    cls = engine_class(engine)
+    defaults = {name: parameter.default
+                for name, parameter in inspect.signature(cls.deposit).parameters.items()
+                if parameter.default is not inspect.Parameter.empty}
+    parameters = getattr(cls, "PARAMETERS", None)
+    if parameters is not None:
+        defaults.update({field.name: field.default for field in dataclasses.fields(parameters)
+                         if field.default is not dataclasses.MISSING})
+    defaults.update(ENGINES[engine][2])
+    return defaults
+
+
+def _default_text(option: EngineOption) -> str:
+    by_value: dict[str, list[str]] = {}
+    for engine in option.engines:
+        if engine == "reference":  # the pymunk alias
+            continue
+        value = engine_defaults(engine).get(option.name)
+        by_value.setdefault(f"{value:g}" if isinstance(value, float) else str(value),
+                            []).append(engine)
+    if len(by_value) == 1:
+        return f"default {next(iter(by_value))}"
+    return "defaults: " + "; ".join(f"{', '.join(engines)} {value}"
+                                    for value, engines in by_value.items())
 
 
 def add_engine_options(parser: argparse.ArgumentParser) -> None:
-    """Add every engine option to ``parser`` (all default to None: the engine's default)."""
-    for name, keywords in ENGINE_OPTIONS:
-        parser.add_argument(f"--{name.replace('_', '-')}", default=None, **keywords)
+    """Add every engine option to ``parser``, one argument group per engine family.
+
+    All default to None (the engine's own default, shown in the help).
+    """
+    for title, names in GROUPS:
+        group = parser.add_argument_group(f"options of {title}")
+        for name in names:
+            option = _BY_NAME[name]
+            keywords: dict[str, Any] = {"default": None, "type": option.type}
+            allowed = option.allowed()
+            if allowed is not None:
+                keywords["choices"] = allowed
+            group.add_argument(option.flag, **keywords,
+                               help=f"{option.help} ({option.choices_text()}{_default_text(option)})")
 
 
-def engine_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The engine options the user gave, by keyword."""
-    return {name: getattr(args, name) for name, _ in ENGINE_OPTIONS
-            if getattr(args, name, None) is not None}
+def engine_options(args: argparse.Namespace, engine: str | None = None) -> dict[str, Any]:
+    """The engine options the user gave, by keyword.
+
+    With ``engine``, an option that does not apply to it is refused
+    (:class:`engine_api.InputError` naming the engines it applies to).
+    """
+    given = {option.name: getattr(args, option.name) for option in ENGINE_OPTIONS
+             if getattr(args, option.name, None) is not None}
+    from comparison.runs.engines import ENGINES
+
+    if engine in ENGINES:  # an unknown engine is refused where the pile is built
+        for name in given:
+            option = _BY_NAME[name]
+            if engine not in option.engines:
+                raise InputError(f"{option.flag} applies to {', '.join(option.engines)}, "
+                                 f"not to {engine}")
+    return given
