@@ -4,7 +4,7 @@
 ballistic deposition with restructuring and perturbs it as in the paper (a
 random floor disc removed, the avalanche relaxed in time steps of fall-by-delta
 and roll-by-theta moves, the disc re-deposited on top).  The motion rules are
-in :mod:`pseudo._kernels` (``find_supports``, ``fall_height``, ``roll``); this
+in :mod:`pseudo._disc_kernels` (``find_supports``, ``fall_height``, ``roll``); this
 module checks inputs, owns the state and draws the random numbers.
 
 Units: lengths in grid cells.  The default radius ``R = 1/sqrt(2) + 1e-6``
@@ -36,7 +36,7 @@ from engine_api import (
     Snapshot,
     check_count,
 )
-from pseudo import _kernels
+from pseudo import _disc_kernels
 from pseudo._random import new_state
 
 __all__ = [
@@ -71,7 +71,7 @@ def max_delta(radius: float) -> float:
 #: step (the default).  ``"sweep"``: candidates in order of height ``y``, lowest first;
 #: exactly equal heights by ``x`` (left to right, x in [0, L)), then by disc index;
 #: deterministic given the configuration.
-UPDATE_ORDERS = {"random": _kernels.ORDER_RANDOM, "sweep": _kernels.ORDER_SWEEP}
+UPDATE_ORDERS = {"random": _disc_kernels.ORDER_RANDOM, "sweep": _disc_kernels.ORDER_SWEEP}
 
 #: Densest packing of equal discs, pi / (2 sqrt 3), to reject impossible requests.
 _HEXAGONAL_FRACTION = math.pi / (2.0 * math.sqrt(3.0))
@@ -113,7 +113,7 @@ class DiscParameters:
     boundary: str = "periodic"
     delta: float = DEFAULT_DELTA
     update_order: str = "random"
-    support_gap: float = _kernels.CONTACT_TOL
+    support_gap: float = _disc_kernels.CONTACT_TOL
 
     def __post_init__(self) -> None:
         check_count(self.grains, "grains", 1, integral_floats=True)
@@ -146,8 +146,8 @@ class DiscParameters:
                 f"got {self.update_order!r}"
             )
         support_gap = float(self.support_gap)
-        if not (_kernels.CONTACT_TOL <= support_gap <= 0.1):
-            raise InputError(f"support_gap must lie in [{_kernels.CONTACT_TOL:g}, 0.1] cells; "
+        if not (_disc_kernels.CONTACT_TOL <= support_gap <= 0.1):
+            raise InputError(f"support_gap must lie in [{_disc_kernels.CONTACT_TOL:g}, 0.1] cells; "
                              f"got {self.support_gap}")
         object.__setattr__(self, "support_gap", support_gap)
         object.__setattr__(self, "grains", int(self.grains))
@@ -167,24 +167,24 @@ def _initial_rows(grains: int, width: int, radius: float) -> int:
 
 
 def _raise_for_status(status: int, where: str) -> None:
-    if status == _kernels.ERROR_CELL_OCCUPIED:
+    if status == _disc_kernels.ERROR_CELL_OCCUPIED:
         raise RuntimeError(f"{where}: a disc would share a grid cell with another (overlap)")
-    if status == _kernels.ERROR_CYCLING:
+    if status == _disc_kernels.ERROR_CYCLING:
         raise RuntimeError(
             f"{where}: a disc rolled more times than allowed without coming to rest "
             "(degenerate contacts handing the pivot back and forth)"
         )
-    if status != _kernels.OK:
+    if status != _disc_kernels.OK:
         raise RuntimeError(f"{where}: kernel status {status}")
 
 
 def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFAULT_RADIUS,
                       boundary: str = "periodic", initial_x: np.ndarray | None = None,
                       initial_y: np.ndarray | None = None,
-                      max_steps: int = _kernels.MAX_DEPOSITION_STEPS):
+                      max_steps: int = _disc_kernels.MAX_DEPOSITION_STEPS):
     """Deposit discs released at the given x, in order, onto an optional initial set.
 
-    The rule is :func:`pseudo._kernels.deposit_one` (random ballistic deposition with
+    The rule is :func:`pseudo._disc_kernels.deposit_one` (random ballistic deposition with
     restructuring), with the release positions chosen by the caller: this is the
     deterministic core of :meth:`DiscPile.deposit`, and what hand-built tests use.
 
@@ -218,8 +218,8 @@ def ballistic_deposit(x_release: np.ndarray, *, width: int, radius: float = DEFA
     if np.any(x_release < low) or np.any(x_release > high):
         raise InputError(f"release positions must lie in [{low:.6g}, {high:.6g}]")
     pile = DiscPile._on_floor_of(params, initial_x, initial_y)
-    on_floor = initial_y <= radius + _kernels.CONTACT_TOL
-    pile._support_left[:first] = np.where(on_floor, _kernels.FLOOR, _kernels.NONE)
+    on_floor = initial_y <= radius + _disc_kernels.CONTACT_TOL
+    pile._support_left[:first] = np.where(on_floor, _disc_kernels.FLOOR, _disc_kernels.NONE)
     pile._support_right[:first] = pile._support_left[:first]
     pile._deposit_sequence(first, x_release, max_steps)
     return pile._x.copy(), pile._y.copy(), pile._support_left.copy(), pile._support_right.copy()
@@ -243,12 +243,12 @@ class DiscPile:
     #: Version of the avalanche arithmetic: the same version, seed and options give the
     #: same bytes.  1: rolls by angles (atan2, acos), with the fixed support-gap roll,
     #: sweep order and balanced disc; 2: rolls by a precomputed rotation and the
-    #: two-contact point (:func:`pseudo._kernels.roll_by_theta_among`), equal to 1 up to
+    #: two-contact point (:func:`pseudo._disc_kernels.roll_by_theta_among`), equal to 1 up to
     #: rounding.  Recorded in ``run.json``; a run is resumed only by its own version.
     KERNEL_VERSION: ClassVar[int] = 2
     #: The avalanche kernel (a subclass may pick another with the same signature, as
     #: the benchmark does to compare kernels on one pile).
-    _relax: ClassVar = staticmethod(_kernels.relax)
+    _relax: ClassVar = staticmethod(_disc_kernels.relax)
 
     def __init__(self, parameters: DiscParameters, x: np.ndarray, y: np.ndarray,
                  rng: np.random.Generator, *, support_left: np.ndarray | None = None,
@@ -262,7 +262,7 @@ class DiscPile:
         self._allocate(parameters, rng, rows=int(y.max(initial=0.0)) + 16)
         self._x[:] = x
         self._y[:] = y
-        clash = _kernels.build_grid(self._x, self._y, self._cell)
+        clash = _disc_kernels.build_grid(self._x, self._y, self._cell)
         if clash >= 0:
             raise InputError(f"disc {clash} shares a grid cell with another disc (overlap)")
         if support_left is not None:
@@ -279,8 +279,8 @@ class DiscPile:
         self._y = np.zeros(n, dtype=np.float64)
         rows = max(rows, _initial_rows(n, parameters.width, parameters.radius))
         self._cell = np.full((rows, parameters.width), -1, dtype=np.int64)
-        self._support_left = np.full(n, _kernels.NONE, dtype=np.int64)
-        self._support_right = np.full(n, _kernels.NONE, dtype=np.int64)
+        self._support_left = np.full(n, _disc_kernels.NONE, dtype=np.int64)
+        self._support_right = np.full(n, _disc_kernels.NONE, dtype=np.int64)
         # Scratch for the relaxation kernel; not part of the state (see relax()).
         self._mark = np.zeros(n, dtype=np.int64)
         self._moved_once = np.zeros(n, dtype=np.int64)
@@ -293,12 +293,12 @@ class DiscPile:
     def deposit(cls, *, grains: int, width: int, rng: Any = None,
                 radius: float = DEFAULT_RADIUS, boundary: str = "periodic",
                 delta: float = DEFAULT_DELTA, update_order: str = "random",
-                support_gap: float = _kernels.CONTACT_TOL,
+                support_gap: float = _disc_kernels.CONTACT_TOL,
                 max_height: float | None = None) -> DiscPile:
         """Build the initial packing by random ballistic deposition with restructuring.
 
         Discs are released one after another at x uniform on [0, L) (periodic) or
-        [R, L - R] (walls) and follow :func:`pseudo._kernels.deposit_one`.
+        [R, L - R] (walls) and follow :func:`pseudo._disc_kernels.deposit_one`.
 
         Parameters
         ----------
@@ -342,7 +342,7 @@ class DiscPile:
         pile._allocate(params, np.random.default_rng(0),
                        rows=int(np.max(initial_y, initial=0.0)) + 16)
         for n, (xn, yn) in enumerate(zip(initial_x, initial_y, strict=True)):
-            if not _kernels.place(n, float(xn), float(yn), pile._x, pile._y, pile._cell):
+            if not _disc_kernels.place(n, float(xn), float(yn), pile._x, pile._y, pile._cell):
                 raise InputError(f"initial disc {n} shares a grid cell with another disc")
         return pile
 
@@ -363,7 +363,7 @@ class DiscPile:
         self._cell = grown
 
     def _deposit_sequence(self, first: int, x_release: np.ndarray,
-                          max_steps: int = _kernels.MAX_DEPOSITION_STEPS) -> None:
+                          max_steps: int = _disc_kernels.MAX_DEPOSITION_STEPS) -> None:
         p = self.params
         top = float(self._y[:first].max()) if first > 0 else 0.0
         done = 0
@@ -373,13 +373,13 @@ class DiscPile:
             # by at most one diameter.
             room = int((self._cell.shape[0] - 4 - top - 2 * p.radius - 1.0) / (2 * p.radius))
             chunk = max(1, min(x_release.shape[0] - done, room))
-            status, count, top = _kernels.deposit_many(
+            status, count, top = _disc_kernels.deposit_many(
                 first + done, x_release[done : done + chunk], top, self._x, self._y,
                 self._cell, self._support_left, self._support_right, p.radius, p.width,
                 p.periodic, max_steps,
             )
             done += count
-            if status == _kernels.ERROR_GRID_FULL:
+            if status == _disc_kernels.ERROR_GRID_FULL:
                 continue
             _raise_for_status(status, "deposition")
 
@@ -393,11 +393,11 @@ class DiscPile:
         return {"engine": self.source, **asdict(self.params)}
 
     def supports(self) -> tuple[np.ndarray, np.ndarray]:
-        """Supports of every disc by :func:`pseudo._kernels.find_supports`."""
+        """Supports of every disc by :func:`pseudo._disc_kernels.find_supports`."""
         p = self.params
         left = np.empty(p.grains, dtype=np.int64)
         right = np.empty(p.grains, dtype=np.int64)
-        _kernels.all_supports(self._x, self._y, self._cell, p.radius, p.width, p.periodic,
+        _disc_kernels.all_supports(self._x, self._y, self._cell, p.radius, p.width, p.periodic,
                               left, right, p.support_gap)
         return left, right
 
@@ -420,14 +420,14 @@ class DiscPile:
 
     def floor_grains(self) -> np.ndarray:
         """Indices of the discs touching the floor."""
-        return _kernels.floor_grains(self._y, self._cell, self.params.radius)
+        return _disc_kernels.floor_grains(self._y, self._cell, self.params.radius)
 
     def avalanche(self) -> Event:
         """Remove a random floor disc, relax the avalanche, re-deposit the disc on top.
 
         The removed disc is chosen uniformly among the discs touching the floor; the
-        avalanche runs :func:`pseudo._kernels.relax`; the disc then falls from above
-        the pile at a uniformly random x (:func:`pseudo._kernels.deposit_one`).
+        avalanche runs :func:`pseudo._disc_kernels.relax`; the disc then falls from above
+        the pile at a uniformly random x (:func:`pseudo._disc_kernels.deposit_one`).
         """
         p = self.params
         floor = self.floor_grains()
@@ -437,7 +437,7 @@ class DiscPile:
         update_seed = int(self._rng.integers(2**63))
         x_release = self._release_positions(p, self._rng, 1)
         hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
-        _kernels.lift(removed, self._x, self._y, self._cell)
+        _disc_kernels.lift(removed, self._x, self._y, self._cell)
         status, size, lifetime, distinct, self._token = self._relax(
             hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
             p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
@@ -455,7 +455,7 @@ class DiscPile:
         p = self.params
         top = float(self._y.max())
         self._ensure_rows(top)
-        status = _kernels.deposit_one(n, x_release, top, self._x, self._y, self._cell,
+        status = _disc_kernels.deposit_one(n, x_release, top, self._x, self._y, self._cell,
                                       self._support_left, self._support_right, p.radius,
                                       p.width, p.periodic)
         _raise_for_status(status, "re-deposition")

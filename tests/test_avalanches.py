@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from slow_discs import relax_all_discs
 
-from pseudo import _kernels
+from pseudo import _disc_kernels
 from pseudo._random import new_state
 from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscParameters, DiscPile, max_delta
 
@@ -66,13 +66,13 @@ def _compare_with_all_discs(seed: int, boundary: str, order: str, delta: float,
     holders = [k for k in pile.floor_grains() if np.any(left == k) or np.any(right == k)]
     removed = int(holders[seed % len(holders)])
     hole = (float(pile._x[removed]), float(pile._y[removed]))
-    _kernels.lift(removed, pile._x, pile._y, pile._cell)
+    _disc_kernels.lift(removed, pile._x, pile._y, pile._cell)
     x_slow, y_slow = pile._x.copy(), pile._y.copy()
-    status, size, lifetime, distinct, _ = _kernels.relax(
+    status, size, lifetime, distinct, _ = _disc_kernels.relax(
         hole[0], hole[1], pile._x, pile._y, pile._cell, p.radius, p.width, p.periodic, p.delta,
         UPDATE_ORDERS[order], new_state(seed + 100), np.zeros(p.grains, np.int64), 0,
         np.zeros(p.grains, np.int64), np.empty(p.grains, np.int64), p.support_gap)
-    assert status == _kernels.OK
+    assert status == _disc_kernels.OK
     slow = relax_all_discs(removed, x_slow, y_slow, p.radius, p.width, p.periodic, p.delta,
                            p.support_gap, order == "sweep", seed + 100, kernel_rounding=True)
     assert (size, lifetime, distinct) == slow
@@ -96,15 +96,15 @@ def test_a_balanced_disc_rolls_to_the_same_side_in_the_kernel_and_the_reference(
     for seed in range(16):
         pile = _stack()
         p = pile.params
-        _kernels.lift(2, pile._x, pile._y, pile._cell)
+        _disc_kernels.lift(2, pile._x, pile._y, pile._cell)
         x_slow, y_slow = pile._x.copy(), pile._y.copy()
-        status, size, lifetime, distinct, _ = _kernels.relax(
+        status, size, lifetime, distinct, _ = _disc_kernels.relax(
             5.0, 5 * DEFAULT_RADIUS, pile._x, pile._y, pile._cell, p.radius, p.width,
-            p.periodic, p.delta, _kernels.ORDER_RANDOM, new_state(seed), np.zeros(3, np.int64),
+            p.periodic, p.delta, _disc_kernels.ORDER_RANDOM, new_state(seed), np.zeros(3, np.int64),
             0, np.zeros(3, np.int64), np.empty(3, np.int64), p.support_gap)
         slow = relax_all_discs(2, x_slow, y_slow, p.radius, p.width, p.periodic, p.delta,
                                p.support_gap, False, seed)
-        assert status == _kernels.OK and (size, lifetime, distinct) == slow
+        assert status == _disc_kernels.OK and (size, lifetime, distinct) == slow
         np.testing.assert_array_equal(pile._x, x_slow)
         np.testing.assert_array_equal(pile._y, y_slow)
         assert pile._y[1] == DEFAULT_RADIUS  # it rolled down to the floor

@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from slow_discs import deposit as slow_deposit
 
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL
-from pseudo import _kernels
+from pseudo import _disc_kernels
 from pseudo.discs import DEFAULT_RADIUS, DiscParameters, DiscPile, ballistic_deposit
 
 R = DEFAULT_RADIUS
@@ -117,7 +117,7 @@ def _check_packing(pile: DiscPile) -> None:
     # Every disc is at rest: on the floor, on two supports, or with its one allowed
     # roll blocked (jammed); the pseudo-dynamics would move none of them.
     p = pile.params
-    movable = _kernels.movable_grains(snapshot.x, snapshot.y, pile._cell, p.radius, p.width,
+    movable = _disc_kernels.movable_grains(snapshot.x, snapshot.y, pile._cell, p.radius, p.width,
                                       p.periodic, p.delta)
     assert movable.size == 0
     # Recorded supports are real contacts, below the centre, on the right sides.

@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from slow_discs import avalanche_move
 
 from engine_api import BOUNDARIES
-from pseudo import _kernels
+from pseudo import _disc_kernels
 from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscParameters, DiscPile, max_delta
 
 #: The acceptance bound: no overlap beyond a relative 1e-9 of a diameter.
@@ -84,7 +84,7 @@ def _check(pile: DiscPile, options: dict, index: int, degeneracies: np.ndarray) 
     in_grid = np.sort(pile._cell[pile._cell >= 0])
     np.testing.assert_array_equal(in_grid, np.arange(p.grains), err_msg=where)
     # The kernel's own view: nothing it would move.
-    movable = _kernels.movable_grains(pile._x, pile._y, pile._cell, p.radius, p.width,
+    movable = _disc_kernels.movable_grains(pile._x, pile._y, pile._cell, p.radius, p.width,
                                       p.periodic, p.delta, p.support_gap)
     assert movable.size == 0, f"{where}: the kernel would still move {movable}"
     left, right = pile.supports()
@@ -137,7 +137,7 @@ def _hand_built(x: list[float], y: list[float]) -> DiscPile:
 
 def _kernel_moves(pile: DiscPile, n: int) -> bool:
     p = pile.params
-    return bool(_kernels.try_move(n, pile._x, pile._y, pile._cell, p.radius, p.width,
+    return bool(_disc_kernels.try_move(n, pile._x, pile._y, pile._cell, p.radius, p.width,
                                   p.periodic, p.delta, p.support_gap)[0])
 
 

@@ -2,7 +2,7 @@
 
 The expected hashes were taken from the kernels' own output (they are not an
 independent truth): a run with L = 30, N = 600, seed 1 and the default options.
-Version 1 is the kernel that rolls by angles (kept as ``pseudo._kernels_fixed``
+Version 1 is the kernel that rolls by angles (kept as ``pseudo._disc_kernels_v1``
 while the benchmark compares the two), version 2 the one that rolls by a
 precomputed rotation.  Any change of a kernel's arithmetic or rules changes its
 hashes; such a change must come with a new ``pseudo.discs.KERNEL_VERSION`` (runs
@@ -16,7 +16,7 @@ import hashlib
 import pytest
 
 from comparison.runs.driver import run
-from pseudo import _kernels_fixed
+from pseudo import _disc_kernels_v1
 from pseudo.discs import DiscPile
 
 #: sha256 of avalanches.parquet and of the final snapshot, per kernel version.
@@ -36,7 +36,7 @@ EXPECTED = {
 def test_a_2000_event_run_keeps_its_bytes(tmp_path, monkeypatch, version):
     if version != DiscPile.KERNEL_VERSION:
         assert version == 1
-        monkeypatch.setattr(DiscPile, "_relax", staticmethod(_kernels_fixed.relax))
+        monkeypatch.setattr(DiscPile, "_relax", staticmethod(_disc_kernels_v1.relax))
     out = run(engine="pseudo", width=30, grains=600, events=2000, seed=1,
               out=tmp_path / "run", progress=False)
     for name, digest in EXPECTED[version].items():

@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from conftest import min_gap
 
-from pseudo import _kernels
+from pseudo import _disc_kernels
 from pseudo.discs import DiscParameters, DiscPile, ballistic_deposit
 
 RADIUS = DiscParameters(grains=1, width=10).radius
@@ -57,7 +57,7 @@ def _pile(x, y, width=10, **options) -> DiscPile:
 
 def _try_move(pile: DiscPile, n: int, step_seed: int = 0):
     p = pile.params
-    return _kernels.try_move(n, pile._x, pile._y, pile._cell, p.radius, p.width, p.periodic,
+    return _disc_kernels.try_move(n, pile._x, pile._y, pile._cell, p.radius, p.width, p.periodic,
                              p.delta, p.support_gap, step_seed)
 
 
@@ -86,7 +86,7 @@ def test_a_roll_pulled_onto_its_support_stops_at_a_disc_beyond_the_arc_margin():
                  delta=delta, support_gap=gap)
     # The configuration is as described: disc 2 is beyond the arc's reach, not a support.
     assert _gap(pile, 2, *mover) > delta + 1e-3
-    assert pile.supports()[0][1] == 0 and pile.supports()[1][1] == _kernels.NONE
+    assert pile.supports()[0][1] == 0 and pile.supports()[1][1] == _disc_kernels.NONE
     moved, xn, yn = _try_move(pile, 1)
     assert moved
     assert _gap(pile, 2, xn, yn) > -ROUNDING, "the roll ended inside disc 2"
@@ -117,10 +117,10 @@ def _sweep_order(x, y) -> list[int]:
     y = np.array(y, float)
 
     def entry(n):
-        return (*_kernels._order_key(_kernels.ORDER_SWEEP, np.uint64(0), n, x, y), n)
+        return (*_disc_kernels._order_key(_disc_kernels.ORDER_SWEEP, np.uint64(0), n, x, y), n)
 
     def compare(a, b):
-        return -1 if _kernels._precedes(*entry(a), *entry(b)) else 1
+        return -1 if _disc_kernels._precedes(*entry(a), *entry(b)) else 1
 
     return sorted(range(len(x)), key=functools.cmp_to_key(compare))
 
@@ -200,8 +200,8 @@ def test_a_balanced_disc_in_an_avalanche_uses_the_step_seed():
         step_seed = int(next_u64(new_state(seed)))
         # The "removed" disc is a far-away point whose contacts are disc 1 alone.
         hole = (FLOOR_X, TOP_Y + DIAMETER)
-        _kernels.relax(hole[0], hole[1], pile._x, pile._y, pile._cell, p.radius, p.width,
-                       p.periodic, p.delta, _kernels.ORDER_RANDOM, state,
+        _disc_kernels.relax(hole[0], hole[1], pile._x, pile._y, pile._cell, p.radius, p.width,
+                       p.periodic, p.delta, _disc_kernels.ORDER_RANDOM, state,
                        np.zeros(3, np.int64), 0, np.zeros(3, np.int64), np.empty(3, np.int64))
         assert (pile._x[1] > FLOOR_X) == _relax_coin_right(step_seed, 1)
         assert pile._y[1] == RADIUS  # it rolled all the way down to the floor
@@ -283,9 +283,9 @@ def test_the_rotation_roll_ends_where_the_angle_roll_ends():
         near = np.arange(len(xs), dtype=np.int64)
         near = near[near != 1]
         direction = 1 if mover[0] >= pivot[0] else -1
-        by_angle = _kernels.roll_among(x[1], y[1], 0, direction, theta, near, near.size, x, y,
+        by_angle = _disc_kernels.roll_among(x[1], y[1], 0, direction, theta, near, near.size, x, y,
                                        RADIUS, width, True)
-        by_rotation = _kernels.roll_by_theta_among(x[1], y[1], 0, direction, math.cos(theta),
+        by_rotation = _disc_kernels.roll_by_theta_among(x[1], y[1], 0, direction, math.cos(theta),
                                                    math.sin(theta), delta, near, near.size,
                                                    x, y, RADIUS, width, True)
         assert math.hypot(by_angle[0] - by_rotation[0], by_angle[1] - by_rotation[1]) \

@@ -3,7 +3,7 @@
 Avalanches are timed on steady-state piles (a fresh deposit is denser and its
 avalanches differ), made here by running avalanches first.  Each steady pile is
 then relaxed twice from the same state, by the avalanche kernel in use and by the
-previous one (:mod:`pseudo._kernels_fixed`, kept for this comparison), so that
+previous one (:mod:`pseudo._disc_kernels_v1`, kept for this comparison), so that
 the ratio of their speeds is measured in one run on the same events.  Times are
 given as wall time and as this process's CPU time: on a shared machine the CPU
 time is the steadier of the two.
@@ -15,14 +15,14 @@ import time
 
 import numpy as np
 
-from pseudo import _kernels_fixed
+from pseudo import _disc_kernels_v1
 from pseudo.discs import DiscPile
 
 
 class _FixedKernelPile(DiscPile):
     """A pile relaxed by the previous avalanche kernel."""
 
-    _relax = staticmethod(_kernels_fixed.relax)
+    _relax = staticmethod(_disc_kernels_v1.relax)
 
 
 def _best_of(repeats: int, work) -> float:

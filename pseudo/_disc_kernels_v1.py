@@ -1,4 +1,11 @@
-"""Numba kernels of the disc pseudo-dynamics (private; see :mod:`pseudo.discs`).
+"""Kernel version 1 of the disc pseudo-dynamics, kept beside :mod:`pseudo._disc_kernels`.
+
+Only the benchmark (``avalanches bench`` times both kernels on the same steady
+piles) and the change detector (``tests/test_kernel_hash.py``) use it; the engine
+runs :mod:`pseudo._disc_kernels` (version 2).  Delete it once the comparison is no
+longer wanted.  Its text below is that of version 1, unchanged.
+
+Numba kernels of the disc pseudo-dynamics (private; see :mod:`pseudo.discs`).
 
 Geometry of hard discs of radius ``R`` on a square cell grid of unit cells,
 periodic in x with width ``L`` (or with walls at x = 0 and x = L), with a
@@ -12,25 +19,18 @@ readable on its own:
 
 * :func:`find_supports`: which contacting discs hold a disc up,
 * :func:`fall_height`: how far a disc falls before it meets a disc or the floor,
-* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall
-  (by angles, for deposition's long rolls; an avalanche's roll by at most theta is
-  :func:`roll_by_theta_among`, the same motion by a precomputed rotation),
+* :func:`roll`: how far a disc rolls over a pivot before it meets a disc or a wall,
 
 and :func:`try_move` combines them into one update (with the rule for a disc
-balanced exactly on top of its support, which the paper does not treat).  Each finds
-its candidate discs in the grid (:func:`gather`) and applies the rule in its
-``*_among`` twin (:func:`supports_among`, :func:`fall_among`, :func:`roll_among`,
-:func:`try_move_among`), which takes the candidates as a list.
-:func:`try_move_among` is the one place to read the update rule.
+balanced exactly on top of its support, which the paper does not treat).  Each finds its candidate
+discs in the grid (:func:`gather`) and applies the rule in its ``*_among``
+twin (:func:`supports_among`, :func:`fall_among`, :func:`roll_among`,
+:func:`try_move_among`), which takes the candidates as a list: :func:`relax`
+gathers once per examined disc and hands the same list to the rule and to its
+agenda, which is where most of its speed comes from.
 
-:func:`deposit_one` (ballistic deposition with restructuring) is built from those.
-:func:`relax` (an avalanche in time steps) is the hot path: it applies the same
-rule, with the same arithmetic, written out in its own body on the discs it
-gathered once per examined disc, with scalar helpers (:func:`_blocking_sweep`,
-:func:`_wall_sweep`) shared with :func:`roll_among`; the agenda heap is written out
-there too.  No array is passed to a compiled function inside its loop: each such
-call costs atomic reference-count updates, which took a sixth of the time.  Its
-equality with :func:`try_move` applied to every disc is tested.
+:func:`deposit_one` (ballistic deposition with restructuring) and
+:func:`relax` (an avalanche in time steps) are built from those.
 
 Every function here trusts its arguments; the public wrappers check them.
 """
@@ -84,14 +84,7 @@ def wrap_dx(dx, width, periodic):
 def wrap_x(xv, width, periodic):
     """Put x back into [0, width) in a periodic bin."""
     if periodic:
-        # x lies within one width of the bin: the value of Python's ``xv % width``
-        # without its fmod call (xv - width is exact there, xv + width is the rounded
-        # sum the modulo returns too, and adding 0.0 turns -0.0 into 0.0 as it does).
-        if xv < 0.0:
-            xv += width
-        elif xv >= width:
-            xv -= width
-        xv = xv + 0.0
+        xv = xv % width
         if xv >= width:
             xv = 0.0
     return xv
@@ -375,143 +368,6 @@ def _pull(xn, yn, px, py, diameter, width, periodic):
     return max(0.0, pull)
 
 
-@njit(cache=True, inline="always")
-def _blocking_sweep(phi0, direction, ddx, ddy, diameter):
-    """Angle a roll from ``phi0`` turns before it meets a disc at ``(ddx, ddy)`` from the
-    pivot (``0`` when it touches it already and moves into it; ``inf`` if never).
-
-    The arc of radius 2R around the pivot lies within 2R of that disc on the angles
-    ``psi -+ alpha``, ``psi`` its direction and ``cos(alpha) = d / 4R``.
-    """
-    d = math.sqrt(ddx * ddx + ddy * ddy)
-    if d >= 2.0 * diameter or d < 1e-12:
-        return np.inf
-    psi = math.atan2(ddy, ddx)
-    # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping on the
-    # roll range [0, pi].
-    if psi < -0.5 * math.pi:
-        psi += 2.0 * math.pi
-    alpha = math.acos(d / (2.0 * diameter))
-    low = psi - alpha
-    high = psi + alpha
-    if direction > 0:
-        if phi0 > high + ANGLE_TOL:
-            return phi0 - high
-        if phi0 >= low + ANGLE_TOL:
-            return 0.0
-        return np.inf
-    if phi0 < low - ANGLE_TOL:
-        return low - phi0
-    if phi0 <= high - ANGLE_TOL:
-        return 0.0
-    return np.inf
-
-
-@njit(cache=True, inline="always")
-def _wall_sweep(phi0, direction, px, radius, width):
-    """Angle a roll around a pivot at abscissa ``px`` turns before it meets a wall."""
-    diameter = 2.0 * radius
-    if direction > 0:
-        reach = (width - radius - px) / diameter
-        if reach < 1.0:
-            phi_wall = math.acos(max(reach, -1.0))
-            if phi_wall <= phi0 + ANGLE_TOL:
-                return max(phi0 - phi_wall, 0.0)
-        return np.inf
-    reach = (radius - px) / diameter
-    if reach > -1.0:
-        phi_wall = math.acos(min(reach, 1.0))
-        if phi_wall >= phi0 - ANGLE_TOL:
-            return max(phi_wall - phi0, 0.0)
-    return np.inf
-
-
-@njit(cache=True, inline="always")
-def _arc_ends(rel_x, rel_y, direction, cos_theta, sin_theta, diameter):
-    """Ends of a roll by the angle theta around a pivot, as points relative to it.
-
-    The roll starts from ``u``, the point of the circle of radius 2R around the pivot
-    nearest the centre at ``(rel_x, rel_y)`` (the centre itself when it touches the
-    pivot; pulled in when the support lies within the support gap), and turns
-    clockwise (``direction = +1``, rightwards) or anticlockwise by theta, the
-    rotation with the precomputed ``cos_theta``, ``sin_theta``: its free end ``e``.
-    Where ``e`` would pass below the horizontal through the pivot, the roll ends
-    on it, at ``(direction 2R, 0)`` (``level`` is then true).
-    """
-    scale = diameter / math.sqrt(rel_x * rel_x + rel_y * rel_y)
-    ux = rel_x * scale
-    uy = rel_y * scale
-    ex = cos_theta * ux + direction * sin_theta * uy
-    ey = cos_theta * uy - direction * sin_theta * ux
-    level = ey < 0.0
-    if level:
-        ex = direction * diameter
-        ey = 0.0
-    return ux, uy, ex, ey, level
-
-
-@njit(cache=True, inline="always")
-def _progress(qx, qy, ux, uy, direction):
-    """How far along a roll from ``u`` the point ``q`` of its circle lies:
-    ``(2R)^2 sin(angle turned)``, increasing along the roll (arcs below pi/2)."""
-    return direction * (qx * uy - qy * ux)
-
-
-@njit(cache=True, inline="always")
-def _disc_stop(ux, uy, qx, qy, direction, diameter):
-    """Where a roll from ``u`` first touches the disc whose centre is ``q`` (both
-    relative to the pivot), as ``(progress, x, y)``.
-
-    The roll touches it where the circles of radius 2R around the pivot and around
-    ``q`` meet, the paper's two-contact point
-
-        q/2 + g perp(q) sqrt(4R^2/|q|^2 - 1/4),   perp(q) = (-q_y, q_x),
-
-    with ``g = direction`` the root the roll reaches first.  A disc that touches
-    ``u`` already (gap below ``CONTACT_TOL``) blocks the roll at once (progress 0)
-    when the motion, along the tangent ``direction (u_y, -u_x)``, points into it, and
-    not otherwise; one it overlaps blocks it at once.  ``progress`` is ``inf`` when
-    the roll cannot meet the disc.
-    """
-    q2 = qx * qx + qy * qy
-    four_d2 = 4.0 * diameter * diameter
-    if q2 >= four_d2 or q2 < 1e-24:
-        return np.inf, 0.0, 0.0
-    sx = qx - ux
-    sy = qy - uy
-    s2 = sx * sx + sy * sy
-    touch = diameter + CONTACT_TOL
-    if s2 <= touch * touch:
-        overlap = diameter - CONTACT_TOL
-        if direction * (uy * sx - ux * sy) > 0.0 or s2 < overlap * overlap:
-            return 0.0, ux, uy
-        return np.inf, 0.0, 0.0
-    h = math.sqrt(diameter * diameter / q2 - 0.25)
-    cx = 0.5 * qx - direction * h * qy
-    cy = 0.5 * qy + direction * h * qx
-    if cx * ux + cy * uy <= 0.0:
-        return np.inf, 0.0, 0.0
-    progress = _progress(cx, cy, ux, uy, direction)
-    if progress < 0.0:
-        return np.inf, 0.0, 0.0
-    return progress, cx, cy
-
-
-@njit(cache=True, inline="always")
-def _wall_stop(ux, uy, px, direction, radius, width, diameter):
-    """Where a roll from ``u`` around a pivot at abscissa ``px`` meets the wall it
-    moves towards (centre at ``x = L - R`` or ``x = R``), as ``(progress, x, y)``
-    relative to the pivot; progress 0 if it is there already, ``inf`` if never."""
-    wx = (width - radius - px) if direction > 0 else (radius - px)
-    if wx * direction >= diameter:
-        return np.inf, 0.0, 0.0
-    wy = math.sqrt(max(diameter * diameter - wx * wx, 0.0))
-    progress = _progress(wx, wy, ux, uy, direction)
-    if progress <= 0.0:
-        return 0.0, ux, uy
-    return progress, wx, wy
-
-
 @njit(cache=True)
 def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, width,
                periodic):
@@ -543,16 +399,54 @@ def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, w
         mover_dy = y[t] - yn
         if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
             continue
-        sweep = _blocking_sweep(phi0, direction, wrap_dx(x[t] - px, width, periodic),
-                                y[t] - py, diameter)
+        ddx = wrap_dx(x[t] - px, width, periodic)
+        ddy = y[t] - py
+        d = math.sqrt(ddx * ddx + ddy * ddy)
+        if d >= 2.0 * diameter or d < 1e-12:
+            continue
+        psi = math.atan2(ddy, ddx)
+        # Keep psi in [-pi/2, 3pi/2) so that the blocked interval needs no wrapping
+        # on the roll range [0, pi].
+        if psi < -0.5 * math.pi:
+            psi += 2.0 * math.pi
+        alpha = math.acos(d / (2.0 * diameter))
+        low = psi - alpha
+        high = psi + alpha
+        if direction > 0:
+            if phi0 > high + ANGLE_TOL:
+                sweep = phi0 - high
+            elif phi0 >= low + ANGLE_TOL:
+                sweep = 0.0
+            else:
+                continue
+        elif phi0 < low - ANGLE_TOL:
+            sweep = low - phi0
+        elif phi0 <= high - ANGLE_TOL:
+            sweep = 0.0
+        else:
+            continue
         if sweep < best:
             best = sweep
             blocker = t
     if not periodic:
-        sweep = _wall_sweep(phi0, direction, px, radius, width)
-        if sweep < best:
-            best = sweep
-            blocker = WALL
+        if direction > 0:
+            reach = (width - radius - px) / diameter
+            if reach < 1.0:
+                phi_wall = math.acos(max(reach, -1.0))
+                if phi_wall <= phi0 + ANGLE_TOL:
+                    sweep = max(phi0 - phi_wall, 0.0)
+                    if sweep < best:
+                        best = sweep
+                        blocker = WALL
+        else:
+            reach = (radius - px) / diameter
+            if reach > -1.0:
+                phi_wall = math.acos(min(reach, 1.0))
+                if phi_wall >= phi0 - ANGLE_TOL:
+                    sweep = max(phi_wall - phi0, 0.0)
+                    if sweep < best:
+                        best = sweep
+                        blocker = WALL
     if best == 0.0:
         return xn, yn, blocker
     phi = phi0 - direction * best
@@ -562,65 +456,6 @@ def roll_among(xn, yn, pivot, direction, max_angle, near, count, x, y, radius, w
     else:
         y_new = py + diameter * math.sin(phi)
     return x_new, y_new, blocker
-
-
-@njit(cache=True)
-def roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, delta, near, count,
-                        x, y, radius, width, periodic):
-    """The avalanche roll of the disc at ``(xn, yn)`` over ``pivot`` by at most theta,
-    among the candidate blockers ``near[:count]`` (ties go to the earlier one).
-
-    The same motion as :func:`roll_among` with ``max_angle = theta``, computed
-    without angles: the free end is a rotation by theta (:func:`_arc_ends`), a disc
-    stops the roll at the two-contact point (:func:`_disc_stop`), a wall where the
-    centre reaches it (:func:`_wall_stop`), and the first stop is the one of least
-    :func:`_progress`.  Only discs within ``2R + pull + delta`` of ``(xn, yn)`` can
-    stop it (the pull onto the circle is at most the support gap).
-
-    Returns ``(x_new, y_new)``; the old centre when the roll is blocked at once.
-    """
-    diameter = 2.0 * radius
-    px = x[pivot]
-    py = y[pivot]
-    rel_x = wrap_dx(xn - px, width, periodic)
-    rel_y = yn - py
-    ux, uy, ex, ey, level = _arc_ends(rel_x, rel_y, direction, cos_theta, sin_theta,
-                                      diameter)
-    pull = max(0.0, math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter)
-    reach = diameter + pull + delta + CONTACT_TOL
-    reach2 = reach * reach
-    best = _progress(ex, ey, ux, uy, direction)
-    stop_x = ex
-    stop_y = ey
-    stopped = False
-    for i in range(count):
-        t = near[i]
-        if t == pivot:
-            continue
-        mover_dx = wrap_dx(x[t] - xn, width, periodic)
-        mover_dy = y[t] - yn
-        if mover_dx * mover_dx + mover_dy * mover_dy > reach2:
-            continue
-        progress, cx, cy = _disc_stop(ux, uy, wrap_dx(x[t] - px, width, periodic), y[t] - py,
-                                      direction, diameter)
-        if progress < best:
-            best = progress
-            stop_x = cx
-            stop_y = cy
-            stopped = True
-    if not periodic:
-        progress, cx, cy = _wall_stop(ux, uy, px, direction, radius, width, diameter)
-        if progress < best:
-            best = progress
-            stop_x = cx
-            stop_y = cy
-            stopped = True
-    if stopped and best == 0.0:
-        return xn, yn
-    x_new = wrap_x(px + stop_x, width, periodic)
-    if level and not stopped:
-        return x_new, py
-    return x_new, py + stop_y
 
 
 @njit(cache=True)
@@ -813,10 +648,7 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     moves does not depend on ``step_seed`` (only the side a balanced disc takes).
     """
     near = np.empty(MAX_GATHER, dtype=np.int64)
-    # The discs a move can meet lie within 2R + support_gap + delta: the 5 x 5 cells
-    # hold every disc within 2, the 7 x 7 every one within 3.
-    half = 2 if 2.0 * radius + support_gap + delta + CONTACT_TOL < 2.0 else 3
-    count = gather(x[n], y[n], half, n, cell, width, periodic, near)
+    count = gather(x[n], y[n], 2, n, cell, width, periodic, near)
     return try_move_among(x[n], y[n], n, np.uint64(step_seed), near, count, x, y, radius,
                           width, periodic, delta, support_gap)
 
@@ -860,8 +692,6 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
             y_new = radius
         return y_new < yn, xn, y_new
     theta = delta / (2.0 * radius)
-    cos_theta = math.cos(theta)
-    sin_theta = math.sin(theta)
     if left_disc:
         pivot = left
         direction = 1
@@ -870,12 +700,12 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
     else:
         pivot = right
         direction = -1
-    x_new, y_new = roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, delta,
-                                       near, count, x, y, radius, width, periodic)
+    x_new, y_new, _blocker = roll_among(xn, yn, pivot, direction, theta, near, count, x, y,
+                                        radius, width, periodic)
     if x_new == xn and y_new == yn and x[pivot] == xn:
         # Balanced and blocked that way: the other way.
-        x_new, y_new = roll_by_theta_among(xn, yn, pivot, -direction, cos_theta, sin_theta,
-                                           delta, near, count, x, y, radius, width, periodic)
+        x_new, y_new, _blocker = roll_among(xn, yn, pivot, -direction, theta, near, count, x,
+                                            y, radius, width, periodic)
     if y_new <= radius + CONTACT_TOL:
         y_new = radius
     return (x_new != xn or y_new != yn), x_new, y_new
@@ -949,7 +779,9 @@ def _order_key(order, step_seed, n, x, y):
     the same height left to right, and at the same point (impossible without overlap)
     by index.
     """
-    return _order_key_of(order, step_seed, n, x[n], y[n])
+    if order == ORDER_RANDOM:
+        return _random_key(step_seed, n), 0.0
+    return y[n], x[n]
 
 
 @njit(cache=True)
@@ -962,12 +794,53 @@ def _precedes(key_a, second_a, item_a, key_b, second_b, item_b):
     return item_a < item_b
 
 
-@njit(cache=True, inline="always")
-def _order_key_of(order, step_seed, n, xn, yn):
-    """:func:`_order_key` of disc ``n`` at ``(xn, yn)`` (scalars only)."""
-    if order == ORDER_RANDOM:
-        return _random_key(step_seed, n), 0.0
-    return yn, xn
+@njit(cache=True)
+def _heap_swap(keys, seconds, items, i, j):
+    keys[i], keys[j] = keys[j], keys[i]
+    seconds[i], seconds[j] = seconds[j], seconds[i]
+    items[i], items[j] = items[j], items[i]
+
+
+@njit(cache=True)
+def _heap_push(keys, seconds, items, size, key, second, item):
+    i = size
+    keys[i] = key
+    seconds[i] = second
+    items[i] = item
+    while i > 0:
+        parent = (i - 1) >> 1
+        if not _precedes(keys[i], seconds[i], items[i], keys[parent], seconds[parent],
+                         items[parent]):
+            break
+        _heap_swap(keys, seconds, items, parent, i)
+        i = parent
+    return size + 1
+
+
+@njit(cache=True)
+def _heap_pop(keys, seconds, items, size):
+    key = keys[0]
+    second = seconds[0]
+    item = items[0]
+    size -= 1
+    keys[0] = keys[size]
+    seconds[0] = seconds[size]
+    items[0] = items[size]
+    i = 0
+    while True:
+        left = 2 * i + 1
+        if left >= size:
+            break
+        child = left
+        if left + 1 < size and _precedes(keys[left + 1], seconds[left + 1], items[left + 1],
+                                         keys[left], seconds[left], items[left]):
+            child = left + 1
+        if not _precedes(keys[child], seconds[child], items[child], keys[i], seconds[i],
+                         items[i]):
+            break
+        _heap_swap(keys, seconds, items, child, i)
+        i = child
+    return key, second, item, size
 
 
 @njit(cache=True)
@@ -977,12 +850,12 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
 
     Time proceeds in steps.  Within a step every disc is examined once, against
     the current configuration, in the order of the step, and moves at most once
-    by the rule of :func:`try_move`.  ``order`` is ``ORDER_RANDOM`` (a fresh
-    uniformly random order of all discs every step: random sequential update) or
-    ``ORDER_SWEEP`` (bottom to top: increasing ``y``, equal ``y`` by increasing
-    ``x``, equal both by increasing index; the keys are taken from the centres when
-    a disc enters the step's agenda, see :func:`_order_key`).  A disc's turn in the
-    step is still to come when its key follows the key of the disc being examined.
+    (:func:`try_move`).  ``order`` is ``ORDER_RANDOM`` (a fresh uniformly random
+    order of all discs every step: random sequential update) or ``ORDER_SWEEP``
+    (bottom to top: increasing ``y``, equal ``y`` by increasing ``x``, equal both by
+    increasing index; the keys are taken from the centres when a disc enters the
+    step's agenda, see :func:`_order_key`).  A disc's turn in the step is still to
+    come when its key follows the key of the disc being examined.
 
     Each step starts by drawing its seed ``step_seed = next_u64(rng_state)`` (one
     draw per step, whatever the order); the random order keys
@@ -997,13 +870,6 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     in this step, the others (and ``n`` itself) in the next.  The first step's
     agenda is the contacts of the removed disc.
 
-    The body is :func:`try_move_among` (the rule) and the agenda written out in one
-    function, with the same arithmetic in the same order, so that both give the same
-    bits: every array is touched here and only scalars go down to the helpers
-    (passing an array to a compiled function costs two atomic reference-count
-    updates, which dominated the time when each rule was its own function).  The
-    equality with the rule applied to all discs is tested (``tests/test_avalanches``).
-
     ``mark`` (int64, N) and ``token`` (a counter larger than every value in
     ``mark``) de-duplicate the agendas without clearing arrays; ``moved_once``
     (int64, N) marks the discs moved in this avalanche; ``moved_list``
@@ -1017,26 +883,15 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         ``moved_list``).
     """
     n_grains = x.shape[0]
-    rows = cell.shape[0]
-    diameter = 2.0 * radius
-    four_r2 = diameter * diameter
-    theta = delta / diameter
-    cos_theta = math.cos(theta)
-    sin_theta = math.sin(theta)
-    support_reach = diameter + support_gap
-    support_reach2 = support_reach * support_reach
     following = np.empty(n_grains, dtype=np.int64)
     near = np.empty(MAX_GATHER, dtype=np.int64)
-    # Separations of the gathered discs from the examined one (minimum image).
-    near_dx = np.empty(MAX_GATHER, dtype=np.float64)
-    near_dy = np.empty(MAX_GATHER, dtype=np.float64)
     heap_keys = np.empty(n_grains, dtype=np.float64)
     heap_seconds = np.empty(n_grains, dtype=np.float64)
     heap_items = np.empty(n_grains, dtype=np.int64)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
-    agenda_reach = diameter + agenda_gap
+    agenda_reach = 2.0 * radius + agenda_gap
     agenda_reach2 = agenda_reach * agenda_reach
     # One gather around a disc before its move must hold its supports (within
     # 2R + support_gap), the discs its move can meet (a fall by delta, or a roll that
@@ -1061,206 +916,26 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         for i in range(next_count):
             k = following[i]
             mark[k] = in_agenda
-            k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
-            # Heap push (sift up); the order is the strict total order _precedes.
-            j = heap_size
-            heap_size += 1
-            while j > 0:
-                parent = (j - 1) >> 1
-                if not _precedes(k_key, k_second, k, heap_keys[parent], heap_seconds[parent],
-                                 heap_items[parent]):
-                    break
-                heap_keys[j] = heap_keys[parent]
-                heap_seconds[j] = heap_seconds[parent]
-                heap_items[j] = heap_items[parent]
-                j = parent
-            heap_keys[j] = k_key
-            heap_seconds[j] = k_second
-            heap_items[j] = k
+            k_key, k_second = _order_key(order, step_seed, k, x, y)
+            heap_size = _heap_push(heap_keys, heap_seconds, heap_items, heap_size, k_key,
+                                   k_second, k)
         next_count = 0
         moved_this_step = False
         while heap_size > 0:
-            # Heap pop: the root, then the last entry sifted down from the root.
-            key = heap_keys[0]
-            second = heap_seconds[0]
-            n = heap_items[0]
-            heap_size -= 1
-            last_key = heap_keys[heap_size]
-            last_second = heap_seconds[heap_size]
-            last_item = heap_items[heap_size]
-            j = 0
-            while True:
-                child = 2 * j + 1
-                if child >= heap_size:
-                    break
-                if child + 1 < heap_size and _precedes(
-                        heap_keys[child + 1], heap_seconds[child + 1], heap_items[child + 1],
-                        heap_keys[child], heap_seconds[child], heap_items[child]):
-                    child += 1
-                if not _precedes(heap_keys[child], heap_seconds[child], heap_items[child],
-                                 last_key, last_second, last_item):
-                    break
-                heap_keys[j] = heap_keys[child]
-                heap_seconds[j] = heap_seconds[child]
-                heap_items[j] = heap_items[child]
-                j = child
-            heap_keys[j] = last_key
-            heap_seconds[j] = last_second
-            heap_items[j] = last_item
-
+            key, second, n, heap_size = _heap_pop(heap_keys, heap_seconds, heap_items,
+                                                  heap_size)
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
-            # Gather the discs of the (2 half + 1)^2 cells around it, row by row from
-            # the bottom, left to right (the order ties are broken in), with their
-            # separations from it.
-            col = cell_column(x_old, width)
-            row = int(math.floor(y_old))
-            count = 0
-            for drow in range(-half, half + 1):
-                r = row + drow
-                if r < 0 or r >= rows:
-                    continue
-                for dcol in range(-half, half + 1):
-                    c = neighbour_column(col, dcol, width, periodic)
-                    if c < 0:
-                        continue
-                    k = cell[r, c]
-                    if k >= 0 and k != n:
-                        near[count] = k
-                        near_dx[count] = wrap_dx(x[k] - x_old, width, periodic)
-                        near_dy[count] = y[k] - y_old
-                        count += 1
-
-            # --- the rule of try_move_among, written out on the gathered discs ---
-            x_new = x_old
-            y_new = y_old
-            if y_old <= radius + CONTACT_TOL:
-                continue  # on the floor
-            left = NONE
-            right = NONE
-            left_offset = np.inf
-            right_offset = np.inf
-            for i in range(count):
-                dy = near_dy[i]
-                if dy >= 0.0:
-                    continue
-                dx = near_dx[i]
-                if dx * dx + dy * dy > support_reach2:
-                    continue
-                if dx <= 0.0:
-                    if -dx < left_offset:
-                        left_offset = -dx
-                        left = near[i]
-                elif dx < right_offset:
-                    right_offset = dx
-                    right = near[i]
-            if not periodic:
-                if left == NONE and x_old - radius <= CONTACT_TOL:
-                    left = WALL
-                if right == NONE and x_old + radius >= width - CONTACT_TOL:
-                    right = WALL
-            left_disc = left >= 0
-            right_disc = right >= 0
-            if left != NONE and right != NONE and (left_disc or right_disc):
-                continue  # two supports
-            if not left_disc and not right_disc:
-                # (i) no disc support: fall by at most delta.
-                best = y_old - delta
-                if best <= radius:
-                    best = radius
-                for i in range(count):
-                    if near_dy[i] >= 0.0:
-                        continue
-                    gap2 = four_r2 - near_dx[i] * near_dx[i]
-                    if gap2 <= 0.0:
-                        continue
-                    contact = y[near[i]] + math.sqrt(gap2)
-                    if contact > best:
-                        best = contact
-                if best > y_old:
-                    best = y_old
-                y_new = best
-                if y_new <= radius + CONTACT_TOL:
-                    y_new = radius
-                if not y_new < y_old:
-                    continue
-            else:
-                # (ii), (iii) one disc support: roll over it by at most theta, away from
-                # it; balanced exactly on it, to the side of the coin, then the other.
-                if left_disc:
-                    pivot = left
-                    direction = 1
-                    if x[left] == x_old and not balanced_rolls_right(step_seed, n):
-                        direction = -1
-                else:
-                    pivot = right
-                    direction = -1
-                px = x[pivot]
-                py = y[pivot]
-                balanced = px == x_old
-                rel_x = wrap_dx(x_old - px, width, periodic)
-                rel_y = y_old - py
-                pull = max(0.0, math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter)
-                roll_reach = diameter + pull + delta + CONTACT_TOL
-                roll_reach2 = roll_reach * roll_reach
-                for attempt in range(2 if balanced else 1):
-                    if attempt == 1:
-                        direction = -direction
-                    # roll_by_theta_among, written out.
-                    ux, uy, ex, ey, level = _arc_ends(rel_x, rel_y, direction, cos_theta,
-                                                      sin_theta, diameter)
-                    best = _progress(ex, ey, ux, uy, direction)
-                    stop_x = ex
-                    stop_y = ey
-                    stopped = False
-                    for i in range(count):
-                        t = near[i]
-                        if t == pivot:
-                            continue
-                        if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > roll_reach2:
-                            continue
-                        progress, cx, cy = _disc_stop(ux, uy,
-                                                      wrap_dx(x[t] - px, width, periodic),
-                                                      y[t] - py, direction, diameter)
-                        if progress < best:
-                            best = progress
-                            stop_x = cx
-                            stop_y = cy
-                            stopped = True
-                    if not periodic:
-                        progress, cx, cy = _wall_stop(ux, uy, px, direction, radius, width,
-                                                      diameter)
-                        if progress < best:
-                            best = progress
-                            stop_x = cx
-                            stop_y = cy
-                            stopped = True
-                    if stopped and best == 0.0:
-                        x_new = x_old  # blocked at once
-                        y_new = y_old
-                    else:
-                        x_new = wrap_x(px + stop_x, width, periodic)
-                        y_new = py if (level and not stopped) else py + stop_y
-                    if x_new != x_old or y_new != y_old:
-                        break
-                if y_new <= radius + CONTACT_TOL:
-                    y_new = radius
-                if x_new == x_old and y_new == y_old:
-                    continue
-            # --- the move ---
-            old_col = cell_column(x_old, width)
-            old_row = int(math.floor(y_old))
-            if cell[old_row, old_col] == n:
-                cell[old_row, old_col] = -1
-            new_row = int(math.floor(y_new))
-            new_col = cell_column(x_new, width)
-            if new_row >= rows or (cell[new_row, new_col] >= 0
-                                   and cell[new_row, new_col] != n):
+            count = gather(x_old, y_old, half, n, cell, width, periodic, near)
+            moved, x_new, y_new = try_move_among(x_old, y_old, n, step_seed, near, count, x,
+                                                 y, radius, width, periodic, delta,
+                                                 support_gap)
+            if not moved:
+                continue
+            lift(n, x, y, cell)
+            if not place(n, x_new, y_new, x, y, cell):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
-            cell[new_row, new_col] = n
-            x[n] = x_new
-            y[n] = y_new
             size += 1
             moved_this_step = True
             if moved_once[n] != avalanche_token:
@@ -1274,31 +949,17 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 k = near[i]
                 if mark[k] == in_agenda or mark[k] == in_next:
                     continue
-                if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > agenda_reach2:
-                    dx = wrap_dx(x[k] - x_new, width, periodic)
-                    dy = y[k] - y_new
-                    if dx * dx + dy * dy > agenda_reach2:
-                        continue
+                if not (touches(k, x_old, y_old, x, y, agenda_reach2, width, periodic)
+                        or touches(k, x_new, y_new, x, y, agenda_reach2, width, periodic)):
+                    continue
                 # A disc not yet examined whose turn is still to come is examined in
                 # this step; one already examined, or whose turn has passed, in the next.
                 if mark[k] != examined:
-                    k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
+                    k_key, k_second = _order_key(order, step_seed, k, x, y)
                     if _precedes(key, second, n, k_key, k_second, k):
                         mark[k] = in_agenda
-                        j = heap_size
-                        heap_size += 1
-                        while j > 0:
-                            parent = (j - 1) >> 1
-                            if not _precedes(k_key, k_second, k, heap_keys[parent],
-                                             heap_seconds[parent], heap_items[parent]):
-                                break
-                            heap_keys[j] = heap_keys[parent]
-                            heap_seconds[j] = heap_seconds[parent]
-                            heap_items[j] = heap_items[parent]
-                            j = parent
-                        heap_keys[j] = k_key
-                        heap_seconds[j] = k_second
-                        heap_items[j] = k
+                        heap_size = _heap_push(heap_keys, heap_seconds, heap_items,
+                                               heap_size, k_key, k_second, k)
                         continue
                 mark[k] = in_next
                 following[next_count] = k
