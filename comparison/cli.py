@@ -128,6 +128,13 @@ def _build_parser() -> _Parser:
     analyze = commands.add_parser("analyze", help="measure packing, exponents and arches of runs")
     analyze.add_argument("paths", nargs="+", help="run directories")
     analyze.add_argument("--json", action="store_true", help="print the JSON document")
+    analyze.add_argument("--bootstrap", type=int, default=200,
+                         help="bootstrap resamples of each exponent fit (default: %(default)s)")
+    analyze.add_argument("--seed", type=int, default=0,
+                         help="seed of the bootstraps (default: %(default)s; recorded in the "
+                              "JSON)")
+    analyze.add_argument("--plateau-start", type=int, default=None, metavar="EVENT",
+                         help="first steady event of every run, instead of the MSER-5 rule")
 
     distributions = commands.add_parser(
         "distributions", help="pool the steady-state avalanches of runs of one model (Fig. 2)")
@@ -219,7 +226,11 @@ def _analyze(args: argparse.Namespace) -> int:
         if not (Path(path) / "run.json").is_file():
             raise UsageError(f"avalanches analyze: error: {path} is not a run directory "
                              "(no run.json)")
-    result = analyze([str(p) for p in args.paths])
+    if args.bootstrap < 0 or args.seed < 0:
+        raise UsageError("avalanches analyze: error: --bootstrap and --seed must be "
+                         "non-negative")
+    result = analyze([str(p) for p in args.paths], bootstrap=args.bootstrap, rng=args.seed,
+                     plateau_start=args.plateau_start)
     print(json.dumps(result, indent=2, sort_keys=True) if args.json else format_text(result))
     return 0
 

@@ -198,3 +198,44 @@ def test_analyze_measures_the_correlation_of_the_sizes_and_widens_the_error(tmp_
     assert shuffled["correlation_time"] == pytest.approx(0.5, abs=0.07)
     assert fit["correlated_error"] > 2 * shuffled["correlated_error"]
     assert "correlation time" in format_text(result)
+
+
+def test_command_line_bootstrap_seed_and_plateau_start(tmp_path, capsys):
+    from comparison.cli import main
+
+    run = make_run(tmp_path / "r", events=1500)
+
+    def output(*flags):
+        assert main(["analyze", str(run), "--json", *flags]) == 0
+        return json.loads(capsys.readouterr().out)
+
+    default = output()
+    given = output("--plateau-start", "800", "--bootstrap", "20", "--seed", "3")
+    assert given["settings"] == {"bootstrap": 20, "seed": 3, "plateau_start": 800}
+    steady = given["runs"][0]["packing"]["steady"]
+    assert (steady["start_event"], steady["rule"], steady["n_plateau"]) == (800, "given", 700)
+    assert given["runs"][0]["fit_events"] == 700
+    # The MSER-5 start of this series lies near the end of the planted 500-event ramp,
+    # not at 800: the flag, not the detector, set the start above.
+    assert 400 <= default["runs"][0]["packing"]["steady"]["start_event"] <= 650
+    assert default["runs"][0]["packing"]["steady"]["rule"] == "MSER-5"
+    # Same seed, same bytes; another seed, other bootstrap intervals.
+    again = output("--plateau-start", "800", "--bootstrap", "20", "--seed", "3")
+    other = output("--plateau-start", "800", "--bootstrap", "20", "--seed", "4")
+    assert again == given
+    assert other["runs"][0]["tau_s"]["ci_low"] != given["runs"][0]["tau_s"]["ci_low"]
+    assert other["runs"][0]["tau_s"]["alpha"] == given["runs"][0]["tau_s"]["alpha"]
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--plateau-start", "1490"], "leaves 10 events"),
+    (["--plateau-start", "-1"], "non-negative integer"),
+    (["--bootstrap", "-2"], "non-negative"),
+])
+def test_command_line_refuses_a_bad_plateau_start_or_bootstrap(tmp_path, capsys, flags, message):
+    from comparison.cli import main
+
+    run = make_run(tmp_path / "r", events=1500)
+    assert main(["analyze", str(run), *flags]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1

@@ -170,7 +170,8 @@ def block_standard_errors(values: Any) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(lengths, dtype=np.int64), np.asarray(errors)
 
 
-def steady_state(series: Any, grains: int, *, initial: float | None = None) -> SteadyState:
+def steady_state(series: Any, grains: int, *, initial: float | None = None,
+                 start: int | None = None) -> SteadyState:
     """Plateau start, mean and error of a per-event series (packing fraction).
 
     Parameters
@@ -183,6 +184,10 @@ def steady_state(series: Any, grains: int, *, initial: float | None = None) -> S
     initial : float, optional
         Packing fraction before the first avalanche (of the deposit); the
         first entry of ``series`` if not given.
+    start : int, optional
+        First event of the plateau, given by the user instead of found by the MSER-5
+        rule (``rule`` then reads ``"given"`` and ``reached`` is True); it must leave
+        at least ``MIN_EVENTS`` events.
 
     Returns
     -------
@@ -191,7 +196,16 @@ def steady_state(series: Any, grains: int, *, initial: float | None = None) -> S
     data = _check_series(series)
     if not isinstance(grains, int | np.integer) or grains <= 0:
         raise InputError(f"grains must be a positive integer, got {grains!r}")
-    start, interior = mser_truncation(data)
+    rule = "MSER-5"
+    if start is None:
+        start, interior = mser_truncation(data)
+    else:
+        if isinstance(start, bool) or not isinstance(start, int | np.integer) or start < 0:
+            raise InputError(f"plateau start must be a non-negative integer, got {start!r}")
+        if len(data) - start < MIN_EVENTS:
+            raise InputError(f"plateau start {start} leaves {len(data) - start} events; "
+                             f"at least {MIN_EVENTS} are needed")
+        start, interior, rule = int(start), True, "given"
     plateau = data[start:]
     _, errors = block_standard_errors(plateau)
     naive = float(np.std(plateau, ddof=1) / math.sqrt(len(plateau)))
@@ -207,4 +221,5 @@ def steady_state(series: Any, grains: int, *, initial: float | None = None) -> S
         correlation_time=float(correlation),
         n_plateau=len(plateau),
         reached=bool(interior),
+        rule=rule,
     )

@@ -110,8 +110,12 @@ def _arches(path: Path) -> dict[str, Any]:
     return {"snapshot": path.name, **stats}
 
 
-def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any = 0) -> dict[str, Any]:
+def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any = 0,
+                plateau_start: int | None = None) -> dict[str, Any]:
     """The *run* object of the JSON schema (module docstring) for one run directory.
+
+    ``plateau_start`` sets the first steady event instead of the MSER-5 rule
+    (:func:`comparison.measure.plateau.steady_state`); the exponents are fitted from it.
 
     Raises
     ------
@@ -151,7 +155,7 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     elif not isinstance(grains, int) or grains <= 0:
         note = "run.json gives no number of grains: no plateau"
     else:
-        state = steady_state(series, grains, initial=initial)
+        state = steady_state(series, grains, initial=initial, start=plateau_start)
         steady = state.to_dict()
         start = state.start_event
     kept = events.iloc[start:]
@@ -226,7 +230,8 @@ def _scaling(runs: list[dict[str, Any]], *, bootstrap: int, generator) -> list[d
     return out
 
 
-def analyze(paths: list[str], *, bootstrap: int = 200, rng: Any = 0) -> dict[str, Any]:
+def analyze(paths: list[str], *, bootstrap: int = 200, rng: Any = 0,
+            plateau_start: int | None = None) -> dict[str, Any]:
     """Measure packing fractions, exponents and arches of run directories.
 
     Parameters
@@ -256,12 +261,16 @@ def analyze(paths: list[str], *, bootstrap: int = 200, rng: Any = 0) -> dict[str
     # One child generator per run: a run's bootstrap draws depend on rng and on
     # its position in the list, not on how many draws the runs before it took.
     children = generator.spawn(len(paths) + 1)
-    runs = [analyze_run(path, bootstrap=bootstrap, rng=children[k]) for k, path in enumerate(paths)]
+    runs = [analyze_run(path, bootstrap=bootstrap, rng=children[k], plateau_start=plateau_start)
+            for k, path in enumerate(paths)]
     scaling_rng = children[-1]
     scaling = _scaling(runs, bootstrap=min(bootstrap, 100), generator=scaling_rng)
     for run in runs:
         run.pop("_model")
-    return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "runs": runs, "scaling": scaling}
+    settings = {"bootstrap": bootstrap, "seed": rng if isinstance(rng, int) else None,
+                "plateau_start": plateau_start}
+    return {"schema": SCHEMA, "schema_version": SCHEMA_VERSION, "settings": settings,
+            "runs": runs, "scaling": scaling}
 
 
 def _number(value: Any, digits: int = 4) -> str:
