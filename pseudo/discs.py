@@ -54,7 +54,7 @@ __all__ = [
 #: steps, so delta must be small beside a diameter: at 0.1 a disc needs about 14
 #: steps to fall one diameter, and a roll step turns it by theta = delta / 2R = 0.07
 #: rad (4 degrees).  Smaller values cost time in proportion (sizes and lifetimes
-#: both scale like 1/delta); the closing notes of the avalanche issue record how
+#: both scale like 1/delta); the validation report's dynamics-choices table shows how
 #: the steady packing fraction and the exponents move with delta.
 DEFAULT_DELTA = 0.1
 

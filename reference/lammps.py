@@ -126,6 +126,7 @@ from engine_api import (
     Geometry,
     InputError,
     Snapshot,
+    check_count,
 )
 from reference._lammps import TYPE_FROZEN, Worker
 
@@ -155,16 +156,6 @@ def _check_number(name: str, value: Any, *, low: float, low_open: bool,
         left, right = "(" if low_open else "[", ")" if high_open else "]"
         raise InputError(f"{name} must lie in {left}{low:g}, {high:g}{right}, got {value!r}")
     return number
-
-
-def _check_int(name: str, value: Any, minimum: int) -> int:
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise InputError(f"{name} must be an integer, got {value!r}")
-    if value < minimum:
-        raise InputError(f"{name} must be at least {minimum}, got {value}")
-    return int(value)
 
 
 @dataclass(frozen=True)
@@ -257,8 +248,8 @@ class LammpsParameters:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        set_(self, "grains", _check_int("grains", self.grains, 1))
-        set_(self, "rain_batch", _check_int("rain_batch", self.rain_batch, 0))
+        set_(self, "grains", check_count(self.grains, "grains", 1, integral_floats=True))
+        set_(self, "rain_batch", check_count(self.rain_batch, "rain_batch", 0, integral_floats=True))
         for name, low, low_open, high, high_open in (
             ("width", 0.0, True, math.inf, True),
             ("friction", 0.0, False, math.inf, True),

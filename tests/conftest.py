@@ -6,6 +6,8 @@ import matplotlib
 import numpy as np
 import pytest
 
+from engine_api.space import minimum_image
+
 matplotlib.use("Agg")
 
 
@@ -13,9 +15,7 @@ def min_gap(snapshot) -> float:
     """Smallest centre distance minus a diameter over all pairs (negative = overlap)."""
     x = np.asarray(snapshot.x)
     y = np.asarray(snapshot.y)
-    dx = x[:, None] - x[None, :]
-    if snapshot.periodic:
-        dx = (dx + 0.5 * snapshot.width) % snapshot.width - 0.5 * snapshot.width
+    dx = minimum_image(x[:, None] - x[None, :], snapshot.width, snapshot.periodic)
     distance = np.hypot(dx, y[:, None] - y[None, :])
     np.fill_diagonal(distance, np.inf)
     return float(distance.min() - 2 * snapshot.radius)

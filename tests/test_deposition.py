@@ -19,7 +19,8 @@ R = DEFAULT_RADIUS
 #: Positions come from closed-form contact formulas: rounding is ~1e-15, so agreement
 #: to 1e-12 leaves three orders of magnitude for accumulated error.
 EXACT = 1e-12
-#: The acceptance of the issue: no overlap beyond a relative 1e-9 of a diameter.
+#: No overlap beyond a relative 1e-9 of a diameter: rounding of the exact-contact
+#: formulas, far below any physical gap.
 OVERLAP = 1e-9 * 2 * R
 
 
