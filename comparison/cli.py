@@ -77,6 +77,22 @@ def _parse_grains(text: str | None) -> int | dict[int, int] | None:
         raise InputError(f"--grains must be N or WIDTH:N,WIDTH:N,..., got {text!r}") from None
 
 
+def _parse_vary(items: list[str] | None) -> dict[str, list[str]] | None:
+    """``["delta=0.05,0.1", ...]`` -> ``{"delta": ["0.05", "0.1"]}`` (typed by the sweep)."""
+    if not items:
+        return None
+    grid: dict[str, list[str]] = {}
+    for item in items:
+        name, equals, values = item.partition("=")
+        name = name.strip().lstrip("-").replace("-", "_")
+        if not equals or not name or not values.strip():
+            raise InputError(f"--vary must be NAME=V1,V2,..., got {item!r}")
+        if name in grid:
+            raise InputError(f"--vary {name} is given twice; list all its values once")
+        grid[name] = [value.strip() for value in values.split(",")]
+    return grid
+
+
 def _add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--engine", required=True, help="engine name")
     parser.add_argument("--widths", required=True,
@@ -98,6 +114,11 @@ def _add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--checkpoint-seconds", type=float, default=30.0,
                         help="wall time between a run's checkpoints (output does not depend on it)")
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
+    parser.add_argument("--vary", action="append", default=None, metavar="NAME=V1,V2,...",
+                        help="an engine option and its values (e.g. delta=0.05,0.1); repeat "
+                             "for a grid over every combination, one folder per combination "
+                             "(DIR/delta=0.05,update_order=sweep/L040/seed-00), the same "
+                             "seeds in every combination")
     add_engine_options(parser)
 
 
@@ -214,11 +235,23 @@ def _run(args: argparse.Namespace) -> int:
 
 def _analyze(args: argparse.Namespace) -> int:
     from comparison.report.analyze import analyze, format_text
-    from comparison.report.ensemble import analyze_sweep, is_sweep
+    from comparison.report.ensemble import analyze_grid, analyze_sweep, format_grid, is_sweep
     from comparison.report.ensemble import format_text as format_sweep
+    from comparison.runs.io import read_json
 
     if len(args.paths) == 1 and is_sweep(args.paths[0]):
-        result = analyze_sweep(args.paths[0])
+        if args.bootstrap < 0 or args.seed < 0:
+            raise UsageError("avalanches analyze: error: --bootstrap and --seed must be "
+                             "non-negative")
+        if args.plateau_start is not None:
+            raise UsageError("avalanches analyze: error: --plateau-start applies to run "
+                             "directories, not to a sweep (its runs' plateaus start by MSER-5)")
+        if "vary" in read_json(Path(args.paths[0]) / "sweep.json")["request"]:
+            grid = analyze_grid(args.paths[0], bootstrap=args.bootstrap, rng=args.seed)
+            print(json.dumps(grid.to_dict(), indent=2, sort_keys=True) if args.json
+                  else format_grid(grid))
+            return 0
+        result = analyze_sweep(args.paths[0], bootstrap=args.bootstrap, rng=args.seed)
         print(json.dumps(result.to_dict(), indent=2, sort_keys=True) if args.json
               else format_sweep(result))
         return 0
@@ -262,7 +295,8 @@ def _sweep(args: argparse.Namespace) -> int:
                 events=args.events, grains=_parse_grains(args.grains), seed=args.seed,
                 out=args.out, scheduler=args.scheduler, workers=args.workers,
                 snapshot_every=args.snapshot_every, progress=not args.quiet,
-                checkpoint_seconds=args.checkpoint_seconds, **engine_options(args, args.engine))
+                checkpoint_seconds=args.checkpoint_seconds, vary=_parse_vary(args.vary),
+                **engine_options(args, args.engine))
     runs = len(read_json(out / "sweep.json")["runs"])
     print(f"sweep complete: {runs} runs in {out} ({time.monotonic() - started:.1f} s)")
     return 0

@@ -47,11 +47,16 @@ from comparison.runs.io import read_events, read_json, read_snapshot
 from engine_api import InputError
 
 __all__ = [
+    "Combination",
     "EnsembleAnalysis",
     "Estimate",
+    "GridAnalysis",
     "SizeEnsemble",
+    "analyze_grid",
     "analyze_sweep",
+    "format_grid",
     "format_text",
+    "is_grid_sweep",
     "is_sweep",
     "plot_ensemble_collapse",
 ]
@@ -262,35 +267,16 @@ def _pooled_fit(values: np.ndarray, *, bootstrap: int, rng: np.random.Generator)
     return {**fit.to_dict(), "zeros": zeros, "error": None}
 
 
-def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
-                  rng: Any = 0) -> EnsembleAnalysis:
-    """Ensemble estimates of a sweep folder, per width and over widths.
-
-    Parameters
-    ----------
-    path : path
-        Sweep folder written by :func:`comparison.runs.sweep.sweep`.
-    bootstrap : int
-        Bootstrap resamples of each pooled fit and of each moment analysis.
-    rng : seed or numpy.random.Generator
-        Randomness of the bootstraps (default 0: the same numbers every time).
-
-    Returns
-    -------
-    EnsembleAnalysis
-
-    Raises
-    ------
-    InputError
-        If ``path`` is not a sweep folder or none of its runs is complete.
-    """
-    folder = Path(path)
-    if not is_sweep(folder):
-        raise InputError(f"{path} is not a sweep folder (no sweep.json)")
+def _check_bootstrap(bootstrap: Any) -> None:
     if not isinstance(bootstrap, int | np.integer) or bootstrap < 0:
         raise InputError(f"bootstrap must be a non-negative integer, got {bootstrap!r}")
-    recorded = read_json(folder / "sweep.json")
-    request = recorded["request"]
+
+
+def _ensemble(folder: Path, path: str, request: dict[str, Any], runs: list[dict[str, Any]],
+              options: dict[str, Any], *, bootstrap: int,
+              rng: Any) -> EnsembleAnalysis | None:
+    """The ensemble analysis of one set of runs (one model) over its widths; None if no run
+    is complete."""
     widths = sorted(int(width) for width in request["widths"])
     # One generator per width for its pooled fits and one for the moment analyses:
     # a width's numbers do not depend on how many draws the others took.
@@ -300,10 +286,12 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
     samples: dict[str, list[np.ndarray]] = {"size": [], "lifetime": []}
     scaling_widths = []
     for width, generator in zip(widths, generators[:-1], strict=True):
-        runs = [item for item in recorded["runs"] if int(item["width"]) == width]
-        grains = int(request["grains"][str(width)])
+        of_width = [item for item in runs if int(item["width"]) == width]
+        if not of_width:
+            continue
+        grains = int(of_width[0]["grains"])
         measured = []
-        for item in sorted(runs, key=lambda item: item["index"]):
+        for item in sorted(of_width, key=lambda item: item["index"]):
             run_dir = folder / item["path"]
             meta_path = run_dir / "run.json"
             if meta_path.is_file() and read_json(meta_path).get("status") == "complete":
@@ -315,7 +303,7 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
         notes = tuple(note for m in measured for note in m.notes)
         sizes.append(SizeEnsemble(
             width=width, grains=grains, events=int(request["events"]), runs=len(measured),
-            missing=len(runs) - len(measured),
+            missing=len(of_width) - len(measured),
             packing_initial=Estimate.of([m.initial for m in measured]),
             packing_steady=Estimate.of([m.steady for m in measured]),
             plateau_start=Estimate.of([m.start_per_grain for m in measured]),
@@ -330,7 +318,7 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
             samples[column].append(pooled_values[pooled_values > 0])
         scaling_widths.append(width)
     if not sizes:
-        raise InputError(f"{path}: no run of the sweep is complete yet")
+        return None
 
     moments = {}
     scaling_rng = generators[-1]
@@ -344,10 +332,167 @@ def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
             moments[column] = {**analysis.to_dict(), "error": None}
         except ValueError as error:
             moments[column] = {"error": str(error)}
-    return EnsembleAnalysis(path=str(path), engine=str(request["engine"]),
-                            options=dict(request["options"]), sizes=tuple(sizes),
-                            size_moments=moments["size"], lifetime_moments=moments["lifetime"],
-                            samples=samples)
+    return EnsembleAnalysis(path=path, engine=str(request["engine"]), options=options,
+                            sizes=tuple(sizes), size_moments=moments["size"],
+                            lifetime_moments=moments["lifetime"], samples=samples)
+
+
+def analyze_sweep(path: str | os.PathLike[str], *, bootstrap: int = 200,
+                  rng: Any = 0) -> EnsembleAnalysis:
+    """Ensemble estimates of a sweep folder, per width and over widths.
+
+    Parameters
+    ----------
+    path : path
+        Sweep folder written by :func:`comparison.runs.sweep.sweep` without ``vary``
+        (a grid sweep: :func:`analyze_grid`).
+    bootstrap : int
+        Bootstrap resamples of each pooled fit and of each moment analysis.
+    rng : seed or numpy.random.Generator
+        Randomness of the bootstraps (default 0: the same numbers every time).
+
+    Returns
+    -------
+    EnsembleAnalysis
+
+    Raises
+    ------
+    InputError
+        If ``path`` is not a sweep folder, is a grid sweep, or none of its runs is complete.
+    """
+    folder = Path(path)
+    if not is_sweep(folder):
+        raise InputError(f"{path} is not a sweep folder (no sweep.json)")
+    _check_bootstrap(bootstrap)
+    recorded = read_json(folder / "sweep.json")
+    request = recorded["request"]
+    if "vary" in request:
+        raise InputError(f"{path} is a grid sweep (vary): analyse it with analyze_grid")
+    result = _ensemble(folder, str(path), request, recorded["runs"], dict(request["options"]),
+                       bootstrap=bootstrap, rng=rng)
+    if result is None:
+        raise InputError(f"{path}: no run of the sweep is complete yet")
+    return result
+
+
+def is_grid_sweep(path: str | os.PathLike[str]) -> bool:
+    """True when ``path`` is a grid sweep folder (its request varies engine options)."""
+    return is_sweep(path) and "vary" in read_json(Path(path) / "sweep.json")["request"]
+
+
+@dataclass(frozen=True)
+class Combination:
+    """The ensemble analysis of one combination of a grid sweep.
+
+    Attributes
+    ----------
+    values : dict
+        The varied options and their values in this combination.
+    folder : str
+        Its folder inside the sweep (``delta=0.05,update_order=sweep``).
+    analysis : EnsembleAnalysis or None
+        Per width and over widths, as for a plain sweep (its ``options`` are the fixed
+        and the varied ones together); None when no run of the combination is complete.
+    """
+
+    values: dict[str, Any]
+    folder: str
+    analysis: EnsembleAnalysis | None
+
+
+@dataclass(frozen=True)
+class GridAnalysis:
+    """The analysis of a grid sweep: one :class:`Combination` per combination, in grid order.
+
+    Attributes
+    ----------
+    path : str
+    engine : str
+    options : dict
+        The fixed engine options.
+    vary : dict
+        The grid: option -> values.
+    combinations : tuple of Combination
+    """
+
+    path: str
+    engine: str
+    options: dict[str, Any]
+    vary: dict[str, list[Any]]
+    combinations: tuple[Combination, ...]
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One row per combination and width: the combination and the width's measurements
+        (:meth:`SizeEnsemble.to_dict`)."""
+        return [{"combination": dict(combination.values), "folder": combination.folder,
+                 **size.to_dict()}
+                for combination in self.combinations if combination.analysis is not None
+                for size in combination.analysis.sizes]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"schema": "internal-avalanches/grid", "schema_version": 1, "path": self.path,
+                "engine": self.engine, "options": self.options, "vary": self.vary,
+                "rows": self.rows(),
+                "scaling": [{"combination": dict(c.values), "folder": c.folder,
+                             "size_moments": c.analysis.size_moments if c.analysis else None,
+                             "lifetime_moments": (c.analysis.lifetime_moments if c.analysis
+                                                  else None)}
+                            for c in self.combinations],
+                "incomplete": [c.folder for c in self.combinations if c.analysis is None]}
+
+
+def analyze_grid(path: str | os.PathLike[str], *, bootstrap: int = 200,
+                 rng: Any = 0) -> GridAnalysis:
+    """Ensemble estimates of every combination of a grid sweep, per width and over widths.
+
+    Each combination is analysed as :func:`analyze_sweep` analyses a plain sweep.
+
+    Parameters
+    ----------
+    path : path
+        Grid sweep folder (:func:`comparison.runs.sweep.sweep` with ``vary``).
+    bootstrap : int
+        Bootstrap resamples of each pooled fit and of each moment analysis.
+    rng : seed or numpy.random.Generator
+        Randomness of the bootstraps (default 0); combination k draws from child k of
+        it, so its numbers do not depend on the other combinations.
+
+    Returns
+    -------
+    GridAnalysis
+
+    Raises
+    ------
+    InputError
+        If ``path`` is not a grid sweep folder or none of its runs is complete.
+    """
+    folder = Path(path)
+    if not is_sweep(folder):
+        raise InputError(f"{path} is not a sweep folder (no sweep.json)")
+    _check_bootstrap(bootstrap)
+    recorded = read_json(folder / "sweep.json")
+    request = recorded["request"]
+    if "vary" not in request:
+        raise InputError(f"{path} is not a grid sweep (no vary): analyse it with analyze_sweep")
+    # The combinations in the order the sweep lists its runs (the grid's order).
+    by_folder: dict[str, dict[str, Any]] = {}
+    runs_of: dict[str, list[dict[str, Any]]] = {}
+    for item in recorded["runs"]:
+        name = item["path"].split("/", 1)[0]
+        by_folder.setdefault(name, item["combination"])
+        runs_of.setdefault(name, []).append(item)
+    generators = np.random.default_rng(rng).spawn(len(by_folder))
+    combinations = []
+    for (name, values), generator in zip(by_folder.items(), generators, strict=True):
+        analysis = _ensemble(folder, str(path), request, runs_of[name],
+                             {**request["options"], **values}, bootstrap=bootstrap,
+                             rng=generator)
+        combinations.append(Combination(values=dict(values), folder=name, analysis=analysis))
+    if all(c.analysis is None for c in combinations):
+        raise InputError(f"{path}: no run of the sweep is complete yet")
+    return GridAnalysis(path=str(path), engine=str(request["engine"]),
+                        options=dict(request["options"]), vary=dict(request["vary"]),
+                        combinations=tuple(combinations))
 
 
 def _estimate(estimate: Estimate) -> str:
@@ -397,6 +542,48 @@ def format_text(result: EnsembleAnalysis) -> str:
                      f"tau = {format_value_error(moments['tau'], moments['tau_error'])} "
                      f"(q in {moments['q_fit'][0]:g}-{moments['q_fit'][1]:g})")
     return "\n".join(lines) + "\n"
+
+
+def _cell(estimate: Estimate) -> str:
+    return format_value_error(estimate.mean, estimate.error, digits=4)
+
+
+def format_grid(result: GridAnalysis) -> str:
+    """Plain-text table of :func:`analyze_grid`: one row per combination and width.
+
+    Each measurement is the mean over seeds +- its standard error; ``runs`` counts the
+    complete runs of the row (and, after a slash, the runs it has).
+    """
+    names = list(result.vary)
+    header = [*names, "L", "N", "runs", "phi_steady", "tau_s", "tau_t",
+              "pooled tau_s", "pooled tau_t"]
+    table = [header]
+    for combination in result.combinations:
+        if combination.analysis is None:
+            continue
+        for size in combination.analysis.sizes:
+            pooled = [format_value_error(fit["alpha"], fit["alpha_error"])
+                      if not fit.get("error") else "n/a"
+                      for fit in (size.pooled_tau_s, size.pooled_tau_t)]
+            table.append([*(_value_text(combination.values[name]) for name in names),
+                          str(size.width), str(size.grains),
+                          f"{size.runs}/{size.runs + size.missing}",
+                          *(_cell(estimate) for estimate in (size.packing_steady, size.tau_s,
+                                                             size.tau_t)), *pooled])
+    widths = [max(len(line[column]) for line in table) for column in range(len(header))]
+    lines = [f"grid sweep {result.path}: engine {result.engine}"
+             + (f", options {result.options}" if result.options else "")
+             + f"; varied {', '.join(names)}; mean over seeds +- standard error"]
+    lines.extend("  ".join(cell.ljust(width) for cell, width in zip(line, widths, strict=True))
+                 .rstrip() for line in table)
+    incomplete = [c.folder for c in result.combinations if c.analysis is None]
+    if incomplete:
+        lines.append(f"no complete run yet: {', '.join(incomplete)}")
+    return "\n".join(lines) + "\n"
+
+
+def _value_text(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
 
 
 def plot_ensemble_collapse(result: EnsembleAnalysis, quantity: str = "size", ax=None):

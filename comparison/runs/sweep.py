@@ -7,13 +7,33 @@ one per bin width L and seed index i::
     DIR/L010/seed-00/ ...     a run directory (run.json, avalanches.parquet, snapshots/)
     DIR/.locks/               one lock file per run (held while a process writes the run)
 
+A *grid sweep* (``vary``: one or more engine options, each with a list of
+values) runs this for every combination of the values, one folder per
+combination named by its values, the options in alphabetical order::
+
+    DIR/delta=0.05,update_order=sweep/L040/seed-03/ ...
+
+A value is written as Python writes it (``0.05``, ``1e-05``, ``sweep``); the values
+of an option are sorted (numbers ascending, choices in the order of the engine's
+table), so the same grid given in another order is the same sweep.  A sweep
+without ``vary`` has exactly the layout and ``sweep.json`` (format 1) above; a
+grid sweep's ``sweep.json`` is format 2: its request adds ``vary`` (option ->
+values), its ``grains`` are given per combination (``{combination: {L: N}}``,
+since a varied radius changes the default count), and every run records its
+``combination``.
+
 Seeds.  One root seed (``numpy.random.SeedSequence`` entropy) determines the
 whole sweep.  Run (L, i) takes the child ``SeedSequence(root, spawn_key=(L, i))``,
 which is child i of child L of the root (exactly what
 ``SeedSequence(root).spawn(L + 1)[L].spawn(n)[i]`` returns), so every run has
 an independent stream, and adding a width or more seeds leaves the existing
 runs' seeds unchanged.  The run's integer seed, passed to the driver, is
-``child.generate_state(1, numpy.uint64)[0] % 2**63``.
+``child.generate_state(1, numpy.uint64)[0] % 2**63``.  In a grid sweep, run
+(L, i) of every combination takes this same seed (common random numbers): each
+reading starts from the same deposit wherever the varied option does not enter the
+deposition (update order, support gap, fall step), and draws the same random
+stream, so the differences between combinations are those of the rules, not of
+the samples.
 
 Default number of grains.  For width L, a pile about as tall as wide at the
 packing of ballistic deposition: for discs of radius R (paper: packing 0.82),
@@ -54,7 +74,9 @@ import contextlib
 import datetime as dt
 import fcntl
 import hashlib
+import importlib
 import inspect
+import itertools
 import json
 import math
 import os
@@ -72,6 +94,7 @@ from comparison._version import __version__
 from comparison.paper import INITIAL_DENSITY_LATTICE, INITIAL_PACKING
 from comparison.runs import engines
 from comparison.runs.io import read_json, write_json
+from comparison.runs.options import ENGINE_OPTIONS, EngineOption
 from engine_api import InputError, check_count
 
 __all__ = [
@@ -79,6 +102,7 @@ __all__ = [
     "LATTICE_DENSITY",
     "WORKER_ENVIRONMENT",
     "SweepProgress",
+    "combination_name",
     "default_grains",
     "run_one",
     "run_seed",
@@ -86,6 +110,8 @@ __all__ = [
 ]
 
 SWEEP_FORMAT = 1
+#: Format of the ``sweep.json`` of a grid sweep (``vary``); plain sweeps keep format 1.
+GRID_SWEEP_FORMAT = 2
 
 #: Area fraction of a fresh disc deposit, the paper's 0.822 at L = 80 to two digits (the
 #: default grain counts of every sweep made so far come from 0.82).
@@ -191,6 +217,100 @@ def run_name(width: int, index: int) -> str:
     return f"L{width:03d}/seed-{index:02d}"
 
 
+def _value_text(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def combination_name(combination: Mapping[str, Any]) -> str:
+    """Folder of one combination of a grid sweep, e.g. ``delta=0.05,update_order=sweep``.
+
+    The options in alphabetical order, each value as Python writes it.
+    """
+    return ",".join(f"{name}={_value_text(combination[name])}" for name in sorted(combination))
+
+
+# --------------------------------------------------------------------------- the grid
+
+
+_OPTIONS_BY_NAME = {option.name: option for option in ENGINE_OPTIONS}
+
+
+def _engine_choices(option: EngineOption, engine: str) -> list[str] | None:
+    """The values ``engine`` accepts for ``option``, in its table's order (None: a number)."""
+    if option.choices is None:
+        return None
+    for module, table, engines_of_table in option.choices:
+        if engine in engines_of_table:
+            return list(getattr(importlib.import_module(module), table))
+    return None
+
+
+def _parse_value(option: EngineOption, value: Any) -> Any:
+    if option.type is float:
+        if isinstance(value, bool):
+            raise InputError(f"vary: {option.name} takes numbers, got {value!r}")
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise InputError(f"vary: {option.name} takes numbers, got {value!r}") from None
+        if not math.isfinite(number):
+            raise InputError(f"vary: {option.name} must be finite, got {value!r}")
+        return number
+    if not isinstance(value, str):
+        raise InputError(f"vary: {option.name} takes names, got {value!r}")
+    return option.type(value)
+
+
+def _check_vary(engine: str, vary: Any, fixed: Mapping[str, Any]) -> dict[str, list[Any]]:
+    """The grid in its canonical form: options sorted by name, values sorted, typed.
+
+    Refuses an unknown option, one the engine does not take, one also given as a fixed
+    option, no values, a value of the wrong type or outside the engine's choices, and a
+    repeated value.  (A number outside the engine's range is refused when the sweep
+    builds a small pile of every combination, before anything is written.)
+    """
+    if not isinstance(vary, Mapping):
+        raise InputError(f"vary must map option names to lists of values, got {vary!r}")
+    grid: dict[str, list[Any]] = {}
+    for name in sorted(vary):
+        option = _OPTIONS_BY_NAME.get(name)
+        if option is None:
+            raise InputError(f"vary: unknown engine option {name!r}; the options are "
+                             f"{', '.join(sorted(_OPTIONS_BY_NAME))}")
+        if engine not in option.engines:
+            raise InputError(f"vary: {name} applies to {', '.join(option.engines)}, "
+                             f"not to {engine}")
+        if name in fixed:
+            raise InputError(f"vary: {name} is also given as a fixed option "
+                             f"({name}={fixed[name]!r}); give it once")
+        values = vary[name]
+        if isinstance(values, (str, bytes)) or not isinstance(values, Sequence):
+            raise InputError(f"vary: {name} needs a list of values, got {values!r}")
+        if len(values) == 0:
+            raise InputError(f"vary: {name} has no values")
+        parsed = [_parse_value(option, value) for value in values]
+        repeated = sorted({_value_text(v) for v in parsed if parsed.count(v) > 1})
+        if repeated:
+            raise InputError(f"vary: {name} repeats {', '.join(repeated)}")
+        choices = _engine_choices(option, engine)
+        if choices is None:
+            grid[name] = sorted(parsed)
+            continue
+        outside = [value for value in parsed if value not in choices]
+        if outside:
+            raise InputError(f"vary: {name}={outside[0]} is not one of {', '.join(choices)} "
+                             f"(engine {engine})")
+        grid[name] = sorted(parsed, key=choices.index)
+    return grid
+
+
+def _combinations(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    """Every combination of the grid's values, the last option varying fastest."""
+    names = sorted(grid)
+    return [dict(zip(names, values, strict=True))
+            for values in itertools.product(*(grid[name] for name in names))]
+
+
 # --------------------------------------------------------------------------- the plan
 
 
@@ -225,7 +345,8 @@ def _resolve_grains(grains: Any, engine: str, widths: list[int],
 
 
 def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
-          snapshot_every: Any, seed: Any, options: dict[str, Any]) -> dict[str, Any]:
+          snapshot_every: Any, seed: Any, options: dict[str, Any],
+          vary: Any = None) -> dict[str, Any]:
     """The request part of ``sweep.json``: everything that determines the sweep's files."""
     engines.engine_class(engine)
     widths = _check_widths(widths)
@@ -234,6 +355,24 @@ def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
     if snapshot_every is not None:
         snapshot_every = check_count(snapshot_every, "snapshot_every", 1)
     root = check_count(seed, "seed", 0)
+    if vary is not None:
+        grid = _check_vary(engine, vary, options)
+        grains_of = {}
+        for combination in _combinations(grid):
+            per_width = _resolve_grains(grains, engine, widths, {**options, **combination})
+            grains_of[combination_name(combination)] = {str(width): per_width[width]
+                                                        for width in widths}
+        return {
+            "engine": engine,
+            "widths": widths,
+            "seeds": seeds,
+            "events": events,
+            "grains": grains_of,
+            "snapshot_every": snapshot_every,
+            "options": dict(sorted(options.items())),
+            "vary": grid,
+            "root_seed": root,
+        }
     per_width = _resolve_grains(grains, engine, widths, options)
     return {
         "engine": engine,
@@ -248,6 +387,16 @@ def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
 
 
 def _runs(request: Mapping[str, Any]) -> list[dict[str, Any]]:
+    if "vary" in request:
+        # Common random numbers: run (L, i) has the same seed in every combination.
+        return [
+            {"combination": combination, "width": width, "index": index,
+             "path": f"{combination_name(combination)}/{run_name(width, index)}",
+             "grains": request["grains"][combination_name(combination)][str(width)],
+             "seed": run_seed(request["root_seed"], width, index)}
+            for combination in _combinations(request["vary"])
+            for width in request["widths"] for index in range(request["seeds"])
+        ]
     return [
         {"width": width, "index": index, "path": run_name(width, index),
          "grains": request["grains"][str(width)],
@@ -262,20 +411,34 @@ def _differences(expected: Mapping[str, Any], recorded: Mapping[str, Any]) -> li
 
 
 def _check_engine_accepts(request: Mapping[str, Any]) -> None:
-    """Deposit a small pile at every width and run one avalanche, before writing anything.
+    """Deposit a small pile at every width (of every combination) and run one avalanche,
+    before writing anything.
 
     This raises the engine's own ``ValueError`` for a width or option it refuses
-    (e.g. a disc bin narrower than 7 cells), and fills the numba cache so that
-    worker processes load compiled kernels instead of compiling them.
+    (e.g. a disc bin narrower than 7 cells, a fall step out of range), and fills the
+    numba cache so that worker processes load compiled kernels instead of compiling them.
     """
-    for width in request["widths"]:
-        grains = min(request["grains"][str(width)], 2 * width)
-        pile = engines.deposit(request["engine"], grains=grains, width=width,
-                               rng=np.random.default_rng(0), **request["options"])
-    # What the driver calls for every event: compiles (and caches) every kernel.
-    pile.avalanche()
-    pile.snapshot()
-    pile.checkpoint()
+    if "vary" in request:
+        readings = [(request["grains"][combination_name(combination)],
+                     {**request["options"], **combination})
+                    for combination in _combinations(request["vary"])]
+    else:
+        readings = [(request["grains"], request["options"])]
+    for grains_of, options in readings:
+        for width in request["widths"]:
+            grains = min(grains_of[str(width)], 2 * width)
+            try:
+                pile = engines.deposit(request["engine"], grains=grains, width=width,
+                                       rng=np.random.default_rng(0), **options)
+            except InputError as error:
+                if "vary" not in request:
+                    raise
+                varied = {name: options[name] for name in request["vary"]}
+                raise InputError(f"vary: {combination_name(varied)}: {error}") from None
+        # What the driver calls for every event: compiles (and caches) every kernel.
+        pile.avalanche()
+        pile.snapshot()
+        pile.checkpoint()
 
 
 # --------------------------------------------------------------------------- one task
@@ -410,8 +573,12 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
           | None = None, seed: int | None = None, scheduler: str | None = None,
           workers: int | None = None, snapshot_every: int | None = None,
           progress: bool | Callable[[SweepProgress], Any] | None = None,
-          checkpoint_seconds: float = 30.0, **engine_options: Any) -> Path:
+          checkpoint_seconds: float = 30.0, vary: Mapping[str, Sequence[Any]] | None = None,
+          **engine_options: Any) -> Path:
     """Run ``seeds`` independent runs at every width, on Dask, into one sweep folder.
+
+    With ``vary``, do so for every combination of the given values of engine options
+    (a grid sweep, one folder per combination; see the module docstring).
 
     Parameters
     ----------
@@ -448,6 +615,12 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
         :class:`SweepProgress` about once a second.
     checkpoint_seconds : float
         Wall time between a run's checkpoints.  Output does not depend on it.
+    vary : mapping, optional
+        Engine option name -> values (``{"delta": [0.05, 0.1]}``): a grid sweep over
+        every combination.  Values are numbers or names as the option takes
+        (strings are parsed by the option's type); an option may not also be
+        given in ``engine_options``.  Run (L, i) has the same seed in every
+        combination.  Empty or None: a plain sweep.
     **engine_options
         Engine options, as for :func:`comparison.runs.driver.run` (``delta``, ...).
 
@@ -460,11 +633,15 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     ------
     ValueError
         Unknown engine, empty or repeated widths, a count below its minimum, an
-        option or width the engine refuses, ``workers`` with ``scheduler``, or an
-        ``out`` that is not a sweep folder of this request.  Nothing is written.
+        option or width the engine refuses, a bad grid (unknown option, one the
+        engine does not take or also fixed, a value of the wrong type, outside the
+        choices or the engine's range, repeated), ``workers`` with ``scheduler``, or
+        an ``out`` that is not a sweep folder of this request.  Nothing is written.
     """
     out = Path(out).absolute()
     engine_options = {key: value for key, value in engine_options.items() if value is not None}
+    if vary is not None and isinstance(vary, Mapping) and len(vary) == 0:
+        vary = None
     if scheduler is not None and workers is not None:
         raise InputError("workers applies to the local cluster only; an existing scheduler "
                          "(--scheduler) brings its own workers")
@@ -485,7 +662,8 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     if seed is None:
         seed = recorded["request"]["root_seed"] if recorded is not None else fresh_seed()
     request = _plan(engine=engine, widths=widths, seeds=seeds, events=events, grains=grains,
-                    snapshot_every=snapshot_every, seed=seed, options=engine_options)
+                    snapshot_every=snapshot_every, seed=seed, options=engine_options,
+                    vary=vary)
     request = json.loads(json.dumps(request))
     if recorded is not None and recorded.get("request") != request:
         differing = _differences(request, recorded.get("request", {}))
@@ -496,13 +674,17 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
     runs = _runs(request)
     if recorded is None:
         out.mkdir(parents=True, exist_ok=True)
+        seeding = ("run (L, i) uses SeedSequence(root_seed, spawn_key=(L, i)), i.e. "
+                   "SeedSequence(root_seed).spawn(L + 1)[L].spawn(seeds)[i]; its integer "
+                   "seed is generate_state(1, uint64)[0] % 2**63")
+        if "vary" in request:
+            seeding += ("; every combination of the grid uses the same seed for run (L, i) "
+                        "(common random numbers)")
         write_json(out / "sweep.json", {
-            "format": SWEEP_FORMAT,
+            "format": GRID_SWEEP_FORMAT if "vary" in request else SWEEP_FORMAT,
             "request": request,
             "runs": runs,
-            "seeding": "run (L, i) uses SeedSequence(root_seed, spawn_key=(L, i)), i.e. "
-                       "SeedSequence(root_seed).spawn(L + 1)[L].spawn(seeds)[i]; its integer "
-                       "seed is generate_state(1, uint64)[0] % 2**63",
+            "seeding": seeding,
             "package_version": __version__,
             "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         })
@@ -512,7 +694,8 @@ def sweep(*, engine: str, widths: Sequence[int], seeds: int, events: int,
         "lock": str(out / ".locks" / (item["path"].replace("/", "-") + ".lock")),
         "engine": request["engine"], "width": item["width"], "grains": item["grains"],
         "events": request["events"], "seed": item["seed"],
-        "snapshot_every": request["snapshot_every"], "options": request["options"],
+        "snapshot_every": request["snapshot_every"],
+        "options": {**request["options"], **item.get("combination", {})},
         "checkpoint_seconds": float(checkpoint_seconds),
     } for item in runs]
     token = hashlib.sha256(json.dumps([str(out), request], sort_keys=True).encode()).hexdigest()
