@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -249,3 +250,196 @@ def test_command_line_arguments_reach_the_sweep(tmp_path, capsys):
                  "--grains", "8:90,10:120"]) == 2
     assert "seeds must be at least 1" in capsys.readouterr().err
     assert not (tmp_path / "s").exists()
+
+
+# --------------------------------------------------------------------------- grid sweeps
+
+#: A small grid: 2 x 2 combinations x 2 widths x 2 seeds = 16 runs of a fraction of a
+#: second.  The values are given out of order: the sweep sorts them.
+GRID = {"engine": "pseudo", "widths": [8, 10], "seeds": 2, "events": 120, "grains": 60,
+        "seed": 11}
+VARY = {"update_order": ["sweep", "random"], "delta": [0.1, 0.05]}
+COMBINATIONS = ["delta=0.05,update_order=random", "delta=0.05,update_order=sweep",
+                "delta=0.1,update_order=random", "delta=0.1,update_order=sweep"]
+
+
+@pytest.fixture(scope="module")
+def grid_sweep(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("grid") / "sweep"
+    sweep(**GRID, vary=VARY, out=out, workers=1, progress=False)
+    return out
+
+
+def _grid_run_dirs(root: Path) -> list[str]:
+    return sorted(str(path.relative_to(root)) for path in root.glob("*/L*/seed-*"))
+
+
+def test_a_grid_runs_every_combination_at_every_width_and_seed(grid_sweep):
+    expected = sorted(f"{combination}/L{width:03d}/seed-{index:02d}"
+                      for combination in COMBINATIONS for width in (8, 10) for index in (0, 1))
+    assert _grid_run_dirs(grid_sweep) == expected
+    recorded = json.loads((grid_sweep / "sweep.json").read_text())
+    assert recorded["format"] == 2
+    assert recorded["request"]["vary"] == {"delta": [0.05, 0.1],
+                                           "update_order": ["random", "sweep"]}
+    assert sorted(run["path"] for run in recorded["runs"]) == expected
+    for run in recorded["runs"]:
+        meta = json.loads((grid_sweep / run["path"] / "run.json").read_text())
+        assert meta["status"] == "complete"
+        # The combination reached the engine: the pile's own parameters record it.
+        for name, value in run["combination"].items():
+            assert meta["parameters"][name] == value, (run["path"], name)
+
+
+def test_every_combination_has_the_same_seeds_and_deposits(grid_sweep, tmp_path):
+    recorded = json.loads((grid_sweep / "sweep.json").read_text())
+    for run in recorded["runs"]:
+        assert run["seed"] == run_seed(GRID["seed"], run["width"], run["index"])
+        meta = json.loads((grid_sweep / run["path"] / "run.json").read_text())
+        assert meta["request"]["seed"] == run["seed"]
+    # Neither delta nor the update order enters the deposition: the same seed gives every
+    # combination the same deposit ...
+    for width, index in [(8, 0), (10, 1)]:
+        name = f"L{width:03d}/seed-{index:02d}/snapshots/event-0000000.npz"
+        deposits = [read_npz(grid_sweep / combination / name) for combination in COMBINATIONS]
+        for deposit in deposits[1:]:
+            np.testing.assert_array_equal(deposit["x"], deposits[0]["x"])
+            np.testing.assert_array_equal(deposit["y"], deposits[0]["y"])
+    # ... and different avalanches, since the rules differ.
+    events = {combination: (grid_sweep / combination / "L010/seed-01/avalanches.parquet")
+              .read_bytes() for combination in COMBINATIONS}
+    assert len(set(events.values())) == len(COMBINATIONS)
+    # One run of the grid is byte-identical to the driver run with that seed and those options.
+    seed = run_seed(GRID["seed"], 10, 1)
+    comparison.run(engine="pseudo", width=10, grains=GRID["grains"], events=GRID["events"],
+                   seed=seed, out=tmp_path / "alone", progress=False, delta=0.05,
+                   update_order="sweep")
+    assert _tree_bytes(grid_sweep / "delta=0.05,update_order=sweep/L010/seed-01") == \
+        _tree_bytes(tmp_path / "alone")
+
+
+def test_a_grid_sweep_continues_where_it_stopped(grid_sweep, tmp_path):
+    out = tmp_path / "sweep"
+    shutil.copytree(grid_sweep, out)
+    lost = out / "delta=0.1,update_order=random/L008/seed-01"
+    shutil.rmtree(lost)
+    kept = {path: (out / path / "avalanches.parquet").stat().st_mtime_ns
+            for path in _grid_run_dirs(out)}
+    # The same grid with its options and values in another order is the same sweep.
+    again = {"delta": [0.05, 0.1], "update_order": ["random", "sweep"]}
+    sweep(**GRID, vary=again, out=out, workers=1, progress=False)
+    assert _grid_run_dirs(out) == _grid_run_dirs(grid_sweep)
+    relative = lost.relative_to(out)
+    assert _tree_bytes(lost) == _tree_bytes(grid_sweep / relative)
+    for path, mtime in kept.items():
+        assert (out / path / "avalanches.parquet").stat().st_mtime_ns == mtime, path
+
+
+def _one_line_exit_2(capsys, arguments: list[str]) -> str:
+    assert main(arguments) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert captured.out == ""
+    return lines[0]
+
+
+@pytest.mark.parametrize(("arguments", "message"), [
+    (["--vary", "colour=red,blue"], "unknown engine option 'colour'"),
+    (["--engine", "lattice-a", "--vary", "delta=0.05,0.1"],
+     "vary: delta applies to pseudo, not to lattice-a"),
+    (["--vary", "update_order=random,spiral"], "update_order=spiral is not one of random, sweep"),
+    (["--vary", "delta=0.05,5.0"], "vary: delta=5.0: delta must be positive and at most"),
+    (["--vary", "radius=0.9,0.5"], "vary: radius=0.5: radius must exceed"),
+    (["--vary", "delta=0.05,abc"], "delta takes numbers, got 'abc'"),
+    (["--vary", "delta=0.05,0.050"], "vary: delta repeats 0.05"),
+    (["--vary", "update_order=sweep,sweep"], "vary: update_order repeats sweep"),
+    (["--delta", "0.1", "--vary", "delta=0.05,0.2"], "delta is also given as a fixed option"),
+    (["--vary", "delta=0.05", "--vary", "delta=0.1"], "--vary delta is given twice"),
+    (["--vary", "delta"], "--vary must be NAME=V1,V2,..."),
+    (["--vary", "delta="], "--vary must be NAME=V1,V2,..."),
+])
+def test_a_bad_grid_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, arguments,
+                                                          message):
+    out = tmp_path / "grid"
+    base = ["sweep", "--widths", "8", "--seeds", "1", "--events", "5", "--out", str(out)]
+    if "--engine" not in arguments:
+        base += ["--engine", "pseudo"]
+    line = _one_line_exit_2(capsys, [*base, *arguments])
+    assert message in line
+    assert line.startswith("avalanches sweep: error:")
+    assert not out.exists()
+
+
+def test_a_changed_grid_is_refused_and_the_folder_left_alone(grid_sweep, tmp_path, capsys):
+    out = tmp_path / "grid"
+    out.mkdir()
+    shutil.copy(grid_sweep / "sweep.json", out / "sweep.json")
+    before = (out / "sweep.json").read_bytes()
+    base = ["sweep", "--engine", "pseudo", "--widths", "8,10", "--seeds", "2", "--events",
+            "120", "--grains", "60", "--out", str(out)]
+    changed = _one_line_exit_2(capsys, [*base, "--vary", "update_order=random,sweep",
+                                        "--vary", "delta=0.05,0.2"])
+    assert "holds a different sweep" in changed and "vary" in changed
+    # The plain sweep of the same sizes is not the grid either.
+    plain = _one_line_exit_2(capsys, base)
+    assert "holds a different sweep" in plain and "vary" in plain
+    assert sorted(p.name for p in out.iterdir()) == ["sweep.json"]
+    assert (out / "sweep.json").read_bytes() == before
+
+
+# Two cluster start-ups and a Python start-up: 15-30 s on 2 shared cores.
+@pytest.mark.slow
+@pytest.mark.ci_slow
+def test_a_killed_grid_sweep_resumes_to_identical_runs(tmp_path):
+    killed_grid = {**SWEEP, "widths": [8], "seeds": 1}
+    vary = {"update_order": ["random", "sweep"], "delta": [0.1, 0.05]}
+    reference = tmp_path / "serial"
+    for delta in (0.05, 0.1):
+        for order in ("random", "sweep"):
+            comparison.run(engine="pseudo", width=8, grains=SWEEP["grains"],
+                           events=SWEEP["events"], seed=run_seed(SWEEP["seed"], 8, 0),
+                           out=reference / f"delta={delta},update_order={order}/L008/seed-00",
+                           progress=False, delta=delta, update_order=order)
+    out = tmp_path / "sweep"
+    script = (
+        "from comparison.runs.sweep import sweep\n"
+        f"sweep(**{killed_grid!r}, vary={vary!r}, out={str(out)!r}, workers=1, "
+        f"progress=False, checkpoint_seconds={CHECKPOINT_SECONDS})\n"
+    )
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path))
+    process = subprocess.Popen([sys.executable, "-c", script], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            runs = sorted(out.glob("*/L*/seed-*"))
+            complete = [r for r in runs if (r / "avalanches.parquet").exists()]
+            if complete and any(_in_the_middle(r) for r in runs):
+                break
+            if process.poll() is not None:
+                pytest.fail("the sweep ended before it could be killed")
+            time.sleep(0.02)
+        else:
+            pytest.fail("the sweep made no progress in 120 s")
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait(timeout=60)
+
+    runs = sorted(out.glob("*/L*/seed-*"))
+    unfinished = [r for r in runs if not (r / "avalanches.parquet").exists()]
+    assert unfinished, "every run finished before the kill"
+    finished = {r: (r / "avalanches.parquet").stat().st_mtime_ns
+                for r in runs if (r / "avalanches.parquet").exists()}
+
+    sweep(**killed_grid, vary=vary, out=out, workers=1, progress=False,
+          checkpoint_seconds=CHECKPOINT_SECONDS)
+
+    assert _grid_run_dirs(out) == _grid_run_dirs(reference) and len(_grid_run_dirs(out)) == 4
+    for relative in _grid_run_dirs(reference):
+        assert json.loads((out / relative / "run.json").read_text())["status"] == "complete"
+        assert _tree_bytes(out / relative) == _tree_bytes(reference / relative), relative
+    for run_dir, mtime in finished.items():
+        assert (run_dir / "avalanches.parquet").stat().st_mtime_ns == mtime, \
+            f"finished run {run_dir} was run again"
