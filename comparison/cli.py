@@ -248,8 +248,10 @@ def _analyze(args: argparse.Namespace) -> int:
                              "directories, not to a sweep (its runs' plateaus start by MSER-5)")
         if "vary" in read_json(Path(args.paths[0]) / "sweep.json")["request"]:
             grid = analyze_grid(args.paths[0], bootstrap=args.bootstrap, rng=args.seed)
-            print(json.dumps(grid.to_dict(), indent=2, sort_keys=True) if args.json
-                  else format_grid(grid))
+            if args.json:
+                print(json.dumps(grid.to_dict(), indent=2, sort_keys=True))
+            else:
+                print(format_grid(grid), end="")
             return 0
         result = analyze_sweep(args.paths[0], bootstrap=args.bootstrap, rng=args.seed)
         print(json.dumps(result.to_dict(), indent=2, sort_keys=True) if args.json

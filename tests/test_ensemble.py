@@ -2,13 +2,24 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
 
+from comparison.cli import main
 from comparison.measure.packing import packing_fraction
-from comparison.report.ensemble import analyze_sweep, format_text, is_sweep, plot_ensemble_collapse
+from comparison.report.analyze import analyze_run
+from comparison.report.ensemble import (
+    analyze_grid,
+    analyze_sweep,
+    format_grid,
+    format_text,
+    is_grid_sweep,
+    is_sweep,
+    plot_ensemble_collapse,
+)
 from comparison.runs.io import write_events, write_json, write_snapshot
 from engine_api import InputError, Snapshot
 
@@ -156,3 +167,92 @@ def test_not_a_sweep_is_refused(tmp_path):
     assert not is_sweep(tmp_path)
     with pytest.raises(InputError, match="not a sweep folder"):
         analyze_sweep(tmp_path)
+
+
+# --------------------------------------------------------------------------- grid sweeps
+
+GRID_WIDTHS = (10, 20)
+GRID_VARY = {"delta": [0.05, 0.1], "update_order": ["random", "sweep"]}
+#: Plateau of each combination, seed 0 and seed 1 (each pair: mean +- 0.002 standard error).
+GRID_PLATEAUS = {(0.05, "random"): (0.738, 0.742), (0.05, "sweep"): (0.748, 0.752),
+                 (0.1, "random"): (0.758, 0.762), (0.1, "sweep"): (0.768, 0.772)}
+
+
+@pytest.fixture(scope="module")
+def grid_folder(tmp_path_factory):
+    root = tmp_path_factory.mktemp("grid")
+    rng = np.random.default_rng(8)
+    runs = []
+    grains = {}
+    for (delta, order), plateaus in GRID_PLATEAUS.items():
+        combination = f"delta={delta},update_order={order}"
+        grains[combination] = {str(width): GRAINS for width in GRID_WIDTHS}
+        for width in GRID_WIDTHS:
+            for index, plateau in enumerate(plateaus):
+                path = f"{combination}/L{width:03d}/seed-{index:02d}"
+                _write_run(root / path, rng, width, plateau)
+                # What analyze_run reads to find the plateau (the driver writes more).
+                write_json(root / path / "run.json", {"status": "complete", "engine": "pseudo",
+                                                      "width": width, "grains": GRAINS})
+                runs.append({"combination": {"delta": delta, "update_order": order},
+                             "width": width, "index": index, "path": path, "grains": GRAINS})
+    write_json(root / "sweep.json", {"format": 2, "runs": runs, "request": {
+        "engine": "pseudo", "widths": list(GRID_WIDTHS), "seeds": 2, "events": EVENTS,
+        "grains": grains, "snapshot_every": None, "options": {}, "vary": GRID_VARY,
+        "root_seed": 1}})
+    return root
+
+
+@pytest.fixture(scope="module")
+def grid_result(grid_folder):
+    return analyze_grid(grid_folder, bootstrap=10, rng=0)
+
+
+def test_a_grid_gives_one_row_per_combination_and_width(grid_result):
+    rows = grid_result.rows()
+    assert [(row["combination"]["delta"], row["combination"]["update_order"], row["width"])
+            for row in rows] == [(delta, order, width) for delta, order in GRID_PLATEAUS
+                                 for width in GRID_WIDTHS]
+    for row in rows:
+        plateaus = GRID_PLATEAUS[row["combination"]["delta"], row["combination"]["update_order"]]
+        steady = row["packing_steady"]
+        assert steady["n"] == 2
+        assert steady["mean"] == pytest.approx(np.mean(plateaus), abs=1e-4)
+        # std(ddof=1) of two plateaus 0.004 apart / sqrt(2) = 0.002
+        assert steady["error"] == pytest.approx(0.002, abs=1e-4)
+        assert row["tau_t"]["mean"] == pytest.approx(TAU_T, abs=EXPONENT_TOLERANCE)
+
+
+def test_a_grid_row_is_what_analysing_its_run_folders_gives(grid_folder, grid_result):
+    for row in grid_result.rows():
+        folders = [grid_folder / row["folder"] / f"L{row['width']:03d}" / f"seed-{index:02d}"
+                   for index in range(2)]
+        direct = [analyze_run(folder, bootstrap=0) for folder in folders]
+        for name, values in (
+                ("packing_steady", [run["packing"]["steady"]["mean"] for run in direct]),
+                ("tau_s", [run["tau_s"]["alpha"] for run in direct]),
+                ("tau_t", [run["tau_t"]["alpha"] for run in direct])):
+            estimate = row[name]
+            assert estimate["values"] == pytest.approx(values, rel=1e-12), (row["folder"], name)
+            assert estimate["mean"] == pytest.approx(np.mean(values), rel=1e-12)
+            assert estimate["error"] == pytest.approx(np.std(values, ddof=1) / math.sqrt(2),
+                                                      rel=1e-9)
+
+
+def test_a_grid_table_and_its_json_from_the_command_line(grid_folder, grid_result, capsys):
+    assert is_grid_sweep(grid_folder)
+    text = format_grid(grid_result)
+    lines = text.splitlines()
+    assert lines[1].split()[:4] == ["delta", "update_order", "L", "N"]
+    # A title, a header and 4 combinations x 2 widths.
+    assert len(lines) == 2 + 8
+    assert lines[2].split()[:5] == ["0.05", "random", "10", "100", "2/2"]
+    assert "0.7400 +- 0.0020" in lines[2]
+    assert main(["analyze", str(grid_folder), "--bootstrap", "10", "--seed", "0",
+                 "--json"]) == 0
+    document = json.loads(capsys.readouterr().out)
+    assert document == json.loads(json.dumps(grid_result.to_dict()))
+    assert document["schema"] == "internal-avalanches/grid"
+    assert len(document["rows"]) == 8
+    with pytest.raises(InputError, match="is a grid sweep"):
+        analyze_sweep(grid_folder)

@@ -443,3 +443,21 @@ def test_a_killed_grid_sweep_resumes_to_identical_runs(tmp_path):
     for run_dir, mtime in finished.items():
         assert (run_dir / "avalanches.parquet").stat().st_mtime_ns == mtime, \
             f"finished run {run_dir} was run again"
+
+
+def test_analyze_of_a_grid_sweep_matches_its_run_folders(grid_sweep, capsys):
+    from comparison.report.analyze import analyze_run
+    from comparison.report.ensemble import analyze_grid
+
+    rows = analyze_grid(grid_sweep, bootstrap=0).rows()
+    assert [(row["folder"], row["width"]) for row in rows] == [
+        (combination, width) for combination in COMBINATIONS for width in (8, 10)]
+    for row in rows:
+        direct = [analyze_run(grid_sweep / row["folder"] / f"L{row['width']:03d}"
+                              / f"seed-{index:02d}", bootstrap=0) for index in (0, 1)]
+        steady = [run["packing"]["steady"]["mean"] for run in direct]
+        assert row["packing_steady"]["values"] == pytest.approx(steady, rel=1e-12)
+        assert row["runs"] == 2 and row["missing"] == 0
+    assert main(["analyze", str(grid_sweep), "--bootstrap", "0"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert len(table) == 2 + len(rows)
