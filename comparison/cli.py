@@ -235,9 +235,14 @@ def _run(args: argparse.Namespace) -> int:
 
 def _analyze(args: argparse.Namespace) -> int:
     from comparison.report.analyze import analyze, format_text
-    from comparison.report.ensemble import analyze_grid, analyze_sweep, format_grid, is_sweep
+    from comparison.report.ensemble import (
+        analyze_grid,
+        analyze_sweep,
+        format_grid,
+        is_grid_sweep,
+        is_sweep,
+    )
     from comparison.report.ensemble import format_text as format_sweep
-    from comparison.runs.io import read_json
 
     if len(args.paths) == 1 and is_sweep(args.paths[0]):
         if args.bootstrap < 0 or args.seed < 0:
@@ -246,7 +251,7 @@ def _analyze(args: argparse.Namespace) -> int:
         if args.plateau_start is not None:
             raise UsageError("avalanches analyze: error: --plateau-start applies to run "
                              "directories, not to a sweep (its runs' plateaus start by MSER-5)")
-        if "vary" in read_json(Path(args.paths[0]) / "sweep.json")["request"]:
+        if is_grid_sweep(args.paths[0]):
             grid = analyze_grid(args.paths[0], bootstrap=args.bootstrap, rng=args.seed)
             if args.json:
                 print(json.dumps(grid.to_dict(), indent=2, sort_keys=True))
