@@ -36,6 +36,7 @@ from engine_api import (
     Snapshot,
     check_count,
 )
+from engine_api.space import minimum_image
 from pseudo import _disc_kernels
 from pseudo._random import new_state
 
@@ -286,6 +287,8 @@ class DiscPile:
         self._moved_once = np.zeros(n, dtype=np.int64)
         self._moved_list = np.empty(n, dtype=np.int64)
         self._token = 0
+        #: Per-disc displacement of :meth:`from_snapshot`'s settling (None otherwise).
+        self.settling_displacement: np.ndarray | None = None
 
     # -- construction -------------------------------------------------------------
 
@@ -345,6 +348,108 @@ class DiscPile:
             if not _disc_kernels.place(n, float(xn), float(yn), pile._x, pile._y, pile._cell):
                 raise InputError(f"initial disc {n} shares a grid cell with another disc")
         return pile
+
+    @classmethod
+    def from_snapshot(cls, snapshot: Snapshot, *, rng: Any = None, **options: Any) -> DiscPile:
+        """A pile at rest under the pseudo-dynamics, started from any engine's snapshot.
+
+        A DEM packing has contact gaps and overlaps (up to about 1 % of a diameter)
+        and discs held by friction; the pseudo-dynamics needs exact contacts and
+        two supports.  Every disc is therefore re-deposited, lowest centre first
+        (ties by index), by the deposition rule (:func:`pseudo._disc_kernels.deposit_one`)
+        released at its own x (for walls clipped into ``[R, L - R]``): it falls onto
+        the discs already re-placed and rolls into the nearest pocket, which is its
+        own position up to the gaps and overlaps when the snapshot is close to a
+        pseudo-dynamics packing.  A snapshot that is already legal (no two discs
+        closer than ``2R - 1e-9``, every disc inside the bin and held by a support
+        on at least one side within ``support_gap``: a pseudo-dynamics packing,
+        including its jammed discs, whose blocking disc lies above them and would
+        not be there yet when re-depositing lowest first) is taken as it is.
+        Discs keep their indices.  How far
+        each disc moved (minimum image) is in ``settling_displacement`` (cell units).
+
+        Parameters
+        ----------
+        snapshot : Snapshot
+            Any disc snapshot (not a lattice one) whose radius and width match.
+        rng : seed, SeedSequence or Generator
+            The generator of later avalanches.
+        **options
+            :class:`DiscParameters` fields; ``width``, ``boundary`` and ``radius``, if
+            given, must equal the snapshot's (``InputError`` otherwise).
+        """
+        if snapshot.lattice:
+            raise InputError("a lattice snapshot cannot start a disc pile")
+        width = options.pop("width", snapshot.width)
+        boundary = options.pop("boundary", snapshot.boundary)
+        radius = options.pop("radius", DEFAULT_RADIUS)
+        if float(width) != snapshot.width or boundary != snapshot.boundary:
+            raise InputError(
+                f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
+                f"asked for {float(width):g} wide with {boundary} sides"
+            )
+        if not float(width).is_integer():
+            raise InputError(f"the disc engine needs an integer width, got {snapshot.width:g}")
+        if abs(snapshot.radius - float(radius)) > 1e-12:
+            raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
+                             f"the pile's {float(radius):.9g}")
+        params = DiscParameters(grains=snapshot.n, width=int(width), radius=float(radius),
+                                boundary=boundary, **options)
+        pile = cls.__new__(cls)
+        pile._allocate(params, np.random.default_rng(rng),
+                       rows=int(np.max(snapshot.y, initial=0.0)) + 16)
+        if pile._take_as_given(snapshot):
+            pile.settling_displacement = np.zeros(snapshot.n)
+            return pile
+        pile._cell[:] = -1
+        x_release = np.array(snapshot.x, dtype=np.float64)
+        if params.periodic:
+            x_release = np.mod(x_release, params.width)
+            x_release[x_release >= params.width] = 0.0
+        else:
+            x_release = np.clip(x_release, params.radius, params.width - params.radius)
+        top = 0.0
+        for n in np.lexsort((np.arange(snapshot.n), snapshot.y)):
+            pile._ensure_rows(top)
+            status = _disc_kernels.deposit_one(
+                int(n), float(x_release[n]), top, pile._x, pile._y, pile._cell,
+                pile._support_left, pile._support_right, params.radius, params.width,
+                params.periodic,
+            )
+            _raise_for_status(status, "settling a snapshot")
+            top = max(top, float(pile._y[n]))
+        dx = minimum_image(pile._x - snapshot.x, params.width, params.periodic)
+        pile.settling_displacement = np.hypot(dx, pile._y - snapshot.y)
+        return pile
+
+    def _take_as_given(self, snapshot: Snapshot) -> bool:
+        """Place the snapshot's discs as they are if that is a legal state (see from_snapshot)."""
+        p = self.params
+        x, y = snapshot.x, snapshot.y
+        tolerance = _disc_kernels.CONTACT_TOL
+        if p.periodic:
+            if np.any(x < 0.0) or np.any(x >= p.width):
+                return False
+        elif np.any(x < p.radius - tolerance) or np.any(x > p.width - p.radius + tolerance):
+            return False
+        if np.any(y < p.radius - tolerance):
+            return False
+        self._x[:] = x
+        self._y[:] = y
+        self._ensure_rows(float(np.max(y, initial=0.0)))
+        if _disc_kernels.build_grid(self._x, self._y, self._cell) >= 0:
+            return False
+        dx = minimum_image(x[:, None] - x[None, :], p.width, p.periodic)
+        distance = np.hypot(dx, y[:, None] - y[None, :])
+        np.fill_diagonal(distance, np.inf)
+        if distance.min(initial=np.inf) < 2.0 * p.radius - _disc_kernels.CONTACT_TOL:
+            return False
+        left, right = self.supports()
+        if np.any((left == _disc_kernels.NONE) & (right == _disc_kernels.NONE)):
+            return False
+        self._support_left[:] = left
+        self._support_right[:] = right
+        return True
 
     @staticmethod
     def _release_positions(params: DiscParameters, rng: np.random.Generator,
@@ -449,6 +554,36 @@ class DiscPile:
         return Event(removed=removed, size=int(size), grains=int(distinct),
                      lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))
+
+    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+        """Centres after disc ``removed`` is taken out and the avalanche relaxed once.
+
+        The pile itself is left as it was (the avalanche runs on copies), so that
+        every removal starts from the same state; no re-deposition.  The update
+        order's random numbers come from the pile's generator, which advances.
+
+        Returns
+        -------
+        x, y : ndarray, shape (N,)
+            Centres after the avalanche; the removed disc's are NaN.
+        """
+        p = self.params
+        removed = check_count(removed, "removed", 0)
+        if removed >= p.grains:
+            raise InputError(f"removed must be below {p.grains}, got {removed}")
+        update_seed = int(self._rng.integers(2**63))
+        x, y, cell = self._x.copy(), self._y.copy(), self._cell.copy()
+        hole_x, hole_y = float(x[removed]), float(y[removed])
+        _disc_kernels.lift(removed, x, y, cell)
+        status, _, _, _, self._token = self._relax(
+            hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic,
+            p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
+            self._token, self._moved_once, self._moved_list, p.support_gap,
+        )
+        _raise_for_status(status, "avalanche")
+        x[removed] = np.nan
+        y[removed] = np.nan
+        return x, y
 
     def _redeposit(self, n: int, x_release: float) -> None:
         """Drop disc ``n`` (already out of the grid) from above the pile at ``x_release``."""

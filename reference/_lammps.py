@@ -242,7 +242,9 @@ class Simulation:
         self._first_run = True
 
     def restore(self, params: dict[str, Any], restart: bytes) -> None:
-        """The bin saved by :meth:`write_restart`, in this fresh instance."""
+        """The bin saved by :meth:`write_restart`, in a fresh instance (the old one closed)."""
+        if self.lmp is not None:
+            self.lmp.close()
         self.p = params
         self.lmp = load_lammps()(cmdargs=["-log", "none", "-screen", "none", "-nocite"])
         with tempfile.TemporaryDirectory() as folder:

@@ -475,6 +475,10 @@ class LammpsPile:
         self.events = int(events)
         self.steps_total = int(steps_total)
         self.last_relaxation: dict[str, Relaxation] = {}
+        #: Per-disc displacement of :meth:`from_snapshot`'s settling (None otherwise).
+        self.settling_displacement: np.ndarray | None = None
+        # The restart every removal_response starts from (written at the first one).
+        self._removal_start: bytes | None = None
         self._read_state()
 
     # -- construction ---------------------------------------------------------------
@@ -524,6 +528,50 @@ class LammpsPile:
         except BaseException:
             worker.close()
             raise
+
+    @classmethod
+    def from_snapshot(cls, snapshot: Snapshot, *, rng: Any = None, **options: Any) -> LammpsPile:
+        """A pile at rest under this engine's rules, started from any engine's snapshot.
+
+        Discs whose centre is within ``1e-9`` of ``y = R`` (on the floor in every
+        engine) are frozen there; with walls, discs pressed into a wall are moved to
+        touch it (``x`` clipped into ``[R, L - R]``); every disc starts at rest and
+        the bin is relaxed (:meth:`settle`): exact contacts of a pseudo-dynamics
+        packing are loaded until the springs carry the weight (overlaps of order
+        ``mg / k_n``), discs held by a friction the receiving engine lacks move.
+        How far each disc moved (minimum image) is in ``settling_displacement``
+        (cell units); the relaxation in ``last_relaxation["settle"]``.
+
+        ``options`` are :class:`LammpsParameters` fields; ``width``, ``boundary`` and
+        ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
+        """
+        if snapshot.lattice:
+            raise InputError("a lattice snapshot cannot start a disc pile")
+        width = options.pop("width", snapshot.width)
+        boundary = options.pop("boundary", snapshot.boundary)
+        radius = options.pop("radius", DEFAULT_RADIUS)
+        if float(width) != snapshot.width or boundary != snapshot.boundary:
+            raise InputError(
+                f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
+                f"asked for {float(width):g} wide with {boundary} sides"
+            )
+        if abs(snapshot.radius - float(radius)) > 1e-12:
+            raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
+                             f"the pile's {float(radius):.9g}")
+        x = np.array(snapshot.x, dtype=np.float64)
+        if boundary == "walls":
+            x = np.clip(x, radius, snapshot.width - radius)
+        frozen = snapshot.y <= radius + 1e-9
+        y = np.where(frozen, radius, np.maximum(snapshot.y, radius))
+        pile = cls.from_positions(x, y, width=snapshot.width, frozen=frozen, rng=rng,
+                                  boundary=boundary, radius=radius, **options)
+        try:
+            pile.last_relaxation = {"settle": pile.settle()}
+        except BaseException:
+            pile.close()
+            raise
+        pile.settling_displacement = pile._displacement(snapshot.x, snapshot.y, pile._x, pile._y)
+        return pile
 
     @staticmethod
     def _parameters(**options: Any) -> LammpsParameters:
@@ -582,6 +630,8 @@ class LammpsPile:
     def _read_state(self, state: dict[str, np.ndarray] | None = None) -> None:
         if state is None:
             state = self._worker.call("state")
+        # The state changed: the next removal_response saves it afresh.
+        self._removal_start = None
         self._x = state["x"]
         self._y = state["y"]
         self._type = state["type"]
@@ -666,6 +716,40 @@ class LammpsPile:
                      lifetime=self.last_relaxation["avalanche"].lifetime, moved=moved,
                      removed_xy=removed_xy,
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))
+
+    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+        """Centres after disc ``removed`` is taken out and the bin relaxed once to rest.
+
+        The pile itself is left as it was: the bin is saved as a restart before
+        and restored from it after, and the first removal of a pile is preceded
+        by the same restore, so that every removal starts from the same restart
+        (positions, velocities, contact history); no re-deposition, no random
+        number drawn.
+
+        Returns
+        -------
+        x, y : ndarray, shape (N,)
+            Centres at rest after the removal; the removed disc's are NaN.
+        """
+        n = self._x.size
+        if isinstance(removed, bool) or not isinstance(removed, int | np.integer) or \
+                not 0 <= removed < n:
+            raise InputError(f"removed must be an integer in [0, {n}), got {removed!r}")
+        if self._removal_start is None:
+            self._removal_start = self._worker.call("write_restart")
+        params = self.params.worker_parameters()
+        self._worker.call("restore", params=params, restart=self._removal_start)
+        try:
+            self._worker.call("take_out", index=int(removed))
+            self.last_relaxation = {"avalanche": self._relaxation(self._worker.call("relax"))}
+            after = self._worker.call("state")
+        finally:
+            self._worker.call("restore", params=params, restart=self._removal_start)
+        x = np.array(after["x"], dtype=np.float64)
+        y = np.array(after["y"], dtype=np.float64)
+        x[removed] = np.nan
+        y[removed] = np.nan
+        return x, y
 
     # -- the Pile protocol -------------------------------------------------------------
 

@@ -259,6 +259,8 @@ class RigidPile:
         self.events = int(events)
         self.steps_total = int(steps_total)
         self.last_relaxation: dict[str, Relaxation] = {}
+        #: Per-disc displacement of :meth:`from_snapshot`'s settling (None otherwise).
+        self.settling_displacement: np.ndarray | None = None
 
     # -- construction ---------------------------------------------------------------
 
@@ -419,6 +421,45 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             support_right=np.full(n, SUPPORT_NONE, dtype=np.int64),
             rng=np.random.default_rng(rng),
         )
+
+    @classmethod
+    def from_snapshot(cls, snapshot: Snapshot, *, rng: Any = None, **options: Any) -> RigidPile:
+        """A pile at rest under this engine's rules, started from any engine's snapshot.
+
+        Discs whose centre is within ``1e-9`` of ``y = R`` (on the floor in every
+        engine) are frozen there; discs pressed into a wall are moved to touch it
+        (``x`` clipped into ``[R, L - R]``); then the bin is relaxed to rest
+        (:meth:`settle`), which pushes overlapping discs apart and lets discs
+        with gaps fall.  How far each disc moved is in ``settling_displacement``
+        (cell units); the relaxation in ``last_relaxation["settle"]``.
+
+        ``options`` are :class:`RigidParameters` fields; ``width``, ``boundary`` and
+        ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
+        """
+        if snapshot.lattice:
+            raise InputError("a lattice snapshot cannot start a disc pile")
+        width = options.pop("width", snapshot.width)
+        boundary = options.pop("boundary", snapshot.boundary)
+        radius = options.pop("radius", DEFAULT_RADIUS)
+        if float(width) != snapshot.width or boundary != snapshot.boundary:
+            raise InputError(
+                f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
+                f"asked for {float(width):g} wide with {boundary} sides"
+            )
+        if abs(snapshot.radius - float(radius)) > 1e-12:
+            raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
+                             f"the pile's {float(radius):.9g}")
+        if boundary != "walls":
+            raise InputError("the reference engine has side walls only: a periodic snapshot "
+                             "cannot start it")
+        x = np.clip(snapshot.x, radius, snapshot.width - radius)
+        y = np.maximum(snapshot.y, radius)
+        frozen = snapshot.y <= radius + 1e-9
+        pile = cls.from_positions(x, y, width=snapshot.width, frozen=frozen, rng=rng,
+                                  radius=radius, **options)
+        pile.last_relaxation = {"settle": pile.settle()}
+        pile.settling_displacement = np.hypot(pile._x - snapshot.x, pile._y - snapshot.y)
+        return pile
 
     def settle(self) -> Relaxation:
         """Rebuild the space from the stored state at rest and relax it to rest.
@@ -640,6 +681,32 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             removed_xy=removed_xy,
             replaced_xy=(float(self._x[removed]), float(self._y[removed])),
         )
+
+    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+        """Centres after disc ``removed`` is taken out and the bin relaxed once to rest.
+
+        The pile itself is left as it was (the relaxation runs in a space built
+        from the stored state, as :meth:`avalanche` does), so that every removal
+        starts from the same state; no re-deposition, no random number drawn.
+
+        Returns
+        -------
+        x, y : ndarray, shape (N,)
+            Centres at rest after the removal; the removed disc's are NaN.
+        """
+        removed = check_count(removed, "removed", 0)
+        if removed >= self.params.grains:
+            raise InputError(f"removed must be below {self.params.grains}, got {removed}")
+        space_bin = self._build_bin(exclude=removed)
+        self.last_relaxation = {"avalanche": self._relax(space_bin)}
+        index, state = space_bin.body_states()
+        x = self._x.copy()
+        y = self._y.copy()
+        x[index] = state[:, 0]
+        y[index] = state[:, 1]
+        x[removed] = np.nan
+        y[removed] = np.nan
+        return x, y
 
     _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (
         "x",
