@@ -1,0 +1,376 @@
+"""Event-by-event comparison: one packing, the same removed grains, every engine's response.
+
+From one start snapshot each engine builds its own pile (``from_snapshot``: the start
+brought to rest under that engine's rules, the settling displacement of every disc
+recorded).  K floor grains are drawn once, by a generator seeded with ``seed``, among
+the grains on the floor of every engine's settled pile; each engine then removes each
+of them in turn from its own settled state and relaxes once (``removal_response``: no
+re-deposition, no chain, every removal from the same state).
+
+Per removal and engine (:class:`Response`): the per-grain displacement from the
+engine's own settled state (minimum image), the displaced set (displacement above
+``threshold`` diameters, one threshold for every engine), its size, the change of
+the packing fraction in the bulk band of the settled state.  Per removal and pair of
+engines (:func:`pair_metrics`): the Jaccard overlap ``|A & B| / |A | B|`` of the
+displaced sets (1 when both are empty), the Pearson correlation of the per-grain
+displacements over the grains displaced in either engine, the size ratio, and whether
+both agree that nothing moves.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from comparison.measure.packing import default_band, packing_fraction
+from comparison.runs.engines import engine_class, fixed_options
+from engine_api import Geometry, InputError, Snapshot, check_count, check_number
+from engine_api.space import minimum_image
+
+__all__ = [
+    "COMPARABLE_ENGINES",
+    "DEFAULT_THRESHOLD",
+    "Comparison",
+    "Response",
+    "compare",
+    "draw_removals",
+    "floor_of",
+    "pair_metrics",
+    "start_piles",
+    "summary",
+]
+
+#: Engines that can start from a snapshot (disc engines with ``from_snapshot``).
+COMPARABLE_ENGINES = ("pseudo", "lammps", "pymunk")
+#: Default displacement threshold, in diameters: the engines' own ``move_threshold``.
+DEFAULT_THRESHOLD = 0.1
+#: A grain counts as on the floor when its centre is this close to ``y = R``.
+FLOOR_TOLERANCE = 1e-9
+#: "One engine moves nothing, the other more than this many grains."
+DISAGREE_SIZE = 10
+
+
+@dataclass(frozen=True)
+class Response:
+    """What one engine did after one removal.
+
+    Attributes
+    ----------
+    displacement : ndarray, shape (N,)
+        Distance (diameters) each grain moved from the engine's settled state; 0 for
+        the removed grain.
+    displaced : ndarray of int64
+        Grains with ``displacement > threshold``, increasing.
+    packing_change : float
+        Packing fraction after minus before, in the bulk band of the settled state.
+    """
+
+    displacement: np.ndarray
+    displaced: np.ndarray
+    packing_change: float
+
+    @property
+    def size(self) -> int:
+        return int(self.displaced.size)
+
+
+@dataclass
+class Comparison:
+    """Everything :func:`compare` measured (see the module docstring)."""
+
+    engines: tuple[str, ...]
+    removals: np.ndarray
+    removed_xy: np.ndarray
+    threshold: float
+    seed: int
+    responses: dict[str, list[Response]]
+    settling: dict[str, np.ndarray]
+    starts: dict[str, Geometry]
+    options: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def _check_engines(engines: Sequence[str]) -> tuple[str, ...]:
+    """The labels of the engines: the name, or ``name#k`` for its k-th repeat (k >= 2).
+
+    An engine may be given more than once (two independent piles of it from the same
+    start and seed: the check that the comparison itself adds nothing).
+    """
+    names = tuple(engines)
+    if not names:
+        raise InputError("compare needs at least one engine")
+    labels = []
+    for name in names:
+        engine_class(name)  # InputError for an unknown name
+        if name not in COMPARABLE_ENGINES:
+            raise InputError(f"engine {name!r} cannot start from a snapshot; "
+                             f"choose among {', '.join(COMPARABLE_ENGINES)}")
+        repeat = sum(1 for label in labels if _engine_name(label) == name)
+        labels.append(name if repeat == 0 else f"{name}#{repeat + 1}")
+    return tuple(labels)
+
+
+def _engine_name(label: str) -> str:
+    return label.split("#", 1)[0]
+
+
+def floor_of(geometry: Geometry | Snapshot) -> np.ndarray:
+    """Indices of the grains whose centre is at ``y = R`` (within FLOOR_TOLERANCE)."""
+    y = np.asarray(geometry.y)
+    return np.flatnonzero(np.abs(y - geometry.radius) <= FLOOR_TOLERANCE)
+
+
+def draw_removals(candidates: np.ndarray, count: int, seed: int) -> np.ndarray:
+    """``count`` distinct grains drawn from ``candidates`` by ``default_rng(seed)``.
+
+    The candidates are sorted first, so the draw depends on the set only.
+    """
+    candidates = np.sort(np.asarray(candidates, dtype=np.int64))
+    count = check_count(count, "removals", 1)
+    if count > candidates.size:
+        raise InputError(f"{count} removals asked, but only {candidates.size} grains lie on "
+                         "the floor of every engine")
+    return np.random.default_rng(seed).choice(candidates, size=count, replace=False)
+
+
+def start_piles(engines: Sequence[str], snapshot: Snapshot, *, seed: int,
+                options: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """Each engine's pile from ``snapshot`` (``from_snapshot``, generator seeded by ``seed``),
+    by label (see ``_check_engines``).
+
+    ``options`` maps an engine name to its engine options.  A failure closes the
+    LAMMPS workers already started.
+    """
+    options = dict(options or {})
+    piles: dict[str, Any] = {}
+    try:
+        for label in _check_engines(engines):
+            name = _engine_name(label)
+            merged = {**dict(options.get(name, {})), **fixed_options(name)}
+            piles[label] = engine_class(name).from_snapshot(snapshot, rng=seed, **merged)
+    except BaseException:
+        _close(piles)
+        raise
+    return piles
+
+
+def _close(piles: Mapping[str, Any]) -> None:
+    for pile in piles.values():
+        close = getattr(pile, "close", None)
+        if close is not None:
+            close()
+
+
+def _response(start: Geometry, band: Any, x_after: np.ndarray, y_after: np.ndarray,
+              removed: int, threshold: float) -> Response:
+    diameter = 2.0 * start.radius
+    dx = minimum_image(x_after - start.x, start.width, start.periodic)
+    displacement = np.hypot(dx, y_after - start.y) / diameter
+    displacement[removed] = 0.0
+    present = np.ones(start.n, dtype=bool)
+    present[removed] = False
+    after = Geometry(x=x_after[present], y=y_after[present], radius=start.radius,
+                     width=start.width, boundary=start.boundary)
+    change = packing_fraction(after, band) - packing_fraction(start, band)
+    return Response(displacement=displacement,
+                    displaced=np.flatnonzero(displacement > threshold).astype(np.int64),
+                    packing_change=float(change))
+
+
+def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int,
+            threshold: float = DEFAULT_THRESHOLD,
+            options: Mapping[str, Mapping[str, Any]] | None = None) -> Comparison:
+    """Every engine's response to the same K floor removals from one start.
+
+    Parameters
+    ----------
+    engines : sequence of str
+        Names among :data:`COMPARABLE_ENGINES`; a repeated name is a second pile of
+        the same engine, labelled ``name#2``.
+    start : Snapshot
+        The common start, from any engine (settled by each, see ``from_snapshot``).
+    removals : int
+        K, at most the number of grains on the floor of every engine's settled pile.
+    seed : int
+        Seeds the draw of the removed grains and every engine's generator.
+    threshold : float
+        Displacement (diameters) above which a grain counts as displaced.
+    options : mapping, optional
+        Engine options by engine name.
+    """
+    names = _check_engines(engines)
+    removals = check_count(removals, "removals", 1)
+    threshold = check_number(threshold, "threshold", positive=True)
+    if removals > floor_of(start).size:
+        raise InputError(f"{removals} removals asked, but the start has only "
+                         f"{floor_of(start).size} grains on the floor")
+    piles = start_piles(engines, start, seed=seed, options=options)
+    try:
+        starts = {name: pile.geometry() for name, pile in piles.items()}
+        common = floor_of(starts[names[0]])
+        for name in names[1:]:
+            common = np.intersect1d(common, floor_of(starts[name]))
+        drawn = draw_removals(common, removals, seed)
+        bands = {name: default_band(geometry) for name, geometry in starts.items()}
+        responses: dict[str, list[Response]] = {name: [] for name in names}
+        for removed in drawn:
+            for name in names:
+                x_after, y_after = piles[name].removal_response(int(removed))
+                responses[name].append(_response(starts[name], bands[name], x_after, y_after,
+                                                 int(removed), threshold))
+        settling = {name: np.asarray(pile.settling_displacement) / (2.0 * start.radius)
+                    for name, pile in piles.items()}
+        used = {name: pile.parameters() for name, pile in piles.items()}
+    finally:
+        _close(piles)
+    removed_xy = np.column_stack([start.x[drawn], start.y[drawn]])
+    return Comparison(engines=names, removals=drawn, removed_xy=removed_xy,
+                      threshold=threshold, seed=int(seed), responses=responses,
+                      settling=settling, starts=starts, options=used)
+
+
+def pair_metrics(first: Response, second: Response) -> dict[str, float | bool]:
+    """Jaccard, displacement correlation, size ratio and agreement on quiet of one removal.
+
+    ``correlation`` is Pearson's over the grains displaced in either engine (NaN with
+    fewer than 3 such grains or a constant field); identical fields give exactly 1
+    (computed sums would round).  ``size_ratio`` is first / second, NaN if second is 0.
+    """
+    union = np.union1d(first.displaced, second.displaced)
+    common = np.intersect1d(first.displaced, second.displaced)
+    jaccard = 1.0 if union.size == 0 else common.size / union.size
+    a = first.displacement[union]
+    b = second.displacement[union]
+    if union.size >= 3 and np.array_equal(a, b) and np.ptp(a) > 0:
+        correlation = 1.0
+    elif union.size >= 3 and np.ptp(a) > 0 and np.ptp(b) > 0:
+        correlation = float(np.corrcoef(a, b)[0, 1])
+    else:
+        correlation = math.nan
+    return {
+        "jaccard": float(jaccard),
+        "correlation": correlation,
+        "size_ratio": first.size / second.size if second.size else math.nan,
+        "both_quiet": first.size == 0 and second.size == 0,
+        "one_quiet_other_large": (first.size == 0 and second.size > DISAGREE_SIZE)
+        or (second.size == 0 and first.size > DISAGREE_SIZE),
+    }
+
+
+def pairs(comparison: Comparison) -> list[tuple[str, str]]:
+    return list(itertools.combinations(comparison.engines, 2))
+
+
+def pair_table(comparison: Comparison) -> dict[str, list[Any]]:
+    """One row per removal and pair of engines (columns as lists)."""
+    rows: dict[str, list[Any]] = {"removal": [], "removed": [], "first": [], "second": [],
+                                  "size_first": [], "size_second": []}
+    for first, second in pairs(comparison):
+        for k, removed in enumerate(comparison.removals):
+            a = comparison.responses[first][k]
+            b = comparison.responses[second][k]
+            metrics = pair_metrics(a, b)
+            rows["removal"].append(k)
+            rows["removed"].append(int(removed))
+            rows["first"].append(first)
+            rows["second"].append(second)
+            rows["size_first"].append(a.size)
+            rows["size_second"].append(b.size)
+            for key, value in metrics.items():
+                rows.setdefault(key, []).append(value)
+    return rows
+
+
+def _bootstrap_median(values: np.ndarray, seed: int, resamples: int = 1000,
+                      level: float = 0.95) -> tuple[float, float]:
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return (math.nan, math.nan)
+    rng = np.random.default_rng(seed)
+    medians = np.median(rng.choice(values, size=(resamples, values.size)), axis=1)
+    tail = (1.0 - level) / 2.0
+    return (float(np.quantile(medians, tail)), float(np.quantile(medians, 1.0 - tail)))
+
+
+def _spearman(a: np.ndarray, b: np.ndarray) -> float:
+    from scipy.stats import spearmanr
+
+    if a.size < 3 or np.ptp(a) == 0 or np.ptp(b) == 0:
+        return math.nan
+    return float(spearmanr(a, b).statistic)
+
+
+def summary(comparison: Comparison, *, resamples: int = 1000) -> dict[str, Any]:
+    """The JSON summary: per pair the median Jaccard with a bootstrap 95 % interval
+    (``resamples`` resamples of the removals, generator seeded by the comparison's
+    seed), the fraction of removals where one engine moves nothing and the other
+    more than :data:`DISAGREE_SIZE` grains, the fraction where both move nothing,
+    the Spearman correlation of the sizes; per engine the settling displacements
+    (largest and median, diameters) and the sizes."""
+    per_engine = {}
+    for name in comparison.engines:
+        sizes = np.array([r.size for r in comparison.responses[name]])
+        settling = comparison.settling[name]
+        per_engine[name] = {
+            "settling_largest": float(settling.max()),
+            "settling_median": float(np.median(settling)),
+            "mean_size": float(sizes.mean()),
+            "median_size": float(np.median(sizes)),
+            "quiet_fraction": float(np.mean(sizes == 0)),
+        }
+    per_pair = {}
+    for first, second in pairs(comparison):
+        metrics = [pair_metrics(a, b) for a, b in zip(comparison.responses[first],
+                                                      comparison.responses[second],
+                                                      strict=True)]
+        jaccard = np.array([m["jaccard"] for m in metrics])
+        correlation = np.array([m["correlation"] for m in metrics])
+        sizes_a = np.array([r.size for r in comparison.responses[first]], dtype=float)
+        sizes_b = np.array([r.size for r in comparison.responses[second]], dtype=float)
+        low, high = _bootstrap_median(jaccard, comparison.seed, resamples)
+        per_pair[f"{first}-{second}"] = {
+            "median_jaccard": float(np.median(jaccard)),
+            "median_jaccard_interval": [low, high],
+            "median_correlation": float(np.nanmedian(correlation))
+            if np.isfinite(correlation).any() else math.nan,
+            "one_quiet_other_large_fraction": float(np.mean(
+                [m["one_quiet_other_large"] for m in metrics])),
+            "both_quiet_fraction": float(np.mean([m["both_quiet"] for m in metrics])),
+            "size_spearman": _spearman(sizes_a, sizes_b),
+        }
+    return {
+        "engines": list(comparison.engines),
+        "removals": int(comparison.removals.size),
+        "seed": comparison.seed,
+        "threshold_diameters": comparison.threshold,
+        "disagree_size": DISAGREE_SIZE,
+        "bootstrap": {"resamples": resamples, "level": 0.95, "statistic": "median jaccard"},
+        "engines_summary": per_engine,
+        "pairs": per_pair,
+        "options": comparison.options,
+    }
+
+
+def engine_table(comparison: Comparison) -> dict[str, Any]:
+    """One row per removal and engine (columns), displacements as lists of float32."""
+    rows: dict[str, list[Any]] = {name: [] for name in (
+        "removal", "removed", "removed_x", "removed_y", "engine", "size", "packing_change",
+        "largest_displacement", "displaced", "displacement")}
+    for k, removed in enumerate(comparison.removals):
+        for name in comparison.engines:
+            response = comparison.responses[name][k]
+            rows["removal"].append(k)
+            rows["removed"].append(int(removed))
+            rows["removed_x"].append(float(comparison.removed_xy[k, 0]))
+            rows["removed_y"].append(float(comparison.removed_xy[k, 1]))
+            rows["engine"].append(name)
+            rows["size"].append(response.size)
+            rows["packing_change"].append(response.packing_change)
+            rows["largest_displacement"].append(float(response.displacement.max()))
+            rows["displaced"].append(response.displaced.tolist())
+            rows["displacement"].append(response.displacement.astype(np.float32).tolist())
+    return rows
