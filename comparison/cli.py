@@ -161,6 +161,32 @@ def _build_parser() -> _Parser:
     export.add_argument("--out", default=None,
                         help="file to write (default: the snapshot's name with .xyz)")
 
+    compare = commands.add_parser(
+        "compare", help="every engine's response to the same removals from one packing")
+    compare.add_argument("--engines", required=True,
+                         help="comma-separated engines among pseudo, lammps, pymunk")
+    start = compare.add_mutually_exclusive_group(required=True)
+    start.add_argument("--from", dest="start", default=None, metavar="SNAPSHOT",
+                       help="start snapshot (.npz) of any disc engine")
+    start.add_argument("--grains", type=int, default=None,
+                       help="deposit a start of this many grains (with --width, --seed)")
+    compare.add_argument("--width", type=int, default=None,
+                         help="bin width; with --from it must equal the snapshot's")
+    compare.add_argument("--boundary", choices=["periodic", "walls"], default=None,
+                         help="with --from it must equal the snapshot's; for a deposit the "
+                              "default is periodic, or walls when pymunk is compared")
+    compare.add_argument("--deposit-engine", choices=["pseudo", "lammps", "pymunk"],
+                         default="pseudo", help="engine that deposits the start "
+                                                "(default: %(default)s)")
+    compare.add_argument("--seed", type=int, default=0,
+                         help="seeds the deposit, the draw of removals and every engine "
+                              "(default: %(default)s)")
+    compare.add_argument("--removals", type=int, required=True, help="number of removals K")
+    compare.add_argument("--threshold", type=float, default=0.1,
+                         help="displacement (diameters) above which a grain counts as "
+                              "displaced (default: %(default)s)")
+    compare.add_argument("--out", required=True, help="output folder (must not exist)")
+
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--quick", action="store_true", help="smaller sizes (for a smoke test)")
@@ -287,6 +313,66 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    import zipfile
+
+    from comparison.report.compare import check_out, write_compare
+    from comparison.runs.compare import compare
+    from comparison.runs.engines import deposit
+    from comparison.runs.io import read_snapshot
+
+    engines = [name.strip() for name in args.engines.split(",") if name.strip()]
+    check_out(args.out)
+    if args.threshold is not None and not args.threshold > 0:
+        raise InputError(f"--threshold must be positive, got {args.threshold}")
+    if args.removals < 1:
+        raise InputError(f"--removals must be at least 1, got {args.removals}")
+    if args.start is not None:
+        source = Path(args.start)
+        if not source.is_file():
+            raise InputError(f"{source} is not a file")
+        try:
+            snapshot = read_snapshot(source)
+        except (zipfile.BadZipFile, KeyError, OSError, ValueError) as error:
+            raise InputError(f"{source} is not a snapshot ({type(error).__name__})") from None
+        if args.width is not None and float(args.width) != snapshot.width:
+            raise InputError(f"the snapshot is {snapshot.width:g} wide, asked for {args.width}")
+        if args.boundary is not None and args.boundary != snapshot.boundary:
+            raise InputError(f"the snapshot has {snapshot.boundary} sides, asked for "
+                             f"{args.boundary}")
+        start = {"path": source.name, "source": snapshot.source}
+    else:
+        if args.width is None:
+            raise InputError("--grains needs --width")
+        boundary = args.boundary or ("walls" if "pymunk" in engines else "periodic")
+        if "pymunk" in engines and boundary != "walls":
+            raise InputError("pymunk has side walls only: compare it with --boundary walls")
+        options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
+        pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
+                       rng=args.seed, **options)
+        try:
+            snapshot = pile.snapshot()
+        finally:
+            if hasattr(pile, "close"):
+                pile.close()
+        start = {"source": snapshot.source, "deposit_seed": args.seed}
+    if "pymunk" in engines and snapshot.boundary != "walls":
+        raise InputError("pymunk has side walls only: the start must have walls")
+    start.update(grains=snapshot.n, width=snapshot.width, boundary=snapshot.boundary)
+    comparison = compare(engines, snapshot, removals=args.removals, seed=args.seed,
+                         threshold=args.threshold)
+    given = [f"--from {Path(args.start).name}"] if args.start else [
+        f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}"]
+    given += [f"--width {args.width}"] if args.width is not None else []
+    given += [f"--boundary {args.boundary}"] if args.boundary else []
+    command = " ".join(["avalanches compare --engines", ",".join(engines), *given,
+                        f"--seed {args.seed} --removals {args.removals}",
+                        f"--threshold {args.threshold:g} --out {Path(args.out).name}"])
+    out = write_compare(comparison, args.out, command=command, start=start)
+    print((out / "compare.md").read_text().split("## Pairs", 1)[0].rstrip())
+    return 0
+
+
 def _bench(args: argparse.Namespace) -> int:
     from comparison.bench import format_table, run_benchmarks
 
@@ -297,7 +383,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 _COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze,
              "distributions": _distributions, "validate": _validate, "sweep": _sweep,
-             "export": _export, "bench": _bench}
+             "export": _export, "compare": _compare, "bench": _bench}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,248 @@
+"""The event-by-event comparison written out: tables, summary, figures and compare.md.
+
+Files in the output folder (which must not exist; it is made whole or not at all):
+
+* ``compare.parquet``: one row per removal and engine (:func:`comparison.runs.compare.engine_table`);
+* ``pairs.parquet``: one row per removal and pair of engines (``pair_table``);
+* ``compare.json``: the summary (``summary``) with the command, the start and the seed;
+* ``compare.md`` with ``sizes.png`` (size against size, log-log, one panel per pair),
+  ``jaccard.png`` (the Jaccard distribution per pair) and ``removal.png`` (one
+  typical removal drawn side by side per engine, displaced discs coloured by
+  displacement, in the style of the paper's Fig. 1).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import EllipseCollection
+from matplotlib.figure import Figure
+
+from comparison.runs.compare import Comparison, engine_table, pair_table, pairs, summary
+from comparison.runs.io import atomic_write_bytes, write_json
+from engine_api import InputError
+
+__all__ = ["check_out", "parquet_bytes", "typical_removal", "write_compare"]
+
+DPI = 110
+
+
+def check_out(out: str | os.PathLike[str]) -> Path:
+    """``out`` as a Path, ``InputError`` if it exists or its parent does not."""
+    path = Path(out)
+    if path.exists():
+        raise InputError(f"output folder {path} exists; choose a new one")
+    if not path.parent.is_dir():
+        raise InputError(f"the folder {path.parent} for {path.name} does not exist")
+    return path
+
+
+def parquet_bytes(columns: dict[str, list[Any]]) -> bytes:
+    """A parquet table of ``columns``; the same columns give the same bytes."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.table({name: pa.array(values) for name, values in columns.items()})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, compression="zstd")
+    return sink.getvalue().to_pybytes()
+
+
+def typical_removal(comparison: Comparison) -> int:
+    """The removal whose first-engine size is the median of the non-zero sizes (0 if none)."""
+    sizes = np.array([r.size for r in comparison.responses[comparison.engines[0]]])
+    moving = np.flatnonzero(sizes > 0)
+    if moving.size == 0:
+        return 0
+    order = moving[np.argsort(sizes[moving], kind="stable")]
+    return int(order[(order.size - 1) // 2])
+
+
+def _save(figure: Figure, path: Path) -> None:
+    figure.savefig(path, dpi=DPI, metadata={"Software": None})
+
+
+def _plot_sizes(comparison: Comparison, path: Path) -> None:
+    pair_list = pairs(comparison)
+    figure = Figure(figsize=(4.0 * max(1, len(pair_list)), 4.0), layout="constrained")
+    FigureCanvasAgg(figure)
+    for k, (first, second) in enumerate(pair_list):
+        ax = figure.add_subplot(1, len(pair_list), k + 1)
+        a = np.array([r.size for r in comparison.responses[first]], dtype=float)
+        b = np.array([r.size for r in comparison.responses[second]], dtype=float)
+        # Sizes plus one, so that removals where nothing moves stay on the axes.
+        ax.scatter(a + 1, b + 1, s=12, alpha=0.6)
+        top = max(a.max(initial=0), b.max(initial=0)) + 2
+        ax.plot([1, top], [1, top], color="0.5", linewidth=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"{first}: displaced grains + 1")
+        ax.set_ylabel(f"{second}: displaced grains + 1")
+        ax.set_aspect("equal")
+    _save(figure, path)
+
+
+def _plot_jaccard(comparison: Comparison, rows: dict[str, list[Any]], path: Path) -> None:
+    figure = Figure(figsize=(5.0, 3.6), layout="constrained")
+    FigureCanvasAgg(figure)
+    ax = figure.add_subplot()
+    first = np.array(rows["first"])
+    second = np.array(rows["second"])
+    jaccard = np.array(rows["jaccard"], dtype=float)
+    edges = np.linspace(0.0, 1.0, 21)
+    for a, b in pairs(comparison):
+        chosen = (first == a) & (second == b)
+        ax.hist(jaccard[chosen], bins=edges, histtype="step", label=f"{a} vs {b}")
+    ax.set_xlabel("Jaccard overlap of the displaced sets")
+    ax.set_ylabel("removals")
+    if pairs(comparison):
+        ax.legend(fontsize=8)
+    _save(figure, path)
+
+
+def _plot_removal(comparison: Comparison, k: int, path: Path) -> None:
+    names = comparison.engines
+    start = comparison.starts[names[0]]
+    height = float(np.max(start.y)) + 2 * start.radius
+    panel = (max(3.0, 3.0 * start.width / height), 3.0) if height > 0 else (3.0, 3.0)
+    figure = Figure(figsize=(panel[0] * len(names) + 1.0, panel[1] + 0.6), layout="constrained")
+    FigureCanvasAgg(figure)
+    removed = int(comparison.removals[k])
+    largest = max(float(comparison.responses[n][k].displacement.max()) for n in names)
+    scale = max(largest, 2 * comparison.threshold)
+    from matplotlib import colormaps
+
+    cmap = colormaps["viridis"]
+    for j, name in enumerate(names):
+        geometry = comparison.starts[name]
+        response = comparison.responses[name][k]
+        ax = figure.add_subplot(1, len(names), j + 1)
+        colour = np.tile(np.array([[0.88, 0.88, 0.88, 1.0]]), (geometry.n, 1))
+        colour[response.displaced] = cmap(response.displacement[response.displaced] / scale)
+        colour[removed] = (0.85, 0.1, 0.1, 1.0)
+        diameter = 2.0 * geometry.radius
+        ax.add_collection(EllipseCollection(
+            widths=diameter, heights=diameter, angles=0.0, units="xy",
+            offsets=np.column_stack([geometry.x, geometry.y]), offset_transform=ax.transData,
+            facecolors=colour, edgecolors="0.5", linewidths=0.2))
+        ax.set_xlim(-geometry.radius, geometry.width + geometry.radius)
+        ax.set_ylim(0.0, height)
+        ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        ax.set_title(f"{name}: {response.size} displaced", fontsize=9)
+    figure.suptitle(f"removal {k}: grain {removed} (red); colour: displacement / "
+                    f"{scale:.2g} d", fontsize=9)
+    _save(figure, path)
+
+
+def _finite(value: Any) -> Any:
+    """``value`` with every NaN float replaced by None (JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {key: _finite(item) for key, item in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(item) for item in value]
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
+
+
+def _number(value: float) -> str:
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) \
+        else f"{value:.3g}"
+
+
+def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
+              command: str) -> str:
+    lines = [
+        "# Event-by-event comparison",
+        "",
+        f"Command: `{command}`",
+        "",
+        f"Start: {document['start']['source']} snapshot, N = {document['start']['grains']}, "
+        f"L = {document['start']['width']:g}, {document['start']['boundary']}; "
+        f"{document['removals']} floor grains drawn with seed {document['seed']}, the same "
+        "for every engine; each removal from the same settled state of each engine, "
+        "relaxed once, no re-deposition.  A grain is displaced when it moved more than "
+        f"{document['threshold_diameters']:g} diameters.",
+        "",
+        "## Settling of the common start",
+        "",
+        "| engine | largest settling (d) | median settling (d) | mean size | "
+        "removals with nothing displaced |",
+        "|---|---|---|---|---|",
+    ]
+    for name, row in document["engines_summary"].items():
+        lines.append(f"| {name} | {_number(row['settling_largest'])} | "
+                     f"{_number(row['settling_median'])} | {_number(row['mean_size'])} | "
+                     f"{_number(row['quiet_fraction'])} |")
+    lines += [
+        "",
+        "## Pairs",
+        "",
+        "| pair | median Jaccard [95 % bootstrap] | median displacement correlation | "
+        f"one nothing, other > {document['disagree_size']} | both nothing | "
+        "size Spearman |",
+        "|---|---|---|---|---|---|",
+    ]
+    for pair, row in document["pairs"].items():
+        low, high = row["median_jaccard_interval"]
+        lines.append(f"| {pair} | {_number(row['median_jaccard'])} [{_number(low)}, "
+                     f"{_number(high)}] | {_number(row['median_correlation'])} | "
+                     f"{_number(row['one_quiet_other_large_fraction'])} | "
+                     f"{_number(row['both_quiet_fraction'])} | "
+                     f"{_number(row['size_spearman'])} |")
+    lines += [
+        "",
+        "The displacement correlation is Pearson's over the grains displaced in either "
+        "engine, taken where at least 3 are; the Jaccard overlap is 1 when neither "
+        "engine displaces anything.",
+        "",
+        "![sizes](sizes.png)",
+        "",
+        "Sizes (displaced grains + 1) of one engine against another, one point per removal.",
+        "",
+        "![jaccard](jaccard.png)",
+        "",
+        "![removal](removal.png)",
+        "",
+        f"Removal {typical} (the median size among the removals that move something in "
+        f"{comparison.engines[0]}), drawn on each engine's settled start.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def write_compare(comparison: Comparison, out: str | os.PathLike[str], *, command: str,
+                  start: dict[str, Any]) -> Path:
+    """Write every file of the comparison into the new folder ``out``.
+
+    ``start`` describes the common start (``source``, ``grains``, ``width``,
+    ``boundary`` and, if read from a file, ``path``).  Files are written into a
+    temporary sibling folder renamed into place at the end.
+    """
+    out = check_out(out)
+    staging = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    staging.mkdir()
+    try:
+        rows = pair_table(comparison)
+        atomic_write_bytes(staging / "compare.parquet", parquet_bytes(engine_table(comparison)))
+        atomic_write_bytes(staging / "pairs.parquet", parquet_bytes(rows))
+        document = _finite({**summary(comparison), "command": command, "start": start})
+        write_json(staging / "compare.json", document)
+        typical = typical_removal(comparison)
+        _plot_sizes(comparison, staging / "sizes.png")
+        _plot_jaccard(comparison, rows, staging / "jaccard.png")
+        _plot_removal(comparison, typical, staging / "removal.png")
+        (staging / "compare.md").write_text(_markdown(comparison, document, typical, command))
+        os.replace(staging, out)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    return out
