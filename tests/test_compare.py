@@ -5,6 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from comparison.cli import main
+from comparison.runs import compare as compare_runs
+from comparison.runs.io import write_snapshot
 from engine_api import InputError, Snapshot
 from pseudo.discs import DiscPile
 from reference.pile import RigidPile
@@ -134,3 +137,129 @@ def test_lammps_removal_response_starts_from_the_same_state():
         again = pile.removal_response(int(floor[0]))
         assert np.array_equal(first[0], again[0], equal_nan=True)
         assert np.array_equal(first[1], again[1], equal_nan=True)
+
+
+# -- the comparison ----------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def start_walls() -> Snapshot:
+    return DiscPile.deposit(grains=120, width=12, rng=4, boundary="walls").snapshot()
+
+
+def test_an_engine_compared_with_itself_agrees_exactly(start_walls):
+    result = compare_runs.compare(["pseudo", "pseudo", "pymunk", "pymunk"], start_walls,
+                                  removals=6, seed=2)
+    assert result.engines == ("pseudo", "pseudo#2", "pymunk", "pymunk#2")
+    for a, b in (("pseudo", "pseudo#2"), ("pymunk", "pymunk#2")):
+        metrics = [compare_runs.pair_metrics(x, y)
+                   for x, y in zip(result.responses[a], result.responses[b], strict=True)]
+        assert all(m["jaccard"] == 1.0 for m in metrics)
+        correlations = [m["correlation"] for m in metrics if np.isfinite(m["correlation"])]
+        assert all(c == 1.0 for c in correlations)
+    # Not vacuous: some pseudo removal displaces enough grains for a correlation.
+    assert any(r.size >= 3 for r in result.responses["pseudo"])
+
+
+def test_the_same_removals_for_every_engine(start_walls):
+    result = compare_runs.compare(["pseudo", "pymunk"], start_walls, removals=5, seed=7)
+    table = compare_runs.engine_table(result)
+    by_engine = {name: [r for r, e in zip(table["removed"], table["engine"], strict=True)
+                        if e == name] for name in result.engines}
+    assert by_engine["pseudo"] == by_engine["pymunk"] == result.removals.tolist()
+    assert len(set(result.removals.tolist())) == 5
+    for name in result.engines:
+        assert set(result.removals) <= set(compare_runs.floor_of(result.starts[name]))
+    # The draw is the seed's: the same seed the same grains, another seed others.
+    floor = compare_runs.floor_of(start_walls)
+    assert np.array_equal(compare_runs.draw_removals(floor, 5, 7), result.removals)
+    assert not np.array_equal(compare_runs.draw_removals(floor, 5, 8), result.removals)
+
+
+def _response(displacement, threshold=0.1):
+    displacement = np.asarray(displacement, dtype=float)
+    return compare_runs.Response(displacement=displacement,
+                                 displaced=np.flatnonzero(displacement > threshold),
+                                 packing_change=0.0)
+
+
+def test_pair_metrics_by_hand():
+    # Displaced sets {1, 2, 3} and {2, 3, 4}: 2 shared of 4 -> Jaccard 1/2.
+    first = _response([0.0, 0.5, 1.0, 1.5, 0.0])
+    second = _response([0.0, 0.0, 1.0, 1.5, 0.5])
+    metrics = compare_runs.pair_metrics(first, second)
+    assert metrics["jaccard"] == 0.5
+    assert metrics["size_ratio"] == 1.0
+    assert not metrics["both_quiet"]
+    # Pearson over grains 1..4: (0.5, 1, 1.5, 0) against (0, 1, 1.5, 0.5); both have
+    # mean 0.75, sum of squared deviations 1.25 and the cross sum 1.0: r = 0.8
+    # (tolerance: rounding of the sums).
+    assert metrics["correlation"] == pytest.approx(0.8, abs=1e-12)
+    quiet = _response(np.zeros(20))
+    large = _response(np.r_[np.ones(11), np.zeros(9)])
+    assert compare_runs.pair_metrics(quiet, quiet)["jaccard"] == 1.0
+    assert compare_runs.pair_metrics(quiet, quiet)["both_quiet"]
+    assert compare_runs.pair_metrics(quiet, large)["one_quiet_other_large"]
+    assert compare_runs.pair_metrics(quiet, large)["jaccard"] == 0.0
+
+
+def _run(argv, capsys):
+    status = main(argv)
+    return status, capsys.readouterr().err
+
+
+def test_same_seed_same_bytes(tmp_path, capsys):
+    argv = ["compare", "--engines", "pseudo,pymunk", "--grains", "120", "--width", "12",
+            "--seed", "3", "--removals", "4"]
+    assert _run([*argv, "--out", str(tmp_path / "a")], capsys)[0] == 0
+    assert _run([*argv, "--out", str(tmp_path / "b")], capsys)[0] == 0
+    for name in ("compare.parquet", "pairs.parquet"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    import pandas as pd
+
+    table = pd.read_parquet(tmp_path / "a" / "compare.parquet")
+    assert len(table) == 8 and set(table["engine"]) == {"pseudo", "pymunk"}
+    assert all(len(d) == 120 for d in table["displacement"])
+
+
+@pytest.fixture
+def snapshot_file(tmp_path, start_walls):
+    path = tmp_path / "start.npz"
+    write_snapshot(path, start_walls)
+    return path
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--engines", "pseudo,nonesuch"], "unknown engine"),
+    (["--engines", "pseudo,lattice-a"], "cannot start from a snapshot"),
+    (["--engines", "pseudo", "--width", "13"], "wide"),
+    (["--engines", "pseudo", "--boundary", "periodic"], "sides"),
+    (["--engines", "pseudo", "--removals", "500"], "floor"),
+])
+def test_bad_input_one_line_exit_2_nothing_written(tmp_path, capsys, snapshot_file, extra,
+                                                   message):
+    argv = ["compare", "--from", str(snapshot_file), "--removals", "2",
+            "--out", str(tmp_path / "out"), *extra]
+    status, err = _run(argv, capsys)
+    assert status == 2
+    assert message in err and err.count("\n") == 1
+    assert not (tmp_path / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["start.npz"]
+
+
+def test_existing_output_folder_is_refused_untouched(tmp_path, capsys, snapshot_file):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    status, err = _run(["compare", "--from", str(snapshot_file), "--engines", "pseudo",
+                        "--removals", "2", "--out", str(out)], capsys)
+    assert status == 2 and "exists" in err and err.count("\n") == 1
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+
+
+def test_pymunk_with_a_periodic_start_is_refused(tmp_path, capsys):
+    status, err = _run(["compare", "--engines", "pseudo,pymunk", "--grains", "60",
+                        "--width", "8", "--boundary", "periodic", "--removals", "2",
+                        "--out", str(tmp_path / "out")], capsys)
+    assert status == 2 and "walls" in err
+    assert not (tmp_path / "out").exists()
