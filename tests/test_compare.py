@@ -263,3 +263,17 @@ def test_pymunk_with_a_periodic_start_is_refused(tmp_path, capsys):
                         "--out", str(tmp_path / "out")], capsys)
     assert status == 2 and "walls" in err
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_lammps_compared_with_itself_and_with_pseudo():
+    start = DiscPile.deposit(grains=60, width=8, rng=5).snapshot()
+    result = compare_runs.compare(["lammps", "lammps", "pseudo"], start, removals=3, seed=1)
+    for x, y in zip(result.responses["lammps"], result.responses["lammps#2"], strict=True):
+        assert np.array_equal(x.displacement, y.displacement)
+        assert compare_runs.pair_metrics(x, y)["jaccard"] == 1.0
+    document = compare_runs.summary(result)
+    assert set(document["pairs"]) == {"lammps-lammps#2", "lammps-pseudo", "lammps#2-pseudo"}
+    # Settling a pseudo packing into LAMMPS loads its springs (overlaps ~ mg/k_n): far
+    # below the 0.1 d at which a grain would count as displaced.
+    assert document["engines_summary"]["lammps"]["settling_largest"] < 0.1
