@@ -181,7 +181,11 @@ def _build_parser() -> _Parser:
     compare.add_argument("--seed", type=int, default=0,
                          help="seeds the deposit, the draw of removals and every engine "
                               "(default: %(default)s)")
-    compare.add_argument("--removals", type=int, required=True, help="number of removals K")
+    compare.add_argument("--removals", type=int, required=True,
+                         help="number of removals K (per start)")
+    compare.add_argument("--starts", type=int, default=1,
+                         help="with --grains: deposits with seeds seed, seed + 1, ...; K "
+                              "removals from each (a start has about L / 2R floor grains)")
     compare.add_argument("--threshold", type=float, default=0.1,
                          help="displacement (diameters) above which a grain counts as "
                               "displaced (default: %(default)s)")
@@ -317,7 +321,7 @@ def _compare(args: argparse.Namespace) -> int:
     import zipfile
 
     from comparison.report.compare import check_out, write_compare
-    from comparison.runs.compare import compare
+    from comparison.runs.compare import combine, compare
     from comparison.runs.engines import deposit
     from comparison.runs.io import read_snapshot
 
@@ -347,22 +351,31 @@ def _compare(args: argparse.Namespace) -> int:
         boundary = args.boundary or ("walls" if "pymunk" in engines else "periodic")
         if "pymunk" in engines and boundary != "walls":
             raise InputError("pymunk has side walls only: compare it with --boundary walls")
-        options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
-        pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
-                       rng=args.seed, **options)
-        try:
-            snapshot = pile.snapshot()
-        finally:
-            if hasattr(pile, "close"):
-                pile.close()
-        start = {"source": snapshot.source, "deposit_seed": args.seed}
-    if "pymunk" in engines and snapshot.boundary != "walls":
-        raise InputError("pymunk has side walls only: the start must have walls")
+    if args.starts < 1 or (args.starts > 1 and args.start is not None):
+        raise InputError("--starts must be at least 1, and more than 1 only with --grains")
+    comparisons = []
+    for offset in range(args.starts):
+        seed = args.seed + offset
+        if args.start is None:
+            options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
+            pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
+                           rng=seed, **options)
+            try:
+                snapshot = pile.snapshot()
+            finally:
+                if hasattr(pile, "close"):
+                    pile.close()
+            start = {"source": snapshot.source, "deposit_seeds": list(
+                range(args.seed, args.seed + args.starts))}
+        if "pymunk" in engines and snapshot.boundary != "walls":
+            raise InputError("pymunk has side walls only: the start must have walls")
+        comparisons.append(compare(engines, snapshot, removals=args.removals, seed=seed,
+                                   threshold=args.threshold))
+    comparison = combine(comparisons)
     start.update(grains=snapshot.n, width=snapshot.width, boundary=snapshot.boundary)
-    comparison = compare(engines, snapshot, removals=args.removals, seed=args.seed,
-                         threshold=args.threshold)
     given = [f"--from {Path(args.start).name}"] if args.start else [
-        f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}"]
+        f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}",
+        f"--starts {args.starts}"]
     given += [f"--width {args.width}"] if args.width is not None else []
     given += [f"--boundary {args.boundary}"] if args.boundary else []
     command = " ".join(["avalanches compare --engines", ",".join(engines), *given,

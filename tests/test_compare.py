@@ -169,7 +169,7 @@ def test_the_same_removals_for_every_engine(start_walls):
     assert by_engine["pseudo"] == by_engine["pymunk"] == result.removals.tolist()
     assert len(set(result.removals.tolist())) == 5
     for name in result.engines:
-        assert set(result.removals) <= set(compare_runs.floor_of(result.starts[name]))
+        assert set(result.removals) <= set(compare_runs.floor_of(result.starts[0][name]))
     # The draw is the seed's: the same seed the same grains, another seed others.
     floor = compare_runs.floor_of(start_walls)
     assert np.array_equal(compare_runs.draw_removals(floor, 5, 7), result.removals)
@@ -220,6 +220,21 @@ def test_same_seed_same_bytes(tmp_path, capsys):
     table = pd.read_parquet(tmp_path / "a" / "compare.parquet")
     assert len(table) == 8 and set(table["engine"]) == {"pseudo", "pymunk"}
     assert all(len(d) == 120 for d in table["displacement"])
+
+
+def test_several_starts_pool_their_removals(tmp_path, capsys):
+    argv = ["compare", "--engines", "pseudo,pymunk", "--grains", "120", "--width", "12",
+            "--seed", "3", "--removals", "3", "--starts", "2", "--out", str(tmp_path / "two")]
+    assert _run(argv, capsys)[0] == 0
+    import pandas as pd
+
+    table = pd.read_parquet(tmp_path / "two" / "compare.parquet")
+    assert table["start"].tolist() == [0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1]
+    # The second start is the deposit of seed 4 and its draw is seed 4's.
+    second = DiscPile.deposit(grains=120, width=12, rng=4, boundary="walls").snapshot()
+    drawn = table[(table["start"] == 1) & (table["engine"] == "pseudo")]["removed"].tolist()
+    result = compare_runs.compare(["pseudo", "pymunk"], second, removals=3, seed=4)
+    assert drawn == result.removals.tolist()
 
 
 @pytest.fixture

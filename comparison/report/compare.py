@@ -108,7 +108,8 @@ def _plot_jaccard(comparison: Comparison, rows: dict[str, list[Any]], path: Path
 
 def _plot_removal(comparison: Comparison, k: int, path: Path) -> None:
     names = comparison.engines
-    start = comparison.starts[names[0]]
+    starts = comparison.starts[int(comparison.start_index[k])]
+    start = starts[names[0]]
     height = float(np.max(start.y)) + 2 * start.radius
     panel = (max(3.0, 3.0 * start.width / height), 3.0) if height > 0 else (3.0, 3.0)
     figure = Figure(figsize=(panel[0] * len(names) + 1.0, panel[1] + 0.6), layout="constrained")
@@ -120,7 +121,7 @@ def _plot_removal(comparison: Comparison, k: int, path: Path) -> None:
 
     cmap = colormaps["viridis"]
     for j, name in enumerate(names):
-        geometry = comparison.starts[name]
+        geometry = starts[name]
         response = comparison.responses[name][k]
         ax = figure.add_subplot(1, len(names), j + 1)
         colour = np.tile(np.array([[0.88, 0.88, 0.88, 1.0]]), (geometry.n, 1))
@@ -167,8 +168,8 @@ def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
         "",
         f"Start: {document['start']['source']} snapshot, N = {document['start']['grains']}, "
         f"L = {document['start']['width']:g}, {document['start']['boundary']}; "
-        f"{document['removals']} floor grains drawn with seed {document['seed']}, the same "
-        "for every engine; each removal from the same settled state of each engine, "
+        f"{document['removals']} floor grains drawn from {document['starts']} start(s) "
+        f"(first seed {document['seed']}), the same for every engine; each removal from the same settled state of each engine, "
         "relaxed once, no re-deposition.  A grain is displaced when it moved more than "
         f"{document['threshold_diameters']:g} diameters.",
         "",

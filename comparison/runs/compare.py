@@ -37,6 +37,7 @@ __all__ = [
     "DEFAULT_THRESHOLD",
     "Comparison",
     "Response",
+    "combine",
     "compare",
     "draw_removals",
     "floor_of",
@@ -81,7 +82,12 @@ class Response:
 
 @dataclass
 class Comparison:
-    """Everything :func:`compare` measured (see the module docstring)."""
+    """Everything :func:`compare` measured (see the module docstring).
+
+    ``starts`` holds each engine's settled start (one dict per start; :func:`combine`
+    joins comparisons from several starts), ``start_index`` the start of each
+    removal, ``settling`` the settling displacements (diameters) of every start.
+    """
 
     engines: tuple[str, ...]
     removals: np.ndarray
@@ -90,7 +96,8 @@ class Comparison:
     seed: int
     responses: dict[str, list[Response]]
     settling: dict[str, np.ndarray]
-    starts: dict[str, Geometry]
+    starts: list[dict[str, Geometry]]
+    start_index: np.ndarray
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
@@ -230,7 +237,37 @@ def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int
     removed_xy = np.column_stack([start.x[drawn], start.y[drawn]])
     return Comparison(engines=names, removals=drawn, removed_xy=removed_xy,
                       threshold=threshold, seed=int(seed), responses=responses,
-                      settling=settling, starts=starts, options=used)
+                      settling=settling, starts=[starts],
+                      start_index=np.zeros(drawn.size, dtype=np.int64), options=used)
+
+
+def combine(comparisons: Sequence[Comparison]) -> Comparison:
+    """Comparisons of the same engines from several starts, as one.
+
+    A start has at most one removal per floor grain (about ``L / 2R`` of them), so
+    hundreds of removals at one width need several starts.  The seed recorded is
+    the first one's (it seeds the summary's bootstrap).
+    """
+    first = comparisons[0]
+    for other in comparisons[1:]:
+        if other.engines != first.engines or other.threshold != first.threshold:
+            raise InputError("only comparisons of the same engines and threshold combine")
+    offsets = np.cumsum([0] + [len(c.starts) for c in comparisons[:-1]])
+    return Comparison(
+        engines=first.engines,
+        removals=np.concatenate([c.removals for c in comparisons]),
+        removed_xy=np.concatenate([c.removed_xy for c in comparisons]),
+        threshold=first.threshold,
+        seed=first.seed,
+        responses={name: [r for c in comparisons for r in c.responses[name]]
+                   for name in first.engines},
+        settling={name: np.concatenate([c.settling[name] for c in comparisons])
+                  for name in first.engines},
+        starts=[start for c in comparisons for start in c.starts],
+        start_index=np.concatenate([c.start_index + offset
+                                    for c, offset in zip(comparisons, offsets, strict=True)]),
+        options=first.options,
+    )
 
 
 def pair_metrics(first: Response, second: Response) -> dict[str, float | bool]:
@@ -267,14 +304,15 @@ def pairs(comparison: Comparison) -> list[tuple[str, str]]:
 
 def pair_table(comparison: Comparison) -> dict[str, list[Any]]:
     """One row per removal and pair of engines (columns as lists)."""
-    rows: dict[str, list[Any]] = {"removal": [], "removed": [], "first": [], "second": [],
-                                  "size_first": [], "size_second": []}
+    rows: dict[str, list[Any]] = {"removal": [], "start": [], "removed": [], "first": [],
+                                  "second": [], "size_first": [], "size_second": []}
     for first, second in pairs(comparison):
         for k, removed in enumerate(comparison.removals):
             a = comparison.responses[first][k]
             b = comparison.responses[second][k]
             metrics = pair_metrics(a, b)
             rows["removal"].append(k)
+            rows["start"].append(int(comparison.start_index[k]))
             rows["removed"].append(int(removed))
             rows["first"].append(first)
             rows["second"].append(second)
@@ -345,6 +383,7 @@ def summary(comparison: Comparison, *, resamples: int = 1000) -> dict[str, Any]:
     return {
         "engines": list(comparison.engines),
         "removals": int(comparison.removals.size),
+        "starts": len(comparison.starts),
         "seed": comparison.seed,
         "threshold_diameters": comparison.threshold,
         "disagree_size": DISAGREE_SIZE,
@@ -358,12 +397,13 @@ def summary(comparison: Comparison, *, resamples: int = 1000) -> dict[str, Any]:
 def engine_table(comparison: Comparison) -> dict[str, Any]:
     """One row per removal and engine (columns), displacements as lists of float32."""
     rows: dict[str, list[Any]] = {name: [] for name in (
-        "removal", "removed", "removed_x", "removed_y", "engine", "size", "packing_change",
+        "removal", "start", "removed", "removed_x", "removed_y", "engine", "size", "packing_change",
         "largest_displacement", "displaced", "displacement")}
     for k, removed in enumerate(comparison.removals):
         for name in comparison.engines:
             response = comparison.responses[name][k]
             rows["removal"].append(k)
+            rows["start"].append(int(comparison.start_index[k]))
             rows["removed"].append(int(removed))
             rows["removed_x"].append(float(comparison.removed_xy[k, 0]))
             rows["removed_y"].append(float(comparison.removed_xy[k, 1]))
