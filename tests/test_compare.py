@@ -292,3 +292,22 @@ def test_lammps_compared_with_itself_and_with_pseudo():
     # Settling a pseudo packing into LAMMPS loads its springs (overlaps ~ mg/k_n): far
     # below the 0.1 d at which a grain would count as displaced.
     assert document["engines_summary"]["lammps"]["settling_largest"] < 0.1
+
+
+def test_summary_by_hand():
+    quiet = _response(np.zeros(5))
+    first = _response([0.0, 0.5, 1.0, 1.5, 0.0])
+    second = _response([0.0, 0.0, 1.0, 1.5, 0.5])
+    result = compare_runs.Comparison(
+        engines=("a", "b"), removals=np.array([0, 4]), removed_xy=np.zeros((2, 2)),
+        threshold=0.1, seed=0, responses={"a": [quiet, first], "b": [quiet, second]},
+        settling={"a": np.array([0.0, 0.2, 0.4]), "b": np.zeros(3)}, starts=[],
+        start_index=np.zeros(2, dtype=np.int64))
+    document = compare_runs.summary(result, resamples=50)
+    pair = document["pairs"]["a-b"]
+    # Jaccard 1 (both quiet) and 1/2: median 3/4; over the moving removal only, 1/2.
+    assert pair["median_jaccard"] == 0.75
+    assert pair["median_jaccard_moving"] == 0.5
+    assert pair["both_quiet_fraction"] == 0.5
+    assert document["engines_summary"]["a"]["settling_largest"] == 0.4
+    assert document["engines_summary"]["a"]["settling_median"] == 0.2

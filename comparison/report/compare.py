@@ -187,15 +187,19 @@ def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
         "",
         "## Pairs",
         "",
-        "| pair | median Jaccard [95 % bootstrap] | median displacement correlation | "
+        "| pair | median Jaccard [95 % bootstrap] | the same where something moves | "
+        "median displacement correlation | "
         f"one nothing, other > {document['disagree_size']} | both nothing | "
         "size Spearman |",
-        "|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
     for pair, row in document["pairs"].items():
         low, high = row["median_jaccard_interval"]
+        moving_low, moving_high = row["median_jaccard_moving_interval"]
         lines.append(f"| {pair} | {_number(row['median_jaccard'])} [{_number(low)}, "
-                     f"{_number(high)}] | {_number(row['median_correlation'])} | "
+                     f"{_number(high)}] | {_number(row['median_jaccard_moving'])} "
+                     f"[{_number(moving_low)}, {_number(moving_high)}] | "
+                     f"{_number(row['median_correlation'])} | "
                      f"{_number(row['one_quiet_other_large_fraction'])} | "
                      f"{_number(row['both_quiet_fraction'])} | "
                      f"{_number(row['size_spearman'])} |")

@@ -345,7 +345,7 @@ def _spearman(a: np.ndarray, b: np.ndarray) -> float:
 def summary(comparison: Comparison, *, resamples: int = 1000) -> dict[str, Any]:
     """The JSON summary: per pair the median Jaccard with a bootstrap 95 % interval
     (``resamples`` resamples of the removals, generator seeded by the comparison's
-    seed), the fraction of removals where one engine moves nothing and the other
+    seed), the same over the removals where at least one engine moves, the fraction of removals where one engine moves nothing and the other
     more than :data:`DISAGREE_SIZE` grains, the fraction where both move nothing,
     the Spearman correlation of the sizes; per engine the settling displacements
     (largest and median, diameters) and the sizes."""
@@ -370,9 +370,15 @@ def summary(comparison: Comparison, *, resamples: int = 1000) -> dict[str, Any]:
         sizes_a = np.array([r.size for r in comparison.responses[first]], dtype=float)
         sizes_b = np.array([r.size for r in comparison.responses[second]], dtype=float)
         low, high = _bootstrap_median(jaccard, comparison.seed, resamples)
+        # Removals where both engines move nothing have Jaccard 1 by definition; the
+        # median over the others says how alike the avalanches that happen are.
+        moving = jaccard[~np.array([m["both_quiet"] for m in metrics], dtype=bool)]
+        moving_low, moving_high = _bootstrap_median(moving, comparison.seed, resamples)
         per_pair[f"{first}-{second}"] = {
             "median_jaccard": float(np.median(jaccard)),
             "median_jaccard_interval": [low, high],
+            "median_jaccard_moving": float(np.median(moving)) if moving.size else math.nan,
+            "median_jaccard_moving_interval": [moving_low, moving_high],
             "median_correlation": float(np.nanmedian(correlation))
             if np.isfinite(correlation).any() else math.nan,
             "one_quiet_other_large_fraction": float(np.mean(
