@@ -35,12 +35,22 @@ def flat_snapshot(width=20.0):
     )
 
 
+def hexagonal_snapshot(columns=10, rows=6):
+    """Touching discs in hexagonal rows, periodic over a whole number of diameters."""
+    diameter = 2 * R
+    x = np.array([(c + 0.5 * (r % 2)) * diameter for r in range(rows) for c in range(columns)])
+    y = np.array([R + r * diameter * np.sqrt(3) / 2 for r in range(rows) for c in range(columns)])
+    codes = np.full(x.size, F)
+    return Snapshot(x=x, y=y, radius=R, width=columns * diameter, boundary="periodic",
+                    support_left=codes, support_right=codes, source="hand")
+
+
 def make_run(directory, *, width=20, grains=5, events=3000, tau=1.6, seed=0, cutoff=None,
-             sizes=None):
+             sizes=None, final=None):
     """A run directory with a power-law size column of exponent ``tau`` and lifetimes of 1.9.
 
     The packing fraction relaxes from 0.82 to 0.75 over the first 500 events.
-    ``sizes`` replaces the size column.
+    ``sizes`` replaces the size column; ``final`` the last snapshot (default: a bridge).
     """
     rng = np.random.default_rng(seed)
     directory.mkdir(parents=True)
@@ -62,7 +72,8 @@ def make_run(directory, *, width=20, grains=5, events=3000, tau=1.6, seed=0, cut
     write_json(directory / "run.json", {"engine": "hand", "width": width, "grains": grains,
                                         "events": events, "seed": seed, "parameters": {"delta": 0.1}})
     write_snapshot(directory / "snapshots" / "event-0000000.npz", flat_snapshot(width))
-    write_snapshot(directory / "snapshots" / f"event-{events:07d}.npz", bridge_snapshot(width))
+    write_snapshot(directory / "snapshots" / f"event-{events:07d}.npz",
+                   bridge_snapshot(width) if final is None else final)
     return directory
 
 
@@ -145,14 +156,33 @@ def test_every_key_of_the_json_output_is_documented(tmp_path):
     words = {word for span in re.findall(r"`([^`]+)`", page)
              for word in re.findall(r"[A-Za-z_][A-Za-z_0-9.]*", span)}
     documented = words | {part for word in words for part in word.split(".")}
-    runs = [make_run(tmp_path / f"L{w}", width=w, seed=w, events=1500, tau=1.5, cutoff=w**2)
+    runs = [make_run(tmp_path / f"L{w}", width=w, seed=w, events=1500, tau=1.5, cutoff=w**2,
+                     final=hexagonal_snapshot())
             for w in (8, 16)]
     result = analyze([str(r) for r in runs], bootstrap=5)
     assert result["scaling"], "the two widths must give a scaling object to check"
+    assert result["runs"][0]["order_final"], "a bond order must be there to check its keys"
     assert sorted(_names(result) - documented) == []
     # The run object's packing keys are set out by their paths.
     packing = {f"packing.{key}" for key in result["runs"][0]["packing"]}
     assert sorted(packing - documented) == []
+
+
+def test_bond_order_of_the_first_and_last_snapshots(tmp_path):
+    run = make_run(tmp_path / "run", events=300, final=hexagonal_snapshot())
+    (entry,) = analyze([str(run)], bootstrap=5)["runs"]
+    # Five discs on the floor have no bulk band: no order parameter, said as null.
+    assert entry["order_initial"] is None
+    final = entry["order_final"]
+    assert final["snapshot"] == "event-0000300.npz"
+    # The hexagonal crystal's bulk rows: every disc ordered, six neighbours each.
+    assert final["mean_abs_psi6"] == pytest.approx(1.0, abs=1e-12)
+    assert final["six_neighbour_fraction"] == 1.0
+    assert final["n_grains"] == 60 and 0 < final["n_band"] <= 40
+    text = format_text(analyze([str(run)], bootstrap=5))
+    assert "bond order, first snapshot: none" in text
+    assert "bond order, last snapshot (event-0000300.npz): mean |psi_6| 1.000" in text
+    assert "100.0% with six neighbours" in text
 
 
 def test_analyze_rejects_what_is_not_a_run(tmp_path):

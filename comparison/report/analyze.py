@@ -11,6 +11,8 @@ measures, the same way for every source:
   of the steady state only, with zero-size (zero-lifetime) events left out,
 * the arches (:func:`comparison.measure.arches.arch_statistics`) of the first and of
   the last snapshot,
+* the bond-orientational order psi_6 (:func:`comparison.measure.order.bond_order`) of
+  the first and of the last snapshot of a disc run,
 
 and, for runs of one engine (same parameters) at two or more widths, the
 moment analysis of :mod:`comparison.measure.scaling` next to the direct fits.
@@ -22,7 +24,7 @@ the measured correlation time long (:func:`comparison.measure.fits.fit_power_law
 
 The JSON output (:data:`SCHEMA`, :data:`SCHEMA_VERSION` 1): a top-level object with
 ``runs`` (one object per directory: engine, size, packing, plateau, fits of
-``tau_s`` and ``tau_t``, arches) and ``scaling`` (the moment analysis per engine
+``tau_s`` and ``tau_t``, arches, bond order) and ``scaling`` (the moment analysis per engine
 group); every key is set out in ``docs/analyze-json.md``.  Non-finite numbers
 are written as null.
 """
@@ -38,6 +40,7 @@ import numpy as np
 from comparison._common import format_value_error, json_ready
 from comparison.measure.arches import arch_statistics
 from comparison.measure.fits import fit_power_law
+from comparison.measure.order import bond_order
 from comparison.measure.plateau import MIN_EVENTS, steady_state
 from comparison.measure.scaling import moment_analysis
 from comparison.runs.io import read_json, read_run_events, read_snapshot, recorded
@@ -110,6 +113,17 @@ def _arches(path: Path) -> dict[str, Any]:
     return {"snapshot": path.name, **stats}
 
 
+def _order(path: Path) -> dict[str, Any] | None:
+    """The bond order of a snapshot, or None for lattice sites or a pile too low for a band."""
+    snapshot = read_snapshot(path)
+    if snapshot.lattice:
+        return None
+    try:
+        return {"snapshot": path.name, **bond_order(snapshot).to_dict()}
+    except ValueError:
+        return None  # a pile too low for a bulk band, or a band without a disc centre
+
+
 def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any = 0,
                 plateau_start: int | None = None) -> dict[str, Any]:
     """The *run* object of the JSON schema (module docstring) for one run directory.
@@ -176,6 +190,8 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
         "tau_t": _fit(kept["lifetime"].to_numpy(), bootstrap=bootstrap, rng=generator),
         "arches_initial": _arches(snapshots[0]) if snapshots else None,
         "arches_final": _arches(snapshots[-1]) if snapshots else None,
+        "order_initial": _order(snapshots[0]) if snapshots else None,
+        "order_final": _order(snapshots[-1]) if snapshots else None,
         "_model": _model_key(meta),
     })
 
@@ -327,6 +343,17 @@ def _arch_line(name: str, stats: dict[str, Any] | None) -> str:
     )
 
 
+def _order_line(name: str, order: dict[str, Any] | None) -> str:
+    if not order:
+        return f"  {name}: none (no snapshot, lattice sites, or no bulk band)"
+    return (
+        f"  {name} ({order['snapshot']}): mean |psi_6| {_number(order['mean_abs_psi6'], 3)},"
+        f" |<psi_6>| {_number(order['global_psi6'], 3)},"
+        f" {100 * order['six_neighbour_fraction']:.1f}% with six neighbours"
+        f" ({order['n_band']} discs in the band, cutoff {order['cutoff']:g} d)"
+    )
+
+
 def format_text(result: dict[str, Any]) -> str:
     """Plain-text report of an :func:`analyze` result (no trailing newline, for ``print``)."""
     lines = []
@@ -357,6 +384,8 @@ def format_text(result: dict[str, Any]) -> str:
         lines.append(_fit_line("tau_t", run["tau_t"]))
         lines.append(_arch_line("arches, first snapshot", run["arches_initial"]))
         lines.append(_arch_line("arches, last snapshot", run["arches_final"]))
+        lines.append(_order_line("bond order, first snapshot", run["order_initial"]))
+        lines.append(_order_line("bond order, last snapshot", run["order_final"]))
     for group in result["scaling"]:
         widths = ", ".join(f"{w:g}" for w in group["widths"])
         lines.append(f"finite-size scaling, engine {group['engine']}, L = {widths}:")
