@@ -14,7 +14,8 @@ from comparison.report.analyze import analyze_run
 from comparison.report.plan import _plan, paper_scale_folders
 from comparison.report.validate import validate
 
-SECTIONS = ["## Summary", "### Rigid-body reference", "### Fig. 1", "### Fig. 2", "### Fig. 4",
+SECTIONS = ["## Summary", "### Rigid-body references", "### DEM reference (LAMMPS)",
+            "#### Bond-orientational order of the disc runs", "### Fig. 1", "### Fig. 2", "### Fig. 4",
             "| reference friction | 1.0 |",
             "### Packing fraction against avalanches per grain",
             "### Where the pile loosens: packing fraction against height",
@@ -81,7 +82,9 @@ def test_paper_scale_folders_are_named_by_their_own_names_whatever_the_order():
 @pytest.fixture(scope="module")
 def tiny_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("validation")
-    plan = _plan("tiny", (12, 150, 120), (10, 250), (8, 24, 4), (8, 10), 250)
+    # The LAMMPS runs (walls at L = 8, N = 24; periodic at L = 10, N = 40) take a few
+    # seconds each, most of it starting LAMMPS.
+    plan = _plan("tiny", (12, 150, 120), (10, 250), (8, 24, 4), (8, 10), 250, dem=(10, 40, 4))
     validate(out, plan=plan, progress=False)
     return out, plan
 
@@ -119,6 +122,107 @@ def test_summary_table_is_complete_and_its_numbers_come_from_the_runs(tiny_repor
     assert f"mean of seeds 1, 2 ({plateaus[0]:.3f}, {plateaus[1]:.3f})" in steady_row[3]
     lattice = analyze_run(out / "runs" / plan.main["lattice-b"].name)
     assert rows["tau_s, model B"][2].startswith(f"{lattice['tau_s']['alpha']:.3f}")
+
+
+def _table(text: str, heading: str) -> dict[str, list[str]]:
+    """The rows of the first table after ``heading``: first cell -> the other cells."""
+    lines = text.split(heading, maxsplit=1)[1].splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| "))
+    rows = {}
+    for line in lines[start + 2:]:
+        if not line.startswith("| "):
+            break
+        cells = [cell.strip() for cell in line.split("|")[1:-1]]
+        rows[cells[0]] = cells[1:]
+    return rows
+
+
+def _grains(run_dir):
+    from comparison.runs.io import read_events
+
+    return read_events(run_dir / "avalanches.parquet")["grains"].to_numpy()
+
+
+def test_dem_section_sets_lammps_beside_the_pseudo_dynamics_from_the_runs(tiny_report):
+    out, plan = tiny_report
+    text = (out / "report.md").read_text()
+    rows = _table(text, "### DEM reference (LAMMPS)")
+    runs = {role: out / "runs" / plan.main[role].name for role in ("dem-discs", "dem")}
+    results = {role: analyze_run(path, bootstrap=0) for role, path in runs.items()}
+    for column, role in enumerate(("dem-discs", "dem")):
+        result = results[role]
+        assert _shows(rows["deposit / poured packing fraction"][column],
+                      result["packing"]["initial"])
+        # 4 events: too few for a plateau, and the table says so.
+        assert rows["plateau of the packing fraction"][column].startswith(
+            "no plateau within 4 events")
+        assert _shows(rows["mean grains displaced per avalanche (every event)"][column],
+                      float(np.mean(_grains(runs[role]))))
+        first, last = (result[key]["mean_abs_psi6"] for key in ("order_initial", "order_final"))
+        assert rows["mean modulus of psi_6 in the bulk band, first -> last snapshot"][column] \
+            == f"{first:.3f} -> {last:.3f}"
+    assert "L = 10, N = 40, periodic in x, 4 events each" in text
+    # Every main disc run has its bond order, with the boundary it ran with.
+    order = _table(text, "#### Bond-orientational order of the disc runs")
+    assert set(order) == {spec.name for role, spec in plan.main.items()
+                          if not spec.engine.startswith("lattice")}
+    assert order["reference"][:2] == ["reference", "walls"]
+    assert order["lammps"][:2] == ["lammps", "periodic"]
+    final = analyze_run(out / "runs" / "lammps-walls", bootstrap=0)["order_final"]
+    assert order["lammps-walls"][-1].endswith(f" -> {final['six_neighbour_fraction']:.3f}")
+
+
+def test_reference_table_has_lammps_with_walls_beside_pymunk(tiny_report):
+    out, plan = tiny_report
+    text = (out / "report.md").read_text()
+    rows = _table(text, "### Rigid-body references")
+    header = next(line for line in text.split("### Rigid-body references")[1].splitlines()
+                  if line.startswith("| quantity"))
+    assert header.split("|")[2:5] == [" reference (pymunk) ",
+                                      " LAMMPS DEM, walls, sequential pour ",
+                                      " disc pseudo-dynamics, walls "]
+    spec = plan.main["reference-lammps"]
+    assert (spec.engine, spec.width, spec.grains, spec.options) == (
+        "lammps", 8, 24, {"boundary": "walls", "pour": "sequential"})
+    lammps = analyze_run(out / "runs" / spec.name, bootstrap=0)
+    assert _shows(rows["poured / deposited packing fraction"][1], lammps["packing"]["initial"])
+    from comparison.report.plan import load_series
+
+    assert _shows(rows["packing fraction after the last event"][1],
+                  float(load_series(out / "runs" / spec.name)[-1]))
+    # Its command is in the provenance.
+    assert ("| lammps-walls | `avalanches run --engine lammps --width 8 --grains 24 --events 4 "
+            "--seed 1 --boundary walls --pour sequential --snapshot-every 4 "
+            "--out runs/lammps-walls` |") in text
+
+
+def test_dem_section_says_when_a_plan_has_no_dem_run(tiny_report):
+    from dataclasses import replace
+
+    from comparison.report.sections import ReportInputs, dem_section
+
+    out, plan = tiny_report
+    main = {role: spec for role, spec in plan.main.items() if role not in ("dem", "dem-discs")}
+    smaller = replace(plan, main=main)
+    results = {spec.name: analyze_run(out / "runs" / spec.name, bootstrap=0)
+               for spec in main.values()}
+    lines = dem_section(ReportInputs(out, smaller, results, "x"))
+    assert "This plan has no periodic DEM run." in lines
+    assert not any(line.startswith("| lammps |") for line in lines)
+    assert any(line.startswith("| lammps-walls |") for line in lines)
+
+
+def test_the_plans_hold_the_dem_runs():
+    from comparison.report.plan import PLANS
+
+    quick, full = PLANS["quick"](), PLANS["full"]()
+    for plan, size in ((quick, (24, 300, 40)), (full, (52, 1000, 300))):
+        dem, discs = plan.main["dem"], plan.main["dem-discs"]
+        assert (dem.engine, discs.engine) == ("lammps", "pseudo")
+        for spec in (dem, discs):
+            assert (spec.width, spec.grains, spec.events) == size
+            assert "boundary" not in spec.options  # periodic, both engines' default
+    assert (full.main["reference-lammps"].width, full.main["reference-lammps"].grains) == (12, 80)
 
 
 def test_second_validate_reuses_the_runs(tiny_report):

@@ -1,7 +1,9 @@
 """The validation plan: which runs ``avalanches validate`` makes, and how to read them back.
 
 A :class:`Plan` names its runs by role (the main disc run, walls, lattice A and B,
-the reference, the dynamics choices, the finite-size scaling widths, the seeds);
+the rigid-body references (pymunk and LAMMPS, walled, at one small size), the LAMMPS
+DEM beside the disc pseudo-dynamics at one periodic size, the dynamics choices, the
+finite-size scaling widths, the seeds);
 :data:`PLANS` holds the ``quick`` and ``full`` plans.  The readers of a run
 directory used by the report live here too, so that the module that runs the
 plan (:mod:`comparison.report.validate`) and the one that writes the report
@@ -92,9 +94,22 @@ def _reference(name, size, friction=None) -> RunSpec:
     return RunSpec(name, "reference", width, grains, events, 1, options, events)
 
 
+def _lammps(name, size, **options) -> RunSpec:
+    width, grains, events = size
+    return RunSpec(name, "lammps", width, grains, events, 1, options, events)
+
+
 def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
           reference: tuple[int, int, int], scaling_widths: tuple[int, ...],
-          scaling_events: int, seeds: tuple[int, ...] = (1, 2)) -> Plan:
+          scaling_events: int, seeds: tuple[int, ...] = (1, 2),
+          dem: tuple[int, int, int] | None = None) -> Plan:
+    """The plan of ``label``: sizes are (L, N, events), lattice (L, events).
+
+    ``reference`` is the size of the walled rigid-body runs (pymunk, and LAMMPS
+    beside it with the same sequential pour); ``dem``, if given, the periodic size
+    at which the LAMMPS DEM (default physics, mu = 0.5) and the disc pseudo-dynamics
+    run side by side (roles ``dem`` and ``dem-discs``).
+    """
     width, grains, events = disc
     base = _disc("discs", width, grains, events)
     walls = _disc("discs-walls", width, grains, events, boundary="walls")
@@ -107,7 +122,14 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
         "reference": _reference("reference", reference),
         "discs-walls-reference-size": _disc("discs-walls-small", ref_width, ref_grains,
                                             max(ref_events, 300), boundary="walls"),
+        "reference-lammps": _lammps("lammps-walls", reference, boundary="walls",
+                                    pour="sequential"),
     }
+    if dem is not None:
+        dem_width, dem_grains, dem_events = dem
+        main["dem"] = _lammps("lammps", dem)
+        main["dem-discs"] = RunSpec("discs-dem-size", "pseudo", dem_width, dem_grains,
+                                    dem_events, 1, {}, dem_events)
     choices = [
         ("delta", "0.05", _disc("discs-delta-0.05", width, grains, events, delta=0.05)),
         ("delta", "0.1 (default)", base),
@@ -138,12 +160,15 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
 
 
 #: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
-#: checked-in report comes from (see its header for the exact command).
+#: checked-in report comes from (see its header for the exact command).  The DEM runs
+#: cost most: LAMMPS makes about 3 avalanches per second at N = 300 and 1.3 at
+#: N = 1000 on one core, so quick's 40 events take under a minute and full's 300
+#: about 5 minutes plus the pour.
 PLANS: dict[str, Callable[[], Plan]] = {
     "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
-                           3000, seeds=(1, 2, 3)),
+                           3000, seeds=(1, 2, 3), dem=(24, 300, 40)),
     "full": lambda: _plan("full", (40, 1070, 4000), (64, 20000), (12, 80, 150),
-                          (24, 32, 48, 64), 10000, seeds=(1, 2, 3, 4, 5)),
+                          (24, 32, 48, 64), 10000, seeds=(1, 2, 3, 4, 5), dem=(52, 1000, 300)),
 }
 
 

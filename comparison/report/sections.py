@@ -414,29 +414,165 @@ def summary_section(inputs: ReportInputs) -> list[str]:
     ]
 
 
+def _end_packing(runs: Path, spec) -> tuple[float, None]:
+    """The packing fraction after the last event of ``spec``'s run (one value, no error)."""
+    return float(load_series(runs / spec.name)[-1]), None
+
+
+def _mean_grains(runs: Path, spec) -> tuple[float | None, float | None]:
+    """Mean grains displaced per avalanche over every event of the run, and its error.
+
+    The error is the largest block standard error (blocks of 1, 2, 4, ... events,
+    :func:`comparison.measure.plateau.block_standard_errors`): successive avalanches
+    of one pile are correlated.
+    """
+    from comparison.measure.plateau import block_standard_errors
+    from comparison.runs.io import read_run_events
+
+    grains = read_run_events(runs / spec.name)[0]["grains"].to_numpy(dtype=np.float64)
+    if grains.size == 0:
+        return None, None
+    _, errors = block_standard_errors(grains)
+    if errors.size:
+        return float(grains.mean()), float(errors.max())
+    if grains.size >= 2:
+        return float(grains.mean()), float(np.std(grains, ddof=1) / np.sqrt(grains.size))
+    return float(grains.mean()), None
+
+
+def _plateau_text(result: dict, spec) -> str:
+    """The plateau of a run, or an honest "no plateau within K events"."""
+    steady = result["packing"]["steady"]
+    if not steady:
+        return f"no plateau within {spec.events} events ({result['packing']['note']})"
+    if not steady["reached"]:
+        return (f"no plateau within {spec.events} events (the MSER-5 cut, event "
+                f"{steady['start_event']}, is at the edge of its range; mean after it "
+                f"{steady['mean']:.3f})")
+    return (f"{format_value_error(steady['mean'], steady['error'])} from event "
+            f"{steady['start_event']}")
+
+
+def _order_cell(result: dict, key: str) -> str:
+    """``first -> last`` of a bond-order field, ``n/a`` where a snapshot has none."""
+    values = []
+    for which in ("order_initial", "order_final"):
+        order = result.get(which)
+        values.append("n/a" if not order else f"{order[key]:.3f}")
+    return " -> ".join(values)
+
+
 def reference_section(inputs: ReportInputs) -> list[str]:
-    """The rigid-body reference beside the disc engine with walls at the same L and N."""
-    main = inputs.plan.main
-    ref, walls = inputs.of("reference"), inputs.of("discs-walls-reference-size")
+    """The rigid-body references (pymunk, LAMMPS) beside the disc engine with walls (same L, N)."""
+    main, runs = inputs.plan.main, inputs.runs
+    roles = ["reference", *(["reference-lammps"] if "reference-lammps" in main else []),
+             "discs-walls-reference-size"]
+    headers = {"reference": "reference (pymunk)",
+               "reference-lammps": "LAMMPS DEM, walls, sequential pour",
+               "discs-walls-reference-size": "disc pseudo-dynamics, walls"}
     rows = []
     for label, get in (("poured / deposited packing fraction",
-                        lambda x: (x["packing"]["initial"], None)),
-                       ("steady packing fraction", _steady),
-                       ("tau_s", lambda x: _tau(x, "tau_s")),
-                       ("tau_t", lambda x: _tau(x, "tau_t"))):
-        rows.append((label, format_value_error(*get(ref)), format_value_error(*get(walls))))
+                        lambda role: (inputs.of(role)["packing"]["initial"], None)),
+                       ("packing fraction after the last event",
+                        lambda role: _end_packing(runs, main[role])),
+                       ("steady packing fraction", lambda role: _steady(inputs.of(role))),
+                       ("mean grains displaced per avalanche (every event)",
+                        lambda role: _mean_grains(runs, main[role])),
+                       ("tau_s", lambda role: _tau(inputs.of(role), "tau_s")),
+                       ("tau_t", lambda role: _tau(inputs.of(role), "tau_t"))):
+        rows.append([label, *(format_value_error(*get(role)) for role in roles)])
+    sizes = "; ".join(f"{headers[role]}: {main[role].events} events, seed {main[role].seed}"
+                      for role in roles)
     return [
-        "### Rigid-body reference beside the disc engine with walls (same L and N)",
+        "### Rigid-body references beside the disc engine with walls (same L and N)",
         "",
-        f"Reference: L = {main['reference'].width}, N = {main['reference'].grains}, "
-        f"{main['reference'].events} events; disc engine with walls: "
-        f"{main['discs-walls-reference-size'].events} events.",
+        f"L = {main['reference'].width}, N = {main['reference'].grains}, walls; {sizes}.  "
+        "Both references pour one disc at a time.  The mean size is of distinct grains "
+        "displaced (more than a tenth of a diameter for the references), its error the "
+        "largest block standard error.",
         "",
-        "| quantity | reference (pymunk) | disc pseudo-dynamics, walls |",
-        "|---|---|---|",
-        *[f"| {q} | {a} | {b} |" for q, a, b in rows],
+        "| quantity | " + " | ".join(headers[role] for role in roles) + " |",
+        "|---|" + "---|" * len(roles),
+        *["| " + " | ".join(row) + " |" for row in rows],
         "",
     ]
+
+
+#: The disc runs (no lattice) whose bond order the DEM section lists, in this order.
+ORDER_ROLES = ("discs", "discs-walls", "dem-discs", "dem", "reference", "reference-lammps",
+               "discs-walls-reference-size")
+
+
+def dem_section(inputs: ReportInputs) -> list[str]:
+    """The LAMMPS DEM beside the disc pseudo-dynamics (periodic, same L and N), and psi_6.
+
+    Then the bond order (:func:`comparison.measure.order.bond_order`) of the first and
+    last snapshots of every main disc run.
+    """
+    main, runs = inputs.plan.main, inputs.runs
+    lines = ["### DEM reference (LAMMPS) beside the disc pseudo-dynamics (periodic, same L and N)",
+             ""]
+    if "dem" in main and "dem-discs" in main:
+        dem, discs = main["dem"], main["dem-discs"]
+        roles = ("dem-discs", "dem")
+        rows = [
+            ("deposit / poured packing fraction",
+             *(format_value_error(inputs.of(role)["packing"]["initial"]) for role in roles)),
+            ("packing fraction after the last event",
+             *(format_value_error(*_end_packing(runs, main[role])) for role in roles)),
+            ("plateau of the packing fraction",
+             *(_plateau_text(inputs.of(role), main[role]) for role in roles)),
+            ("mean grains displaced per avalanche (every event)",
+             *(format_value_error(*_mean_grains(runs, main[role])) for role in roles)),
+            ("mean modulus of psi_6 in the bulk band, first -> last snapshot",
+             *(_order_cell(inputs.of(role), "mean_abs_psi6") for role in roles)),
+            ("fraction with six neighbours, first -> last snapshot",
+             *(_order_cell(inputs.of(role), "six_neighbour_fraction") for role in roles)),
+        ]
+        lines += [
+            f"L = {dem.width}, N = {dem.grains}, periodic in x, {dem.events} events each, "
+            f"seed {dem.seed} (disc pseudo-dynamics: {discs.events} events, seed "
+            f"{discs.seed}).  LAMMPS: the engine's defaults (Hookean contacts with tangential "
+            "history, mu = 0.5, restitution 0.1, no rolling friction, rain pour; "
+            "`reference.lammps`).  The pseudo-dynamics deposits by its own rule; the "
+            "LAMMPS pile is poured and relaxed.  Grains displaced: the pseudo-dynamics "
+            "counts every disc that moved, LAMMPS every disc whose centre moved more than "
+            "a tenth of a diameter.",
+            "",
+            "| quantity | disc pseudo-dynamics | LAMMPS DEM |",
+            "|---|---|---|",
+            *[f"| {q} | {a} | {b} |" for q, a, b in rows],
+            "",
+        ]
+    else:
+        lines += ["This plan has no periodic DEM run.", ""]
+    lines += [
+        "#### Bond-orientational order of the disc runs",
+        "",
+        "psi_6(j) = (1/n_j) sum_k exp(6 i theta_jk) over the n_j discs within 1.1 diameters "
+        "of disc j (minimum image in x when periodic), over the discs whose centres lie in "
+        "the common bulk band (`comparison.measure.order.bond_order`): the mean modulus "
+        "of psi_6 is 1 for hexagonal order and about 1/sqrt(n_j) for random bond angles; "
+        "the modulus of the mean psi_6 is near 1 only when one crystal orientation fills "
+        "the band.  Each "
+        "cell: first snapshot -> last snapshot.",
+        "",
+        "| run | engine | boundary | L, N, events | mean modulus of psi_6 "
+        "| modulus of the mean psi_6 | fraction with six neighbours |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for role in ORDER_ROLES:
+        if role not in main:
+            continue
+        spec, result = main[role], inputs.of(role)
+        boundary = first_snapshot(runs / spec.name).boundary  # the engine's default if unset
+        lines.append(f"| {spec.name} | {spec.engine} | {boundary} | {spec.width}, "
+                     f"{spec.grains}, {spec.events} | "
+                     f"{_order_cell(result, 'mean_abs_psi6')} | "
+                     f"{_order_cell(result, 'global_psi6')} | "
+                     f"{_order_cell(result, 'six_neighbour_fraction')} |")
+    lines.append("")
+    return lines
 
 
 def figures_heading(inputs: ReportInputs) -> list[str]:  # noqa: ARG001 (a section's signature)
@@ -634,6 +770,7 @@ SECTIONS: tuple[Callable[[ReportInputs], list[str]], ...] = (
     header_section,
     summary_section,
     reference_section,
+    dem_section,
     figures_heading,
     figure1_section,
     figure2_section,
