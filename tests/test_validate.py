@@ -216,7 +216,7 @@ def test_the_plans_hold_the_dem_runs():
     from comparison.report.plan import PLANS
 
     quick, full = PLANS["quick"](), PLANS["full"]()
-    for plan, size in ((quick, (24, 300, 40)), (full, (52, 1000, 300))):
+    for plan, size in ((quick, (22, 300, 40)), (full, (52, 1000, 300))):
         dem, discs = plan.main["dem"], plan.main["dem-discs"]
         assert (dem.engine, discs.engine) == ("lammps", "pseudo")
         for spec in (dem, discs):
