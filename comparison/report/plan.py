@@ -162,11 +162,11 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
 #: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
 #: checked-in report comes from (see its header for the exact command).  The DEM runs
 #: cost most: LAMMPS makes 2 to 4 avalanches per second at N = 300 and about 1.3 at
-#: N = 1000 on one idle core (a third of that on a loaded one), so quick's 40 events
-#: take a minute or so and full's 300 about 5 to 10 minutes with the pour.  The DEM
-#: widths hold no whole number of diameters d = 2R (22 cells = 15.56 d, 52 = 36.77 d):
-#: at 24 cells = 16.97 d, nearly 17, the LAMMPS pile of the quick plan formed
-#: hexagonal rows within 40 events (half of its bulk discs with six neighbours).
+#: N = 1000 on one idle core, so full's 300 events take about 5 minutes with the pour
+#: (quick's 40 at N = 300 took 81 s with the pour on a core shared with other
+#: simulations).  The DEM
+#: widths hold no whole number of diameters d = 2R (22 cells = 15.56 d, 52 = 36.77 d),
+#: so that hexagonal rows cannot close up around the periodic bin exactly.
 PLANS: dict[str, Callable[[], Plan]] = {
     "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
                            3000, seeds=(1, 2, 3), dem=(22, 300, 40)),
