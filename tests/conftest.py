@@ -5,6 +5,13 @@ from __future__ import annotations
 import matplotlib
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run (and keep no example database), so
+# that a test run is reproducible like every other random result here; the slow fuzz
+# tests set their own, larger example counts.
+settings.register_profile("reproducible", derandomize=True, database=None)
+settings.load_profile("reproducible")
 
 from engine_api.space import minimum_image
 

@@ -150,6 +150,16 @@ def test_random_packings_have_no_overlap_and_every_disc_at_rest(seed, width, gra
     _check_packing(pile)
 
 
+@pytest.mark.xfail(strict=True, reason="a degeneracy of the contact tolerance: disc 278 rests "
+                   "on disc 267 with disc 266 1.23e-9 cells away on the side it would roll "
+                   "to, just beyond the contact tolerance (1e-9), so the avalanche rule "
+                   "still rolls it (by about 1e-9)")
+def test_a_deposition_roll_that_stops_just_beyond_the_contact_tolerance():
+    # Found by the property test above with random examples; kept as a known case.
+    pile = DiscPile.deposit(grains=279, width=15, rng=587369564, boundary="walls")
+    _check_packing(pile)
+
+
 def test_same_seed_same_bytes_and_different_seeds_differ():
     from comparison.runs.io import npz_bytes, snapshot_arrays
 
