@@ -7,6 +7,8 @@ of a measured value with its error, and fresh seeds.
 '1.5360 +- 0.0080'
 >>> format_value_error(0.9074, None)
 '0.907'
+>>> format_value_error(11.99999999999982, 7.7e-13)
+'12.000000 +- < 1e-06'
 >>> json_ready({"a": float("nan"), "b": (1, 2.5)})
 {'a': None, 'b': [1, 2.5]}
 """
@@ -46,13 +48,16 @@ def format_value_error(value: Any, error: Any = None, *, digits: int = 3) -> str
     """``value +- error`` with the error to two significant figures and the value to match.
 
     Without a usable error (None, zero, not finite) the value alone, to ``digits``
-    decimals; a missing or non-finite value prints ``n/a``.
+    decimals; a missing or non-finite value prints ``n/a``.  At most six decimals: an
+    error below 1e-6 (a fit pinned at a search bound) prints as ``< 1e-06``.
     """
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "n/a"
     if error is None or not math.isfinite(error) or not error > 0:
         return f"{value:.{digits}f}"
     decimals = max(0, 1 - math.floor(math.log10(error)))
+    if decimals > 6:
+        return f"{value:.6f} +- < 1e-06"
     return f"{value:.{decimals}f} +- {error:.{decimals}f}"
 
 
