@@ -42,13 +42,12 @@ class RunSpec:
 
     def command(self, root: Path | str = ".") -> str:
         """The ``avalanches run`` command of this run, its output under ``root/runs``."""
-        parts = [f"avalanches run --engine {self.engine} --width {self.width}",
-                 f"--grains {self.grains} --events {self.events} --seed {self.seed}"]
-        parts += [f"--{k.replace('_', '-')} {v}" for k, v in sorted(self.options.items())]
-        if self.snapshot_every:
-            parts.append(f"--snapshot-every {self.snapshot_every}")
-        parts.append(f"--out {Path(root) / 'runs' / self.name}")
-        return " ".join(parts)
+        from comparison.runs.driver import run_command
+
+        return run_command(engine=self.engine, width=self.width, grains=self.grains,
+                           events=self.events, seed=self.seed, options=self.options,
+                           snapshot_every=self.snapshot_every,
+                           out=Path(root) / "runs" / self.name)
 
 
 @dataclass(frozen=True)

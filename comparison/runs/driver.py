@@ -186,16 +186,24 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
     return _continue(out, request, progress, checkpoint_seconds, on_event, pile=pile)
 
 
-def _command_line(request: dict[str, Any], out: Path) -> str:
-    parts = ["avalanches run", f"--engine {request['engine']}", f"--width {request['width']}",
-             f"--grains {request['grains']}", f"--events {request['events']}",
-             f"--seed {request['seed']}"]
-    if request["snapshot_every"] is not None:
-        parts.append(f"--snapshot-every {request['snapshot_every']}")
-    for key, value in request["options"].items():
-        parts.append(f"--{key.replace('_', '-')} {value}")
+def run_command(*, engine: str, width: int, grains: int, events: int, seed: int,
+                options: dict[str, Any], snapshot_every: int | None, out: Any) -> str:
+    """The ``avalanches run`` command of a run, as recorded in ``run.json`` and printed by
+    the report: options in name order, then the snapshot interval, then ``--out``."""
+    parts = [f"avalanches run --engine {engine} --width {width}",
+             f"--grains {grains} --events {events} --seed {seed}"]
+    parts += [f"--{key.replace('_', '-')} {value}" for key, value in sorted(options.items())]
+    if snapshot_every:
+        parts.append(f"--snapshot-every {snapshot_every}")
     parts.append(f"--out {out}")
     return " ".join(parts)
+
+
+def _command_line(request: dict[str, Any], out: Path) -> str:
+    return run_command(engine=request["engine"], width=request["width"],
+                       grains=request["grains"], events=request["events"],
+                       seed=request["seed"], options=request["options"],
+                       snapshot_every=request["snapshot_every"], out=out)
 
 
 def _deposit(request: dict[str, Any]):
