@@ -45,6 +45,8 @@ __all__ = [
     "Snapshot",
     "check_count",
     "check_number",
+    "check_same_radius",
+    "start_geometry",
 ]
 
 SUPPORT_FLOOR = -1
@@ -97,6 +99,34 @@ def check_number(value: Any, name: str, *, positive: bool) -> float:
     if not positive and number < 0:
         raise InputError(f"{name} must be non-negative, got {value!r}")
     return number
+
+
+def start_geometry(snapshot: Snapshot, options: dict[str, Any]) -> tuple[Any, str, Any]:
+    """Width, boundary and radius for a disc pile started from ``snapshot``.
+
+    Pops ``width``, ``boundary`` and ``radius`` from ``options`` (defaults: the
+    snapshot's width and boundary, :data:`DEFAULT_RADIUS`) and refuses, with
+    :class:`InputError`, a lattice snapshot or a width or boundary other than the
+    snapshot's.  The radius is checked by :func:`check_same_radius`.
+    """
+    if snapshot.lattice:
+        raise InputError("a lattice snapshot cannot start a disc pile")
+    width = options.pop("width", snapshot.width)
+    boundary = options.pop("boundary", snapshot.boundary)
+    radius = options.pop("radius", DEFAULT_RADIUS)
+    if float(width) != snapshot.width or boundary != snapshot.boundary:
+        raise InputError(
+            f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
+            f"asked for {float(width):g} wide with {boundary} sides"
+        )
+    return width, boundary, radius
+
+
+def check_same_radius(snapshot: Snapshot, radius: Any) -> None:
+    """:class:`InputError` unless the pile's ``radius`` is the snapshot's (to 1e-12)."""
+    if abs(snapshot.radius - float(radius)) > 1e-12:
+        raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
+                         f"the pile's {float(radius):.9g}")
 
 
 def _as_array(value: Any, dtype: Any, name: str, n: int | None = None) -> np.ndarray:

@@ -35,6 +35,8 @@ from engine_api import (
     InputError,
     Snapshot,
     check_count,
+    check_same_radius,
+    start_geometry,
 )
 from engine_api.space import minimum_image
 from pseudo import _disc_kernels
@@ -378,21 +380,10 @@ class DiscPile:
             :class:`DiscParameters` fields; ``width``, ``boundary`` and ``radius``, if
             given, must equal the snapshot's (``InputError`` otherwise).
         """
-        if snapshot.lattice:
-            raise InputError("a lattice snapshot cannot start a disc pile")
-        width = options.pop("width", snapshot.width)
-        boundary = options.pop("boundary", snapshot.boundary)
-        radius = options.pop("radius", DEFAULT_RADIUS)
-        if float(width) != snapshot.width or boundary != snapshot.boundary:
-            raise InputError(
-                f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
-                f"asked for {float(width):g} wide with {boundary} sides"
-            )
+        width, boundary, radius = start_geometry(snapshot, options)
         if not float(width).is_integer():
             raise InputError(f"the disc engine needs an integer width, got {snapshot.width:g}")
-        if abs(snapshot.radius - float(radius)) > 1e-12:
-            raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
-                             f"the pile's {float(radius):.9g}")
+        check_same_radius(snapshot, radius)
         params = DiscParameters(grains=snapshot.n, width=int(width), radius=float(radius),
                                 boundary=boundary, **options)
         pile = cls.__new__(cls)

@@ -127,6 +127,8 @@ from engine_api import (
     InputError,
     Snapshot,
     check_count,
+    check_same_radius,
+    start_geometry,
 )
 from reference._lammps import TYPE_FROZEN, Worker
 
@@ -536,19 +538,8 @@ class LammpsPile:
         ``options`` are :class:`LammpsParameters` fields; ``width``, ``boundary`` and
         ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
         """
-        if snapshot.lattice:
-            raise InputError("a lattice snapshot cannot start a disc pile")
-        width = options.pop("width", snapshot.width)
-        boundary = options.pop("boundary", snapshot.boundary)
-        radius = options.pop("radius", DEFAULT_RADIUS)
-        if float(width) != snapshot.width or boundary != snapshot.boundary:
-            raise InputError(
-                f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
-                f"asked for {float(width):g} wide with {boundary} sides"
-            )
-        if abs(snapshot.radius - float(radius)) > 1e-12:
-            raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
-                             f"the pile's {float(radius):.9g}")
+        _, boundary, radius = start_geometry(snapshot, options)
+        check_same_radius(snapshot, radius)
         x = np.array(snapshot.x, dtype=np.float64)
         if boundary == "walls":
             x = np.clip(x, radius, snapshot.width - radius)

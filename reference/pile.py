@@ -30,6 +30,8 @@ from engine_api import (
     Snapshot,
     check_count,
     check_number,
+    check_same_radius,
+    start_geometry,
 )
 from reference._chipmunk import PARTNER_FLOOR, PARTNER_WALL_LEFT, PARTNER_WALL_RIGHT, Bin
 
@@ -436,19 +438,8 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         ``options`` are :class:`RigidParameters` fields; ``width``, ``boundary`` and
         ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
         """
-        if snapshot.lattice:
-            raise InputError("a lattice snapshot cannot start a disc pile")
-        width = options.pop("width", snapshot.width)
-        boundary = options.pop("boundary", snapshot.boundary)
-        radius = options.pop("radius", DEFAULT_RADIUS)
-        if float(width) != snapshot.width or boundary != snapshot.boundary:
-            raise InputError(
-                f"the snapshot is {snapshot.width:g} wide with {snapshot.boundary} sides, "
-                f"asked for {float(width):g} wide with {boundary} sides"
-            )
-        if abs(snapshot.radius - float(radius)) > 1e-12:
-            raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
-                             f"the pile's {float(radius):.9g}")
+        _, boundary, radius = start_geometry(snapshot, options)
+        check_same_radius(snapshot, radius)
         if boundary != "walls":
             raise InputError("the reference engine has side walls only: a periodic snapshot "
                              "cannot start it")
