@@ -48,9 +48,10 @@ def test_same_seed_same_bytes_and_the_table_follows_the_contract(tmp_path):
     assert (a / "avalanches.parquet").read_bytes() != (c / "avalanches.parquet").read_bytes()
     table = read_events(a / "avalanches.parquet")
     assert list(table.columns) == ["event", "removed", "size", "grains", "lifetime",
-                                   "packing_fraction"]
+                                   "packing_fraction", "reached_surface"]
     assert table["event"].tolist() == list(range(60))
-    assert [str(t) for t in table.dtypes] == ["int64"] * 5 + ["float64"]
+    assert [str(t) for t in table.dtypes] == ["int64"] * 5 + ["float64", "int64"]
+    assert set(table["reached_surface"]) <= {0, 1}
     assert sorted(p.name for p in (a / "snapshots").iterdir()) == [
         "event-0000000.npz", "event-0000025.npz", "event-0000050.npz", "event-0000060.npz"]
     meta = read_json(a / "run.json")

@@ -35,10 +35,12 @@ import numpy as np
 from comparison._common import fresh_seed
 from comparison._version import __version__
 from comparison.measure.packing import packing_fraction
+from comparison.measure.surface import exposed_grains, reaches_surface
 from comparison.runs import engines
 from comparison.runs.io import (
     CHECKPOINT_ROW_PREFIX,
     EVENT_COLUMNS,
+    checkpoint_rows,
     read_json,
     read_npz,
     write_events,
@@ -223,8 +225,9 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     if pile is None and checkpoint_path.is_file():
         state = read_npz(checkpoint_path)
         done = int(state.pop("driver_events_done"))
-        for name in EVENT_COLUMNS:
-            columns[name][:done] = state.pop(CHECKPOINT_ROW_PREFIX + name)
+        for name, rows in checkpoint_rows(state, checkpoint_path).items():
+            columns[name][:done] = rows
+            state.pop(CHECKPOINT_ROW_PREFIX + name, None)
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
         pile = _deposit(request)
@@ -242,6 +245,9 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     last_checkpoint = time.monotonic()
     bar = _progress_bar(total, done, f"{request['engine']} L={request['width']} "
                         f"N={request['grains']}", progress)
+    # The grains seen from above before each event, to tell whether its avalanche
+    # reached the surface (comparison.measure.surface).
+    exposed = exposed_grains(pile.geometry())
     with _deferred_interrupt() as interrupted:
         try:
             while done < total:
@@ -251,9 +257,12 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
                 columns["size"][done] = event.size
                 columns["grains"][done] = event.grains
                 columns["lifetime"][done] = event.lifetime
+                columns["reached_surface"][done] = reaches_surface(exposed, event.moved)
                 # Supports are only needed for the snapshots kept, not for the packing
                 # fraction of every event.
-                columns["packing_fraction"][done] = _safe_packing_fraction(pile.geometry())
+                geometry = pile.geometry()
+                columns["packing_fraction"][done] = _safe_packing_fraction(geometry)
+                exposed = exposed_grains(geometry)
                 done += 1
                 if (every is not None and done % every == 0) or done == total:
                     write_snapshot(snapshots / snapshot_name(done), pile.snapshot())

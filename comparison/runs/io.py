@@ -23,7 +23,9 @@ from engine_api import InputError, Snapshot
 
 __all__ = [
     "EVENT_COLUMNS",
+    "LATER_EVENT_COLUMNS",
     "atomic_write_bytes",
+    "checkpoint_rows",
     "read_events",
     "read_json",
     "read_npz",
@@ -45,7 +47,12 @@ EVENT_COLUMNS: dict[str, str] = {
     "grains": "int64",
     "lifetime": "int64",
     "packing_fraction": "float64",
+    "reached_surface": "int64",
 }
+
+#: Columns added after the first runs were made, with the value an older table or
+#: checkpoint gets for them (``reached_surface``: -1, not measured).
+LATER_EVENT_COLUMNS: dict[str, int] = {"reached_surface": -1}
 
 #: In ``checkpoint.npz`` the rows done so far are kept as ``driver_<column>`` arrays.
 CHECKPOINT_ROW_PREFIX = "driver_"
@@ -129,7 +136,11 @@ def events_table_bytes(columns: Mapping[str, np.ndarray]) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    arrays = [pa.array(np.asarray(columns[name], dtype=dtype)) for name, dtype in EVENT_COLUMNS.items()]
+    rows = len(columns["event"])
+    # A column added later that the caller does not measure is written as "not measured".
+    arrays = [pa.array(np.asarray(columns[name], dtype=dtype) if name in columns
+                       else np.full(rows, LATER_EVENT_COLUMNS[name], dtype=dtype))
+              for name, dtype in EVENT_COLUMNS.items()]
     table = pa.Table.from_arrays(arrays, names=list(EVENT_COLUMNS))
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd", write_statistics=True)
@@ -142,10 +153,15 @@ def write_events(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray]
 
 
 def read_events(path: str | os.PathLike[str]):
-    """The event table as a ``pandas.DataFrame``."""
+    """The event table as a ``pandas.DataFrame`` (a column added later, missing from an
+    older table, filled with its :data:`LATER_EVENT_COLUMNS` value)."""
     import pandas as pd
 
-    return pd.read_parquet(path)
+    table = pd.read_parquet(path)
+    for name, missing in LATER_EVENT_COLUMNS.items():
+        if name not in table.columns:
+            table[name] = np.full(len(table), missing, dtype=EVENT_COLUMNS[name])
+    return table
 
 
 def read_run_events(directory: str | os.PathLike[str]):
@@ -167,12 +183,26 @@ def read_run_events(directory: str | os.PathLike[str]):
         raise InputError(f"{directory}: no avalanches.parquet and no checkpoint.npz "
                          "(is this a run directory?)")
     with np.load(checkpoint, allow_pickle=False) as data:
-        missing = [name for name in EVENT_COLUMNS if CHECKPOINT_ROW_PREFIX + name not in data]
-        if missing:
-            raise InputError(f"{checkpoint}: no rows for {', '.join(missing)}")
-        columns = {name: np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
-                   for name, dtype in EVENT_COLUMNS.items()}
+        columns = checkpoint_rows(data, checkpoint)
     return pd.DataFrame(columns), False
+
+
+def checkpoint_rows(data: Mapping[str, np.ndarray], where: str | os.PathLike[str]
+                    ) -> dict[str, np.ndarray]:
+    """The event rows kept in a checkpoint's arrays (``driver_<column>``), by column.
+
+    A column added later that an older checkpoint lacks gets its
+    :data:`LATER_EVENT_COLUMNS` value; any other missing column is an InputError.
+    """
+    missing = [name for name in EVENT_COLUMNS if CHECKPOINT_ROW_PREFIX + name not in data
+               and name not in LATER_EVENT_COLUMNS]
+    if missing:
+        raise InputError(f"{where}: no rows for {', '.join(missing)}")
+    done = len(data[CHECKPOINT_ROW_PREFIX + "event"])
+    return {name: (np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
+                   if CHECKPOINT_ROW_PREFIX + name in data
+                   else np.full(done, LATER_EVENT_COLUMNS[name], dtype=dtype))
+            for name, dtype in EVENT_COLUMNS.items()}
 
 
 def write_json(path: str | os.PathLike[str], payload: Any) -> None:
