@@ -162,6 +162,17 @@ def _build_parser() -> _Parser:
     distributions.add_argument("paths", nargs="+", help="run directories (complete or running)")
     distributions.add_argument("--out", required=True, help="folder for distributions.md/json/png")
 
+    readings = commands.add_parser(
+        "readings", help="the readings map: every reading of grid sweeps against the paper")
+    readings.add_argument("paths", nargs="+", help="sweep folders (avalanches sweep --vary)")
+    readings.add_argument("--out", default="reports/readings",
+                          help="folder for map.md, map.json and the figures "
+                               "(default: %(default)s)")
+    readings.add_argument("--bootstrap", type=int, default=100,
+                          help="bootstrap resamples of each fit (default: %(default)s)")
+    readings.add_argument("--seed", type=int, default=0,
+                          help="seed of the bootstraps (default: %(default)s)")
+
     validate = commands.add_parser("validate", help="run every engine and write the report")
     validate.add_argument("--quick", action="store_true",
                           help="small systems: a few minutes on 2 cores")
@@ -314,6 +325,16 @@ def _distributions(args: argparse.Namespace) -> int:
     return 0
 
 
+def _readings(args: argparse.Namespace) -> int:
+    from comparison.report.readings import write_map
+
+    if args.bootstrap < 2:
+        raise UsageError("avalanches readings: error: --bootstrap must be at least 2")
+    out = write_map(args.paths, args.out, bootstrap=args.bootstrap, rng=args.seed)
+    print((out / "map.md").read_text())
+    return 0
+
+
 def _validate(args: argparse.Namespace) -> int:
     from comparison.report.validate import validate
 
@@ -436,7 +457,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 _COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze,
-             "distributions": _distributions, "validate": _validate, "sweep": _sweep,
+             "distributions": _distributions, "readings": _readings, "validate": _validate, "sweep": _sweep,
              "export": _export, "compare": _compare, "bench": _bench}
 
 

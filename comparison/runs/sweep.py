@@ -107,6 +107,7 @@ __all__ = [
     "run_one",
     "run_seed",
     "sweep",
+    "sweep_command",
 ]
 
 SWEEP_FORMAT = 1
@@ -384,6 +385,33 @@ def _plan(*, engine: str, widths: Any, seeds: Any, events: Any, grains: Any,
         "options": dict(sorted(options.items())),
         "root_seed": root,
     }
+
+
+def sweep_command(request: Mapping[str, Any], out: Any) -> str:
+    """The ``avalanches sweep`` command that makes the sweep of ``request`` in ``out``.
+
+    The grains are written out per width (``--grains W:N,...``) when every combination
+    has the same ones; otherwise they came from the default rule and are left out.
+    """
+    grains = request["grains"]
+    if "vary" in request:
+        per_combination = list(grains.values())
+        grains = per_combination[0] if all(g == per_combination[0] for g in per_combination) \
+            else None
+    parts = [f"avalanches sweep --engine {request['engine']}",
+             f"--widths {','.join(str(w) for w in request['widths'])}"]
+    if grains is not None:
+        parts.append("--grains " + ",".join(f"{w}:{grains[str(w)]}" for w in request["widths"]))
+    parts.append(f"--seeds {request['seeds']} --events {request['events']} "
+                 f"--seed {request['root_seed']}")
+    parts += [f"--{key.replace('_', '-')} {value}"
+              for key, value in sorted(request["options"].items())]
+    for name, values in sorted(request.get("vary", {}).items()):
+        parts.append(f"--vary {name}={','.join(str(v) for v in values)}")
+    if request.get("snapshot_every"):
+        parts.append(f"--snapshot-every {request['snapshot_every']}")
+    parts.append(f"--out {out}")
+    return " ".join(parts)
 
 
 def _runs(request: Mapping[str, Any]) -> list[dict[str, Any]]:

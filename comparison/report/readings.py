@@ -1,0 +1,578 @@
+"""The readings map: which reading of the paper's unstated rules gives which of its numbers.
+
+A *reading* is one choice of every engine option the paper leaves open (the update
+order, delta, the support gap, ...).  The map gathers the runs of grid sweeps
+(``avalanches sweep --vary``) and measures every reading alike at three geometries
+(:data:`GEOMETRIES`): the paper's Fig. 1 system (L = 30, N = 340, a pile about 15
+diameters tall), the same height in a wider bin (L = 40, N = 453), and a pile as
+tall as wide (L = 40, N = 835).  The paper never says how tall its piles were; the
+loosening stays within the bottom ten or so diameters, so the band value depends on
+the height, and the map shows both.
+
+Measured per reading and geometry, the seeds pooled (:class:`Cell`):
+
+* the plateau packing fraction by the common band rule (MSER-5 start,
+  :func:`comparison.measure.plateau.steady_state`); over seeds the mean, with the
+  larger of the propagated block errors and the seed-to-seed standard error;
+* the bulk value of the last snapshot's density profile (middle half of the pile,
+  :func:`comparison.measure.packing.profile_bulk`), mean and standard error over seeds;
+* tau_s and tau_t of the pooled steady events, by the KS fit
+  (:func:`comparison.measure.fits.fit_power_law`) and by the straight-part fit
+  (:func:`comparison.measure.fits.straight_part`, exponents <= 1 allowed), each with
+  its block-bootstrap error;
+* the fraction of steady avalanches that reach the surface
+  (:mod:`comparison.measure.surface`), with its binomial error (the size series is
+  uncorrelated from event to event: integrated correlation time about 0.5 events);
+* the share of the pile a typical avalanche moves (the median of distinct grains / N
+  over the steady events, with a bootstrap error) and the spread of single
+  avalanches' shares (interquartile range / 1.349, a robust standard deviation).
+
+Distance to the paper (:func:`distance`), at each of the two heights: the z-scores
+``z = (m - p) / sqrt(sigma_m^2 + sigma_p^2)`` of
+
+* the plateau against 0.748 +- 0.005,
+* tau_s and tau_t (straight part, the paper's reading of its log-log plots) against
+  1.7 and 2.1, with the paper's error taken as half a unit of its last digit
+  (:data:`comparison.paper.PAPER_EXPONENT_ERROR`),
+* the Fig. 1 share at L = 30, N = 340 against 97 / 340, whose sigma_p is the spread of
+  single avalanches' shares: the paper shows one avalanche, one draw from that spread;
+
+combined as ``D = sqrt(mean z^2)`` over the terms measured (a reading whose fits fail
+shows fewer terms).  ``D <= 1`` means every number within about one combined error.
+The readings are ranked by D at the Fig. 1 height.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from comparison import paper
+from comparison._common import format_value_error, json_ready
+from comparison.measure.fits import fit_power_law, straight_part
+from comparison.measure.packing import packing_fraction, profile_bulk
+from comparison.measure.plateau import MIN_EVENTS, steady_state
+from comparison.runs.io import read_events, read_json, read_snapshot
+from comparison.runs.options import ENGINE_OPTIONS, engine_defaults
+from comparison.runs.sweep import sweep_command
+from engine_api import InputError
+
+__all__ = [
+    "GEOMETRIES",
+    "HEIGHTS",
+    "Cell",
+    "Reading",
+    "ReadingsMap",
+    "distance",
+    "readings_map",
+    "write_map",
+]
+
+#: Geometry name -> (width L, grains N).  ``fig1`` is the paper's Fig. 1 system; the
+#: other two are the two pile heights of the map.
+GEOMETRIES: dict[str, tuple[int, int]] = {
+    "fig1": (paper.FIG1_WIDTH, paper.FIG1_GRAINS),
+    "shallow": (40, 453),
+    "tall": (40, 835),
+}
+
+#: The heights the distance is computed at, with their captions.
+HEIGHTS: dict[str, str] = {"shallow": "Fig. 1 height (L = 40, N = 453)",
+                           "tall": "as tall as wide (L = 40, N = 835)"}
+
+#: Ranking height.
+RANK_HEIGHT = "shallow"
+
+#: Single avalanches' shares: interquartile range / this is a standard deviation for a
+#: normal distribution, and a robust one otherwise.
+_IQR_PER_SIGMA = 1.349
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One reading: an engine and the value of every option the map looks at.
+
+    ``options`` holds every option of the engine (defaults filled in) so that the same
+    reading from two sweeps is one reading; ``label`` names only the options that
+    differ from the engine's defaults.
+    """
+
+    engine: str
+    options: tuple[tuple[str, Any], ...]
+    label: str
+
+
+def _reading(engine: str, given: Mapping[str, Any]) -> Reading:
+    names = [option.name for option in ENGINE_OPTIONS if engine in option.engines]
+    defaults = engine_defaults(engine)
+    full = {name: given.get(name, defaults.get(name)) for name in names}
+    changed = [f"{name}={given[name]}" for name in sorted(given)
+               if name in full and given[name] != defaults.get(name)]
+    return Reading(engine=engine, options=tuple(sorted(full.items())),
+                   label=", ".join(changed) if changed else "default")
+
+
+@dataclass(frozen=True)
+class _RunMeasure:
+    plateau: float
+    plateau_error: float
+    reached: bool
+    bulk: float
+    steady: dict[str, np.ndarray]
+
+
+def _measure_run(run_dir: Path, grains: int) -> _RunMeasure | None:
+    if not (run_dir / "avalanches.parquet").is_file():
+        return None
+    events = read_events(run_dir / "avalanches.parquet")
+    series = events["packing_fraction"].to_numpy(dtype=np.float64)
+    if len(series) < MIN_EVENTS or not np.all(np.isfinite(series)):
+        return None
+    snapshots = sorted((run_dir / "snapshots").glob("event-*.npz"))
+    initial = packing_fraction(read_snapshot(snapshots[0]))
+    state = steady_state(series, grains, initial=initial)
+    kept = events.iloc[state.start_event:]
+    return _RunMeasure(
+        plateau=state.mean, plateau_error=state.error, reached=state.reached,
+        bulk=float(profile_bulk(read_snapshot(snapshots[-1]))),
+        steady={name: kept[name].to_numpy(dtype=np.int64)
+                for name in ("size", "lifetime", "grains", "reached_surface")})
+
+
+@dataclass(frozen=True)
+class Cell:
+    """What one reading measures at one geometry (module docstring), seeds pooled.
+
+    Every measured quantity is a ``(value, error)`` pair (None where not measured).
+    """
+
+    geometry: str
+    width: int
+    grains: int
+    seeds: int
+    steady_events: int
+    plateau_reached: int
+    plateau: tuple[float, float | None]
+    bulk: tuple[float, float | None]
+    tau_s_ks: tuple[float, float] | None
+    tau_t_ks: tuple[float, float] | None
+    tau_s_straight: tuple[float, float] | None
+    tau_t_straight: tuple[float, float] | None
+    tau_s_window: tuple[float, float] | None
+    surface: tuple[float, float] | None
+    share: tuple[float, float]
+    share_spread: float
+    runs: tuple[str, ...] = field(repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        return json_ready({name: getattr(self, name) for name in self.__dataclass_fields__})
+
+
+def _seed_mean(values: list[float], errors: list[float] | None = None
+               ) -> tuple[float, float | None]:
+    mean = float(np.mean(values))
+    spread = float(np.std(values, ddof=1) / math.sqrt(len(values))) if len(values) > 1 else None
+    if errors is None:
+        return mean, spread
+    propagated = float(math.sqrt(sum(e * e for e in errors)) / len(errors))
+    return mean, propagated if spread is None else max(propagated, spread)
+
+
+def _ks(values: np.ndarray, bootstrap: int, rng: np.random.Generator):
+    positive = values[values > 0]
+    try:
+        fit = fit_power_law(positive, discrete=True, bootstrap=bootstrap, rng=rng)
+    except ValueError:
+        return None
+    error = fit.correlated_error if fit.correlated_error is not None else fit.alpha_error
+    return float(fit.alpha), float(error)
+
+
+def _straight(values: np.ndarray, bootstrap: int, rng: np.random.Generator):
+    positive = values[values > 0]
+    try:
+        part = straight_part(positive, bootstrap=bootstrap, rng=rng)
+    except ValueError:
+        return None, None
+    if part.fit is None:
+        return None, None
+    fit = part.fit
+    return (float(fit.alpha), float(fit.correlated_error)), (float(fit.xmin), float(fit.xmax))
+
+
+def _median_with_error(values: np.ndarray, bootstrap: int, rng: np.random.Generator
+                       ) -> tuple[float, float]:
+    median = float(np.median(values))
+    resampled = [np.median(rng.choice(values, values.size)) for _ in range(max(bootstrap, 2))]
+    return median, float(np.std(resampled, ddof=1))
+
+
+def _cell(geometry: str, runs: list[tuple[str, _RunMeasure]], *, bootstrap: int,
+          rng: np.random.Generator) -> Cell:
+    width, grains = GEOMETRIES[geometry]
+    measures = [measure for _, measure in runs]
+    pooled = {name: np.concatenate([m.steady[name] for m in measures])
+              for name in measures[0].steady}
+    straight_s, window = _straight(pooled["size"], bootstrap, rng)
+    straight_t, _ = _straight(pooled["lifetime"], bootstrap, rng)
+    surface = pooled["reached_surface"]
+    surface = surface[surface >= 0]
+    surface_fraction = None
+    if surface.size:
+        p = float(surface.mean())
+        surface_fraction = (p, math.sqrt(max(p * (1 - p), 0.0) / surface.size))
+    shares = pooled["grains"] / grains
+    quartiles = np.percentile(shares, [25, 75])
+    return Cell(
+        geometry=geometry, width=width, grains=grains, seeds=len(runs),
+        steady_events=int(pooled["size"].size),
+        plateau_reached=sum(m.reached for m in measures),
+        plateau=_seed_mean([m.plateau for m in measures], [m.plateau_error for m in measures]),
+        bulk=_seed_mean([m.bulk for m in measures]),
+        tau_s_ks=_ks(pooled["size"], bootstrap, rng),
+        tau_t_ks=_ks(pooled["lifetime"], bootstrap, rng),
+        tau_s_straight=straight_s, tau_t_straight=straight_t, tau_s_window=window,
+        surface=surface_fraction,
+        share=_median_with_error(shares, bootstrap, rng),
+        share_spread=float((quartiles[1] - quartiles[0]) / _IQR_PER_SIGMA),
+        runs=tuple(path for path, _ in runs))
+
+
+def _z(measured: tuple[float, float | None] | None, value: float, error: float) -> float | None:
+    if measured is None or measured[1] is None:
+        return None
+    combined = math.hypot(measured[1], error)
+    # A zero combined error is an unknown one, not an infinitely sharp one.
+    return None if combined == 0.0 else (measured[0] - value) / combined
+
+
+def distance(cells: Mapping[str, Cell], height: str) -> dict[str, Any]:
+    """The distance of a reading to the paper at one height (module docstring).
+
+    Returns ``{"D": float or None, "terms": int, "z": {quantity: z or None}}``.
+    """
+    cell = cells.get(height)
+    fig1 = cells.get("fig1")
+    z: dict[str, float | None] = {"plateau": None, "tau_s": None, "tau_t": None, "share": None}
+    if cell is not None:
+        z["plateau"] = _z(cell.plateau, paper.STEADY_PACKING.value,
+                          paper.STEADY_PACKING.verdict_error)
+        z["tau_s"] = _z(cell.tau_s_straight, paper.TAU_S.value, paper.TAU_S.verdict_error)
+        z["tau_t"] = _z(cell.tau_t_straight, paper.TAU_T.value, paper.TAU_T.verdict_error)
+    if cell is None:
+        # No distance at a height the reading was not run at, whatever fig1 says.
+        return {"D": None, "terms": 0, "z": z}
+    if fig1 is not None:
+        z["share"] = _z(fig1.share, paper.FIG1_DISPLACED / paper.FIG1_GRAINS, fig1.share_spread)
+    known = [value for value in z.values() if value is not None]
+    d = float(math.sqrt(np.mean(np.square(known)))) if known else None
+    return {"D": d, "terms": len(known), "z": z}
+
+
+@dataclass(frozen=True)
+class ReadingsMap:
+    """Every reading found in the sweeps, its cells and its distances, ranked."""
+
+    sweeps: tuple[dict[str, Any], ...]
+    entries: tuple[dict[str, Any], ...]
+    ignored_runs: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return json_ready({
+            "schema": "internal-avalanches/readings", "schema_version": 1,
+            "geometries": {name: {"width": w, "grains": n} for name, (w, n) in GEOMETRIES.items()},
+            "heights": HEIGHTS, "rank_height": RANK_HEIGHT,
+            "paper": {"plateau": [paper.STEADY_PACKING.value, paper.STEADY_PACKING.verdict_error],
+                      "tau_s": [paper.TAU_S.value, paper.TAU_S.verdict_error],
+                      "tau_t": [paper.TAU_T.value, paper.TAU_T.verdict_error],
+                      "share": paper.FIG1_DISPLACED / paper.FIG1_GRAINS},
+            "distance_rule": "D = sqrt(mean z^2), z = (m - p) / sqrt(sigma_m^2 + sigma_p^2) "
+                             "over plateau, tau_s and tau_t (straight part) at the height "
+                             "and the Fig. 1 share (sigma_p = single avalanches' spread)",
+            "sweeps": list(self.sweeps), "ignored_runs": self.ignored_runs,
+            "readings": list(self.entries)})
+
+
+def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 100,
+                 rng: Any = 0) -> ReadingsMap:
+    """Measure every reading of the given grid (or plain) sweep folders.
+
+    Runs at a (width, grains) not in :data:`GEOMETRIES`, and runs not complete, are
+    left out (counted in ``ignored_runs``).  Reading k draws its bootstraps from child k
+    of ``rng``, in the order the readings are first met.
+
+    Raises
+    ------
+    InputError
+        If a path is not a sweep folder or no run of any sweep is at a map geometry.
+    """
+    if not sweeps:
+        raise InputError("give at least one sweep folder")
+    folders = [Path(path) for path in sweeps]
+    recorded = []
+    for folder in folders:
+        if not (folder / "sweep.json").is_file():
+            raise InputError(f"{folder}: not a sweep folder (no sweep.json)")
+        recorded.append(read_json(folder / "sweep.json"))
+    by_geometry = {size: name for name, size in GEOMETRIES.items()}
+    found: dict[Reading, dict[str, list[tuple[str, _RunMeasure]]]] = {}
+    sources: dict[Reading, set[str]] = {}
+    ignored = 0
+    for folder, record in zip(folders, recorded, strict=True):
+        request = record["request"]
+        for item in record["runs"]:
+            geometry = by_geometry.get((item["width"], item["grains"]))
+            measure = None
+            if geometry is not None:
+                measure = _measure_run(folder / item["path"], item["grains"])
+            if measure is None:
+                ignored += 1
+                continue
+            reading = _reading(request["engine"],
+                               {**request["options"], **item.get("combination", {})})
+            found.setdefault(reading, {}).setdefault(geometry, []).append(
+                (f"{folder.name}/{item['path']}", measure))
+            sources.setdefault(reading, set()).add(folder.name)
+    if not found:
+        raise InputError("no complete run of these sweeps is at a map geometry "
+                         f"({', '.join(f'L = {w}, N = {n}' for w, n in GEOMETRIES.values())})")
+    generators = np.random.default_rng(rng).spawn(len(found))
+    entries = []
+    for (reading, geometries), generator in zip(found.items(), generators, strict=True):
+        cells = {name: _cell(name, runs, bootstrap=bootstrap, rng=generator)
+                 for name, runs in sorted(geometries.items())}
+        entries.append({"label": reading.label, "engine": reading.engine,
+                        "options": dict(reading.options), "sweeps": sorted(sources[reading]),
+                        "cells": {name: cell.to_dict() for name, cell in cells.items()},
+                        "distance": {height: distance(cells, height) for height in HEIGHTS}})
+    entries.sort(key=lambda e: (e["distance"][RANK_HEIGHT]["D"] is None,
+                                e["distance"][RANK_HEIGHT]["D"] or 0.0, e["label"]))
+    for rank, entry in enumerate(entries, start=1):
+        entry["rank"] = rank
+    sweep_records = tuple({"name": folder.name,
+                           "command": sweep_command(record["request"], folder.name)}
+                          for folder, record in zip(folders, recorded, strict=True))
+    return ReadingsMap(sweeps=sweep_records, entries=tuple(entries), ignored_runs=ignored)
+
+
+# ----------------------------------------------------------------------------- writing
+
+
+def _pair(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "-"
+    mean, error = value
+    if error is None:
+        return f"{mean:.{digits}f} (no error)"
+    return format_value_error(mean, error)
+
+
+def _d(entry: dict[str, Any], height: str) -> str:
+    found = entry["distance"][height]
+    return "-" if found["D"] is None else f"{found['D']:.2f} ({found['terms']})"
+
+
+def _cell_of(entry: dict[str, Any], geometry: str) -> dict[str, Any] | None:
+    return entry["cells"].get(geometry)
+
+
+def _field(entry: dict[str, Any], geometry: str, name: str) -> str:
+    cell = _cell_of(entry, geometry)
+    return "-" if cell is None else _pair(cell[name])
+
+
+def _varied_grid(sweeps_request: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The request of the grid sweep with the most combinations, or None."""
+    grids = [(len(list(_combinations(r["vary"]))), r) for r in sweeps_request if r.get("vary")]
+    if not grids:
+        return None
+    return max(grids, key=lambda pair: pair[0])[1]
+
+
+def _combinations(vary: Mapping[str, list[Any]]):
+    import itertools
+
+    names = sorted(vary)
+    for values in itertools.product(*(vary[name] for name in names)):
+        yield dict(zip(names, values, strict=True))
+
+
+def _lookup(entries: list[dict[str, Any]], options: Mapping[str, Any]) -> dict[str, Any] | None:
+    for entry in entries:
+        if all(entry["options"].get(k) == v for k, v in options.items()):
+            return entry
+    return None
+
+
+def _value(entry: dict[str, Any] | None, geometry: str, name: str) -> float:
+    if entry is None:
+        return math.nan
+    cell = entry["cells"].get(geometry)
+    if cell is None or cell[name] is None:
+        return math.nan
+    return float(cell[name][0])
+
+
+#: The quantities of the heat maps: (cell name, geometry, caption).
+HEAT_QUANTITIES = (("plateau", "shallow", "plateau packing fraction (Fig. 1 height)"),
+                   ("tau_s_straight", "shallow", "tau_s, straight part (Fig. 1 height)"),
+                   ("share", "fig1", "median share of the pile moved (L = 30, N = 340)"))
+
+
+def _strongest_pair(vary: Mapping[str, list[Any]], base: Mapping[str, Any],
+                    entries: list[dict[str, Any]]) -> tuple[str, str] | None:
+    """The two varied options whose values move the Fig. 1-height plateau most: for each,
+    the range of the plateau over its values, the others at ``base``."""
+    varied = [name for name in sorted(vary) if len(vary[name]) > 1]
+    if len(varied) < 2:
+        return None
+    effect = {}
+    for name in varied:
+        values = [_value(_lookup(entries, {**base, name: v}), "shallow", "plateau")
+                  for v in vary[name]]
+        finite = [v for v in values if math.isfinite(v)]
+        effect[name] = max(finite) - min(finite) if len(finite) > 1 else 0.0
+    first, second = sorted(varied, key=lambda n: -effect[n])[:2]
+    return first, second
+
+
+def _heat_maps(result: ReadingsMap, grid: dict[str, Any], out: Path) -> list[str]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    entries = list(result.entries)
+    vary = grid["vary"]
+    engine = grid["engine"]
+    defaults = engine_defaults(engine)
+    # Options not on the axes sit at the engine default when the grid has it, else at
+    # the grid's first value.
+    base = {name: (defaults.get(name) if defaults.get(name) in values else values[0])
+            for name, values in vary.items()}
+    base.update(grid["options"])
+    pair = _strongest_pair(vary, base, entries)
+    if pair is None:
+        return []
+    rows_name, cols_name = pair
+    fixed = {k: v for k, v in base.items() if k not in pair}
+    figure = Figure(figsize=(4.2 * len(HEAT_QUANTITIES), 3.8))
+    FigureCanvasAgg(figure)
+    for k, (name, geometry, caption) in enumerate(HEAT_QUANTITIES):
+        ax = figure.add_subplot(1, len(HEAT_QUANTITIES), k + 1)
+        grid_values = np.array([[_value(_lookup(entries, {**fixed, rows_name: r, cols_name: c}),
+                                        geometry, name)
+                                 for c in vary[cols_name]] for r in vary[rows_name]])
+        image = ax.imshow(grid_values, origin="lower", cmap="viridis", aspect="auto")
+        for (i, j), value in np.ndenumerate(grid_values):
+            if math.isfinite(value):
+                ax.text(j, i, f"{value:.3f}", ha="center", va="center", fontsize=8,
+                        bbox={"facecolor": "white", "alpha": 0.7, "linewidth": 0})
+        ax.set_xticks(range(len(vary[cols_name])), [str(v) for v in vary[cols_name]])
+        ax.set_yticks(range(len(vary[rows_name])), [str(v) for v in vary[rows_name]])
+        ax.set_xlabel(cols_name)
+        ax.set_ylabel(rows_name)
+        ax.set_title(caption, fontsize=9)
+        figure.colorbar(image, ax=ax, shrink=0.8)
+    figure.tight_layout()
+    path = out / "heatmaps.png"
+    figure.savefig(path, dpi=110)
+    fixed_text = ", ".join(f"{k}={v}" for k, v in sorted(fixed.items())) or "none"
+    return [f"![heat maps]({path.name})", "",
+            f"Heat maps over `{rows_name}` and `{cols_name}` (the two options of the largest "
+            f"grid that move the Fig. 1-height plateau most), the other options at "
+            f"{fixed_text}; blank cells were not measured.", ""]
+
+
+def _scatter(result: ReadingsMap, out: Path) -> list[str]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    figure = Figure(figsize=(6.5, 5.0))
+    FigureCanvasAgg(figure)
+    ax = figure.add_subplot(1, 1, 1)
+    for geometry, marker, caption in (("shallow", "o", HEIGHTS["shallow"]),
+                                      ("tall", "s", HEIGHTS["tall"])):
+        xs, ys, xe, ye = [], [], [], []
+        for entry in result.entries:
+            cell = entry["cells"].get(geometry)
+            if cell is None or cell["tau_s_straight"] is None:
+                continue
+            xs.append(cell["plateau"][0])
+            xe.append(cell["plateau"][1] or 0.0)
+            ys.append(cell["tau_s_straight"][0])
+            ye.append(cell["tau_s_straight"][1])
+        if xs:
+            ax.errorbar(xs, ys, xerr=xe, yerr=ye, fmt=marker, ms=4, alpha=0.7, label=caption)
+    ax.errorbar([paper.STEADY_PACKING.value], [paper.TAU_S.value],
+                xerr=[paper.STEADY_PACKING.verdict_error], yerr=[paper.TAU_S.verdict_error],
+                fmt="*", ms=14, color="crimson", label="paper (Manna & Khakhar 1998)")
+    ax.set_xlabel("plateau packing fraction (common band)")
+    ax.set_ylabel("tau_s (straight part)")
+    ax.legend(fontsize=8)
+    figure.tight_layout()
+    path = out / "scatter.png"
+    figure.savefig(path, dpi=110)
+    return [f"![readings in the (plateau, tau_s) plane]({path.name})", "",
+            "Every reading in the (plateau, tau_s) plane at the two heights, with the paper's "
+            "point; error bars are one combined standard error.", ""]
+
+
+def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) -> str:
+    """``map.md``: the ranking table, the commands, the figures."""
+    lines = ["# The readings map", "",
+             "Which reading of the paper's unstated rules gives which of its numbers "
+             "(module `comparison.report.readings` states every rule).  Made by", "",
+             f"    {command}", "",
+             "from the sweep folders made by (run in one working folder):", ""]
+    for sweep in result.sweeps:
+        lines += [f"    {sweep['command']}", ""]
+    lines += [f"Runs left out (not complete, or at another geometry): {result.ignored_runs}.",
+              "",
+              "D is the distance to the paper (root mean square of the z-scores of the plateau, "
+              "tau_s and tau_t by the straight part at that height, and the Fig. 1 share; "
+              "the number of terms in brackets).  Rank by D at the Fig. 1 height.", "",
+              "| rank | reading | D, Fig. 1 height | D, tall | plateau, Fig. 1 height | "
+              "plateau, tall | bulk (profile), tall | tau_s straight | tau_s KS | "
+              "tau_t straight | tau_t KS | reach surface | Fig. 1 share |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for entry in result.entries:
+        lines.append(" | ".join([
+            f"| {entry['rank']}", f"`{entry['label']}`", _d(entry, "shallow"), _d(entry, "tall"),
+            _field(entry, "shallow", "plateau"), _field(entry, "tall", "plateau"),
+            _field(entry, "tall", "bulk"), _field(entry, "shallow", "tau_s_straight"),
+            _field(entry, "shallow", "tau_s_ks"), _field(entry, "shallow", "tau_t_straight"),
+            _field(entry, "shallow", "tau_t_ks"), _field(entry, "shallow", "surface"),
+            _field(entry, "fig1", "share")]) + " |")
+    fig1_share = paper.FIG1_DISPLACED / paper.FIG1_GRAINS
+    lines += ["", f"Paper: plateau {paper.STEADY_PACKING}, tau_s {paper.TAU_S}, "
+              f"tau_t {paper.TAU_T} (+- {paper.PAPER_EXPONENT_ERROR} assumed on exponents), "
+              f"Fig. 1 share {paper.FIG1_DISPLACED}/{paper.FIG1_GRAINS} = {fig1_share:.3f}.",
+              "Exponents and the surface fraction are those at the Fig. 1 height; "
+              "map.json has every cell at every geometry.", ""]
+    lines += figures
+    return "\n".join(lines) + "\n"
+
+
+def write_map(sweeps: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str], *,
+              bootstrap: int = 100, rng: int = 0) -> Path:
+    """Measure the sweeps and write ``map.json``, ``map.md`` and the figures into ``out``."""
+    result = readings_map(sweeps, bootstrap=bootstrap, rng=rng)
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    requests = [read_json(Path(path) / "sweep.json")["request"] for path in sweeps]
+    figures = _scatter(result, folder)
+    grid = _varied_grid(requests)
+    if grid is not None:
+        figures = _heat_maps(result, grid, folder) + figures
+    names = " ".join(Path(path).name for path in sweeps)
+    command = f"avalanches readings {names} --bootstrap {bootstrap} --seed {rng} --out {folder.name}"
+    (folder / "map.json").write_text(json.dumps({**result.to_dict(), "command": command},
+                                                indent=2, sort_keys=True) + "\n")
+    (folder / "map.md").write_text(format_markdown(result, command=command, figures=figures))
+    return folder

@@ -1,0 +1,162 @@
+"""The readings map on hand-made sweep folders whose every measured number is known."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from comparison import paper
+from comparison.cli import main
+from comparison.report.readings import (
+    GEOMETRIES,
+    Cell,
+    _reading,
+    distance,
+    readings_map,
+    write_map,
+)
+from comparison.runs.io import write_events, write_json, write_snapshot
+from engine_api import InputError
+from pseudo.discs import DiscPile
+
+EVENTS = 1200
+
+
+@pytest.fixture(scope="module")
+def snapshots():
+    """A real deposit at each map geometry (the band and profile need a real pile)."""
+    return {name: DiscPile.deposit(grains=grains, width=width,
+                                   rng=np.random.default_rng(1)).snapshot()
+            for name, (width, grains) in GEOMETRIES.items()}
+
+
+def _write_run(directory, snapshot, *, plateau, moved, reached):
+    """A run whose packing fraction alternates plateau +- 0.01 and whose every event moves
+    ``moved`` distinct grains; ``reached`` says which events reach the surface."""
+    (directory / "snapshots").mkdir(parents=True)
+    series = plateau + 0.01 * (-1.0) ** np.arange(EVENTS)
+    sizes = 1 + np.arange(EVENTS) % 50
+    write_events(directory / "avalanches.parquet", {
+        "event": np.arange(EVENTS), "removed": np.zeros(EVENTS, dtype=np.int64),
+        "size": sizes, "grains": np.full(EVENTS, moved), "lifetime": sizes,
+        "packing_fraction": series, "reached_surface": reached})
+    write_snapshot(directory / "snapshots" / "event-0000000.npz", snapshot)
+    write_snapshot(directory / "snapshots" / f"event-{EVENTS:07d}.npz", snapshot)
+    write_json(directory / "run.json", {"status": "complete"})
+
+
+def _write_sweep(folder, snapshots, vary, values_of, *, extra_run=False):
+    runs = []
+    names = sorted(vary)
+    for combination in values_of:
+        name = ",".join(f"{k}={combination[k]}" for k in names)
+        for geometry, (width, grains) in GEOMETRIES.items():
+            for index in range(2):
+                path = f"{name}/L{width:03d}-{grains}/seed-{index:02d}"
+                plateau, moved, reached = combination["_truth"][geometry]
+                _write_run(folder / path, snapshots[geometry], plateau=plateau, moved=moved,
+                           reached=reached)
+                runs.append({"combination": {k: combination[k] for k in names},
+                             "width": width, "grains": grains, "path": path, "index": index})
+    if extra_run:  # a run at a geometry the map does not use
+        runs.append({"combination": {k: values_of[0][k] for k in names}, "width": 50,
+                     "grains": 400, "path": "elsewhere", "index": 0})
+    request = {"engine": "pseudo", "widths": [30, 40], "seeds": 2, "events": EVENTS,
+               "grains": {"a": {"30": 340, "40": 453}}, "snapshot_every": None,
+               "options": {}, "vary": vary, "root_seed": 3}
+    write_json(folder / "sweep.json", {"format": 2, "request": request, "runs": runs})
+    return folder
+
+
+def _truth(plateau, moved_fig1, reached_every):
+    reached = (np.arange(EVENTS) % reached_every == 0).astype(np.int64)
+    return {"fig1": (plateau, moved_fig1, reached), "shallow": (plateau, 100, reached),
+            "tall": (plateau + 0.02, 200, reached)}
+
+
+@pytest.fixture(scope="module")
+def two_sweeps(tmp_path_factory, snapshots):
+    root = tmp_path_factory.mktemp("readings")
+    first = _write_sweep(root / "gaps", snapshots, {"support_gap": [1e-9, 0.01]}, [
+        {"support_gap": 1e-9, "_truth": _truth(0.75, 97, 4)},
+        {"support_gap": 0.01, "_truth": _truth(0.70, 170, 2)}], extra_run=True)
+    # The default reading again, given explicitly through another option's default.
+    second = _write_sweep(root / "deltas", snapshots, {"delta": [0.1, 0.2]}, [
+        {"delta": 0.1, "_truth": _truth(0.75, 97, 4)},
+        {"delta": 0.2, "_truth": _truth(0.80, 50, 1)}])
+    return first, second
+
+
+def test_the_same_reading_from_two_sweeps_is_one_reading():
+    assert _reading("pseudo", {}) == _reading("pseudo", {"support_gap": 1e-9, "delta": 0.1})
+    assert _reading("pseudo", {}).label == "default"
+    assert _reading("pseudo", {"delta": 0.2}).label == "delta=0.2"
+
+
+def test_known_plateaus_shares_and_surface_fractions_come_back(two_sweeps):
+    result = readings_map(list(two_sweeps), bootstrap=10)
+    by_label = {entry["label"]: entry for entry in result.entries}
+    assert sorted(by_label) == ["default", "delta=0.2", "support_gap=0.01"]
+    default = by_label["default"]
+    assert default["sweeps"] == ["deltas", "gaps"]
+    # Four runs per geometry (two seeds from each sweep) of the default reading.
+    assert default["cells"]["shallow"]["seeds"] == 4
+    # The alternating series has mean 0.75 over any even number of events (MSER may
+    # start anywhere; an odd count shifts the mean by at most 0.01 / n_plateau).
+    assert default["cells"]["shallow"]["plateau"][0] == pytest.approx(0.75, abs=2e-5)
+    assert default["cells"]["tall"]["plateau"][0] == pytest.approx(0.77, abs=2e-5)
+    assert default["cells"]["fig1"]["share"][0] == pytest.approx(97 / 340)
+    assert default["cells"]["shallow"]["share"][0] == pytest.approx(100 / 453)
+    surface = default["cells"]["shallow"]["surface"]
+    assert surface[0] == pytest.approx(0.25, abs=0.002)
+    n = default["cells"]["shallow"]["steady_events"]
+    assert surface[1] == pytest.approx(math.sqrt(surface[0] * (1 - surface[0]) / n))
+    assert by_label["delta=0.2"]["cells"]["shallow"]["surface"][0] == 1.0
+    assert result.ignored_runs == 1
+
+
+def test_the_distance_is_the_rms_of_the_z_scores_by_hand():
+    def cell(geometry, plateau, tau_s, tau_t, share, spread):
+        return Cell(geometry=geometry, width=40, grains=453, seeds=2, steady_events=100,
+                    plateau_reached=2, plateau=plateau, bulk=(0.8, 0.01), tau_s_ks=None,
+                    tau_t_ks=None, tau_s_straight=tau_s, tau_t_straight=tau_t,
+                    tau_s_window=None, surface=None, share=share, share_spread=spread, runs=())
+    cells = {"shallow": cell("shallow", (0.758, 0.0), (1.8, 0.0), (2.1, 0.05), (0.3, 0.01),
+                             0.1),
+             "fig1": cell("fig1", (0.7, 0.01), None, None, (0.385, 0.0), 0.1)}
+    found = distance(cells, "shallow")
+    share = paper.FIG1_DISPLACED / paper.FIG1_GRAINS
+    z = [(0.758 - 0.748) / 0.005, (1.8 - 1.7) / 0.05, 0.0, (0.385 - share) / 0.1]
+    assert found["terms"] == 4
+    assert found["z"]["plateau"] == pytest.approx(2.0)
+    assert found["z"]["tau_s"] == pytest.approx(2.0)
+    assert found["D"] == pytest.approx(math.sqrt(sum(v * v for v in z) / 4))
+    # No cell at a height, no distance there (the Fig. 1 share alone is not one).
+    assert distance(cells, "tall") == {"D": None, "terms": 0,
+                                       "z": {"plateau": None, "tau_s": None, "tau_t": None,
+                                             "share": None}}
+
+
+def test_the_map_ranks_the_reading_closest_to_the_paper_first(two_sweeps, tmp_path):
+    out = write_map(list(two_sweeps), tmp_path / "map", bootstrap=10)
+    document = json.loads((out / "map.json").read_text())
+    ranks = [(entry["rank"], entry["distance"]["shallow"]["D"]) for entry in document["readings"]]
+    distances = [d for _, d in ranks if d is not None]
+    assert distances == sorted(distances)
+    text = (out / "map.md").read_text()
+    assert "avalanches sweep --engine pseudo --widths 30,40 --grains 30:340,40:453" in text
+    assert "--vary support_gap=1e-09,0.01 --out gaps" in text
+    assert (out / "scatter.png").is_file()
+
+
+def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys):
+    out = tmp_path / "map"
+    assert main(["readings", str(tmp_path / "missing"), "--out", str(out)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "not a sweep folder" in error[0]
+    assert not out.exists()
+    with pytest.raises(InputError, match="at least one sweep"):
+        readings_map([])
