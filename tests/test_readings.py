@@ -160,3 +160,14 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys):
     assert not out.exists()
     with pytest.raises(InputError, match="at least one sweep"):
         readings_map([])
+
+
+def test_a_reading_with_a_missing_term_ranks_after_every_complete_one():
+    from comparison.report.readings import _rank_key
+
+    def entry(label, d, terms):
+        return {"label": label, "distance": {"shallow": {"D": d, "terms": terms}}}
+    entries = [entry("close but no straight part", 0.3, 3), entry("complete", 2.0, 4),
+               entry("unmeasured", None, 0), entry("closest complete", 1.0, 4)]
+    assert [e["label"] for e in sorted(entries, key=_rank_key)] == [
+        "closest complete", "complete", "close but no straight part", "unmeasured"]

@@ -37,9 +37,11 @@ Distance to the paper (:func:`distance`), at each of the two heights: the z-scor
 * the Fig. 1 share at L = 30, N = 340 against 97 / 340, whose sigma_p is the spread of
   single avalanches' shares: the paper shows one avalanche, one draw from that spread;
 
-combined as ``D = sqrt(mean z^2)`` over the terms measured (a reading whose fits fail
-shows fewer terms).  ``D <= 1`` means every number within about one combined error.
-The readings are ranked by D at the Fig. 1 height.
+combined as ``D = sqrt(mean z^2)`` over the terms measured.  ``D <= 1`` means every
+number within about one combined error.  The readings are ranked at the Fig. 1 height,
+those with every term measured first (by D), then the others (by D): a straight part
+that cannot be found (no window a decade wide that a power law fits) is itself a
+disagreement with the paper, which saw one, and must not make a reading look closer.
 """
 
 from __future__ import annotations
@@ -300,6 +302,16 @@ class ReadingsMap:
             "readings": list(self.entries)})
 
 
+#: Terms of a complete distance: plateau, tau_s, tau_t and the Fig. 1 share.
+DISTANCE_TERMS = 4
+
+
+def _rank_key(entry: dict[str, Any]) -> tuple:
+    found = entry["distance"][RANK_HEIGHT]
+    return (found["D"] is None, found["terms"] < DISTANCE_TERMS, found["D"] or 0.0,
+            entry["label"])
+
+
 def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 100,
                  rng: Any = 0) -> ReadingsMap:
     """Measure every reading of the given grid (or plain) sweep folders.
@@ -352,8 +364,7 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
                         "options": dict(reading.options), "sweeps": sorted(sources[reading]),
                         "cells": {name: cell.to_dict() for name, cell in cells.items()},
                         "distance": {height: distance(cells, height) for height in HEIGHTS}})
-    entries.sort(key=lambda e: (e["distance"][RANK_HEIGHT]["D"] is None,
-                                e["distance"][RANK_HEIGHT]["D"] or 0.0, e["label"]))
+    entries.sort(key=_rank_key)
     for rank, entry in enumerate(entries, start=1):
         entry["rank"] = rank
     sweep_records = tuple({"name": folder.name,
@@ -536,7 +547,9 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
               "",
               "D is the distance to the paper (root mean square of the z-scores of the plateau, "
               "tau_s and tau_t by the straight part at that height, and the Fig. 1 share; "
-              "the number of terms in brackets).  Rank by D at the Fig. 1 height.", "",
+              "the number of terms in brackets, of 4; a missing term is a fit that found no "
+              "straight part).  Ranked at the Fig. 1 height: readings with all four terms "
+              "first, by D, then the rest, by D.", "",
               "| rank | reading | D, Fig. 1 height | D, tall | plateau, Fig. 1 height | "
               "plateau, tall | bulk (profile), tall | tau_s straight | tau_s KS | "
               "tau_t straight | tau_t KS | reach surface | Fig. 1 share |",
