@@ -124,18 +124,20 @@ def test_the_distance_is_the_rms_of_the_z_scores_by_hand():
                     plateau_reached=2, plateau=plateau, bulk=(0.8, 0.01), tau_s_ks=None,
                     tau_t_ks=None, tau_s_straight=tau_s, tau_t_straight=tau_t,
                     tau_s_window=None, surface=None, share=share, share_spread=spread, runs=())
-    cells = {"shallow": cell("shallow", (0.758, 0.0), (1.8, 0.0), (2.1, 0.05), (0.3, 0.01),
+    cells = {"shallow": cell("shallow", (0.7585, 0.0), (1.75, 0.0), (2.1, 0.05), (0.3, 0.01),
                              0.1),
              "fig1": cell("fig1", (0.7, 0.01), None, None, (0.385, 0.0), 0.1)}
     found = distance(cells, "shallow")
     share = paper.FIG1_DISPLACED / paper.FIG1_GRAINS
-    z = [(0.758 - 0.748) / 0.005, (1.8 - 1.7) / 0.05, 0.0, (0.385 - share) / 0.1]
+    z = [(0.7585 - 0.748) / 0.005, (1.75 - 1.7) / 0.05, 0.0, (0.385 - share) / 0.1]
     assert found["terms"] == 4
-    assert found["z"]["plateau"] == pytest.approx(2.0)
-    assert found["z"]["tau_s"] == pytest.approx(2.0)
+    assert found["z"]["plateau"] == pytest.approx(2.1)
+    assert found["z"]["tau_s"] == pytest.approx(1.0)
+    # |z| <= 2 agrees: all but the plateau.
+    assert found["agree"] == ["share", "tau_s", "tau_t"]
     assert found["D"] == pytest.approx(math.sqrt(sum(v * v for v in z) / 4))
     # No cell at a height, no distance there (the Fig. 1 share alone is not one).
-    assert distance(cells, "tall") == {"D": None, "terms": 0,
+    assert distance(cells, "tall") == {"D": None, "terms": 0, "agree": [],
                                        "z": {"plateau": None, "tau_s": None, "tau_t": None,
                                              "share": None}}
 
@@ -162,12 +164,14 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys):
         readings_map([])
 
 
-def test_a_reading_with_a_missing_term_ranks_after_every_complete_one():
+def test_readings_rank_by_agreeing_terms_then_by_distance():
     from comparison.report.readings import _rank_key
 
-    def entry(label, d, terms):
-        return {"label": label, "distance": {"shallow": {"D": d, "terms": terms}}}
-    entries = [entry("close but no straight part", 0.3, 3), entry("complete", 2.0, 4),
-               entry("unmeasured", None, 0), entry("closest complete", 1.0, 4)]
+    def entry(label, d, agree):
+        return {"label": label, "distance": {"shallow": {"D": d, "agree": agree}}}
+    entries = [entry("close, one number", 0.3, ["plateau"]),
+               entry("far, two numbers", 9.0, ["plateau", "share"]),
+               entry("unmeasured", None, []), entry("closer, two numbers", 1.0,
+                                                    ["share", "tau_s"])]
     assert [e["label"] for e in sorted(entries, key=_rank_key)] == [
-        "closest complete", "complete", "close but no straight part", "unmeasured"]
+        "closer, two numbers", "far, two numbers", "close, one number", "unmeasured"]

@@ -37,11 +37,12 @@ Distance to the paper (:func:`distance`), at each of the two heights: the z-scor
 * the Fig. 1 share at L = 30, N = 340 against 97 / 340, whose sigma_p is the spread of
   single avalanches' shares: the paper shows one avalanche, one draw from that spread;
 
-combined as ``D = sqrt(mean z^2)`` over the terms measured.  ``D <= 1`` means every
-number within about one combined error.  The readings are ranked at the Fig. 1 height,
-those with every term measured first (by D), then the others (by D): a straight part
-that cannot be found (no window a decade wide that a power law fits) is itself a
-disagreement with the paper, which saw one, and must not make a reading look closer.
+combined as ``D = sqrt(mean z^2)`` over the terms measured.  A term *agrees* when
+``|z| <= 2`` (the verdict rule of :mod:`comparison.paper`).  The readings are ranked at
+the Fig. 1 height by the number of the paper's numbers they reproduce (agreeing terms,
+most first), then by D.  A term not measured (a straight part that cannot be found: no
+window a decade wide that a power law fits) does not agree: the paper saw one, so a
+missing fit must not make a reading look closer, as it would if D alone ranked.
 """
 
 from __future__ import annotations
@@ -270,12 +271,13 @@ def distance(cells: Mapping[str, Cell], height: str) -> dict[str, Any]:
         z["tau_t"] = _z(cell.tau_t_straight, paper.TAU_T.value, paper.TAU_T.verdict_error)
     if cell is None:
         # No distance at a height the reading was not run at, whatever fig1 says.
-        return {"D": None, "terms": 0, "z": z}
+        return {"D": None, "terms": 0, "agree": [], "z": z}
     if fig1 is not None:
         z["share"] = _z(fig1.share, paper.FIG1_DISPLACED / paper.FIG1_GRAINS, fig1.share_spread)
     known = [value for value in z.values() if value is not None]
     d = float(math.sqrt(np.mean(np.square(known)))) if known else None
-    return {"D": d, "terms": len(known), "z": z}
+    agree = sorted(name for name, value in z.items() if value is not None and abs(value) <= 2)
+    return {"D": d, "terms": len(known), "agree": agree, "z": z}
 
 
 @dataclass(frozen=True)
@@ -302,14 +304,9 @@ class ReadingsMap:
             "readings": list(self.entries)})
 
 
-#: Terms of a complete distance: plateau, tau_s, tau_t and the Fig. 1 share.
-DISTANCE_TERMS = 4
-
-
 def _rank_key(entry: dict[str, Any]) -> tuple:
     found = entry["distance"][RANK_HEIGHT]
-    return (found["D"] is None, found["terms"] < DISTANCE_TERMS, found["D"] or 0.0,
-            entry["label"])
+    return (-len(found["agree"]), found["D"] is None, found["D"] or 0.0, entry["label"])
 
 
 def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 100,
@@ -387,7 +384,10 @@ def _pair(value: Any, digits: int = 4) -> str:
 
 def _d(entry: dict[str, Any], height: str) -> str:
     found = entry["distance"][height]
-    return "-" if found["D"] is None else f"{found['D']:.2f} ({found['terms']})"
+    if found["D"] is None:
+        return "-"
+    agree = ", ".join(found["agree"]) or "none"
+    return f"{found['D']:.2f} ({found['terms']}; agree: {agree})"
 
 
 def _cell_of(entry: dict[str, Any], geometry: str) -> dict[str, Any] | None:
@@ -547,9 +547,9 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
               "",
               "D is the distance to the paper (root mean square of the z-scores of the plateau, "
               "tau_s and tau_t by the straight part at that height, and the Fig. 1 share; "
-              "the number of terms in brackets, of 4; a missing term is a fit that found no "
-              "straight part).  Ranked at the Fig. 1 height: readings with all four terms "
-              "first, by D, then the rest, by D.", "",
+              "in brackets the number of terms measured, of 4 (a missing one is a fit that "
+              "found no straight part), and those that agree, |z| <= 2).  Ranked at the "
+              "Fig. 1 height by the number of agreeing terms, then by D.", "",
               "| rank | reading | D, Fig. 1 height | D, tall | plateau, Fig. 1 height | "
               "plateau, tall | bulk (profile), tall | tau_s straight | tau_s KS | "
               "tau_t straight | tau_t KS | reach surface | Fig. 1 share |",

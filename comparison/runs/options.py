@@ -14,6 +14,7 @@ import argparse
 import dataclasses
 import importlib
 import inspect
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -153,8 +154,14 @@ def add_engine_options(parser: argparse.ArgumentParser) -> None:
 
     All default to None (the engine's own default, shown in the help).
     """
+    from comparison.runs.presets import PRESETS
+
     for title, names in GROUPS:
         group = parser.add_argument_group(f"options of {title}")
+        if title == GROUPS[0][0]:
+            group.add_argument("--preset", default=None, choices=sorted(PRESETS) or None,
+                               help="a named reading (comparison.runs.presets; 'paper': the "
+                                    "readings map's closest); options given beside it win")
         for name in names:
             option = _BY_NAME[name]
             keywords: dict[str, Any] = {"default": None, "type": option.type}
@@ -181,4 +188,10 @@ def engine_options(args: argparse.Namespace, engine: str | None = None) -> dict[
             if engine not in option.engines:
                 raise InputError(f"{option.flag} applies to {', '.join(option.engines)}, "
                                  f"not to {engine}")
+    preset = getattr(args, "preset", None)
+    if preset is not None and engine is not None:
+        from comparison.runs.presets import PRESETS, apply_preset
+
+        given = apply_preset(preset, engine, given)
+        print(PRESETS[preset].describe(engine), file=sys.stderr)
     return given
