@@ -257,6 +257,10 @@ class Event:
         paper's Fig. 1; not written to the event table).
     removed_xy, replaced_xy : tuple of float
         Where the removed grain was taken from and where it was re-deposited.
+    path : float or None
+        Total length of the paths the moves travelled, in units of the step delta
+        (a fall by delta or a roll by theta is 1); None when the engine does not
+        record it (the ``path`` column of the event table is then absent).
     """
 
     removed: int
@@ -266,6 +270,7 @@ class Event:
     moved: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     removed_xy: tuple[float, float] = (np.nan, np.nan)
     replaced_xy: tuple[float, float] = (np.nan, np.nan)
+    path: float | None = None
 
     COLUMNS: ClassVar[tuple[str, ...]] = ("removed", "size", "grains", "lifetime")
 

@@ -159,8 +159,14 @@ def gather(xc, yc, half, skip, cell, width, periodic, out):
     return count
 
 
+#: Support rules (see :func:`supports_among`).
+SUPPORT_VERTICAL = 0
+SUPPORT_LOWEST = 1
+
+
 @njit(cache=True)
-def find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap=CONTACT_TOL):
+def find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap=CONTACT_TOL,
+                  support_rule=SUPPORT_VERTICAL):
     """The left and right supports of disc ``n`` placed at ``(xn, yn)``.
 
     A *support* is a disc in contact (centre distance at most ``2R + support_gap``,
@@ -182,13 +188,26 @@ def find_supports(n, xn, yn, x, y, cell, radius, width, periodic, support_gap=CO
     """
     near = np.empty(MAX_GATHER, dtype=np.int64)
     count = gather(xn, yn, 2, n, cell, width, periodic, near)
-    return supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap)
+    return supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap,
+                          support_rule)
 
 
 @njit(cache=True)
-def supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap):
+def supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_gap,
+                   support_rule=SUPPORT_VERTICAL):
     """:func:`find_supports` among the discs ``near[:count]`` (which must include every
-    disc within ``2R + support_gap`` of ``(xn, yn)``; ties go to the earlier one)."""
+    disc within ``2R + support_gap`` of ``(xn, yn)``; ties go to the earlier one).
+
+    ``support_rule`` picks the support among the contacts below on one side:
+    ``SUPPORT_VERTICAL`` (the default) the one of least horizontal offset,
+    ``SUPPORT_LOWEST`` the one of lowest centre.  The paper names "the left and right
+    supporting grains" without saying which, where a side has two.  The two rules pick
+    the same disc whenever no two discs overlap and the gap is below ``(2 sqrt 2 - 2) R``
+    (0.59 cells; the gap is at most 0.1): with ``a`` the offset of the contact nearer the
+    vertical and ``b`` that of a lower one further out, ``b - a`` has both components
+    non-negative and length at least 2R, so ``|b|^2 >= |a|^2 + 4R^2 >= 8R^2``, beyond the
+    reach ``2R + gap``.
+    """
     if yn <= radius + CONTACT_TOL:
         return FLOOR, FLOOR
     reach = 2.0 * radius + support_gap
@@ -204,6 +223,15 @@ def supports_among(xn, yn, near, count, x, y, radius, width, periodic, support_g
             continue
         dx = wrap_dx(x[k] - xn, width, periodic)
         if dx * dx + dy * dy > reach2:
+            continue
+        if support_rule == SUPPORT_LOWEST:
+            if dx <= 0.0:
+                if dy < left_offset:
+                    left_offset = dy
+                    left = k
+            elif dy < right_offset:
+                right_offset = dy
+                right = k
             continue
         if dx <= 0.0:
             if -dx < left_offset:
@@ -792,17 +820,48 @@ def deposit_many(first, x_release, top, x, y, cell, support_left, support_right,
     return OK, x_release.shape[0], top
 
 
+#: Roll rules (see :func:`try_move`).
+ROLL_THETA = 0
+ROLL_UNTIL_CONTACT = 1
+
+
+@njit(cache=True)
+def gather_half(radius, support_gap, delta, roll_mode):
+    """Half-width of the block of cells an update of a disc must search.
+
+    The discs a move can meet lie within ``2R + support_gap + delta`` of the disc (the
+    5 x 5 cells hold every disc within 2, the 7 x 7 every one within 3).  A roll until
+    contact can meet any disc within 4R of its pivot, itself within ``2R + support_gap``:
+    the 11 x 11 cells hold every disc within 5 > 6R + 0.1.
+    """
+    if roll_mode == ROLL_UNTIL_CONTACT:
+        return 5
+    return 2 if 2.0 * radius + support_gap + delta + CONTACT_TOL < 2.0 else 3
+
+
+#: Most discs the 11 x 11 block of :func:`gather_half` can hold.
+MAX_GATHER_WIDE = 121
+
+
 @njit(cache=True)
 def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL,
-             step_seed=0):
+             step_seed=0, support_rule=SUPPORT_VERTICAL, roll_mode=ROLL_THETA):
     """One pseudo-dynamics update of disc ``n`` (Manna and Khakhar 1998).
 
-    With ``n_L``, ``n_R`` its supports (:func:`find_supports`):
+    With ``n_L``, ``n_R`` its supports (:func:`find_supports`, by ``support_rule``):
     (i) no disc support: it falls by at most ``delta``;
     (ii) ``n_L`` only: it rolls over ``n_L`` to the right by at most ``theta = delta/2R``;
     (iii) ``n_R`` only: it rolls over ``n_R`` to the left by at most ``theta``;
     (iv) two supports (discs or a wall), or the floor: it stays.  A wall alone does
     not hold a disc up: the disc slides down it, i.e. falls.
+
+    ``roll_mode`` ``ROLL_THETA`` is the paper's roll (at most theta per step, the
+    default); ``ROLL_UNTIL_CONTACT`` lets the roll of (ii), (iii) go on in the one step
+    as the deposition's roll does (:func:`roll_among` without an angle limit): until the
+    disc touches another disc or a wall, or its centre reaches the horizontal through
+    the pivot's centre (where rolling gives way to falling; on a floor pivot that puts
+    it on the floor).  The paper's theta is stated as a maximum per unit time; a roll
+    until contact is the reading in which only the fall is slowed down.
 
     A disc *balanced* on its single disc support (the support's x equals its own,
     exactly) is a case the paper does not treat: :func:`find_supports` calls that
@@ -815,13 +874,11 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     :func:`try_move_among`; this wrapper finds the discs it can meet.  Whether a disc
     moves does not depend on ``step_seed`` (only the side a balanced disc takes).
     """
-    near = np.empty(MAX_GATHER, dtype=np.int64)
-    # The discs a move can meet lie within 2R + support_gap + delta: the 5 x 5 cells
-    # hold every disc within 2, the 7 x 7 every one within 3.
-    half = 2 if 2.0 * radius + support_gap + delta + CONTACT_TOL < 2.0 else 3
+    near = np.empty(MAX_GATHER_WIDE, dtype=np.int64)
+    half = gather_half(radius, support_gap, delta, roll_mode)
     count = gather(x[n], y[n], half, n, cell, width, periodic, near)
     return try_move_among(x[n], y[n], n, np.uint64(step_seed), near, count, x, y, radius,
-                          width, periodic, delta, support_gap)
+                          width, periodic, delta, support_gap, support_rule, roll_mode)
 
 
 #: Salt that keys the coin of a balanced disc apart from the update-order keys.
@@ -846,11 +903,12 @@ def balanced_rolls_right(step_seed, n):
 
 @njit(cache=True)
 def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, periodic, delta,
-                   support_gap):
+                   support_gap, support_rule=SUPPORT_VERTICAL, roll_mode=ROLL_THETA):
     """:func:`try_move` of disc ``n`` at ``(xn, yn)`` among the discs ``near[:count]``, which
-    must include every disc within ``2R + support_gap + delta`` of it."""
+    must include every disc within ``2R + support_gap + delta`` of it (within 5 for
+    ``ROLL_UNTIL_CONTACT``, see :func:`gather_half`)."""
     left, right = supports_among(xn, yn, near, count, x, y, radius, width, periodic,
-                                 support_gap)
+                                 support_gap, support_rule)
     if left == FLOOR:
         return False, xn, yn
     left_disc = left >= 0
@@ -862,9 +920,6 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
         if y_new <= radius + CONTACT_TOL:
             y_new = radius
         return y_new < yn, xn, y_new
-    theta = delta / (2.0 * radius)
-    cos_theta = math.cos(theta)
-    sin_theta = math.sin(theta)
     if left_disc:
         pivot = left
         direction = 1
@@ -873,6 +928,18 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
     else:
         pivot = right
         direction = -1
+    if roll_mode == ROLL_UNTIL_CONTACT:
+        x_new, y_new, _ = roll_among(xn, yn, pivot, direction, np.inf, near, count, x, y,
+                                     radius, width, periodic)
+        if x_new == xn and y_new == yn and x[pivot] == xn:
+            x_new, y_new, _ = roll_among(xn, yn, pivot, -direction, np.inf, near, count, x, y,
+                                         radius, width, periodic)
+        if y_new <= radius + CONTACT_TOL:
+            y_new = radius
+        return (x_new != xn or y_new != yn), x_new, y_new
+    theta = delta / (2.0 * radius)
+    cos_theta = math.cos(theta)
+    sin_theta = math.sin(theta)
     x_new, y_new = roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, delta,
                                        near, count, x, y, radius, width, periodic)
     if x_new == xn and y_new == yn and x[pivot] == xn:
@@ -928,6 +995,9 @@ def list_contacts(xc, yc, x, y, cell, radius, width, periodic, out, count,
 
 ORDER_RANDOM = 0
 ORDER_SWEEP = 1
+#: The orders only :func:`relax_readings` knows.
+ORDER_QUEUE = 2
+ORDER_SYNCHRONOUS = 3
 
 _KEY_MIX = np.uint64(0x9E3779B97F4A7C15)
 
@@ -1311,15 +1381,337 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     return OK, size, lifetime, distinct, token
 
 
+@njit(cache=True, inline="always")
+def _heap_push(heap_keys, heap_seconds, heap_items, heap_size, k_key, k_second, k):
+    """Push ``(k_key, k_second, k)`` on the heap of :func:`relax`; returns the new size."""
+    j = heap_size
+    while j > 0:
+        parent = (j - 1) >> 1
+        if not _precedes(k_key, k_second, k, heap_keys[parent], heap_seconds[parent],
+                         heap_items[parent]):
+            break
+        heap_keys[j] = heap_keys[parent]
+        heap_seconds[j] = heap_seconds[parent]
+        heap_items[j] = heap_items[parent]
+        j = parent
+    heap_keys[j] = k_key
+    heap_seconds[j] = k_second
+    heap_items[j] = k
+    return heap_size + 1
+
+
+@njit(cache=True, inline="always")
+def _heap_pop(heap_keys, heap_seconds, heap_items, heap_size):
+    """Pop the root of the heap of :func:`relax`: ``(key, second, item, new_size)``."""
+    key = heap_keys[0]
+    second = heap_seconds[0]
+    item = heap_items[0]
+    heap_size -= 1
+    last_key = heap_keys[heap_size]
+    last_second = heap_seconds[heap_size]
+    last_item = heap_items[heap_size]
+    j = 0
+    while True:
+        child = 2 * j + 1
+        if child >= heap_size:
+            break
+        if child + 1 < heap_size and _precedes(
+                heap_keys[child + 1], heap_seconds[child + 1], heap_items[child + 1],
+                heap_keys[child], heap_seconds[child], heap_items[child]):
+            child += 1
+        if not _precedes(heap_keys[child], heap_seconds[child], heap_items[child],
+                         last_key, last_second, last_item):
+            break
+        heap_keys[j] = heap_keys[child]
+        heap_seconds[j] = heap_seconds[child]
+        heap_items[j] = heap_items[child]
+        j = child
+    heap_keys[j] = last_key
+    heap_seconds[j] = last_second
+    heap_items[j] = last_item
+    return key, second, item, heap_size
+
+
+@njit(cache=True)
+def move_length(x_old, y_old, x_new, y_new, pivot, x, y, radius, width, periodic):
+    """Length of the path of one move from ``(x_old, y_old)`` to ``(x_new, y_new)``.
+
+    A fall (``pivot`` ``NONE``) travels ``y_old - y_new``.  A roll over ``pivot`` first
+    pulls the centre onto the circle of radius 2R around it (by at most the support gap)
+    and then follows the arc: ``pull + 2R phi``, ``phi`` the angle turned.  A roll by the
+    full theta travels ``delta`` (plus the pull).
+    """
+    if pivot < 0:
+        return y_old - y_new
+    diameter = 2.0 * radius
+    rel_x = wrap_dx(x_old - x[pivot], width, periodic)
+    rel_y = y_old - y[pivot]
+    end_x = wrap_dx(x_new - x[pivot], width, periodic)
+    end_y = y_new - y[pivot]
+    distance = math.sqrt(rel_x * rel_x + rel_y * rel_y)
+    turned = math.atan2(abs(rel_x * end_y - rel_y * end_x), rel_x * end_x + rel_y * end_y)
+    return max(0.0, distance - diameter) + diameter * turned
+
+
+@njit(cache=True)
+def relax_readings(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order,
+                   rng_state, mark, token, moved_once, moved_list, support_gap,
+                   support_rule, roll_mode):
+    """:func:`relax` for every reading of the rules, and the path length of the avalanche.
+
+    The update of a disc is :func:`try_move_among` with ``support_rule`` and
+    ``roll_mode``; ``order`` is one of:
+
+    ``ORDER_RANDOM``, ``ORDER_SWEEP``
+        as in :func:`relax` (with the default rules the two give the same bits);
+    ``ORDER_QUEUE``
+        an avalanche list, first in first out: the discs of a step are examined in the
+        order of its list, each against the current configuration.  The first step's
+        list is the contacts of the removed disc in the order of the cells of the 5 x 5
+        block around its cell (row by row from the bottom, left to right; the order of
+        :func:`list_contacts`).  When a disc moves, it and then its contacts before and
+        after the move (in the order of the block of cells gathered around it, the same
+        scan) are appended to the next step's list, except those already on it and
+        those still waiting their turn in this step's list (they are examined after the
+        move anyway); a disc is on a list at most once, at its first entry;
+    ``ORDER_SYNCHRONOUS``
+        every disc of the step's list is examined on the configuration at the start of
+        the step; the moves found are then applied in the random order of
+        :func:`_random_key` of the step's seed (ties by index), and a move is dropped
+        when its end would overlap (closer than ``2R - CONTACT_TOL``) a disc already
+        moved in this step.  A dropped disc stays where it was and is examined again in
+        the next step; a disc that moved puts itself and its contacts before and after
+        the move on the next step's list.  The paper's steps are "unit time", which
+        reads as parallel; the drop is the simplest exclusion of two discs claiming one
+        place.
+
+    The lists hold exactly the discs that can move (as in :func:`relax`): a disc none of
+    whose contacts moved since it was last examined is at rest.
+
+    Returns
+    -------
+    (status, size, lifetime, distinct, token, path) : tuple
+        As :func:`relax`, and ``path`` the summed :func:`move_length` of every move
+        (cell units).
+    """
+    n_grains = x.shape[0]
+    diameter = 2.0 * radius
+    half = gather_half(radius, support_gap, delta, roll_mode)
+    near = np.empty(MAX_GATHER_WIDE, dtype=np.int64)
+    contacts = np.empty(MAX_GATHER, dtype=np.int64)
+    current = np.empty(n_grains, dtype=np.int64)
+    following = np.empty(n_grains, dtype=np.int64)
+    heap_keys = np.empty(n_grains, dtype=np.float64)
+    heap_seconds = np.empty(n_grains, dtype=np.float64)
+    heap_items = np.empty(n_grains, dtype=np.int64)
+    decided = np.empty(n_grains, dtype=np.int64)
+    decided_x = np.empty(n_grains, dtype=np.float64)
+    decided_y = np.empty(n_grains, dtype=np.float64)
+    decided_length = np.empty(n_grains, dtype=np.float64)
+    decided_keys = np.empty(n_grains, dtype=np.float64)
+    moved_step = np.full(n_grains, -1, dtype=np.int64)
+    token += 1
+    avalanche_token = token
+    agenda_gap = AGENDA_TOL + support_gap
+    agenda_reach = diameter + agenda_gap
+    agenda_reach2 = agenda_reach * agenda_reach
+    closest = diameter - CONTACT_TOL
+    closest2 = closest * closest
+    next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
+                               following, 0, agenda_gap)
+    size = 0
+    lifetime = 0
+    distinct = 0
+    path = 0.0
+    step_index = 0
+    while next_count > 0:
+        in_agenda = token + 1
+        in_next = token + 2
+        examined = token + 3
+        token += 3
+        step_index += 1
+        step_seed = next_u64(rng_state)
+        count_now = next_count
+        for i in range(count_now):
+            current[i] = following[i]
+            mark[following[i]] = in_agenda
+        next_count = 0
+        moved_this_step = False
+        if order == ORDER_SYNCHRONOUS:
+            n_decided = 0
+            for i in range(count_now):
+                n = current[i]
+                mark[n] = examined
+                count = gather(x[n], y[n], half, n, cell, width, periodic, near)
+                moved, x_new, y_new = try_move_among(x[n], y[n], n, step_seed, near, count, x,
+                                                     y, radius, width, periodic, delta,
+                                                     support_gap, support_rule, roll_mode)
+                if not moved:
+                    continue
+                left, right = supports_among(x[n], y[n], near, count, x, y, radius, width,
+                                             periodic, support_gap, support_rule)
+                pivot = left if left >= 0 else right
+                decided[n_decided] = n
+                decided_x[n_decided] = x_new
+                decided_y[n_decided] = y_new
+                decided_length[n_decided] = move_length(x[n], y[n], x_new, y_new, pivot, x, y,
+                                                        radius, width, periodic)
+                n_decided += 1
+            # The order of application: random keys of the step, ties by index.
+            by_index = np.argsort(decided[:n_decided], kind="mergesort")
+            for j in range(n_decided):
+                decided_keys[j] = _random_key(step_seed, decided[by_index[j]])
+            sequence = by_index[np.argsort(decided_keys[:n_decided], kind="mergesort")]
+            for j in sequence:
+                n = decided[j]
+                x_new = decided_x[j]
+                y_new = decided_y[j]
+                free = True
+                count = gather(x_new, y_new, 2, n, cell, width, periodic, contacts)
+                for i in range(count):
+                    k = contacts[i]
+                    if moved_step[k] != step_index:
+                        continue
+                    dx = wrap_dx(x[k] - x_new, width, periodic)
+                    dy = y[k] - y_new
+                    if dx * dx + dy * dy < closest2:
+                        free = False
+                        break
+                if not free:
+                    if mark[n] != in_next:
+                        mark[n] = in_next
+                        following[next_count] = n
+                        next_count += 1
+                    continue
+                x_old = x[n]
+                y_old = y[n]
+                if not _move_in_grid(n, x_old, y_old, x_new, y_new, x, y, cell, width):
+                    return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token, path
+                moved_step[n] = step_index
+                size += 1
+                path += decided_length[j]
+                moved_this_step = True
+                if moved_once[n] != avalanche_token:
+                    moved_once[n] = avalanche_token
+                    moved_list[distinct] = n
+                    distinct += 1
+                if mark[n] != in_next:
+                    mark[n] = in_next
+                    following[next_count] = n
+                    next_count += 1
+                for xc, yc in ((x_old, y_old), (x_new, y_new)):
+                    count = list_contacts(xc, yc, x, y, cell, radius, width, periodic,
+                                          contacts, 0, agenda_gap)
+                    for i in range(count):
+                        k = contacts[i]
+                        if k != n and mark[k] != in_next:
+                            mark[k] = in_next
+                            following[next_count] = k
+                            next_count += 1
+            if moved_this_step:
+                lifetime += 1
+            continue
+
+        heap_size = 0
+        if order != ORDER_QUEUE:
+            for i in range(count_now):
+                k = current[i]
+                k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
+                heap_size = _heap_push(heap_keys, heap_seconds, heap_items, heap_size, k_key,
+                                       k_second, k)
+        position = 0
+        while True:
+            if order == ORDER_QUEUE:
+                if position >= count_now:
+                    break
+                n = current[position]
+                position += 1
+                key = 0.0
+                second = 0.0
+            else:
+                if heap_size == 0:
+                    break
+                key, second, n, heap_size = _heap_pop(heap_keys, heap_seconds, heap_items,
+                                                      heap_size)
+            mark[n] = examined
+            x_old = x[n]
+            y_old = y[n]
+            count = gather(x_old, y_old, half, n, cell, width, periodic, near)
+            moved, x_new, y_new = try_move_among(x_old, y_old, n, step_seed, near, count, x, y,
+                                                 radius, width, periodic, delta, support_gap,
+                                                 support_rule, roll_mode)
+            if not moved:
+                continue
+            left, right = supports_among(x_old, y_old, near, count, x, y, radius, width,
+                                         periodic, support_gap, support_rule)
+            pivot = left if left >= 0 else right
+            path += move_length(x_old, y_old, x_new, y_new, pivot, x, y, radius, width,
+                                periodic)
+            if not _move_in_grid(n, x_old, y_old, x_new, y_new, x, y, cell, width):
+                return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token, path
+            size += 1
+            moved_this_step = True
+            if moved_once[n] != avalanche_token:
+                moved_once[n] = avalanche_token
+                moved_list[distinct] = n
+                distinct += 1
+            mark[n] = in_next
+            following[next_count] = n
+            next_count += 1
+            for i in range(count):
+                k = near[i]
+                if mark[k] == in_agenda or mark[k] == in_next:
+                    continue
+                dx = wrap_dx(x[k] - x_old, width, periodic)
+                dy = y[k] - y_old
+                if dx * dx + dy * dy > agenda_reach2:
+                    dx = wrap_dx(x[k] - x_new, width, periodic)
+                    dy = y[k] - y_new
+                    if dx * dx + dy * dy > agenda_reach2:
+                        continue
+                if order != ORDER_QUEUE and mark[k] != examined:
+                    k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
+                    if _precedes(key, second, n, k_key, k_second, k):
+                        mark[k] = in_agenda
+                        heap_size = _heap_push(heap_keys, heap_seconds, heap_items, heap_size,
+                                               k_key, k_second, k)
+                        continue
+                mark[k] = in_next
+                following[next_count] = k
+                next_count += 1
+        if moved_this_step:
+            lifetime += 1
+    return OK, size, lifetime, distinct, token, path
+
+
+@njit(cache=True)
+def _move_in_grid(n, x_old, y_old, x_new, y_new, x, y, cell, width):
+    """Move disc ``n`` from its cell to the cell of ``(x_new, y_new)``; ``False`` (and
+    nothing placed) if that cell holds another disc or lies above the grid."""
+    old_col = cell_column(x_old, width)
+    old_row = int(math.floor(y_old))
+    if cell[old_row, old_col] == n:
+        cell[old_row, old_col] = -1
+    new_row = int(math.floor(y_new))
+    new_col = cell_column(x_new, width)
+    if new_row >= cell.shape[0] or (cell[new_row, new_col] >= 0
+                                    and cell[new_row, new_col] != n):
+        return False
+    cell[new_row, new_col] = n
+    x[n] = x_new
+    y[n] = y_new
+    return True
+
+
 @njit(cache=True)
 def all_supports(x, y, cell, radius, width, periodic, support_left, support_right,
-                 support_gap=CONTACT_TOL):
+                 support_gap=CONTACT_TOL, support_rule=SUPPORT_VERTICAL):
     """:func:`find_supports` for every disc, into the two output arrays."""
     near = np.empty(MAX_GATHER, dtype=np.int64)
     for n in range(x.shape[0]):
         count = gather(x[n], y[n], 2, n, cell, width, periodic, near)
         left, right = supports_among(x[n], y[n], near, count, x, y, radius, width, periodic,
-                                     support_gap)
+                                     support_gap, support_rule)
         support_left[n] = left
         support_right[n] = right
 
@@ -1348,12 +1740,14 @@ def build_grid(x, y, cell):
 
 
 @njit(cache=True)
-def movable_grains(x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL):
+def movable_grains(x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_TOL,
+                   support_rule=SUPPORT_VERTICAL, roll_mode=ROLL_THETA):
     """Indices of the discs that :func:`try_move` would move now (empty at rest)."""
     out = np.empty(x.shape[0], dtype=np.int64)
     count = 0
     for n in range(x.shape[0]):
-        moved, _, _ = try_move(n, x, y, cell, radius, width, periodic, delta, support_gap)
+        moved, _, _ = try_move(n, x, y, cell, radius, width, periodic, delta, support_gap, 0,
+                               support_rule, roll_mode)
         if moved:
             out[count] = n
             count += 1

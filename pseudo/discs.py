@@ -45,7 +45,10 @@ from pseudo._random import new_state
 __all__ = [
     "DEFAULT_DELTA",
     "DEFAULT_RADIUS",
-        "UPDATE_ORDERS",
+    "RECORD_PATH",
+    "ROLLS",
+    "SUPPORT_RULES",
+    "UPDATE_ORDERS",
     "DiscParameters",
     "DiscPile",
     "ballistic_deposit",
@@ -73,8 +76,34 @@ def max_delta(radius: float) -> float:
 #: ``"random"``: random sequential update, a new permutation of the candidates every
 #: step (the default).  ``"sweep"``: candidates in order of height ``y``, lowest first;
 #: exactly equal heights by ``x`` (left to right, x in [0, L)), then by disc index;
-#: deterministic given the configuration.
-UPDATE_ORDERS = {"random": _disc_kernels.ORDER_RANDOM, "sweep": _disc_kernels.ORDER_SWEEP}
+#: deterministic given the configuration.  ``"queue"``: an avalanche list, first in
+#: first out: the discs a step's moves disturb are examined in the next step in the
+#: order they were disturbed.  ``"synchronous"``: every move of a step decided on the
+#: configuration at its start, then applied in a random order, a move dropped when its
+#: end would overlap a disc already moved in the step (the dropped disc is examined
+#: again in the next step).  The paper does not say which; the precise rules are in
+#: :func:`pseudo._disc_kernels.relax` and :func:`pseudo._disc_kernels.relax_readings`.
+UPDATE_ORDERS = {"random": _disc_kernels.ORDER_RANDOM, "sweep": _disc_kernels.ORDER_SWEEP,
+                 "queue": _disc_kernels.ORDER_QUEUE,
+                 "synchronous": _disc_kernels.ORDER_SYNCHRONOUS}
+
+#: ``"vertical"``: on each side, the contact below of least horizontal offset (the
+#: default).  ``"lowest"``: on each side, the contact of lowest centre.  The paper only
+#: names "the left and right supporting grains".  The two coincide for every
+#: configuration without overlaps at the allowed gaps (the proof is in
+#: :func:`pseudo._disc_kernels.supports_among`); ``"lowest"`` is there to show it.
+SUPPORT_RULES = {"vertical": _disc_kernels.SUPPORT_VERTICAL,
+                 "lowest": _disc_kernels.SUPPORT_LOWEST}
+
+#: ``"theta"``: a roll turns by at most theta = delta / 2R per step (the paper).
+#: ``"until-contact"``: the roll goes on in the one step until the disc touches a disc
+#: or a wall, or reaches the horizontal through its pivot's centre (the deposition's
+#: roll, :func:`pseudo._disc_kernels.roll_among`).
+ROLLS = {"theta": _disc_kernels.ROLL_THETA, "until-contact": _disc_kernels.ROLL_UNTIL_CONTACT}
+
+#: Whether events carry the path length (``"yes"`` adds the ``path`` column to a run's
+#: events table; the default ``"no"`` keeps the table of earlier runs byte for byte).
+RECORD_PATH = ("no", "yes")
 
 #: Densest packing of equal discs, pi / (2 sqrt 3), to reject impossible requests.
 _HEXAGONAL_FRACTION = math.pi / (2.0 * math.sqrt(3.0))
@@ -99,8 +128,8 @@ class DiscParameters:
         Periodic in x (the paper), or hard walls at x = 0 and x = L.
     delta : float
         Fall step, and roll arc ``2R theta``, per time step: ``0 < delta <= 2 - 2R``.
-    update_order : {"random", "sweep"}
-        Order in which the candidates of a time step are examined.
+    update_order : {"random", "sweep", "queue", "synchronous"}
+        Order in which the candidates of a time step are examined (:data:`UPDATE_ORDERS`).
     support_gap : float
         Largest gap (cells) at which a disc below still counts as a support during
         avalanches.  The default, 1e-9, is exact contact up to rounding: every
@@ -108,6 +137,19 @@ class DiscParameters:
         A finite gap (say 1e-3 to 1e-2 of a diameter) lets displacements smaller
         than it die out, as contact detection with a finite tolerance does; it is a
         dynamics choice to compare, not a correction.  At most 0.1 cells.
+    support_rule : {"vertical", "lowest"}
+        Which contact below is the support where a side has two (:data:`SUPPORT_RULES`).
+    support_gap_per_delta : float or None
+        The support gap as a fraction of delta (the gap is then ``fraction * delta``,
+        which must lie in ``[1e-9, 0.1]``); None (the default) uses ``support_gap``.
+        The paper states no tolerance; a tolerance that scales with the step keeps the
+        ratio of the smallest felt displacement to the step fixed when delta changes.
+        Not together with a ``support_gap`` other than its default.
+    roll : {"theta", "until-contact"}
+        How far a roll goes in one step (:data:`ROLLS`).
+    record_path : {"no", "yes"}
+        Whether each event also reports the length of the path its moves travelled
+        (:attr:`engine_api.Event.path`); it does not change the dynamics.
     """
 
     grains: int
@@ -117,6 +159,10 @@ class DiscParameters:
     delta: float = DEFAULT_DELTA
     update_order: str = "random"
     support_gap: float = _disc_kernels.CONTACT_TOL
+    support_rule: str = "vertical"
+    support_gap_per_delta: float | None = None
+    roll: str = "theta"
+    record_path: str = "no"
 
     def __post_init__(self) -> None:
         check_count(self.grains, "grains", 1, integral_floats=True)
@@ -153,6 +199,21 @@ class DiscParameters:
             raise InputError(f"support_gap must lie in [{_disc_kernels.CONTACT_TOL:g}, 0.1] cells; "
                              f"got {self.support_gap}")
         object.__setattr__(self, "support_gap", support_gap)
+        for name, table in (("support_rule", SUPPORT_RULES), ("roll", ROLLS),
+                            ("record_path", RECORD_PATH)):
+            if getattr(self, name) not in table:
+                raise InputError(f"{name} must be one of {', '.join(table)}; "
+                                 f"got {getattr(self, name)!r}")
+        if self.support_gap_per_delta is not None:
+            if support_gap != _disc_kernels.CONTACT_TOL:
+                raise InputError("give either support_gap or support_gap_per_delta, not both")
+            fraction = float(self.support_gap_per_delta)
+            if not (fraction > 0.0 and _disc_kernels.CONTACT_TOL <= fraction * delta <= 0.1):
+                raise InputError(
+                    f"support_gap_per_delta must be positive, with support_gap_per_delta * "
+                    f"delta in [{_disc_kernels.CONTACT_TOL:g}, 0.1] cells; got "
+                    f"{self.support_gap_per_delta} (delta = {delta:g})")
+            object.__setattr__(self, "support_gap_per_delta", fraction)
         object.__setattr__(self, "grains", int(self.grains))
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "radius", radius)
@@ -161,6 +222,20 @@ class DiscParameters:
     @property
     def periodic(self) -> bool:
         return self.boundary == "periodic"
+
+    @property
+    def gap(self) -> float:
+        """The support gap in effect: ``support_gap_per_delta * delta`` or ``support_gap``."""
+        if self.support_gap_per_delta is not None:
+            return self.support_gap_per_delta * self.delta
+        return self.support_gap
+
+    @property
+    def default_rules(self) -> bool:
+        """Whether :func:`pseudo._disc_kernels.relax` runs these parameters (the random or
+        sweep order, the default support and roll rules, no path recorded)."""
+        return (self.update_order in ("random", "sweep") and self.support_rule == "vertical"
+                and self.roll == "theta" and self.record_path == "no")
 
 
 def _initial_rows(grains: int, width: int, radius: float) -> int:
@@ -298,8 +373,9 @@ class DiscPile:
     def deposit(cls, *, grains: int, width: int, rng: Any = None,
                 radius: float = DEFAULT_RADIUS, boundary: str = "periodic",
                 delta: float = DEFAULT_DELTA, update_order: str = "random",
-                support_gap: float = _disc_kernels.CONTACT_TOL,
-                max_height: float | None = None) -> DiscPile:
+                support_gap: float = _disc_kernels.CONTACT_TOL, support_rule: str = "vertical",
+                support_gap_per_delta: float | None = None, roll: str = "theta",
+                record_path: str = "no", max_height: float | None = None) -> DiscPile:
         """Build the initial packing by random ballistic deposition with restructuring.
 
         Discs are released one after another at x uniform on [0, L) (periodic) or
@@ -307,7 +383,8 @@ class DiscPile:
 
         Parameters
         ----------
-        grains, width, radius, boundary, delta, update_order
+        grains, width, radius, boundary, delta, update_order, support_gap, support_rule,
+        support_gap_per_delta, roll, record_path
             See :class:`DiscParameters`.
         rng : seed, SeedSequence or Generator
             Passed to ``numpy.random.default_rng``.
@@ -317,7 +394,9 @@ class DiscPile:
         """
         params = DiscParameters(grains=grains, width=width, radius=radius, boundary=boundary,
                                 delta=delta, update_order=update_order,
-                                support_gap=support_gap)
+                                support_gap=support_gap, support_rule=support_rule,
+                                support_gap_per_delta=support_gap_per_delta, roll=roll,
+                                record_path=record_path)
         if max_height is not None:
             max_height = float(max_height)
             capacity = _HEXAGONAL_FRACTION * params.width * max_height / (math.pi * radius**2)
@@ -494,7 +573,7 @@ class DiscPile:
         left = np.empty(p.grains, dtype=np.int64)
         right = np.empty(p.grains, dtype=np.int64)
         _disc_kernels.all_supports(self._x, self._y, self._cell, p.radius, p.width, p.periodic,
-                              left, right, p.support_gap)
+                                   left, right, p.gap, SUPPORT_RULES[p.support_rule])
         return left, right
 
     def deposition_supports(self) -> tuple[np.ndarray, np.ndarray]:
@@ -534,17 +613,44 @@ class DiscPile:
         x_release = self._release_positions(p, self._rng, 1)
         hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
         _disc_kernels.lift(removed, self._x, self._y, self._cell)
-        status, size, lifetime, distinct, self._token = self._relax(
-            hole_x, hole_y, self._x, self._y, self._cell, p.radius, p.width, p.periodic,
-            p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
-            self._token, self._moved_once, self._moved_list, p.support_gap,
-        )
+        status, size, lifetime, distinct, path = self._relax_hole(
+            hole_x, hole_y, self._x, self._y, self._cell, update_seed)
         _raise_for_status(status, "avalanche")
         moved = np.sort(self._moved_list[:distinct])
         self._redeposit(removed, float(x_release[0]))
         return Event(removed=removed, size=int(size), grains=int(distinct),
                      lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
-                     replaced_xy=(float(self._x[removed]), float(self._y[removed])))
+                     replaced_xy=(float(self._x[removed]), float(self._y[removed])),
+                     path=None if p.record_path == "no" else float(path) / p.delta)
+
+    def _relax_hole(self, hole_x: float, hole_y: float, x: np.ndarray, y: np.ndarray,
+                    cell: np.ndarray, update_seed: int) -> tuple[int, int, int, int, float]:
+        """Relax the avalanche of a removed disc: :func:`pseudo._disc_kernels.relax` for
+        the default rules, :func:`pseudo._disc_kernels.relax_readings` for the others.
+
+        Returns ``(status, size, lifetime, distinct, path)``, ``path`` in cells (NaN from
+        ``relax``, which does not sum it).
+        """
+        p = self.params
+        order = UPDATE_ORDERS[p.update_order]
+        if p.default_rules:
+            status, size, lifetime, distinct, self._token = self._relax(
+                hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
+                new_state(update_seed), self._mark, self._token, self._moved_once,
+                self._moved_list, p.gap,
+            )
+            return status, size, lifetime, distinct, math.nan
+        status, size, lifetime, distinct, self._token, path = _disc_kernels.relax_readings(
+            hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
+            new_state(update_seed), self._mark, self._token, self._moved_once,
+            self._moved_list, p.gap, SUPPORT_RULES[p.support_rule], ROLLS[p.roll],
+        )
+        return status, size, lifetime, distinct, path
+
+    def optional_columns(self) -> tuple[str, ...]:
+        """The optional event-table columns this pile's events fill (``("path",)`` with
+        ``record_path = "yes"``)."""
+        return ("path",) if self.params.record_path == "yes" else ()
 
     def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
         """Centres after disc ``removed`` is taken out and the avalanche relaxed once.
@@ -566,11 +672,7 @@ class DiscPile:
         x, y, cell = self._x.copy(), self._y.copy(), self._cell.copy()
         hole_x, hole_y = float(x[removed]), float(y[removed])
         _disc_kernels.lift(removed, x, y, cell)
-        status, _, _, _, self._token = self._relax(
-            hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic,
-            p.delta, UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
-            self._token, self._moved_once, self._moved_list, p.support_gap,
-        )
+        status = self._relax_hole(hole_x, hole_y, x, y, cell, update_seed)[0]
         _raise_for_status(status, "avalanche")
         x[removed] = np.nan
         y[removed] = np.nan

@@ -43,7 +43,7 @@ def test_help_shows_the_groups_the_choices_and_the_defaults(capsys):
     text = " ".join(capsys.readouterr().out.split())
     assert "options of LAMMPS DEM reference (lammps):" in text
     assert "--contact {hooke,hertz}" in text
-    assert "pseudo: random, sweep; lattice-a, lattice-b: random, sweep" in text
+    assert "pseudo: random, sweep, queue, synchronous; lattice-a, lattice-b: random, sweep" in text
     # The boundary defaults differ (pymunk has walls only); the help says which is whose.
     assert "defaults: pseudo, lammps, lattice-a, lattice-b periodic; pymunk walls" in text
     assert "fall step delta in cells (the roll is theta = delta / 2R) (default 0.1)" in text

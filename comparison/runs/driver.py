@@ -39,6 +39,7 @@ from comparison.runs import engines
 from comparison.runs.io import (
     CHECKPOINT_ROW_PREFIX,
     EVENT_COLUMNS,
+    OPTIONAL_EVENT_COLUMNS,
     read_json,
     read_npz,
     write_events,
@@ -217,17 +218,26 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
               pile=None) -> Path:
     total = request["events"]
     every = request["snapshot_every"]
-    columns = {name: np.zeros(total, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
     checkpoint_path = out / "checkpoint.npz"
     done = 0
+    state = None
     if pile is None and checkpoint_path.is_file():
         state = read_npz(checkpoint_path)
         done = int(state.pop("driver_events_done"))
-        for name in EVENT_COLUMNS:
-            columns[name][:done] = state.pop(CHECKPOINT_ROW_PREFIX + name)
+        rows = {name: state.pop(CHECKPOINT_ROW_PREFIX + name)
+                for name in (*EVENT_COLUMNS, *OPTIONAL_EVENT_COLUMNS)
+                if CHECKPOINT_ROW_PREFIX + name in state}
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
         pile = _deposit(request)
+    # The optional columns the engine fills (none for most engines).
+    optional = {name: OPTIONAL_EVENT_COLUMNS[name]
+                for name in getattr(pile, "optional_columns", lambda: ())()}
+    columns = {name: np.zeros(total, dtype=dtype)
+               for name, dtype in {**EVENT_COLUMNS, **optional}.items()}
+    if state is not None:
+        for name in columns:
+            columns[name][:done] = rows[name]
     snapshots = out / "snapshots"
     if done == 0:
         write_snapshot(snapshots / snapshot_name(0), pile.snapshot())
@@ -235,7 +245,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     def save_checkpoint() -> None:
         state = dict(pile.checkpoint())
         state["driver_events_done"] = np.int64(done)
-        for name in EVENT_COLUMNS:
+        for name in columns:
             state[CHECKPOINT_ROW_PREFIX + name] = columns[name][:done]
         write_npz(checkpoint_path, state)
 
@@ -251,6 +261,8 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
                 columns["size"][done] = event.size
                 columns["grains"][done] = event.grains
                 columns["lifetime"][done] = event.lifetime
+                for name in optional:
+                    columns[name][done] = getattr(event, name)
                 # Supports are only needed for the snapshots kept, not for the packing
                 # fraction of every event.
                 columns["packing_fraction"][done] = _safe_packing_fraction(pile.geometry())

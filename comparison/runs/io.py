@@ -23,6 +23,7 @@ from engine_api import InputError, Snapshot
 
 __all__ = [
     "EVENT_COLUMNS",
+    "OPTIONAL_EVENT_COLUMNS",
     "atomic_write_bytes",
     "read_events",
     "read_json",
@@ -45,6 +46,14 @@ EVENT_COLUMNS: dict[str, str] = {
     "grains": "int64",
     "lifetime": "int64",
     "packing_fraction": "float64",
+}
+
+#: Columns an engine may add after :data:`EVENT_COLUMNS` (an engine names those it fills
+#: with ``optional_columns()``): ``path``, the path length of the moves in units of delta
+#: (:attr:`engine_api.Event.path`).  Tables without them, from other engines or earlier
+#: runs, read as before.
+OPTIONAL_EVENT_COLUMNS: dict[str, str] = {
+    "path": "float64",
 }
 
 #: In ``checkpoint.npz`` the rows done so far are kept as ``driver_<column>`` arrays.
@@ -129,15 +138,18 @@ def events_table_bytes(columns: Mapping[str, np.ndarray]) -> bytes:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    arrays = [pa.array(np.asarray(columns[name], dtype=dtype)) for name, dtype in EVENT_COLUMNS.items()]
-    table = pa.Table.from_arrays(arrays, names=list(EVENT_COLUMNS))
+    names = [*EVENT_COLUMNS, *(name for name in OPTIONAL_EVENT_COLUMNS if name in columns)]
+    dtypes = {**EVENT_COLUMNS, **OPTIONAL_EVENT_COLUMNS}
+    arrays = [pa.array(np.asarray(columns[name], dtype=dtypes[name])) for name in names]
+    table = pa.Table.from_arrays(arrays, names=names)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd", write_statistics=True)
     return sink.getvalue().to_pybytes()
 
 
 def write_events(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray]) -> None:
-    """Write the event table (``avalanches.parquet``) atomically."""
+    """Write the event table (``avalanches.parquet``) atomically: the columns of
+    :data:`EVENT_COLUMNS`, then those of :data:`OPTIONAL_EVENT_COLUMNS` in ``columns``."""
     atomic_write_bytes(path, events_table_bytes(columns))
 
 
@@ -171,7 +183,8 @@ def read_run_events(directory: str | os.PathLike[str]):
         if missing:
             raise InputError(f"{checkpoint}: no rows for {', '.join(missing)}")
         columns = {name: np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
-                   for name, dtype in EVENT_COLUMNS.items()}
+                   for name, dtype in {**EVENT_COLUMNS, **OPTIONAL_EVENT_COLUMNS}.items()
+                   if CHECKPOINT_ROW_PREFIX + name in data}
     return pd.DataFrame(columns), False
 
 

@@ -20,8 +20,8 @@ from typing import Any
 
 from engine_api import InputError
 
-__all__ = ["ENGINE_OPTIONS", "GROUPS", "EngineOption", "add_engine_options",
-           "engine_defaults", "engine_options"]
+__all__ = ["ENGINE_OPTIONS", "EXCLUSIVE", "GROUPS", "EngineOption", "add_engine_options",
+           "check_exclusive", "engine_defaults", "engine_options"]
 
 DISCS = ("pseudo", "pymunk", "reference", "lammps")
 LATTICE = ("lattice-a", "lattice-b")
@@ -81,6 +81,16 @@ ENGINE_OPTIONS: tuple[EngineOption, ...] = (
                  "delta / 2R)", float),
     EngineOption("support_gap", ("pseudo",), "largest gap (cells) at which a disc still "
                  "supports another during avalanches", float),
+    EngineOption("support_gap_per_delta", ("pseudo",), "the support gap as a fraction of "
+                 "delta, instead of --support-gap", float),
+    EngineOption("support_rule", ("pseudo",), "which contact below a side's support is "
+                 "where it has two: the one nearest the vertical, or the lowest",
+                 choices=(("pseudo.discs", "SUPPORT_RULES", ("pseudo",)),)),
+    EngineOption("roll", ("pseudo",), "a roll's reach per step: at most theta = delta / 2R "
+                 "(the paper), or on until the disc meets a disc, a wall or the horizontal "
+                 "through its pivot", choices=(("pseudo.discs", "ROLLS", ("pseudo",)),)),
+    EngineOption("record_path", ("pseudo",), "add the events' path length in units of delta "
+                 "(column 'path')", choices=(("pseudo.discs", "RECORD_PATH", ("pseudo",)),)),
     EngineOption("examine", LATTICE, "which grains a step examines",
                  choices=(("pseudo.lattice", "EXAMINES", LATTICE),)),
     EngineOption("deposition", LATTICE, "deposition rule of the initial packing",
@@ -107,7 +117,8 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("disc engines (pseudo, pymunk, lammps)", ("radius",)),
     ("disc pseudo-dynamics and lattice automata (pseudo, lattice-a, lattice-b)",
      ("update_order",)),
-    ("disc pseudo-dynamics (pseudo)", ("delta", "support_gap")),
+    ("disc pseudo-dynamics (pseudo)", ("delta", "support_gap", "support_gap_per_delta",
+                                       "support_rule", "roll", "record_path")),
     ("lattice automata (lattice-a, lattice-b)", ("examine", "deposition", "removal")),
     ("rigid-body references (pymunk, lammps)", ("friction", "pour", "time_step")),
     ("LAMMPS DEM reference (lammps)", ("contact", "restitution", "stiffness",
@@ -115,6 +126,9 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 _BY_NAME = {option.name: option for option in ENGINE_OPTIONS}
+
+#: Options that say one thing two ways: at most one of each pair may be given.
+EXCLUSIVE: tuple[tuple[str, str], ...] = (("support_gap", "support_gap_per_delta"),)
 
 
 def engine_defaults(engine: str) -> dict[str, Any]:
@@ -165,6 +179,14 @@ def add_engine_options(parser: argparse.ArgumentParser) -> None:
                                help=f"{option.help} ({option.choices_text()}{_default_text(option)})")
 
 
+def check_exclusive(options: dict[str, Any]) -> None:
+    """Refuse two options of one :data:`EXCLUSIVE` pair given together."""
+    for first, second in EXCLUSIVE:
+        if first in options and second in options:
+            raise InputError(f"give either {_BY_NAME[first].flag} or {_BY_NAME[second].flag}, "
+                             "not both")
+
+
 def engine_options(args: argparse.Namespace, engine: str | None = None) -> dict[str, Any]:
     """The engine options the user gave, by keyword.
 
@@ -173,6 +195,7 @@ def engine_options(args: argparse.Namespace, engine: str | None = None) -> dict[
     """
     given = {option.name: getattr(args, option.name) for option in ENGINE_OPTIONS
              if getattr(args, option.name, None) is not None}
+    check_exclusive(given)
     from comparison.runs.engines import ENGINES
 
     if engine in ENGINES:  # an unknown engine is refused where the pile is built

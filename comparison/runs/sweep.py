@@ -94,7 +94,7 @@ from comparison._version import __version__
 from comparison.paper import INITIAL_DENSITY_LATTICE, INITIAL_PACKING
 from comparison.runs import engines
 from comparison.runs.io import read_json, write_json
-from comparison.runs.options import ENGINE_OPTIONS, EngineOption
+from comparison.runs.options import ENGINE_OPTIONS, EngineOption, check_exclusive
 from engine_api import InputError, check_count
 
 __all__ = [
@@ -301,6 +301,7 @@ def _check_vary(engine: str, vary: Any, fixed: Mapping[str, Any]) -> dict[str, l
             raise InputError(f"vary: {name}={outside[0]} is not one of {', '.join(choices)} "
                              f"(engine {engine})")
         grid[name] = sorted(parsed, key=choices.index)
+    check_exclusive({**fixed, **grid})
     return grid
 
 
