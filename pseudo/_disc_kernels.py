@@ -831,16 +831,18 @@ def gather_half(radius, support_gap, delta, roll_mode):
 
     The discs a move can meet lie within ``2R + support_gap + delta`` of the disc (the
     5 x 5 cells hold every disc within 2, the 7 x 7 every one within 3).  A roll until
-    contact can meet any disc within 4R of its pivot, itself within ``2R + support_gap``:
-    the 11 x 11 cells hold every disc within 5 > 6R + 0.1.
+    contact (an arc of at most pi R, see :func:`try_move`) can meet any disc within
+    ``2R + support_gap + pi R`` (3.74 cells at most): the 9 x 9 cells hold every disc
+    within 4.  In a bin narrower than the block a disc is gathered twice, which changes
+    nothing (ties go to the earlier entry, the agenda marks it once).
     """
     if roll_mode == ROLL_UNTIL_CONTACT:
-        return 5
+        return 4
     return 2 if 2.0 * radius + support_gap + delta + CONTACT_TOL < 2.0 else 3
 
 
-#: Most discs the 11 x 11 block of :func:`gather_half` can hold.
-MAX_GATHER_WIDE = 121
+#: Most discs the 9 x 9 block of :func:`gather_half` can hold.
+MAX_GATHER_WIDE = 81
 
 
 @njit(cache=True)
@@ -856,12 +858,14 @@ def try_move(n, x, y, cell, radius, width, periodic, delta, support_gap=CONTACT_
     not hold a disc up: the disc slides down it, i.e. falls.
 
     ``roll_mode`` ``ROLL_THETA`` is the paper's roll (at most theta per step, the
-    default); ``ROLL_UNTIL_CONTACT`` lets the roll of (ii), (iii) go on in the one step
-    as the deposition's roll does (:func:`roll_among` without an angle limit): until the
-    disc touches another disc or a wall, or its centre reaches the horizontal through
-    the pivot's centre (where rolling gives way to falling; on a floor pivot that puts
-    it on the floor).  The paper's theta is stated as a maximum per unit time; a roll
-    until contact is the reading in which only the fall is slowed down.
+    default); ``ROLL_UNTIL_CONTACT`` lets the roll of (ii), (iii) go on in the one step,
+    as a deposition's roll does: until the disc touches another disc or a wall, or its
+    centre reaches the horizontal through the pivot's centre (where rolling gives way to
+    falling; on a floor pivot that puts it on the floor).  It is the theta roll
+    (:func:`roll_by_theta_among`, the same stops and contact tolerance) with the angle
+    limit raised to a quarter turn, which always reaches that horizontal.  The paper's
+    theta is stated as a maximum per unit time; a roll until contact is the reading in
+    which only the fall is slowed down.
 
     A disc *balanced* on its single disc support (the support's x equals its own,
     exactly) is a case the paper does not treat: :func:`find_supports` calls that
@@ -929,23 +933,24 @@ def try_move_among(xn, yn, n, step_seed, near, count, x, y, radius, width, perio
         pivot = right
         direction = -1
     if roll_mode == ROLL_UNTIL_CONTACT:
-        x_new, y_new, _ = roll_among(xn, yn, pivot, direction, np.inf, near, count, x, y,
-                                     radius, width, periodic)
-        if x_new == xn and y_new == yn and x[pivot] == xn:
-            x_new, y_new, _ = roll_among(xn, yn, pivot, -direction, np.inf, near, count, x, y,
-                                         radius, width, periodic)
-        if y_new <= radius + CONTACT_TOL:
-            y_new = radius
-        return (x_new != xn or y_new != yn), x_new, y_new
-    theta = delta / (2.0 * radius)
-    cos_theta = math.cos(theta)
-    sin_theta = math.sin(theta)
-    x_new, y_new = roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, delta,
+        # A single support's roll ends on the horizontal through it within a quarter turn
+        # (the disc starts above that horizontal, on its side of the support, or on top),
+        # so a rotation by pi/2 is a roll without an angle limit; the arc is at most
+        # 2R pi/2 = pi R long.
+        cos_theta = 0.0
+        sin_theta = 1.0
+        arc = math.pi * radius
+    else:
+        theta = delta / (2.0 * radius)
+        cos_theta = math.cos(theta)
+        sin_theta = math.sin(theta)
+        arc = delta
+    x_new, y_new = roll_by_theta_among(xn, yn, pivot, direction, cos_theta, sin_theta, arc,
                                        near, count, x, y, radius, width, periodic)
     if x_new == xn and y_new == yn and x[pivot] == xn:
         # Balanced and blocked that way: the other way.
         x_new, y_new = roll_by_theta_among(xn, yn, pivot, -direction, cos_theta, sin_theta,
-                                           delta, near, count, x, y, radius, width, periodic)
+                                           arc, near, count, x, y, radius, width, periodic)
     if y_new <= radius + CONTACT_TOL:
         y_new = radius
     return (x_new != xn or y_new != yn), x_new, y_new

@@ -314,3 +314,148 @@ def relax_all_discs(removed, x, y, radius, width, periodic, delta, support_gap, 
         if not moved_this_step:
             return size, lifetime, len(moved_discs)
         lifetime += 1
+
+
+#: Discs closer than ``2R + AGENDA_GAP + support_gap`` to a disc that moved are on the next
+#: list (the kernels' agenda tolerance, ``relax``'s docstring).
+AGENDA_GAP = 1e-6
+
+
+def _cell_of(xk, yk, width):
+    return int(math.floor(yk)), min(max(int(math.floor(xk)), 0), width - 1)
+
+
+def scan_ordered_contacts(points, centre, half, reach, x, y, present, width, periodic,
+                          skip=-1):
+    """The discs within ``reach`` of any of ``points``, in the order the kernels scan the
+    cells of the ``(2 half + 1)^2`` block around the cell of ``centre``: row by row from
+    the bottom, left to right (column offsets -half..half, wrapped when periodic).
+
+    All pairs: every present disc is measured; the block order only sorts them.  The
+    block must hold them all (``half`` is the kernels' search half-width) and the bin be
+    at least ``2 half + 1`` wide, so that each column offset is one column.
+    """
+    row, col = _cell_of(centre[0], centre[1], width)
+    found = []
+    for k in range(x.shape[0]):
+        if k == skip or not present[k]:
+            continue
+        if not any(math.hypot(_dx(x[k], px, width, periodic), y[k] - py) <= reach
+                   for px, py in points):
+            continue
+        k_row, k_col = _cell_of(x[k], y[k], width)
+        offset = k_col - col
+        if periodic:
+            offset = (offset + half) % width - half
+        assert abs(k_row - row) <= half and abs(offset) <= half, (k, "outside the block")
+        found.append(((k_row - row, offset), k))
+    return [k for _, k in sorted(found)]
+
+
+def relax_queue(removed, hole, x, y, radius, width, periodic, delta, support_gap, seed,
+                half=2, kernel_rounding=True):
+    """The avalanche under the queue order, in plain Python (all pairs, no grid).
+
+    The list of the first step is the contacts of the removed disc (at ``hole``) in the
+    block order of :func:`scan_ordered_contacts`; each step examines its list in order,
+    each disc against the current configuration (``avalanche_move``); a disc that moves
+    is appended to the next list, then its contacts before and after the move in the
+    block order around its old cell, except discs already on the next list and discs
+    still waiting on this step's list.  ``half`` is the kernels' search half-width
+    (``gather_half``).  Returns ``(size, lifetime, distinct, path)`` with ``path`` in
+    cells; ``x``, ``y`` are updated in place.
+    """
+    present = np.ones(x.shape[0], dtype=bool)
+    present[removed] = False
+    reach = 2 * radius + AGENDA_GAP + support_gap
+    current = scan_ordered_contacts([hole], hole, 2, reach, x, y, present, width, periodic)
+    state = seed
+    size = lifetime = 0
+    path = 0.0
+    moved_discs = set()
+    while current:
+        state, step_seed = disc_rules.next_step_seed(state)
+        following = []
+        waiting = set(current)
+        moved_this_step = False
+        for n in current:
+            waiting.discard(n)
+            end = avalanche_move(n, x, y, present, radius, width, periodic, delta,
+                                 support_gap, step_seed, kernel_rounding)
+            if end is None:
+                continue
+            old = (float(x[n]), float(y[n]))
+            path += _path_of_move(n, old, end, x, y, present, radius, width, periodic,
+                                  support_gap)
+            contacts = scan_ordered_contacts([old, end], old, half, reach, x, y, present,
+                                             width, periodic, skip=n)
+            x[n], y[n] = end
+            size += 1
+            moved_discs.add(n)
+            moved_this_step = True
+            for k in [n, *contacts]:
+                if k not in waiting and k not in following:
+                    following.append(k)
+        lifetime += moved_this_step
+        current = following
+    return size, lifetime, len(moved_discs), path
+
+
+def relax_synchronous(removed, x, y, radius, width, periodic, delta, support_gap, seed,
+                      kernel_rounding=True):
+    """The avalanche under synchronous steps, literally, in plain Python.
+
+    Every step examines every disc on the configuration at the start of the step
+    (``avalanche_move`` on a frozen copy), then applies the moves in the order of
+    ``disc_rules.random_order_key`` of the step's seed (ties by index), dropping a move
+    whose end lies closer than ``2R - 1e-9`` to a disc already moved in this step; the
+    avalanche ends after a step with no move.  Returns ``(size, lifetime, distinct,
+    path)``; ``x``, ``y`` updated in place.
+    """
+    present = np.ones(x.shape[0], dtype=bool)
+    present[removed] = False
+    state = seed
+    size = lifetime = 0
+    path = 0.0
+    moved_discs = set()
+    closest = 2 * radius - TOL
+    while True:
+        state, step_seed = disc_rules.next_step_seed(state)
+        x_start, y_start = x.copy(), y.copy()
+        decided = {}
+        for n in range(x.shape[0]):
+            if present[n]:
+                end = avalanche_move(n, x_start, y_start, present, radius, width, periodic,
+                                     delta, support_gap, step_seed, kernel_rounding)
+                if end is not None:
+                    decided[n] = end
+        if not decided:
+            return size, lifetime, len(moved_discs), path
+        moved_now = []
+        for n in sorted(decided, key=lambda k: (disc_rules.random_order_key(step_seed, k), k)):
+            end = decided[n]
+            if any(math.hypot(_dx(x[k], end[0], width, periodic), y[k] - end[1]) < closest
+                   for k in moved_now):
+                continue
+            path += _path_of_move(n, (x_start[n], y_start[n]), end, x_start, y_start, present,
+                                  radius, width, periodic, support_gap)
+            x[n], y[n] = end
+            moved_now.append(n)
+            moved_discs.add(n)
+            size += 1
+        lifetime += 1
+
+
+def _path_of_move(n, old, end, x, y, present, radius, width, periodic, support_gap):
+    """Length of the move of ``n`` from ``old`` to ``end`` (``x``, ``y`` as before it):
+    the drop of a fall; for a roll over its single support, the pull onto the circle of
+    radius 2R around it plus the arc, ``2R`` times the angle between the two radii."""
+    left, right = disc_rules.supports_of(n, x, y, present, radius, width, periodic,
+                                         support_gap)
+    pivot = left if left >= 0 else right
+    if pivot < 0:
+        return old[1] - end[1]
+    start = (_dx(old[0], x[pivot], width, periodic), old[1] - y[pivot])
+    stop = (_dx(end[0], x[pivot], width, periodic), end[1] - y[pivot])
+    angle = abs(math.atan2(stop[1], stop[0]) - math.atan2(start[1], start[0]))
+    return max(0.0, math.hypot(*start) - 2 * radius) + 2 * radius * angle

@@ -10,7 +10,9 @@ they occur; every disc still in the bin and in the grid exactly once; the floor
 discs not moved (but the removed one); the recorded supports real contacts within the
 support gap, the ones the rules name.  Hypothesis draws the options: delta from 0.02 to
 its largest value, the support gap from exact contact to 0.1, both update orders, both
-boundaries, widths 7 to 12, 4 to 12 discs per column, any seed.
+boundaries, widths 7 to 12, 4 to 12 discs per column, any seed; and, in a smaller test,
+the readings beside the default (the queue and synchronous orders, the lowest-contact
+support rule, the roll until contact, the gap as a fraction of delta).
 """
 
 from __future__ import annotations
@@ -26,7 +28,15 @@ from slow_discs import avalanche_move
 
 from engine_api import BOUNDARIES
 from pseudo import _disc_kernels
-from pseudo.discs import DEFAULT_RADIUS, UPDATE_ORDERS, DiscParameters, DiscPile, max_delta
+from pseudo.discs import (
+    DEFAULT_RADIUS,
+    ROLLS,
+    SUPPORT_RULES,
+    UPDATE_ORDERS,
+    DiscParameters,
+    DiscPile,
+    max_delta,
+)
 
 #: The acceptance bound: no overlap beyond a relative 1e-9 of a diameter.
 OVERLAP = 1e-9 * 2 * DEFAULT_RADIUS
@@ -41,12 +51,37 @@ def pile_options(draw):
         "grains": draw(st.integers(4 * width, 12 * width)),
         "width": width,
         "boundary": draw(st.sampled_from(BOUNDARIES)),
-        "update_order": draw(st.sampled_from(sorted(UPDATE_ORDERS))),
+        "update_order": draw(st.sampled_from(["random", "sweep"])),
         "delta": draw(st.floats(0.02, max_delta(DEFAULT_RADIUS))),
         "support_gap": draw(st.one_of(st.just(EXACT_CONTACT),
                                       st.floats(EXACT_CONTACT, 0.1))),
         "rng": draw(st.integers(0, 2**32 - 1)),
     }
+
+
+@st.composite
+def reading_options(draw):
+    """Small piles under every reading added beside the default: all four orders, both
+    support rules, both rolls, and the gap as an absolute value or a fraction of delta."""
+    width = draw(st.integers(7, 10))
+    delta = draw(st.floats(0.02, max_delta(DEFAULT_RADIUS)))
+    options = {
+        "grains": draw(st.integers(4 * width, 8 * width)),
+        "width": width,
+        "boundary": draw(st.sampled_from(BOUNDARIES)),
+        "update_order": draw(st.sampled_from(list(UPDATE_ORDERS))),
+        "support_rule": draw(st.sampled_from(list(SUPPORT_RULES))),
+        "roll": draw(st.sampled_from(list(ROLLS))),
+        "record_path": "yes",
+        "delta": delta,
+        "rng": draw(st.integers(0, 2**32 - 1)),
+    }
+    if draw(st.booleans()):
+        options["support_gap_per_delta"] = draw(st.floats(1e-8 / delta, 0.1 / delta))
+    else:
+        options["support_gap"] = draw(st.one_of(st.just(EXACT_CONTACT),
+                                                st.floats(EXACT_CONTACT, 0.1)))
+    return options
 
 
 def check_events(options: dict, events: int, degeneracies: np.ndarray) -> None:
@@ -70,6 +105,12 @@ def check_events(options: dict, events: int, degeneracies: np.ndarray) -> None:
         assert event.size >= event.grains == event.moved.size, where
         assert (event.lifetime == 0) == (event.size == 0), where
         assert event.lifetime <= event.size, where
+        if event.path is not None:
+            # Every move travels a positive distance; a fall by at most delta and a roll by
+            # at most theta at most delta, plus the pull onto the pivot's circle.
+            assert (event.path > 0) == (event.size > 0), where
+            if p.roll == "theta":
+                assert event.path <= event.size * (1 + p.gap / p.delta) + 1e-9, where
         # Every displaced disc is reported as moved (or is the re-deposited one).
         displaced = np.flatnonzero((pile._x != x_before) | (pile._y != y_before))
         assert set(displaced) <= set(event.moved) | {event.removed}, where
@@ -85,11 +126,14 @@ def _check(pile: DiscPile, options: dict, index: int, degeneracies: np.ndarray) 
     np.testing.assert_array_equal(in_grid, np.arange(p.grains), err_msg=where)
     # The kernel's own view: nothing it would move.
     movable = _disc_kernels.movable_grains(pile._x, pile._y, pile._cell, p.radius, p.width,
-                                      p.periodic, p.delta, p.support_gap)
+                                           p.periodic, p.delta, p.gap,
+                                           SUPPORT_RULES[p.support_rule], ROLLS[p.roll])
     assert movable.size == 0, f"{where}: the kernel would still move {movable}"
+    # The supports by the pile's own rule, checked against the tests' nearest-the-vertical
+    # supports: the lowest contact must be the same disc (pseudo._disc_kernels.supports_among).
     left, right = pile.supports()
     result = disc_rules.check_pile(pile._x, pile._y, left, right, p.radius, p.width,
-                                   p.periodic, p.delta, p.support_gap, OVERLAP, degeneracies)
+                                   p.periodic, p.delta, p.gap, OVERLAP, degeneracies)
     assert result[0] == disc_rules.OK, f"{where}: {disc_rules.describe(result)}"
 
 
@@ -98,6 +142,13 @@ def _check(pile: DiscPile, options: dict, index: int, degeneracies: np.ndarray) 
 @given(options=pile_options())
 def test_invariants_hold_after_every_event(options):
     check_events(options, events=12, degeneracies=np.zeros(2, dtype=np.int64))
+
+
+@settings(max_examples=16, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
+@given(options=reading_options())
+def test_invariants_hold_after_every_event_under_every_reading(options):
+    check_events(options, events=6, degeneracies=np.zeros(2, dtype=np.int64))
 
 
 #: The fuzz: examples times events per example, at least a million events in all.

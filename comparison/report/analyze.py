@@ -7,8 +7,10 @@ measures, the same way for every source:
 * the packing fraction of the deposit and of the steady state
   (:func:`comparison.measure.plateau.steady_state`),
 * the exponents ``tau_s`` and ``tau_t`` of the avalanche size and lifetime
-  distributions (:func:`comparison.measure.fits.fit_power_law`), fitted on the events
-  of the steady state only, with zero-size (zero-lifetime) events left out,
+  distributions (:func:`comparison.measure.fits.fit_power_law`), and those of the
+  other two size measures (distinct grains, and the path length in units of delta
+  where the run recorded it), fitted on the events of the steady state only, with
+  zero-size (zero-lifetime) events left out,
 * the arches (:func:`comparison.measure.arches.arch_statistics`) of the first and of
   the last snapshot,
 * the bond-orientational order psi_6 (:func:`comparison.measure.order.bond_order`) of
@@ -94,12 +96,13 @@ def _profile_bulk(snapshot_path: Path | None) -> float | None:
         return None  # a pile too low for the middle half to hold a slab
 
 
-def _fit(values: np.ndarray, *, bootstrap: int, rng: np.random.Generator) -> dict[str, Any]:
-    values = np.asarray(values, dtype=np.int64)
+def _fit(values: np.ndarray, *, bootstrap: int, rng: np.random.Generator,
+         discrete: bool = True) -> dict[str, Any]:
+    values = np.asarray(values, dtype=np.int64 if discrete else np.float64)
     zeros = int(np.sum(values <= 0))
     positive = values[values > 0]
     try:
-        fit = fit_power_law(positive, discrete=True, bootstrap=bootstrap, rng=rng)
+        fit = fit_power_law(positive, discrete=discrete, bootstrap=bootstrap, rng=rng)
     except ValueError as error:
         return {"zeros": zeros, "error": str(error)}
     out = fit.to_dict()
@@ -188,6 +191,12 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
         "fit_events": len(kept),
         "tau_s": _fit(kept["size"].to_numpy(), bootstrap=bootstrap, rng=generator),
         "tau_t": _fit(kept["lifetime"].to_numpy(), bootstrap=bootstrap, rng=generator),
+        # The other two size measures: distinct grains moved, and the path length in units
+        # of delta (a continuous variable; only in runs that recorded it).
+        "tau_grains": (_fit(kept["grains"].to_numpy(), bootstrap=bootstrap, rng=generator)
+                       if "grains" in kept.columns else None),
+        "tau_path": (_fit(kept["path"].to_numpy(), bootstrap=bootstrap, rng=generator,
+                          discrete=False) if "path" in kept.columns else None),
         "arches_initial": _arches(snapshots[0]) if snapshots else None,
         "arches_final": _arches(snapshots[-1]) if snapshots else None,
         "order_initial": _order(snapshots[0]) if snapshots else None,
@@ -382,6 +391,10 @@ def format_text(result: dict[str, Any]) -> str:
         lines.append(f"  fits on {run['fit_events']} events:")
         lines.append(_fit_line("tau_s", run["tau_s"]))
         lines.append(_fit_line("tau_t", run["tau_t"]))
+        if run.get("tau_grains") is not None:
+            lines.append(_fit_line("tau of distinct grains", run["tau_grains"]))
+        if run.get("tau_path") is not None:
+            lines.append(_fit_line("tau of path / delta", run["tau_path"]))
         lines.append(_arch_line("arches, first snapshot", run["arches_initial"]))
         lines.append(_arch_line("arches, last snapshot", run["arches_final"]))
         lines.append(_order_line("bond order, first snapshot", run["order_initial"]))
