@@ -236,8 +236,8 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     columns = {name: np.zeros(total, dtype=dtype)
                for name, dtype in {**EVENT_COLUMNS, **optional}.items()}
     if state is not None:
-        for name in columns:
-            columns[name][:done] = rows[name]
+        for name, column in columns.items():
+            column[:done] = rows[name]
     snapshots = out / "snapshots"
     if done == 0:
         write_snapshot(snapshots / snapshot_name(0), pile.snapshot())
