@@ -24,6 +24,11 @@ its candidate discs in the grid (:func:`gather`) and applies the rule in its
 :func:`try_move_among` is the one place to read the update rule.
 
 :func:`deposit_one` (ballistic deposition with restructuring) is built from those.
+:func:`relax_readings` relaxes an avalanche under every reading of the rules the paper
+leaves open (the queue and synchronous orders, the support rule, the roll until
+contact) and sums the path length; it calls :func:`try_move_among` for each examined
+disc, and with the default rules gives the bits of :func:`relax`, which the engine uses
+for them.
 :func:`relax` (an avalanche in time steps) is the hot path: it applies the same
 rule, with the same arithmetic, written out in its own body on the discs it
 gathered once per examined disc, with scalar helpers (:func:`_blocking_sweep`,

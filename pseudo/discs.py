@@ -601,7 +601,9 @@ class DiscPile:
         """Remove a random floor disc, relax the avalanche, re-deposit the disc on top.
 
         The removed disc is chosen uniformly among the discs touching the floor; the
-        avalanche runs :func:`pseudo._disc_kernels.relax`; the disc then falls from above
+        avalanche runs :func:`pseudo._disc_kernels.relax` (the default rules) or
+        :func:`pseudo._disc_kernels.relax_readings` (any other reading, or the path
+        recorded: the same events under the default rules); the disc then falls from above
         the pile at a uniformly random x (:func:`pseudo._disc_kernels.deposit_one`).
         """
         p = self.params

@@ -2,15 +2,18 @@
 
 Avalanches are timed on steady-state piles (a fresh deposit is denser and its
 avalanches differ), made here by running avalanches first.  Each steady pile is
-then relaxed twice from the same state, by the avalanche kernel in use and by the
-previous one (:mod:`pseudo._disc_kernels_v1`, kept for this comparison), so that
-the ratio of their speeds is measured in one run on the same events.  Times are
+then relaxed three times from the same state, by the avalanche kernel in use, by the
+previous one (:mod:`pseudo._disc_kernels_v1`, kept for this comparison) and by the
+kernel of every reading (:func:`pseudo._disc_kernels.relax_readings`, with the default
+rules and the path recorded), so that the ratios of their speeds are measured in one run
+on the same events.  Times are
 given as wall time and as this process's CPU time: on a shared machine the CPU
 time is the steadier of the two.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -23,6 +26,14 @@ class _FixedKernelPile(DiscPile):
     """A pile relaxed by the previous avalanche kernel."""
 
     _relax = staticmethod(_disc_kernels_v1.relax)
+
+
+def _readings_pile(state: dict) -> DiscPile:
+    """A pile from ``state`` relaxed by :func:`pseudo._disc_kernels.relax_readings` (the
+    path recorded; the same events as the default kernel, bit for bit)."""
+    pile = DiscPile.from_checkpoint(state)
+    pile.params = dataclasses.replace(pile.params, record_path="yes")
+    return pile
 
 
 def _best_of(repeats: int, work) -> float:
@@ -51,8 +62,9 @@ def _time_avalanches(pile: DiscPile, events: int) -> dict:
 
 
 def _compile() -> None:
-    for cls in (DiscPile, _FixedKernelPile):
-        cls.from_checkpoint(DiscPile.deposit(grains=50, width=10, rng=0).checkpoint()).avalanche()
+    state = DiscPile.deposit(grains=50, width=10, rng=0).checkpoint()
+    for build in (DiscPile.from_checkpoint, _FixedKernelPile.from_checkpoint, _readings_pile):
+        build(state).avalanche()
 
 
 def benchmarks(quick: bool = False) -> list[dict]:
@@ -77,8 +89,10 @@ def benchmarks(quick: bool = False) -> list[dict]:
     for grains, width, warm_up, events in cases:
         steady = _steady_pile(grains, width, warm_up).checkpoint()
         timings = {}
-        for label, cls in (("fixed kernel", _FixedKernelPile), ("kernel", DiscPile)):
-            timings[label] = _time_avalanches(cls.from_checkpoint(steady), events)
+        for label, build in (("fixed kernel", _FixedKernelPile.from_checkpoint),
+                             ("kernel", DiscPile.from_checkpoint),
+                             ("readings kernel", _readings_pile)):
+            timings[label] = _time_avalanches(build(steady), events)
         for label, timing in timings.items():
             results.append({
                 "name": f"disc avalanches N={grains} L={width} steady, {label}",
@@ -93,6 +107,15 @@ def benchmarks(quick: bool = False) -> list[dict]:
             "unit": "x (cpu)",
             "wall_ratio": (timings["fixed kernel"]["wall"] / timings["kernel"]["wall"]
                            * timings["kernel"]["moves"] / timings["fixed kernel"]["moves"]),
+        })
+        results.append({
+            "name": f"disc avalanches N={grains} readings kernel (default rules, path "
+                    "recorded) over the kernel",
+            "value": (timings["kernel"]["cpu"] / timings["readings kernel"]["cpu"]
+                      * timings["readings kernel"]["moves"] / timings["kernel"]["moves"]),
+            "unit": "x (cpu)",
+            "wall_ratio": (timings["kernel"]["wall"] / timings["readings kernel"]["wall"]
+                           * timings["readings kernel"]["moves"] / timings["kernel"]["moves"]),
         })
         if grains == 10_000:
             timing = _time_avalanches(DiscPile.from_checkpoint(steady), 1_000)
