@@ -40,6 +40,7 @@ from comparison.runs import engines
 from comparison.runs.io import (
     CHECKPOINT_ROW_PREFIX,
     EVENT_COLUMNS,
+    OPTIONAL_EVENT_COLUMNS,
     checkpoint_rows,
     read_json,
     read_npz,
@@ -219,18 +220,27 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
               pile=None) -> Path:
     total = request["events"]
     every = request["snapshot_every"]
-    columns = {name: np.zeros(total, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
     checkpoint_path = out / "checkpoint.npz"
     done = 0
+    state = None
     if pile is None and checkpoint_path.is_file():
         state = read_npz(checkpoint_path)
         done = int(state.pop("driver_events_done"))
-        for name, rows in checkpoint_rows(state, checkpoint_path).items():
-            columns[name][:done] = rows
+        rows = checkpoint_rows(state, checkpoint_path)
+        for name in rows:
             state.pop(CHECKPOINT_ROW_PREFIX + name, None)
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
         pile = _deposit(request)
+    # The optional columns the engine fills (none for most engines).
+    optional = {name: OPTIONAL_EVENT_COLUMNS[name]
+                for name in getattr(pile, "optional_columns", lambda: ())()}
+    columns = {name: np.zeros(total, dtype=dtype)
+               for name, dtype in {**EVENT_COLUMNS, **optional}.items()}
+    if state is not None:
+        for name, column in columns.items():
+            # An optional column a checkpoint of an earlier version lacks: not measured.
+            column[:done] = rows.get(name, np.nan)
     snapshots = out / "snapshots"
     if done == 0:
         write_snapshot(snapshots / snapshot_name(0), pile.snapshot())
@@ -238,7 +248,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     def save_checkpoint() -> None:
         state = dict(pile.checkpoint())
         state["driver_events_done"] = np.int64(done)
-        for name in EVENT_COLUMNS:
+        for name in columns:
             state[CHECKPOINT_ROW_PREFIX + name] = columns[name][:done]
         write_npz(checkpoint_path, state)
 
@@ -258,6 +268,8 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
                 columns["grains"][done] = event.grains
                 columns["lifetime"][done] = event.lifetime
                 columns["reached_surface"][done] = reaches_surface(exposed, event.moved)
+                for name in optional:
+                    columns[name][done] = getattr(event, name)
                 # Supports are only needed for the snapshots kept, not for the packing
                 # fraction of every event.
                 geometry = pile.geometry()

@@ -24,6 +24,7 @@ from engine_api import InputError, Snapshot
 __all__ = [
     "EVENT_COLUMNS",
     "LATER_EVENT_COLUMNS",
+    "OPTIONAL_EVENT_COLUMNS",
     "atomic_write_bytes",
     "checkpoint_rows",
     "read_events",
@@ -53,6 +54,14 @@ EVENT_COLUMNS: dict[str, str] = {
 #: Columns added after the first runs were made, with the value an older table or
 #: checkpoint gets for them (``reached_surface``: -1, not measured).
 LATER_EVENT_COLUMNS: dict[str, int] = {"reached_surface": -1}
+
+#: Columns an engine may add after :data:`EVENT_COLUMNS` (an engine names those it fills
+#: with ``optional_columns()``): ``path``, the path length of the moves in units of delta
+#: (:attr:`engine_api.Event.path`).  Tables without them, from other engines or earlier
+#: runs, read as before.
+OPTIONAL_EVENT_COLUMNS: dict[str, str] = {
+    "path": "float64",
+}
 
 #: In ``checkpoint.npz`` the rows done so far are kept as ``driver_<column>`` arrays.
 CHECKPOINT_ROW_PREFIX = "driver_"
@@ -137,18 +146,21 @@ def events_table_bytes(columns: Mapping[str, np.ndarray]) -> bytes:
     import pyarrow.parquet as pq
 
     rows = len(columns["event"])
+    names = [*EVENT_COLUMNS, *(name for name in OPTIONAL_EVENT_COLUMNS if name in columns)]
+    dtypes = {**EVENT_COLUMNS, **OPTIONAL_EVENT_COLUMNS}
     # A column added later that the caller does not measure is written as "not measured".
-    arrays = [pa.array(np.asarray(columns[name], dtype=dtype) if name in columns
-                       else np.full(rows, LATER_EVENT_COLUMNS[name], dtype=dtype))
-              for name, dtype in EVENT_COLUMNS.items()]
-    table = pa.Table.from_arrays(arrays, names=list(EVENT_COLUMNS))
+    arrays = [pa.array(np.asarray(columns[name], dtype=dtypes[name]) if name in columns
+                       else np.full(rows, LATER_EVENT_COLUMNS[name], dtype=dtypes[name]))
+              for name in names]
+    table = pa.Table.from_arrays(arrays, names=names)
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, compression="zstd", write_statistics=True)
     return sink.getvalue().to_pybytes()
 
 
 def write_events(path: str | os.PathLike[str], columns: Mapping[str, np.ndarray]) -> None:
-    """Write the event table (``avalanches.parquet``) atomically."""
+    """Write the event table (``avalanches.parquet``) atomically: the columns of
+    :data:`EVENT_COLUMNS`, then those of :data:`OPTIONAL_EVENT_COLUMNS` in ``columns``."""
     atomic_write_bytes(path, events_table_bytes(columns))
 
 
@@ -192,17 +204,22 @@ def checkpoint_rows(data: Mapping[str, np.ndarray], where: str | os.PathLike[str
     """The event rows kept in a checkpoint's arrays (``driver_<column>``), by column.
 
     A column added later that an older checkpoint lacks gets its
-    :data:`LATER_EVENT_COLUMNS` value; any other missing column is an InputError.
+    :data:`LATER_EVENT_COLUMNS` value; any other missing column is an InputError.  The
+    optional columns (:data:`OPTIONAL_EVENT_COLUMNS`) come back when they were kept.
     """
     missing = [name for name in EVENT_COLUMNS if CHECKPOINT_ROW_PREFIX + name not in data
                and name not in LATER_EVENT_COLUMNS]
     if missing:
         raise InputError(f"{where}: no rows for {', '.join(missing)}")
     done = len(data[CHECKPOINT_ROW_PREFIX + "event"])
-    return {name: (np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
+    rows = {name: (np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
                    if CHECKPOINT_ROW_PREFIX + name in data
                    else np.full(done, LATER_EVENT_COLUMNS[name], dtype=dtype))
             for name, dtype in EVENT_COLUMNS.items()}
+    rows.update({name: np.asarray(data[CHECKPOINT_ROW_PREFIX + name], dtype=dtype)
+                 for name, dtype in OPTIONAL_EVENT_COLUMNS.items()
+                 if CHECKPOINT_ROW_PREFIX + name in data})
+    return rows
 
 
 def write_json(path: str | os.PathLike[str], payload: Any) -> None:
