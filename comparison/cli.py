@@ -172,6 +172,9 @@ def _build_parser() -> _Parser:
                           help="bootstrap resamples of each fit (default: %(default)s)")
     readings.add_argument("--seed", type=int, default=0,
                           help="seed of the bootstraps (default: %(default)s)")
+    readings.add_argument("--heights", action="store_true",
+                          help="instead of the map: the plateau of every reading against "
+                               "pile height and width, at any sizes (heights.md/json/png)")
 
     validate = commands.add_parser("validate", help="run every engine and write the report")
     validate.add_argument("--quick", action="store_true",
@@ -328,6 +331,11 @@ def _distributions(args: argparse.Namespace) -> int:
 def _readings(args: argparse.Namespace) -> int:
     from comparison.report.readings import write_map
 
+    if args.heights:
+        from comparison.report.readings import write_heights
+
+        print((write_heights(args.paths, args.out) / "heights.md").read_text())
+        return 0
     if args.bootstrap < 2:
         raise UsageError("avalanches readings: error: --bootstrap must be at least 2")
     out = write_map(args.paths, args.out, bootstrap=args.bootstrap, rng=args.seed)

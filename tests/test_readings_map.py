@@ -175,3 +175,21 @@ def test_readings_rank_by_agreeing_terms_then_by_distance():
                                                     ["share", "tau_s"])]
     assert [e["label"] for e in sorted(entries, key=_rank_key)] == [
         "closer, two numbers", "far, two numbers", "close, one number", "unmeasured"]
+
+
+def test_plateau_by_size_gives_each_reading_at_each_size(two_sweeps, tmp_path):
+    from comparison.report.readings import plateau_by_size, write_heights
+
+    rows = plateau_by_size(list(two_sweeps))
+    default = {(r["width"], r["grains"]): r for r in rows if r["reading"] == "default"}
+    assert sorted(default) == [(30, 340), (40, 453), (40, 835)]
+    assert default[(40, 835)]["plateau"][0] == pytest.approx(0.77, abs=2e-5)
+    assert default[(40, 835)]["seeds"] == 4
+    # The deposits are real piles: about N pi R^2 / (0.82 L) cells, over 2R per diameter.
+    radius = 1 / math.sqrt(2) + 1e-6
+    for (width, grains), row in default.items():
+        expected = grains * math.pi * radius**2 / (0.82 * width) / (2 * radius)
+        assert row["height"] == pytest.approx(expected, rel=0.1)
+    out = write_heights(list(two_sweeps), tmp_path / "heights")
+    assert "| `default` | 40 | 835 |" in (out / "heights.md").read_text()
+    assert (out / "heights.png").is_file()

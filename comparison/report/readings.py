@@ -589,3 +589,116 @@ def write_map(sweeps: Sequence[str | os.PathLike[str]], out: str | os.PathLike[s
                                                 indent=2, sort_keys=True) + "\n")
     (folder / "map.md").write_text(format_markdown(result, command=command, figures=figures))
     return folder
+
+
+# ----------------------------------------------------------------------------- heights
+
+
+def _pile_height(snapshot) -> float:
+    """Mean height of the top surface, in diameters."""
+    from comparison.measure.packing import surface_heights
+
+    return float(np.mean(surface_heights(snapshot)) / (2.0 * snapshot.radius))
+
+
+def plateau_by_size(sweeps: Sequence[str | os.PathLike[str]]) -> list[dict[str, Any]]:
+    """The plateau of every reading at every (L, N) of the sweeps, any geometry.
+
+    One row per reading and size: the reading's label, L, N, the initial pile height in
+    diameters (mean top surface of the deposits), the plateau (mean over seeds, with the
+    larger of the propagated and the seed-to-seed error) and the profile bulk of the
+    last snapshots; for the plateau's dependence on pile height at a fixed L and on L at
+    a fixed height.
+    """
+    rows: dict[tuple[Reading, int, int], list[tuple[_RunMeasure, float]]] = {}
+    for path in sweeps:
+        folder = Path(path)
+        if not (folder / "sweep.json").is_file():
+            raise InputError(f"{folder}: not a sweep folder (no sweep.json)")
+        record = read_json(folder / "sweep.json")
+        request = record["request"]
+        for item in record["runs"]:
+            run_dir = folder / item["path"]
+            measure = _measure_run(run_dir, item["grains"])
+            if measure is None:
+                continue
+            reading = _reading(request["engine"],
+                               {**request["options"], **item.get("combination", {})})
+            first = min((run_dir / "snapshots").glob("event-*.npz"))
+            rows.setdefault((reading, item["width"], item["grains"]), []).append(
+                (measure, _pile_height(read_snapshot(first))))
+    out = []
+    for (reading, width, grains), found in sorted(
+            rows.items(), key=lambda kv: (kv[0][0].label, kv[0][1], kv[0][2])):
+        measures = [m for m, _ in found]
+        out.append({"reading": reading.label, "width": width, "grains": grains,
+                    "seeds": len(found), "height": float(np.mean([h for _, h in found])),
+                    "plateau": _seed_mean([m.plateau for m in measures],
+                                          [m.plateau_error for m in measures]),
+                    "bulk": _seed_mean([m.bulk for m in measures])})
+    return out
+
+
+def write_heights(sweeps: Sequence[str | os.PathLike[str]], out: str | os.PathLike[str]
+                  ) -> Path:
+    """``heights.md``/``heights.json`` and ``heights.png``: :func:`plateau_by_size` as a
+    table and as the plateau against pile height (one line per reading and width)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    rows = plateau_by_size(sweeps)
+    if not rows:
+        raise InputError("no complete run in these sweeps")
+    folder = Path(out)
+    folder.mkdir(parents=True, exist_ok=True)
+    figure = Figure(figsize=(11.0, 4.5))
+    FigureCanvasAgg(figure)
+    by_height = figure.add_subplot(1, 2, 1)
+    by_width = figure.add_subplot(1, 2, 2)
+    readings = sorted({row["reading"] for row in rows})
+    widths = sorted({row["width"] for row in rows})
+    # The wide bin at several heights, and the Fig. 1 height at several widths.
+    wide = max(widths, key=lambda w: sum(row["width"] == w for row in rows))
+    for reading in readings:
+        mine = [row for row in rows if row["reading"] == reading]
+        tall_series = sorted((r["height"], r["plateau"]) for r in mine if r["width"] == wide)
+        if len(tall_series) > 1:
+            by_height.errorbar([h for h, _ in tall_series], [p[0] for _, p in tall_series],
+                               yerr=[p[1] or 0.0 for _, p in tall_series], marker="o",
+                               capsize=2, label=reading)
+        shallow = sorted((r["width"], r["plateau"]) for r in mine
+                         if abs(r["grains"] - r["width"] * paper.FIG1_GRAINS / paper.FIG1_WIDTH)
+                         <= 1)
+        if len(shallow) > 1:
+            by_width.errorbar([w for w, _ in shallow], [p[0] for _, p in shallow],
+                              yerr=[p[1] or 0.0 for _, p in shallow], marker="s", capsize=2,
+                              label=reading)
+    for ax in (by_height, by_width):
+        ax.axhspan(paper.STEADY_PACKING.value - paper.STEADY_PACKING.error,
+                   paper.STEADY_PACKING.value + paper.STEADY_PACKING.error, color="crimson",
+                   alpha=0.15, label="paper 0.748 +- 0.005")
+        ax.set_ylabel("plateau packing fraction (common band)")
+        ax.legend(fontsize=7)
+    by_height.set_xlabel(f"initial pile height (diameters), L = {wide}")
+    by_width.set_xscale("log")
+    by_width.set_xlabel("width L (cells), N = 340 L / 30 (the Fig. 1 height)")
+    figure.tight_layout()
+    figure.savefig(folder / "heights.png", dpi=110)
+    names = " ".join(Path(path).name for path in sweeps)
+    command = f"avalanches readings --heights {names} --out {folder.name}"
+    lines = ["# The plateau against pile height and width", "", "Made by", "",
+             f"    {command}", "", "from the sweeps made by (run in one working folder):", ""]
+    for path in sweeps:
+        request = read_json(Path(path) / "sweep.json")["request"]
+        lines += [f"    {sweep_command(request, Path(path).name)}", ""]
+    lines += ["![plateau against height and width](heights.png)", "",
+              "| reading | L | N | height (d) | seeds | plateau | bulk (profile) |",
+              "|---|---|---|---|---|---|---|"]
+    for row in rows:
+        lines.append(f"| `{row['reading']}` | {row['width']} | {row['grains']} | "
+                     f"{row['height']:.1f} | {row['seeds']} | {_pair(row['plateau'])} | "
+                     f"{_pair(row['bulk'])} |")
+    (folder / "heights.md").write_text("\n".join(lines) + "\n")
+    (folder / "heights.json").write_text(json.dumps(
+        json_ready({"command": command, "rows": rows}), indent=2, sort_keys=True) + "\n")
+    return folder
