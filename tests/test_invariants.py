@@ -22,7 +22,7 @@ import time
 import disc_rules
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from slow_discs import avalanche_move
 
@@ -144,9 +144,29 @@ def test_invariants_hold_after_every_event(options):
     check_events(options, events=12, degeneracies=np.zeros(2, dtype=np.int64))
 
 
+def _reading(update_order, roll, boundary, support_rule, width, delta, rng, **gap):
+    return {"grains": 6 * width, "width": width, "boundary": boundary,
+            "update_order": update_order, "support_rule": support_rule, "roll": roll,
+            "record_path": "yes", "delta": delta, "rng": rng, **gap}
+
+
+# Every order with both rolls at least once (a few draws would leave some out), beside
+# the drawn examples.
 @settings(max_examples=16, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(options=reading_options())
+@example(_reading("queue", "theta", "periodic", "lowest", 8, 0.1, 1, support_gap=0.02))
+@example(_reading("queue", "until-contact", "walls", "vertical", 9, 0.3, 2))
+@example(_reading("synchronous", "theta", "walls", "vertical", 7, 0.05, 3,
+                  support_gap_per_delta=0.2))
+@example(_reading("synchronous", "until-contact", "periodic", "lowest", 10, 0.5, 4,
+                  support_gap=0.1))
+@example(_reading("random", "until-contact", "periodic", "vertical", 8, 0.1, 5,
+                  support_gap_per_delta=0.1))
+@example(_reading("sweep", "until-contact", "walls", "lowest", 9, 0.2, 6))
+@example(_reading("random", "theta", "walls", "lowest", 7, 0.58, 7, support_gap=0.05))
+@example(_reading("sweep", "theta", "periodic", "vertical", 10, 0.1, 8,
+                  support_gap_per_delta=0.5))
 def test_invariants_hold_after_every_event_under_every_reading(options):
     check_events(options, events=6, degeneracies=np.zeros(2, dtype=np.int64))
 

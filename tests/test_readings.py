@@ -10,6 +10,8 @@ invariants after every event under every reading are in ``test_invariants``.
 from __future__ import annotations
 
 import math
+import os
+import signal
 
 import numpy as np
 import pandas as pd
@@ -277,6 +279,25 @@ def test_the_path_column_is_written_only_when_asked_and_read_back(tmp_path):
         assert fit["error"] is None and fit["discrete"] is discrete, fit
         assert fit["n_total"] == int((steady[column] > 0).sum())
     assert analyze_run(plain, bootstrap=10)["tau_path"] is None
+
+
+def test_an_interrupted_run_under_a_reading_resumes_to_the_same_bytes(tmp_path):
+    """The path column goes through the checkpoint's rows like the others."""
+    common = {"engine": "pseudo", "width": 10, "grains": 100, "events": 80, "seed": 5,
+              "progress": False, "update_order": "synchronous", "record_path": "yes"}
+    reference = run(out=tmp_path / "reference", **common)
+    out = tmp_path / "interrupted"
+
+    def interrupt(done: int) -> None:
+        if done == 30:  # as Ctrl-C would: the driver checkpoints after the next event
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        run(out=out, on_event=interrupt, **common)
+    assert (out / "checkpoint.npz").is_file() and not (out / "avalanches.parquet").exists()
+    run(out=out, resume=True, **common)
+    for name in ("avalanches.parquet", "snapshots/event-0000080.npz"):
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
 
 
 # -- the options on the command line --------------------------------------------------
