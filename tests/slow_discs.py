@@ -169,7 +169,7 @@ def deposit(x_release, radius, width, periodic):
 
 
 def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap,
-                   step_seed, kernel_rounding=False):
+                   step_seed, kernel_rounding=False, until_contact=False):
     """Where disc ``n`` goes in one update of an avalanche, or ``None`` if it stays.
 
     The rules of ``disc_rules`` (its module docstring): supports all pairs, a fall by
@@ -179,6 +179,10 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
     wall, or on the horizontal through the pivot; a disc already level with its
     single support (``disc_rules.LEVEL``) falls.  ``step_seed`` is the step's seed,
     for the coin of a balanced disc.
+
+    ``until_contact`` lifts the roll's angle limit to a quarter turn (the rotation with
+    cosine 0 and sine 1), which takes every roll over a single support to the horizontal
+    through it unless a disc or the wall stops it first.
 
     ``kernel_rounding`` treats a disc the roll only grazes (``disc_rules.grazed``) like
     any other, as the kernels do: whether it stops the roll then rests on the sign
@@ -199,16 +203,17 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
             landing = radius
         return (x[n], landing) if landing < y[n] else None
     theta = delta / (2.0 * radius)
+    turn = (0.0, 1.0) if until_contact else (math.cos(theta), math.sin(theta))
     if left >= 0:
         pivot, direction = left, 1
         if x[left] == x[n] and not disc_rules.balanced_rolls_right(step_seed, n):
             direction = -1
     else:
         pivot, direction = right, -1
-    end = _roll_by(n, pivot, direction, theta, x, y, present, radius, width, periodic,
+    end = _roll_by(n, pivot, direction, turn, x, y, present, radius, width, periodic,
                    kernel_rounding)
     if end is None and x[pivot] == x[n]:
-        end = _roll_by(n, pivot, -direction, theta, x, y, present, radius, width, periodic,
+        end = _roll_by(n, pivot, -direction, turn, x, y, present, radius, width, periodic,
                        kernel_rounding)
     if end is None:
         return None
@@ -221,17 +226,18 @@ def avalanche_move(n, x, y, present, radius, width, periodic, delta, support_gap
 TWO_CONTACT = 1e-12
 
 
-def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, periodic,
+def _roll_by(n, pivot, direction, turn, x, y, present, radius, width, periodic,
              kernel_rounding):
-    """End of a roll of ``n`` over ``pivot`` by at most ``max_angle``, or ``None``.
+    """End of a roll of ``n`` over ``pivot`` by at most the angle whose cosine and sine
+    are ``turn``, or ``None``.
 
-    The start is turned by ``max_angle`` (a rotation; below the horizontal through
+    The start is turned by that angle (a rotation; below the horizontal through
     the pivot it ends on it, at ``(x_r +- 2R, y_r)``), unless a disc or the wall
     stops it first: the stop of least ``disc_rules.progress``.
     """
     d2r = 2.0 * radius
     ux, uy = disc_rules.roll_start(n, pivot, x, y, radius, width, periodic)
-    cos_theta, sin_theta = math.cos(max_angle), math.sin(max_angle)
+    cos_theta, sin_theta = turn
     end_x = cos_theta * ux + direction * sin_theta * uy
     end_y = cos_theta * uy - direction * sin_theta * ux
     level = end_y < 0.0
@@ -272,7 +278,7 @@ def _roll_by(n, pivot, direction, max_angle, x, y, present, radius, width, perio
 
 
 def relax_all_discs(removed, x, y, radius, width, periodic, delta, support_gap, sweep_order,
-                    seed, kernel_rounding=False):
+                    seed, kernel_rounding=False, until_contact=False):
     """An avalanche with every disc examined in every step, in the step's order.
 
     This is the literal reading of the rule: each time step visits all discs (but
@@ -284,7 +290,7 @@ def relax_all_discs(removed, x, y, radius, width, periodic, delta, support_gap, 
     (``disc_rules.next_step_seed``), the random order sorts the discs by
     ``disc_rules.random_order_key``.  The kernel visits only discs that can move; it
     must give the same configuration, size, lifetime and number of discs moved.
-    ``kernel_rounding``: see :func:`avalanche_move`.
+    ``kernel_rounding``, ``until_contact``: see :func:`avalanche_move`.
 
     Returns
     -------
@@ -305,7 +311,7 @@ def relax_all_discs(removed, x, y, radius, width, periodic, delta, support_gap, 
         moved_this_step = False
         for n in order:
             end = avalanche_move(n, x, y, present, radius, width, periodic, delta,
-                                 support_gap, step_seed, kernel_rounding)
+                                 support_gap, step_seed, kernel_rounding, until_contact)
             if end is not None:
                 x[n], y[n] = end
                 size += 1

@@ -19,7 +19,7 @@ import pytest
 from conftest import error_line
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from slow_discs import relax_queue, relax_synchronous
+from slow_discs import relax_all_discs, relax_queue, relax_synchronous
 
 from comparison.cli import main
 from comparison.report.analyze import analyze_run
@@ -228,6 +228,28 @@ def test_a_roll_until_contact_goes_past_theta_and_stops_touching_the_blocker():
 def test_a_free_roll_until_contact_ends_on_the_horizontal_through_its_pivot():
     moved, x_new, y_new = _try(_roller(with_blocker=False), 1, _disc_kernels.ROLL_UNTIL_CONTACT)
     assert moved and y_new == R and x_new == pytest.approx(5.0 + DIAMETER, abs=1e-12)
+
+
+@pytest.mark.parametrize(("order", "options"), [
+    ("random", {}), ("sweep", {"boundary": "walls"}), ("random", {"support_gap": 0.05}),
+    ("random", {"boundary": "walls", "delta": 0.3}),
+])
+def test_avalanches_with_the_roll_until_contact_equal_plain_python(order, options):
+    sizes = []
+    for seed in range(4):
+        pile, removed = _steady(seed, update_order=order, roll="until-contact", **options)
+        p = pile.params
+        x_slow, y_slow = pile._x.copy(), pile._y.copy()
+        status, size, lifetime, distinct, _, _ = _relax(pile, removed, seed + 3)
+        assert status == _disc_kernels.OK
+        slow = relax_all_discs(removed, x_slow, y_slow, p.radius, p.width, p.periodic, p.delta,
+                               p.gap, order == "sweep", seed + 3, kernel_rounding=True,
+                               until_contact=True)
+        assert (size, lifetime, distinct) == slow
+        np.testing.assert_array_equal(pile._x, x_slow)
+        np.testing.assert_array_equal(pile._y, y_slow)
+        sizes.append(size)
+    assert sum(size > 0 for size in sizes) >= 3, sizes
 
 
 # -- the path length --------------------------------------------------------------------
