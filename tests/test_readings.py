@@ -9,6 +9,7 @@ invariants after every event under every reading are in ``test_invariants``.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import signal
@@ -368,3 +369,29 @@ def test_the_gap_per_delta_is_the_gap_in_effect_and_recorded(tmp_path):
     assert "--support-gap-per-delta 0.1" in meta["command"]
     parameters = DiscParameters(grains=80, width=10, delta=0.2, support_gap_per_delta=0.1)
     assert parameters.gap == pytest.approx(0.02)
+
+
+# -- change detectors -----------------------------------------------------------------
+
+#: sha256 of ``avalanches.parquet`` of a 300-event run (L = 15, N = 200, seed 1, the path
+#: recorded) under each reading.  Taken from the kernels' own output: a change detector,
+#: not an independent truth.  A change of these bytes is a change of the reading's
+#: dynamics (or of the path's arithmetic) and needs a statistical comparison.
+READING_HASHES = {
+    "queue": ({"update_order": "queue"},
+              "0012c197ac9c1339a7afcffa1ce1107b56727d57e3b2fa173577be894911bfad"),
+    "synchronous": ({"update_order": "synchronous"},
+                    "366f5d2540804d24ddb78fab2ca59c1e3775ebc4065324c4bcdbcfbadbd98bff"),
+    "until-contact": ({"roll": "until-contact"},
+                      "4678111f954956ebba6438f161b9c24466d19cb43bcf1957c51b25f3f70f5f18"),
+    "gap-per-delta": ({"support_gap_per_delta": 0.1},
+                      "ae777a02a1bf18035ba99810d9ff1f86f784f98681f79633125723f29a7ca474"),
+}
+
+
+@pytest.mark.parametrize("reading", sorted(READING_HASHES))
+def test_a_300_event_run_under_a_reading_keeps_its_bytes(tmp_path, reading):
+    options, digest = READING_HASHES[reading]
+    out = run(engine="pseudo", width=15, grains=200, events=300, seed=1, out=tmp_path / "r",
+              progress=False, record_path="yes", **options)
+    assert hashlib.sha256((out / "avalanches.parquet").read_bytes()).hexdigest() == digest
