@@ -9,7 +9,10 @@ invariants after every event under every reading are in ``test_invariants``.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import signal
 
 import numpy as np
 import pandas as pd
@@ -17,7 +20,7 @@ import pytest
 from conftest import error_line
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from slow_discs import relax_queue, relax_synchronous
+from slow_discs import relax_all_discs, relax_queue, relax_synchronous
 
 from comparison.cli import main
 from comparison.report.analyze import analyze_run
@@ -228,6 +231,28 @@ def test_a_free_roll_until_contact_ends_on_the_horizontal_through_its_pivot():
     assert moved and y_new == R and x_new == pytest.approx(5.0 + DIAMETER, abs=1e-12)
 
 
+@pytest.mark.parametrize(("order", "options"), [
+    ("random", {}), ("sweep", {"boundary": "walls"}), ("random", {"support_gap": 0.05}),
+    ("random", {"boundary": "walls", "delta": 0.3}),
+])
+def test_avalanches_with_the_roll_until_contact_equal_plain_python(order, options):
+    sizes = []
+    for seed in range(4):
+        pile, removed = _steady(seed, update_order=order, roll="until-contact", **options)
+        p = pile.params
+        x_slow, y_slow = pile._x.copy(), pile._y.copy()
+        status, size, lifetime, distinct, _, _ = _relax(pile, removed, seed + 3)
+        assert status == _disc_kernels.OK
+        slow = relax_all_discs(removed, x_slow, y_slow, p.radius, p.width, p.periodic, p.delta,
+                               p.gap, order == "sweep", seed + 3, kernel_rounding=True,
+                               until_contact=True)
+        assert (size, lifetime, distinct) == slow
+        np.testing.assert_array_equal(pile._x, x_slow)
+        np.testing.assert_array_equal(pile._y, y_slow)
+        sizes.append(size)
+    assert sum(size > 0 for size in sizes) >= 3, sizes
+
+
 # -- the path length --------------------------------------------------------------------
 
 def _column(delta: float) -> DiscPile:
@@ -279,6 +304,25 @@ def test_the_path_column_is_written_only_when_asked_and_read_back(tmp_path):
     assert analyze_run(plain, bootstrap=10)["tau_path"] is None
 
 
+def test_an_interrupted_run_under_a_reading_resumes_to_the_same_bytes(tmp_path):
+    """The path column goes through the checkpoint's rows like the others."""
+    common = {"engine": "pseudo", "width": 10, "grains": 100, "events": 80, "seed": 5,
+              "progress": False, "update_order": "synchronous", "record_path": "yes"}
+    reference = run(out=tmp_path / "reference", **common)
+    out = tmp_path / "interrupted"
+
+    def interrupt(done: int) -> None:
+        if done == 30:  # as Ctrl-C would: the driver checkpoints after the next event
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        run(out=out, on_event=interrupt, **common)
+    assert (out / "checkpoint.npz").is_file() and not (out / "avalanches.parquet").exists()
+    run(out=out, resume=True, **common)
+    for name in ("avalanches.parquet", "snapshots/event-0000080.npz"):
+        assert (out / name).read_bytes() == (reference / name).read_bytes(), name
+
+
 # -- the options on the command line --------------------------------------------------
 
 @pytest.mark.parametrize(("arguments", "message"), [
@@ -325,3 +369,29 @@ def test_the_gap_per_delta_is_the_gap_in_effect_and_recorded(tmp_path):
     assert "--support-gap-per-delta 0.1" in meta["command"]
     parameters = DiscParameters(grains=80, width=10, delta=0.2, support_gap_per_delta=0.1)
     assert parameters.gap == pytest.approx(0.02)
+
+
+# -- change detectors -----------------------------------------------------------------
+
+#: sha256 of ``avalanches.parquet`` of a 300-event run (L = 15, N = 200, seed 1, the path
+#: recorded) under each reading.  Taken from the kernels' own output: a change detector,
+#: not an independent truth.  A change of these bytes is a change of the reading's
+#: dynamics (or of the path's arithmetic) and needs a statistical comparison.
+READING_HASHES = {
+    "queue": ({"update_order": "queue"},
+              "0012c197ac9c1339a7afcffa1ce1107b56727d57e3b2fa173577be894911bfad"),
+    "synchronous": ({"update_order": "synchronous"},
+                    "366f5d2540804d24ddb78fab2ca59c1e3775ebc4065324c4bcdbcfbadbd98bff"),
+    "until-contact": ({"roll": "until-contact"},
+                      "4678111f954956ebba6438f161b9c24466d19cb43bcf1957c51b25f3f70f5f18"),
+    "gap-per-delta": ({"support_gap_per_delta": 0.1},
+                      "ae777a02a1bf18035ba99810d9ff1f86f784f98681f79633125723f29a7ca474"),
+}
+
+
+@pytest.mark.parametrize("reading", sorted(READING_HASHES))
+def test_a_300_event_run_under_a_reading_keeps_its_bytes(tmp_path, reading):
+    options, digest = READING_HASHES[reading]
+    out = run(engine="pseudo", width=15, grains=200, events=300, seed=1, out=tmp_path / "r",
+              progress=False, record_path="yes", **options)
+    assert hashlib.sha256((out / "avalanches.parquet").read_bytes()).hexdigest() == digest
