@@ -193,3 +193,18 @@ def test_plateau_by_size_gives_each_reading_at_each_size(two_sweeps, tmp_path):
     out = write_heights(list(two_sweeps), tmp_path / "heights")
     assert "| `default` | 40 | 835 |" in (out / "heights.md").read_text()
     assert (out / "heights.png").is_file()
+
+
+def test_the_validation_report_shows_the_ranking_of_the_map_beside_it(two_sweeps, tmp_path):
+    from comparison.report.sections import ReportInputs, readings_section
+
+    report = tmp_path / "validation"
+    report.mkdir()
+    inputs = ReportInputs(out=report, plan=None, results={}, command="")
+    assert "Not made beside this report" in "\n".join(readings_section(inputs))
+    write_map(list(two_sweeps), tmp_path / "readings", bootstrap=10)
+    document = json.loads((tmp_path / "readings" / "map.json").read_text())
+    lines = readings_section(inputs)
+    first = document["readings"][0]
+    assert any(line.startswith(f"| 1 | `{first['label']}` |") for line in lines)
+    assert sum(line.startswith("| ") and "`" in line for line in lines) == len(document["readings"])

@@ -8,6 +8,7 @@ numbers.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import platform
@@ -719,6 +720,49 @@ def dynamics_choices_section(inputs: ReportInputs) -> list[str]:
     ]
 
 
+#: Where the readings map lies, relative to the report's folder (``reports/validation``
+#: beside ``reports/readings``).
+READINGS_MAP = Path("..") / "readings" / "map.json"
+
+#: Readings of the map shown in the report (the rest are in map.md).
+READINGS_SHOWN = 6
+
+
+def _pair_text(value) -> str:
+    return "-" if not value else format_value_error(value[0], value[1])
+
+
+def readings_section(inputs: ReportInputs) -> list[str]:
+    """The readings map's ranking, read from ``../readings/map.json`` when it is there."""
+    path = inputs.out / READINGS_MAP
+    lines = ["## The readings map (every reading of the paper's unstated rules)", ""]
+    if not path.is_file():
+        return [*lines, "Not made beside this report (no `../readings/map.json`); "
+                        "`docs/readings.md` says how to make it.", ""]
+    document = json.loads(path.read_text())
+    height = document["rank_height"]
+    lines += [f"From [`../readings/map.md`]({READINGS_MAP.with_suffix('.md').as_posix()}) "
+              f"(made by `{document['command']}`; its sweeps' commands are there).  Ranked "
+              f"at the {document['heights'][height]} by the number of the paper's numbers "
+              "reproduced within two combined errors (plateau, tau_s and tau_t by the "
+              "straight part, the Fig. 1 share), then by the distance D (root mean square "
+              "z-score).", "",
+              "| rank | reading | agree | D | plateau | tau_s straight | Fig. 1 share |",
+              "|---|---|---|---|---|---|---|"]
+    for entry in document["readings"][:READINGS_SHOWN]:
+        found = entry["distance"][height]
+        cell = entry["cells"].get(height, {})
+        fig1 = entry["cells"].get("fig1", {})
+
+        distance = "-" if found["D"] is None else f"{found['D']:.2f}"
+        lines.append(f"| {entry['rank']} | `{entry['label']}` | "
+                     f"{', '.join(found['agree']) or 'none'} | {distance} | "
+                     f"{_pair_text(cell.get('plateau'))} | "
+                     f"{_pair_text(cell.get('tau_s_straight'))} | "
+                     f"{_pair_text(fig1.get('share'))} |")
+    return [*lines, ""]
+
+
 def differences_section(inputs: ReportInputs) -> list[str]:
     """The differences from the paper, and what the runs say about them."""
     return [
@@ -780,6 +824,7 @@ SECTIONS: tuple[Callable[[ReportInputs], list[str]], ...] = (
     arch_sizes_section,
     scaling_section,
     dynamics_choices_section,
+    readings_section,
     differences_section,
     provenance_section,
 )
