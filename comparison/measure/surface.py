@@ -70,15 +70,25 @@ def exposed_grains(geometry: Geometry | Snapshot, *,
     if x.shape[0] == 0:
         return exposed
     if geometry.lattice:
-        columns = np.round(x).astype(np.int64)
-        order = np.lexsort((-y, columns))  # per column, highest first
-        first = np.ones(order.size, dtype=bool)
-        first[1:] = columns[order[1:]] != columns[order[:-1]]
-        exposed[order[first]] = True
+        _exposed_sites(np.round(x).astype(np.int64), y, int(round(geometry.width)), exposed)
         return exposed
     _exposed_discs(x, y, float(geometry.radius), float(geometry.width), geometry.periodic,
                    samples_per_cell, exposed)
     return exposed
+
+
+@njit(cache=True)
+def _exposed_sites(columns, y, width, exposed):
+    """Mark the highest site of every column (a compiled loop: per event at N = 10^4 a
+    sort would cost more than a lattice avalanche)."""
+    top = np.full(width, -1, dtype=np.int64)
+    for site in range(columns.shape[0]):
+        column = columns[site]
+        if top[column] < 0 or y[site] > y[top[column]]:
+            top[column] = site
+    for column in range(width):
+        if top[column] >= 0:
+            exposed[top[column]] = True
 
 
 @njit(cache=True)
