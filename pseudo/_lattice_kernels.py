@@ -10,6 +10,18 @@ Lattice
 lies on the sticky floor; sites below the floor (``y = -1``) count as
 occupied (the floor is solid) and sites above the top row ``H - 1`` count as
 vacant.  ``gx``, ``gy`` (int64, shape (N,)) are the site of each grain.
+``heights`` (int64, shape (L,)) is the height of each column, one more than
+its highest occupied row (0 for an empty column), and ``row_count`` (int64,
+shape (H,)) the number of grains in each row; the avalanche kernels keep both
+up to date move by move, so that a re-deposited grain finds the top of its
+columns, and the bulk packing fraction is read, in O(H + L) instead of O(N).
+
+Speed
+-----
+The move loop calls no compiled function that takes an array (each such call
+costs atomic reference-count updates of every array it is given, more than a
+move): the rules, the candidate lists and the random draws are inlined, and
+the splitmix64 state is held in a local integer for the whole avalanche.
 
 A grain at ``C = (i, j)`` sees the seven sites of the paper's Fig. 3::
 
@@ -41,7 +53,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from pseudo._random import shuffle, uniform01, uniform_index
+from pseudo._random import _GOLDEN, _S11, _TWO_POW_M53, mix64, uniform01, uniform_index
 
 VACANT = -1
 
@@ -86,6 +98,61 @@ def _occupied(grid, x, y):
 
 
 @njit(cache=True)
+def _rule(model, d, ld, left, lu, rd, right, ru):
+    """The rule table: the move of a grain above the floor from the occupation of its
+    neighbours (``-1``: the symmetric roll, a fair coin).  ``lu`` and ``ru`` are read
+    only by model A over a vacant ``D``.
+
+    Takes no array, so the move loops call it at no reference-counting cost.
+    """
+    if not d:
+        if model == MODEL_A:
+            if not ld and not left and not lu:
+                return FALL
+            if not rd and not right and not ru:
+                return FALL
+        elif (not ld and not left) or (not rd and not right):
+            return FALL
+        if not ld and not rd:
+            return FALL
+        return STAY
+    left_free = not ld and not left
+    right_free = not rd and not right
+    if left_free:
+        return -1 if right_free else ROLL_LEFT
+    if right_free:
+        return ROLL_RIGHT
+    return STAY
+
+
+@njit(cache=True)
+def _site_code(grid, x, y, model, height, width):
+    """``move_code`` of a grain at (x, y), ``0 <= y < height``.
+
+    The move loops do not call this (it takes the grid): they read the seven
+    sites themselves, in these lines, and call ``_rule``.
+    """
+    if y == 0:
+        return STAY
+    xl = x - 1 if x > 0 else width - 1
+    xr = x + 1 if x < width - 1 else 0
+    below = y - 1
+    up = y + 1
+    d = grid[below, x] != VACANT
+    arch = not d and model == MODEL_A and up < height
+    return _rule(model, d, grid[below, xl] != VACANT, grid[y, xl] != VACANT,
+                 arch and grid[up, xl] != VACANT, grid[below, xr] != VACANT,
+                 grid[y, xr] != VACANT, arch and grid[up, xr] != VACANT)
+
+
+@njit(cache=True, inline="always")
+def _uniform(seed):
+    """``uniform01`` on a splitmix64 state held in a local: (new state, uniform on [0, 1))."""
+    seed = seed + _GOLDEN
+    return seed, float(mix64(seed) >> _S11) * _TWO_POW_M53
+
+
+@njit(cache=True)
 def move_code(grid, x, y, model):
     """The move the rules allow a grain at (x, y), with a random roll left undecided.
 
@@ -93,37 +160,7 @@ def move_code(grid, x, y, model):
     symmetric case (all of ``LD, L, RD, R`` vacant over an occupied ``D``),
     where the rules toss a fair coin.
     """
-    if y == 0:
-        return STAY
-    width = grid.shape[1]
-    xl = x - 1 if x > 0 else width - 1
-    xr = x + 1 if x < width - 1 else 0
-    d = _occupied(grid, x, y - 1)
-    ld = _occupied(grid, xl, y - 1)
-    rd = _occupied(grid, xr, y - 1)
-    left = _occupied(grid, xl, y)
-    right = _occupied(grid, xr, y)
-    if not d:
-        if model == MODEL_A:
-            lu = _occupied(grid, xl, y + 1)
-            ru = _occupied(grid, xr, y + 1)
-            fall = (
-                (not ld and not left and not lu)
-                or (not rd and not right and not ru)
-                or (not ld and not rd)
-            )
-        else:
-            fall = (not ld and not left) or (not rd and not right) or (not ld and not rd)
-        return FALL if fall else STAY
-    left_free = not ld and not left
-    right_free = not rd and not right
-    if left_free and right_free:
-        return -1
-    if left_free:
-        return ROLL_LEFT
-    if right_free:
-        return ROLL_RIGHT
-    return STAY
+    return _site_code(grid, x, y, model, grid.shape[0], grid.shape[1])
 
 
 @njit(cache=True)
@@ -229,21 +266,49 @@ def deposit_all(grid, gx, gy, model, rule, state):
     return gx.shape[0]
 
 
-@njit(cache=True)
-def _push(grid, x, y, queue, count, queued, stamp):
-    """Put the grain on site (x, y), if any, on the candidate list once per step."""
-    if y < 0 or y >= grid.shape[0]:
-        return count
-    grain = grid[y, x]
-    if grain != VACANT and queued[grain] != stamp:
-        queued[grain] = stamp
-        queue[count] = grain
-        count += 1
+@njit(cache=True, inline="always")
+def _vacate(grid, heights, row_count, x, y):
+    """Book the site (x, y) just vacated: its row count, and its column's height
+    if it was the column's top (then the new top is found below it)."""
+    row_count[y] -= 1
+    if heights[x] == y + 1:
+        top = y
+        while top > 0 and grid[top - 1, x] == VACANT:
+            top -= 1
+        heights[x] = top
+
+
+@njit(cache=True, inline="always")
+def _occupy(heights, row_count, x, y):
+    """Book the site (x, y) just occupied."""
+    row_count[y] += 1
+    if heights[x] <= y:
+        heights[x] = y + 1
+
+
+@njit(cache=True, inline="always")
+def _enlist_hole(grid, hole_x, hole_y, queued, stamp, queue):
+    """First candidates: every grain with the vacated site among its seven neighbours
+    (``_VACATED_DX``, ``_VACATED_DY``, in that order); returns their number."""
+    height = grid.shape[0]
+    width = grid.shape[1]
+    count = 0
+    for m in range(7):
+        x = hole_x + _VACATED_DX[m]
+        x = x + width if x < 0 else (x - width if x >= width else x)
+        y = hole_y + _VACATED_DY[m]
+        if 0 <= y < height:
+            grain = grid[y, x]
+            if grain != VACANT and queued[grain] != stamp:
+                queued[grain] = stamp
+                queue[count] = grain
+                count += 1
     return count
 
 
 @njit(cache=True)
-def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times, stamps, moved):
+def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y, state, work,
+          times, stamps, moved):
     """Relax the lattice after site (hole_x, hole_y) was vacated; return the avalanche.
 
     Time steps: the candidates of a step are the grains next to a change
@@ -272,6 +337,9 @@ def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times,
 
     Parameters
     ----------
+    heights, row_count : int64 arrays, shapes (L,) and (H,)
+        Column heights and grains per row (see the module docstring), kept
+        up to date.
     work : int64 array, shape (9, N)
         Scratch: current and next candidate lists, per-grain step stamps
         (queued), per-grain avalanche stamp, move targets, sort keys,
@@ -290,25 +358,19 @@ def relax(grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times,
     size, grains, lifetime : int
         Total moves, distinct grains moved, steps with at least one move.
     """
-    current = work[0]
-    queued = work[2]
     stamps[1] += 1
     stamps[0] += 1
-    width = grid.shape[1]
-    count = 0
-    # First candidates: every grain that has the hole among its seven neighbours.
-    for m in range(7):
-        px = (hole_x + _VACATED_DX[m]) % width
-        count = _push(grid, px, hole_y + _VACATED_DY[m], current, count, queued, stamps[0])
+    count = _enlist_hole(grid, hole_x, hole_y, work[2], stamps[0], work[0])
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
-        return _relax_steps_all(
-            grid, gx, gy, model, order, count, state, work, times, stamps, moved
-        )
-    return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
+        return _relax_steps_all(grid, gx, gy, heights, row_count, model, order, count, state,
+                                work, times, stamps, moved)
+    return _relax_steps(grid, gx, gy, heights, row_count, model, order, count, state, work,
+                        stamps, moved)
 
 
 @njit(cache=True)
-def relax_from_all(grid, gx, gy, model, order, scope, state, work, times, stamps, moved):
+def relax_from_all(grid, gx, gy, heights, row_count, model, order, scope, state, work, times,
+                   stamps, moved):
     """``relax`` with every grain a candidate in the first step (hand-built lattices)."""
     current = work[0]
     queued = work[2]
@@ -320,28 +382,31 @@ def relax_from_all(grid, gx, gy, model, order, scope, state, work, times, stamps
         current[count] = grain
         count += 1
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
-        return _relax_steps_all(
-            grid, gx, gy, model, order, count, state, work, times, stamps, moved
-        )
-    return _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved)
+        return _relax_steps_all(grid, gx, gy, heights, row_count, model, order, count, state,
+                                work, times, stamps, moved)
+    return _relax_steps(grid, gx, gy, heights, row_count, model, order, count, state, work,
+                        stamps, moved)
 
 
 # Sites whose grain may lose its stability when site (x, y) is vacated, as
 # offsets (dx, dy) from it: the grains above it (for which it is D, LD or RD),
 # beside it (L or R) and diagonally below it (LU or RU).  Occupying a site can
 # only add support, except for the grain directly above it, which goes from
-# the fall rules to the roll rules.
+# the fall rules to the roll rules.  (Written out in ``_enlist_hole`` and the
+# move loops, which list the candidates in this order.)
 _VACATED_DX = (0, -1, 1, -1, 1, -1, 1)
 _VACATED_DY = (1, 1, 1, 0, 0, -1, -1)
 
 
 @njit(cache=True)
-def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
+def _relax_steps(grid, gx, gy, heights, row_count, model, order, count, state, work, stamps,
+                 moved):
     """The time steps of ``relax`` from the ``count`` first candidates in ``work[0]``.
 
-    The candidate bookkeeping is written out in the loop rather than called
-    as helpers: a numba helper that writes to an array argument costs two
-    atomic reference-count updates per call, more than the rest of a move.
+    Random draws come from ``state`` in this order: per step, the shuffle of
+    the candidates (random and parallel orders, Fisher-Yates from the last
+    entry down), then the coin of each symmetric roll as its grain is
+    examined (in the parallel order, as its grain decides).
     """
     height = grid.shape[0]
     width = grid.shape[1]
@@ -352,22 +417,26 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
     target = work[4]
     keys = work[5]
     avalanche_stamp = stamps[1]
+    step_stamp = stamps[0]
+    seed = state[0]
     size = 0
     distinct = 0
     lifetime = 0
     examined = 0
     parallel = order == ORDER_PARALLEL
     while count > 0:
-        stamps[0] += 1
-        next_stamp = stamps[0]
+        step_stamp += 1
         next_count = 0
         moves_this_step = 0
         examined += count
         if order == ORDER_RANDOM or parallel:
-            shuffle(current, count, state)
-        elif order == ORDER_QUEUE:
-            pass  # the list is already in the order the candidates were found
-        else:
+            for i in range(count - 1, 0, -1):
+                seed, u = _uniform(seed)
+                j = int(u * (i + 1))
+                swap = current[i]
+                current[i] = current[j]
+                current[j] = swap
+        elif order != ORDER_QUEUE:  # the queue is already in the order the candidates were found
             for k in range(count):
                 row = gy[current[k]] if order == ORDER_SWEEP else height - 1 - gy[current[k]]
                 keys[k] = row * width + gx[current[k]]
@@ -380,28 +449,53 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
             # Every candidate decides against the lattice at the start of the step.
             for k in range(count):
                 grain = current[k]
-                code = move_code(grid, gx[grain], gy[grain], model)
-                if code == -1:
-                    code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+                x = gx[grain]
+                y = gy[grain]
+                code = STAY
+                if y > 0:
+                    left = x - 1 if x > 0 else width - 1
+                    right = x + 1 if x < width - 1 else 0
+                    below = y - 1
+                    up = y + 1
+                    d = grid[below, x] != VACANT
+                    arch = not d and model == MODEL_A and up < height
+                    code = _rule(model, d, grid[below, left] != VACANT,
+                                 grid[y, left] != VACANT, arch and grid[up, left] != VACANT,
+                                 grid[below, right] != VACANT, grid[y, right] != VACANT,
+                                 arch and grid[up, right] != VACANT)
+                    if code == -1:
+                        seed, u = _uniform(seed)
+                        code = ROLL_LEFT if u < 0.5 else ROLL_RIGHT
                 target[k] = code
         for k in range(count):
             grain = current[k]
             ox = gx[grain]
             oy = gy[grain]
+            if oy == 0:
+                continue  # a floor grain never moves
+            left = ox - 1 if ox > 0 else width - 1
+            right = ox + 1 if ox < width - 1 else 0
+            ny = oy - 1
+            up = oy + 1
             if parallel:
                 code = target[k]
             else:
-                code = move_code(grid, ox, oy, model)
+                d = grid[ny, ox] != VACANT
+                arch = not d and model == MODEL_A and up < height
+                code = _rule(model, d, grid[ny, left] != VACANT, grid[oy, left] != VACANT,
+                             arch and grid[up, left] != VACANT, grid[ny, right] != VACANT,
+                             grid[oy, right] != VACANT, arch and grid[up, right] != VACANT)
                 if code == -1:
-                    code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
+                    seed, u = _uniform(seed)
+                    code = ROLL_LEFT if u < 0.5 else ROLL_RIGHT
             if code == STAY:
                 continue
-            nx, ny = target_site(ox, oy, code, width)
+            nx = left if code == ROLL_LEFT else (right if code == ROLL_RIGHT else ox)
             if grid[ny, nx] != VACANT:
                 # Parallel update only: an earlier grain of this shuffled list
                 # won the site; this one stays and tries again next step.
-                if queued[grain] != next_stamp:
-                    queued[grain] = next_stamp
+                if queued[grain] != step_stamp:
+                    queued[grain] = step_stamp
                     upcoming[next_count] = grain
                     next_count += 1
                 continue
@@ -409,35 +503,41 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
             grid[ny, nx] = grain
             gx[grain] = nx
             gy[grain] = ny
+            # Book the move (see _vacate and _occupy, written out here).
+            row_count[oy] -= 1
+            row_count[ny] += 1
+            if heights[ox] == up:
+                top = oy
+                while top > 0 and grid[top - 1, ox] == VACANT:
+                    top -= 1
+                heights[ox] = top
+            if heights[nx] <= ny:
+                heights[nx] = oy
             moves_this_step += 1
             if in_avalanche[grain] != avalanche_stamp:
                 in_avalanche[grain] = avalanche_stamp
                 moved[distinct] = grain
                 distinct += 1
             # Next step's candidates: the moved grain, the grain above its new
-            # site, and the grains around its old site.
+            # site, and the grains around its old site (_VACATED_DX/DY order).
             for m in range(9):
                 if m == 0:
                     px = nx
                     py = ny
                 elif m == 1:
                     px = nx
-                    py = ny + 1
+                    py = oy
+                elif m <= 4:
+                    px = ox if m == 2 else (left if m == 3 else right)
+                    py = up
                 else:
-                    # Offsets m - 2 = 0 .. 6 of _VACATED_DX/_VACATED_DY, written
-                    # as arithmetic (numba indexes a global tuple slowly).
-                    j = m - 2
-                    px = ox + (0 if j == 0 else (-1 if j % 2 == 1 else 1))
-                    py = oy + (1 if j <= 2 else (0 if j <= 4 else -1))
-                    if px < 0:
-                        px += width
-                    elif px >= width:
-                        px -= width
-                if py < 0 or py >= height:
+                    px = left if m % 2 == 1 else right
+                    py = oy if m <= 6 else ny
+                if py >= height:
                     continue
                 other = grid[py, px]
-                if other != VACANT and queued[other] != next_stamp:
-                    queued[other] = next_stamp
+                if other != VACANT and queued[other] != step_stamp:
+                    queued[other] = step_stamp
                     upcoming[next_count] = other
                     next_count += 1
         if moves_this_step > 0:
@@ -446,6 +546,8 @@ def _relax_steps(grid, gx, gy, model, order, count, state, work, stamps, moved):
         for k in range(next_count):
             current[k] = upcoming[k]
         count = next_count
+    state[0] = seed
+    stamps[0] = step_stamp
     stamps[2] += examined
     return size, distinct, lifetime
 
@@ -503,7 +605,8 @@ def _turn(order, x, y, height, width, state):
 
 
 @njit(cache=True)
-def _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stamps, moved):
+def _relax_steps_all(grid, gx, gy, heights, row_count, model, order, count, state, work, times,
+                     stamps, moved):
     """Time steps that each sweep over every grain, at the cost of the grains that matter.
 
     A sequential sweep over the whole lattice examines every grain once per
@@ -550,16 +653,36 @@ def _relax_steps_all(grid, gx, gy, model, order, count, state, work, times, stam
             examined += 1
             ox = gx[grain]
             oy = gy[grain]
-            code = move_code(grid, ox, oy, model)
+            if oy == 0:
+                continue  # a floor grain never moves
+            xl = ox - 1 if ox > 0 else width - 1
+            xr = ox + 1 if ox < width - 1 else 0
+            ny = oy - 1
+            up = oy + 1
+            d = grid[ny, ox] != VACANT
+            arch = not d and model == MODEL_A and up < height
+            code = _rule(model, d, grid[ny, xl] != VACANT, grid[oy, xl] != VACANT,
+                         arch and grid[up, xl] != VACANT, grid[ny, xr] != VACANT,
+                         grid[oy, xr] != VACANT, arch and grid[up, xr] != VACANT)
             if code == -1:
                 code = ROLL_LEFT if uniform01(state) < 0.5 else ROLL_RIGHT
             if code == STAY:
                 continue
-            nx, ny = target_site(ox, oy, code, width)
+            nx = xl if code == ROLL_LEFT else (xr if code == ROLL_RIGHT else ox)
             grid[oy, ox] = VACANT
             grid[ny, nx] = grain
             gx[grain] = nx
             gy[grain] = ny
+            # Book the move (see _vacate and _occupy, written out here).
+            row_count[oy] -= 1
+            row_count[ny] += 1
+            if heights[ox] == up:
+                top = oy
+                while top > 0 and grid[top - 1, ox] == VACANT:
+                    top -= 1
+                heights[ox] = top
+            if heights[nx] <= ny:
+                heights[nx] = oy
             moved_step[grain] = step
             moves_this_step += 1
             if in_avalanche[grain] != avalanche_stamp:
@@ -656,69 +779,102 @@ def choose_removal(grid, rule, state):
 
 
 @njit(cache=True)
-def avalanche(
-    grid,
-    gx,
-    gy,
-    model,
-    order,
-    scope,
-    removal,
-    deposition,
-    deposition_model,
-    state,
-    work,
-    times,
-    stamps,
-    moved,
-    out,
-):
+def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, deposition,
+              deposition_model, state, work, times, stamps, moved, out):
     """One perturbation: remove a bottom grain, relax, re-deposit it at a random column.
 
     ``out`` (int64, shape (8,)) receives: removed grain, hole x, hole y, size,
     distinct grains, lifetime, re-deposited x, re-deposited y.  Returns False
     if nothing could be removed or the grain could not be re-deposited.
+
+    Random draws from ``state``, in this order: the removal, the relaxation
+    (``relax``), the column of the re-deposition, the coins of its rolls.
+    The re-deposition is ``deposit_grain``, with the top of each column read
+    from ``heights`` instead of searched for.
     """
-    hole_x, hole_y = choose_removal(grid, removal, state)
-    if hole_x < 0:
-        return False
+    height = grid.shape[0]
+    width = grid.shape[1]
+    seed = state[0]
+    if removal == REMOVE_FLOOR:
+        occupied = row_count[0]
+        if occupied == 0:
+            return False
+        seed, u = _uniform(seed)
+        pick = int(u * occupied)
+        hole_x = 0
+        for x in range(width):
+            if grid[0, x] != VACANT:
+                if pick == 0:
+                    hole_x = x
+                    break
+                pick -= 1
+        hole_y = 0
+    else:
+        state[0] = seed
+        hole_x, hole_y = choose_removal(grid, removal, state)
+        seed = state[0]
+        if hole_x < 0:
+            return False
     grain = grid[hole_y, hole_x]
     grid[hole_y, hole_x] = VACANT
-    size, distinct, lifetime = relax(
-        grid, gx, gy, model, order, scope, hole_x, hole_y, state, work, times, stamps, moved
-    )
-    column = uniform_index(state, grid.shape[1])
-    if deposit_grain(grid, gx, gy, grain, column, deposition_model, deposition, state) < 0:
+    _vacate(grid, heights, row_count, hole_x, hole_y)
+    state[0] = seed
+    size, distinct, lifetime = relax(grid, gx, gy, heights, row_count, model, order, scope,
+                                     hole_x, hole_y, state, work, times, stamps, moved)
+    seed, u = _uniform(state[0])
+    x = int(u * width)
+    # Restructuring: falls until the site directly below is occupied.  Model
+    # rules: enters above its own and both neighbouring columns.
+    y = heights[x]
+    if deposition != DEPOSIT_RESTRUCTURING:
+        y = max(y, heights[x - 1 if x > 0 else width - 1], heights[x + 1 if x < width - 1 else 0])
+    if y >= height - 1:
+        state[0] = seed
         return False
+    while y > 0:
+        if deposition == DEPOSIT_RESTRUCTURING and grid[y - 1, x] == VACANT:
+            code = FALL
+        else:
+            # Restructuring over an occupied D: the roll rules, shared by both models.
+            rules = MODEL_B if deposition == DEPOSIT_RESTRUCTURING else deposition_model
+            left = x - 1 if x > 0 else width - 1
+            right = x + 1 if x < width - 1 else 0
+            below = y - 1
+            up = y + 1
+            d = grid[below, x] != VACANT
+            arch = not d and rules == MODEL_A and up < height
+            code = _rule(rules, d, grid[below, left] != VACANT, grid[y, left] != VACANT,
+                         arch and grid[up, left] != VACANT, grid[below, right] != VACANT,
+                         grid[y, right] != VACANT, arch and grid[up, right] != VACANT)
+            if code == -1:
+                seed, u = _uniform(seed)
+                code = ROLL_LEFT if u < 0.5 else ROLL_RIGHT
+        if code == STAY:
+            break
+        if code == ROLL_LEFT:
+            x = x - 1 if x > 0 else width - 1
+        elif code == ROLL_RIGHT:
+            x = x + 1 if x < width - 1 else 0
+        y -= 1
+    grid[y, x] = grain
+    gx[grain] = x
+    gy[grain] = y
+    _occupy(heights, row_count, x, y)
+    state[0] = seed
     out[0] = grain
     out[1] = hole_x
     out[2] = hole_y
     out[3] = size
     out[4] = distinct
     out[5] = lifetime
-    out[6] = gx[grain]
-    out[7] = gy[grain]
+    out[6] = x
+    out[7] = y
     return True
 
 
 @njit(cache=True)
-def avalanche_batch(
-    grid,
-    gx,
-    gy,
-    model,
-    order,
-    scope,
-    removal,
-    deposition,
-    deposition_model,
-    seeds,
-    work,
-    times,
-    stamps,
-    moved,
-    table,
-):
+def avalanche_batch(grid, gx, gy, heights, row_count, model, order, scope, removal, deposition,
+                    deposition_model, seeds, work, times, stamps, moved, table):
     """``avalanche`` once per entry of ``seeds``, each on its own splitmix64 stream.
 
     Event ``k`` runs on the stream seeded by ``seeds[k]`` and writes the eight
@@ -730,23 +886,9 @@ def avalanche_batch(
     state = np.zeros(1, dtype=np.uint64)
     for k in range(seeds.shape[0]):
         state[0] = np.uint64(seeds[k])
-        if not avalanche(
-            grid,
-            gx,
-            gy,
-            model,
-            order,
-            scope,
-            removal,
-            deposition,
-            deposition_model,
-            state,
-            work,
-            times,
-            stamps,
-            moved,
-            table[k],
-        ):
+        if not avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal,
+                         deposition, deposition_model, state, work, times, stamps, moved,
+                         table[k]):
             return k
     return seeds.shape[0]
 

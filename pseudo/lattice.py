@@ -404,6 +404,10 @@ class LatticePile:
         height = max(height, self._top + _HEADROOM + 2)
         self._grid = np.full((height, self.width), kernels.VACANT, dtype=np.int32)
         self._grid[self._gy, self._gx] = np.arange(self._gx.shape[0], dtype=np.int32)
+        # Column heights and grains per row, which the kernels keep up to date.
+        self._heights = np.zeros(self.width, dtype=np.int64)
+        np.maximum.at(self._heights, self._gx, self._gy + 1)
+        self._row_count = np.bincount(self._gy, minlength=height).astype(np.int64)
 
     def _ensure_headroom(self, minimum_height: int = 0) -> None:
         """Grow the grid so that vacant rows remain above the highest grain.
@@ -479,6 +483,8 @@ class LatticePile:
                 self._grid,
                 self._gx,
                 self._gy,
+                self._heights,
+                self._row_count,
                 MODELS[self.model],
                 UPDATE_ORDERS[self.update_order],
                 EXAMINES[self.examine],
@@ -504,6 +510,8 @@ class LatticePile:
             self._grid,
             self._gx,
             self._gy,
+            self._heights,
+            self._row_count,
             MODELS[self.model],
             UPDATE_ORDERS[self.update_order],
             EXAMINES[self.examine],
@@ -532,6 +540,8 @@ class LatticePile:
             self._grid,
             self._gx,
             self._gy,
+            self._heights,
+            self._row_count,
             *self._perturbation_codes(),
             _seed_from(self._rng),
             self._work,
@@ -587,6 +597,8 @@ class LatticePile:
                 self._grid,
                 self._gx,
                 self._gy,
+                self._heights,
+                self._row_count,
                 *self._perturbation_codes(),
                 seeds,
                 self._work,
