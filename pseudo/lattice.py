@@ -466,6 +466,16 @@ class LatticePile:
                         radius=0.5, width=float(self.width), boundary=self.boundary,
                         lattice=True)
 
+    def site_counts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the grains per row (up to the highest grain) and the column heights.
+
+        ``row_counts[y]`` is the number of grains in row ``y``; ``heights[x]`` is one
+        more than the highest occupied row of column ``x`` (0 if empty).  The kernels
+        keep both move by move, so this costs O(height + L), not O(N); it is what
+        :func:`comparison.measure.packing.lattice_packing_fraction` reads.
+        """
+        return self._row_count[: self._top + 2].copy(), self._heights.copy()
+
     def unstable_count(self) -> int:
         """How many grains the rules of the pile's model would move now (0 at rest)."""
         return int(kernels.count_unstable(self._grid, self._gx, self._gy, MODELS[self.model]))

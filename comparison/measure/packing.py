@@ -30,6 +30,7 @@ __all__ = [
     "column_heights",
     "default_band",
     "density_profile",
+    "lattice_packing_fraction",
     "packing_fraction",
     "profile_bulk",
     "surface_heights",
@@ -215,6 +216,40 @@ def packing_fraction(snapshot: Snapshot | Geometry, band: Band | tuple[float, fl
         _, y, width = _sites(snapshot)
         return _site_band_fraction(y, width, band.bottom, band.top)
     return band_area(snapshot.y, snapshot.radius, band) / (snapshot.width * band.height)
+
+
+def lattice_packing_fraction(row_counts: np.ndarray, column_heights: np.ndarray) -> float:
+    """:func:`packing_fraction` of a lattice pile in :func:`default_band`, from counts.
+
+    Parameters
+    ----------
+    row_counts : int array
+        ``row_counts[y]``: grains in row ``y``, for every row up to at least
+        the lowest column height.
+    column_heights : int array, shape (L,)
+        ``h_i`` of :func:`column_heights` (one more than the highest occupied
+        row of column ``i``, 0 if empty).
+
+    Returns
+    -------
+    float
+        The same value, bit for bit, as ``packing_fraction`` of the sites: the
+        band's edges are half-integers (``1/2`` and ``h_min - 3/2``), so each
+        site inside covers exactly 1 of the band and each site outside 0, and
+        the sum of the ones is the exact count of grains in rows
+        ``1 .. h_min - 2``.  O(L + h_min) instead of O(N).
+
+    Raises
+    ------
+    InputError
+        If the pile is too low for the band to hold a row (as :func:`default_band`).
+    """
+    lowest = int(column_heights.min())
+    # default_band with radius 1/2: the floor row's top, one site below the
+    # lowest surface point h_min - 1/2.
+    band = Band(bottom=0.5, top=(lowest - 0.5) - 1.0)
+    occupied = int(row_counts[1:lowest - 1].sum())
+    return float(occupied / (column_heights.shape[0] * band.height))
 
 
 @dataclass(frozen=True)

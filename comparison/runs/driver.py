@@ -34,7 +34,7 @@ import numpy as np
 
 from comparison._common import fresh_seed
 from comparison._version import __version__
-from comparison.measure.packing import packing_fraction
+from comparison.measure.packing import lattice_packing_fraction, packing_fraction
 from comparison.runs import engines
 from comparison.runs.io import (
     CHECKPOINT_ROW_PREFIX,
@@ -253,7 +253,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
                 columns["lifetime"][done] = event.lifetime
                 # Supports are only needed for the snapshots kept, not for the packing
                 # fraction of every event.
-                columns["packing_fraction"][done] = _safe_packing_fraction(pile.geometry())
+                columns["packing_fraction"][done] = _safe_packing_fraction(pile)
                 done += 1
                 if (every is not None and done % every == 0) or done == total:
                     write_snapshot(snapshots / snapshot_name(done), pile.snapshot())
@@ -301,9 +301,17 @@ class _deferred_interrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
-def _safe_packing_fraction(geometry) -> float:
-    """The bulk packing fraction, or NaN when the pile is too low for a bulk band."""
+def _safe_packing_fraction(pile) -> float:
+    """The bulk packing fraction, or NaN when the pile is too low for a bulk band.
+
+    An engine that keeps its grains per row and column heights (``site_counts``,
+    the lattice) is read from them in O(height); any other from its geometry in
+    O(N).  The two give the same value (``lattice_packing_fraction``).
+    """
+    site_counts = getattr(pile, "site_counts", None)
     try:
-        return packing_fraction(geometry)
+        if site_counts is not None:
+            return lattice_packing_fraction(*site_counts())
+        return packing_fraction(pile.geometry())
     except ValueError:
         return math.nan
