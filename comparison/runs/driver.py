@@ -48,7 +48,7 @@ from comparison.runs.io import (
 )
 from engine_api import InputError, check_count
 
-__all__ = ["RunRequest", "run", "snapshot_name"]
+__all__ = ["RunRequest", "record_event", "run", "snapshot_name"]
 
 RUN_FORMAT = 1
 
@@ -245,15 +245,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     with _deferred_interrupt() as interrupted:
         try:
             while done < total:
-                event = pile.avalanche()
-                columns["event"][done] = done
-                columns["removed"][done] = event.removed
-                columns["size"][done] = event.size
-                columns["grains"][done] = event.grains
-                columns["lifetime"][done] = event.lifetime
-                # Supports are only needed for the snapshots kept, not for the packing
-                # fraction of every event.
-                columns["packing_fraction"][done] = _safe_packing_fraction(pile)
+                record_event(columns, done, pile.avalanche(), pile)
                 done += 1
                 if (every is not None and done % every == 0) or done == total:
                     write_snapshot(snapshots / snapshot_name(done), pile.snapshot())
@@ -275,6 +267,19 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     write_json(out / "run.json", metadata)
     checkpoint_path.unlink(missing_ok=True)
     return out
+
+
+def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any) -> None:
+    """Write ``event`` and the pile's bulk packing fraction after it to row ``row`` of the
+    event table: all the driver does per event besides the avalanche itself."""
+    columns["event"][row] = row
+    columns["removed"][row] = event.removed
+    columns["size"][row] = event.size
+    columns["grains"][row] = event.grains
+    columns["lifetime"][row] = event.lifetime
+    # Supports are only needed for the snapshots kept, not for the packing
+    # fraction of every event.
+    columns["packing_fraction"][row] = _safe_packing_fraction(pile)
 
 
 class _deferred_interrupt:
