@@ -249,6 +249,7 @@ class LatticePile:
         self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
         self._out = np.zeros(8, dtype=np.int64)
+        self._state = np.zeros(1, dtype=np.uint64)
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -546,6 +547,8 @@ class LatticePile:
     def avalanche(self) -> Event:
         """Remove a bottom grain, relax in time steps, re-deposit it at a random column."""
         self._ensure_headroom()
+        # The stream of this event, seeded as _seed_from does, in an array kept for it.
+        self._state[0] = self._rng.integers(2**63)
         ok = kernels.avalanche(
             self._grid,
             self._gx,
@@ -553,7 +556,7 @@ class LatticePile:
             self._heights,
             self._row_count,
             *self._perturbation_codes(),
-            _seed_from(self._rng),
+            self._state,
             self._work,
             self._times,
             self._stamps,
@@ -563,18 +566,18 @@ class LatticePile:
         if not ok:  # pragma: no cover - headroom is ensured and row 0 is never empty
             msg = "no grain could be removed or re-deposited"
             raise RuntimeError(msg)
-        out = self._out
+        removed, hole_x, hole_y, size, distinct, lifetime, x, y = self._out.tolist()
         self.events += 1
-        self._top = max(self._top, int(out[7]))
-        distinct = int(out[4])
+        if y > self._top:
+            self._top = y
         return Event(
-            removed=int(out[0]),
-            size=int(out[3]),
+            removed=removed,
+            size=size,
             grains=distinct,
-            lifetime=int(out[5]),
+            lifetime=lifetime,
             moved=self._moved[:distinct].copy(),
-            removed_xy=(float(out[1]), float(out[2])),
-            replaced_xy=(float(out[6]), float(out[7])),
+            removed_xy=(float(hole_x), float(hole_y)),
+            replaced_xy=(float(x), float(y)),
         )
 
     def avalanches(self, count: int) -> dict[str, np.ndarray]:

@@ -245,11 +245,13 @@ def lattice_packing_fraction(row_counts: np.ndarray, column_heights: np.ndarray)
         If the pile is too low for the band to hold a row (as :func:`default_band`).
     """
     lowest = int(column_heights.min())
-    # default_band with radius 1/2: the floor row's top, one site below the
-    # lowest surface point h_min - 1/2.
-    band = Band(bottom=0.5, top=(lowest - 0.5) - 1.0)
+    # default_band with radius 1/2: from the floor row's top, 1/2, to one site
+    # below the lowest surface point h_min - 1/2.
+    bottom, top = 0.5, (lowest - 0.5) - 1.0
+    if not top > bottom:
+        Band(bottom, top)  # raises the band's InputError
     occupied = int(row_counts[1:lowest - 1].sum())
-    return float(occupied / (column_heights.shape[0] * band.height))
+    return occupied / (column_heights.shape[0] * (top - bottom))
 
 
 @dataclass(frozen=True)
