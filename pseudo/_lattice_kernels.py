@@ -399,6 +399,112 @@ _VACATED_DY = (1, 1, 1, 0, 0, -1, -1)
 
 
 @njit(cache=True)
+def _relax_steps_random(grid, gx, gy, heights, row_count, model, count, state, work, stamps,
+                        moved):
+    """``_relax_steps`` for ``ORDER_RANDOM`` alone, the default and the most used.
+
+    The same steps, draws and candidate lists, without the branches of the
+    other orders: a smaller loop that the compiler keeps in registers.
+    """
+    height = grid.shape[0]
+    width = grid.shape[1]
+    current = work[0]
+    upcoming = work[1]
+    queued = work[2]
+    in_avalanche = work[3]
+    avalanche_stamp = stamps[1]
+    step_stamp = stamps[0]
+    seed = state[0]
+    size = 0
+    distinct = 0
+    lifetime = 0
+    examined = 0
+    while count > 0:
+        step_stamp += 1
+        next_count = 0
+        moves_this_step = 0
+        examined += count
+        for i in range(count - 1, 0, -1):
+            seed, u = _uniform(seed)
+            j = int(u * (i + 1))
+            swap = current[i]
+            current[i] = current[j]
+            current[j] = swap
+        for k in range(count):
+            grain = current[k]
+            oy = gy[grain]
+            if oy == 0:
+                continue  # a floor grain never moves
+            ox = gx[grain]
+            left = ox - 1 if ox > 0 else width - 1
+            right = ox + 1 if ox < width - 1 else 0
+            ny = oy - 1
+            up = oy + 1
+            d = grid[ny, ox] != VACANT
+            arch = not d and model == MODEL_A and up < height
+            code = _rule(model, d, grid[ny, left] != VACANT, grid[oy, left] != VACANT,
+                         arch and grid[up, left] != VACANT, grid[ny, right] != VACANT,
+                         grid[oy, right] != VACANT, arch and grid[up, right] != VACANT)
+            if code == STAY:
+                continue
+            if code == -1:
+                seed, u = _uniform(seed)
+                code = ROLL_LEFT if u < 0.5 else ROLL_RIGHT
+            nx = left if code == ROLL_LEFT else (right if code == ROLL_RIGHT else ox)
+            grid[oy, ox] = VACANT
+            grid[ny, nx] = grain
+            gx[grain] = nx
+            gy[grain] = ny
+            # Book the move (see _vacate and _occupy, written out here).
+            row_count[oy] -= 1
+            row_count[ny] += 1
+            if heights[ox] == up:
+                top = oy
+                while top > 0 and grid[top - 1, ox] == VACANT:
+                    top -= 1
+                heights[ox] = top
+            if heights[nx] <= ny:
+                heights[nx] = oy
+            moves_this_step += 1
+            if in_avalanche[grain] != avalanche_stamp:
+                in_avalanche[grain] = avalanche_stamp
+                moved[distinct] = grain
+                distinct += 1
+            # Next step's candidates, in the order of _relax_steps: the moved grain,
+            # the grain above its new site, the grains around its old site.
+            if queued[grain] != step_stamp:
+                queued[grain] = step_stamp
+                upcoming[next_count] = grain
+                next_count += 1
+            for m in range(1, 9):
+                if m == 1:
+                    px = nx
+                    py = oy
+                elif m <= 4:
+                    px = ox if m == 2 else (left if m == 3 else right)
+                    py = up
+                else:
+                    px = left if m % 2 == 1 else right
+                    py = oy if m <= 6 else ny
+                if py >= height:
+                    continue
+                other = grid[py, px]
+                if other != VACANT and queued[other] != step_stamp:
+                    queued[other] = step_stamp
+                    upcoming[next_count] = other
+                    next_count += 1
+        if moves_this_step > 0:
+            lifetime += 1
+            size += moves_this_step
+        current, upcoming = upcoming, current
+        count = next_count
+    state[0] = seed
+    stamps[0] = step_stamp
+    stamps[2] += examined
+    return size, distinct, lifetime
+
+
+@njit(cache=True)
 def _relax_steps(grid, gx, gy, heights, row_count, model, order, count, state, work, stamps,
                  moved):
     """The time steps of ``relax`` from the ``count`` first candidates in ``work[0]``.
@@ -408,6 +514,9 @@ def _relax_steps(grid, gx, gy, heights, row_count, model, order, count, state, w
     entry down), then the coin of each symmetric roll as its grain is
     examined (in the parallel order, as its grain decides).
     """
+    if order == ORDER_RANDOM:
+        return _relax_steps_random(grid, gx, gy, heights, row_count, model, count, state, work,
+                                   stamps, moved)
     height = grid.shape[0]
     width = grid.shape[1]
     current = work[0]
