@@ -8,16 +8,20 @@ twice: by the kernels in use and by the previous ones
 from the sites, as the driver did), so that their ratio is measured in one run on
 the same events.
 
-Three loops are timed per kernel:
+Three loops are timed per kernel, each from the same steady state:
 
-* the driver's per-event loop: ``pile.avalanche()`` (the avalanche, timed alone)
-  followed by :func:`comparison.runs.driver.record_event` (the row written and the
-  packing fraction measured: the per-event overhead, timed alone);
-* the same number of events in one compiled call (``LatticePile.avalanches``),
-  the avalanche loop without any Python per event.
+* the avalanche loop: ``pile.avalanche()`` per event, as the driver calls it;
+* the driver's loop: the same followed by
+  :func:`comparison.runs.driver.record_event` (the row written, the packing
+  fraction measured); the per-event overhead is its time minus the avalanche
+  loop's;
+* the same events in one compiled call (``LatticePile.avalanches``), without any
+  Python per event.
 
-Timings are wall-clock (``time.perf_counter``) and depend on the machine and its
-load; the run's CPU time is reported beside them.  Nothing here asserts a speed.
+Times are this process's CPU time (``time.process_time``), best of a few repeats:
+on a shared machine it is steadier than the wall time, which counts the time the
+process waits for a core.  They still depend on the machine and its load; nothing
+here asserts a speed.
 """
 
 from __future__ import annotations
@@ -67,15 +71,19 @@ class _PreviousKernelPile(LatticePile):
 
     def avalanches(self, count: int) -> dict[str, np.ndarray]:
         table = np.zeros((count, 8), dtype=np.int64)
-        seeds = self._rng.integers(2**63, size=count)
-        self._ensure_headroom(minimum_height=self._top + count + 8)
-        finished = _lattice_kernels_v1.avalanche_batch(
-            self._grid, self._gx, self._gy, *self._perturbation_codes(), seeds, self._work,
-            self._times, self._stamps, self._moved, table)
-        if finished != count:
-            raise RuntimeError("no grain could be removed or re-deposited")
-        self._top = max(self._top, int(table[:, 7].max()))
-        self.events += count
+        done = 0
+        while done < count:  # in chunks of 256, as the previous code did
+            todo = min(256, count - done)
+            seeds = self._rng.integers(2**63, size=todo)
+            self._ensure_headroom(minimum_height=self._top + todo + 6)
+            finished = _lattice_kernels_v1.avalanche_batch(
+                self._grid, self._gx, self._gy, *self._perturbation_codes(), seeds, self._work,
+                self._times, self._stamps, self._moved, table[done : done + todo])
+            if finished != todo:
+                raise RuntimeError("no grain could be removed or re-deposited")
+            self._top = max(self._top, int(table[done : done + todo, 7].max()))
+            self.events += todo
+            done += todo
         return {"size": table[:, 3].copy()}
 
 
@@ -86,79 +94,88 @@ def _steady_state(model: str, grains: int, width: int, seed: int) -> dict[str, n
     return pile.checkpoint()
 
 
-def _driver_loop(pile: LatticePile, events: int) -> dict[str, Any]:
-    """The driver's per-event work, the avalanche and the rest timed apart."""
-    columns = {name: np.zeros(events, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
-    avalanche_seconds = 0.0
-    overhead_seconds = 0.0
+def _avalanche_loop(pile: LatticePile, events: int) -> dict[str, Any]:
+    """``pile.avalanche()`` per event, nothing else; CPU seconds of this process."""
+    sizes = np.zeros(events, dtype=np.int64)
     cpu = time.process_time()
     for row in range(events):
-        start = time.perf_counter()
-        event = pile.avalanche()
-        middle = time.perf_counter()
-        record_event(columns, row, event, pile)
-        avalanche_seconds += middle - start
-        overhead_seconds += time.perf_counter() - middle
-    return {"moves": int(columns["size"].sum()), "avalanche_seconds": avalanche_seconds,
-            "overhead_seconds": overhead_seconds, "cpu_seconds": time.process_time() - cpu,
-            "sizes": columns["size"], "packing_fraction": columns["packing_fraction"]}
+        sizes[row] = pile.avalanche().size
+    return {"seconds": time.process_time() - cpu, "sizes": sizes}
+
+
+def _driver_loop(pile: LatticePile, events: int) -> dict[str, Any]:
+    """The driver's per-event work: the avalanche, the row and its packing fraction."""
+    columns = {name: np.zeros(events, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
+    cpu = time.process_time()
+    for row in range(events):
+        record_event(columns, row, pile.avalanche(), pile)
+    return {"seconds": time.process_time() - cpu, "sizes": columns["size"],
+            "packing_fraction": columns["packing_fraction"]}
 
 
 def _batch_loop(pile: LatticePile, events: int) -> dict[str, Any]:
-    start = time.perf_counter()
+    """The events in one compiled call."""
+    cpu = time.process_time()
     sizes = pile.avalanches(events)["size"]
-    return {"moves": int(sizes.sum()), "seconds": time.perf_counter() - start, "sizes": sizes}
+    return {"seconds": time.process_time() - cpu, "sizes": sizes}
 
 
-def _compare(model: str, grains: int, events: int, seed: int) -> list[dict]:
+def _compare(model: str, grains: int, events: int, seed: int, repeats: int) -> list[dict]:
     width = int(round(np.sqrt(grains / GRAINS_PER_SITE)))
     steady = _steady_state(model, grains, width, seed)
     label = f"lattice-{model.lower()} N={grains} L={width} steady"
     detail = {"model": model, "grains": grains, "width": width, "events": events,
-              "seed": seed, "warm_up_events": 2 * grains}
-    loops: dict[str, dict[str, Any]] = {}
-    for kernel, cls in (("previous kernel", _PreviousKernelPile), ("kernel", LatticePile)):
-        loop = _driver_loop(cls.from_checkpoint(steady), events)
-        loop["batch"] = _batch_loop(cls.from_checkpoint(steady), events)
-        loops[kernel] = loop
-    old, new = loops["previous kernel"], loops["kernel"]
+              "seed": seed, "warm_up_events": 2 * grains, "repeats": repeats,
+              "clock": "process CPU time, best of the repeats"}
+    kernels = {"previous kernel": _PreviousKernelPile, "kernel": LatticePile}
+    best: dict[tuple[str, str], dict[str, Any]] = {}
+    # Alternate the kernels and the loops so that a change of load hits all of them.
+    for _ in range(repeats):
+        for kernel, cls in kernels.items():
+            for loop_name, loop in (("avalanche", _avalanche_loop), ("driver", _driver_loop),
+                                    ("batch", _batch_loop)):
+                timing = loop(cls.from_checkpoint(steady), events)
+                key = (kernel, loop_name)
+                if key not in best or timing["seconds"] < best[key]["seconds"]:
+                    best[key] = timing
     # The comparison is fair only on the same events, measured the same way.
-    if not (np.array_equal(old["sizes"], new["sizes"])
-            and np.array_equal(old["batch"]["sizes"], new["batch"]["sizes"])
-            and np.array_equal(old["packing_fraction"], new["packing_fraction"],
-                               equal_nan=True)):
-        raise RuntimeError(f"{label}: the two kernels made different events")
+    for loop_name in ("avalanche", "driver", "batch"):
+        if not np.array_equal(best["previous kernel", loop_name]["sizes"],
+                              best["kernel", loop_name]["sizes"]):
+            raise RuntimeError(f"{label}: the two kernels made different events")
+    if not np.array_equal(best["previous kernel", "driver"]["packing_fraction"],
+                          best["kernel", "driver"]["packing_fraction"], equal_nan=True):
+        raise RuntimeError(f"{label}: the two packing fraction measurements differ")
+    moves = int(best["kernel", "avalanche"]["sizes"].sum())
     results = []
-    for kernel, loop in loops.items():
-        per_event = loop["avalanche_seconds"] / events
-        overhead = loop["overhead_seconds"] / events
+    seconds: dict[tuple[str, str], float] = {}
+    for kernel in kernels:
+        avalanche = best[kernel, "avalanche"]["seconds"]
+        overhead = max(best[kernel, "driver"]["seconds"] - avalanche, 0.0)
+        batch = best[kernel, "batch"]["seconds"]
+        seconds[kernel, "avalanche"], seconds[kernel, "overhead"] = avalanche, overhead
+        seconds[kernel, "batch"] = batch
         results += [
-            {"name": f"{label}, avalanche loop, {kernel}",
-             "value": loop["moves"] / loop["avalanche_seconds"], "unit": "moves/s", **detail,
-             "moves": loop["moves"], "seconds": loop["avalanche_seconds"],
-             "microseconds_per_event": 1e6 * per_event,
+            {"name": f"{label}, avalanche loop, {kernel}", "value": moves / avalanche,
+             "unit": "moves/s", **detail, "moves": moves, "seconds": avalanche,
+             "microseconds_per_event": 1e6 * avalanche / events,
              "loop": "LatticePile.avalanche() per event, as the driver calls it"},
             {"name": f"{label}, per-event overhead, {kernel}",
-             "value": 1e6 * overhead, "unit": "us/event", **detail,
-             "seconds": loop["overhead_seconds"], "overhead_over_avalanche": overhead / per_event,
-             "cpu_seconds_whole_loop": loop["cpu_seconds"],
-             "loop": "comparison.runs.driver.record_event: the row and the packing fraction"},
-            {"name": f"{label}, batch avalanche loop, {kernel}",
-             "value": loop["batch"]["moves"] / loop["batch"]["seconds"], "unit": "moves/s",
-             **detail, "moves": loop["batch"]["moves"], "seconds": loop["batch"]["seconds"],
+             "value": 1e6 * overhead / events, "unit": "us/event", **detail,
+             "seconds": overhead, "overhead_over_avalanche": overhead / avalanche,
+             "loop": "the driver's loop (comparison.runs.driver.record_event after each "
+                     "avalanche: the row and the packing fraction) minus the avalanche loop"},
+            {"name": f"{label}, batch avalanche loop, {kernel}", "value": moves / batch,
+             "unit": "moves/s", **detail, "moves": moves, "seconds": batch,
+             "microseconds_per_event": 1e6 * batch / events,
              "loop": "one LatticePile.avalanches(events) call"},
         ]
-    results += [
-        {"name": f"{label}, avalanche loop speed-up", "unit": "x",
-         "value": old["avalanche_seconds"] / new["avalanche_seconds"], **detail,
-         "seconds": new["avalanche_seconds"]},
-        {"name": f"{label}, per-event overhead reduction", "unit": "x",
-         "value": old["overhead_seconds"] / new["overhead_seconds"], **detail,
-         "seconds": new["overhead_seconds"]},
-        {"name": f"{label}, batch speed-up", "unit": "x",
-         "value": old["batch"]["seconds"] / new["batch"]["seconds"], **detail,
-         "seconds": new["batch"]["seconds"]},
-    ]
+    for part, name in (("avalanche", "avalanche loop speed-up"),
+                       ("overhead", "per-event overhead reduction"),
+                       ("batch", "batch speed-up")):
+        results.append({"name": f"{label}, {name}", "unit": "x (cpu)",
+                        "value": seconds["previous kernel", part] / seconds["kernel", part],
+                        **detail, "seconds": seconds["kernel", part]})
     return results
 
 
@@ -190,8 +207,8 @@ def _free_fall(width: int, rows: int) -> dict:
 def _compile() -> None:
     steady = _steady_state("A", 60, 8, 0)
     for cls in (_PreviousKernelPile, LatticePile):
-        _driver_loop(cls.from_checkpoint(steady), 2)
-        _batch_loop(cls.from_checkpoint(steady), 2)
+        for loop in (_avalanche_loop, _driver_loop, _batch_loop):
+            loop(cls.from_checkpoint(steady), 2)
 
 
 def benchmarks(quick: bool = False) -> list[dict]:
@@ -211,13 +228,13 @@ def benchmarks(quick: bool = False) -> list[dict]:
     """
     _compile()
     if quick:
-        cases, fall = [(600, 2000), (3_000, 1000)], (256, 64)
+        cases, fall, repeats = [(600, 2000), (3_000, 1000)], (256, 64), 1
     else:
-        cases, fall = [(600, 20_000), (3_000, 10_000), (10_000, 5_000)], (512, 256)
+        cases, fall, repeats = [(600, 10_000), (3_000, 5_000), (10_000, 3_000)], (512, 256), 2
     results: list[dict] = []
     for model in ("A", "B"):
         for grains, events in cases:
-            results.extend(_compare(model, grains, events, seed=2026))
+            results.extend(_compare(model, grains, events, seed=2026, repeats=repeats))
     results.append(_free_fall(*fall))
     _check(results)
     return results
