@@ -201,7 +201,7 @@ def target_site(x, y, code, width):
 
 
 @njit(cache=True)
-def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
+def deposit_grain(grid, gx, gy, heights, row_count, grain, column, model, rule, state):
     """Drop ``grain`` down ``column`` from above the pile and let it come to rest.
 
     ``DEPOSIT_RESTRUCTURING``: the grain enters at the first site above the
@@ -215,6 +215,9 @@ def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
     fall and roll rules of ``model`` until it stays; it can be held over a
     vacant site on the way down.
 
+    The top of each column is read from ``heights``, and ``heights`` and
+    ``row_count`` are updated for the grain's resting site.
+
     Returns the number of moves it made after landing, or -1 if the column is
     full to the top row (the caller grows the grid before depositing, so this
     does not happen).
@@ -223,14 +226,10 @@ def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
     width = grid.shape[1]
     # Restructuring: falls until the site directly below is occupied.  Model
     # rules: enters above its own and both neighbouring columns.
-    span = 0 if rule == DEPOSIT_RESTRUCTURING else 1
-    y = 0
-    for dx in range(-span, span + 1):
-        column_x = (column + dx) % width
-        top = height - 1
-        while top >= 0 and grid[top, column_x] == VACANT:
-            top -= 1
-        y = max(y, top + 1)
+    y = heights[column]
+    if rule != DEPOSIT_RESTRUCTURING:
+        y = max(y, heights[column - 1 if column > 0 else width - 1],
+                heights[column + 1 if column < width - 1 else 0])
     if y >= height - 1:
         return -1
     x = column
@@ -249,11 +248,12 @@ def deposit_grain(grid, gx, gy, grain, column, model, rule, state):
     grid[y, x] = grain
     gx[grain] = x
     gy[grain] = y
+    _occupy(heights, row_count, x, y)
     return moves
 
 
 @njit(cache=True)
-def deposit_all(grid, gx, gy, model, rule, state):
+def deposit_all(grid, gx, gy, heights, row_count, model, rule, state):
     """Deposit grains ``0 .. N-1`` one after another at uniformly random columns.
 
     ``model`` is the model whose rules a ``DEPOSIT_MODEL`` deposition follows.
@@ -261,7 +261,8 @@ def deposit_all(grid, gx, gy, model, rule, state):
     width = grid.shape[1]
     for grain in range(gx.shape[0]):
         column = uniform_index(state, width)
-        if deposit_grain(grid, gx, gy, grain, column, model, rule, state) < 0:
+        if deposit_grain(grid, gx, gy, heights, row_count, grain, column, model, rule,
+                         state) < 0:
             return grain
     return gx.shape[0]
 
@@ -897,11 +898,9 @@ def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, de
     if nothing could be removed or the grain could not be re-deposited.
 
     Random draws from ``state``, in this order: the removal, the relaxation
-    (``relax``), the column of the re-deposition, the coins of its rolls.
-    The re-deposition is ``deposit_grain``, with the top of each column read
-    from ``heights`` instead of searched for.
+    (``relax``), the column of the re-deposition, the coins of its rolls
+    (``deposit_grain``).
     """
-    height = grid.shape[0]
     width = grid.shape[1]
     seed = state[0]
     if removal == REMOVE_FLOOR:
@@ -930,54 +929,18 @@ def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, de
     state[0] = seed
     size, distinct, lifetime = relax(grid, gx, gy, heights, row_count, model, order, scope,
                                      hole_x, hole_y, state, work, times, stamps, moved)
-    seed, u = _uniform(state[0])
-    x = int(u * width)
-    # Restructuring: falls until the site directly below is occupied.  Model
-    # rules: enters above its own and both neighbouring columns.
-    y = heights[x]
-    if deposition != DEPOSIT_RESTRUCTURING:
-        y = max(y, heights[x - 1 if x > 0 else width - 1], heights[x + 1 if x < width - 1 else 0])
-    if y >= height - 1:
-        state[0] = seed
+    column = uniform_index(state, width)
+    if deposit_grain(grid, gx, gy, heights, row_count, grain, column, deposition_model,
+                     deposition, state) < 0:
         return False
-    while y > 0:
-        if deposition == DEPOSIT_RESTRUCTURING and grid[y - 1, x] == VACANT:
-            code = FALL
-        else:
-            # Restructuring over an occupied D: the roll rules, shared by both models.
-            rules = MODEL_B if deposition == DEPOSIT_RESTRUCTURING else deposition_model
-            left = x - 1 if x > 0 else width - 1
-            right = x + 1 if x < width - 1 else 0
-            below = y - 1
-            up = y + 1
-            d = grid[below, x] != VACANT
-            arch = not d and rules == MODEL_A and up < height
-            code = _rule(rules, d, grid[below, left] != VACANT, grid[y, left] != VACANT,
-                         arch and grid[up, left] != VACANT, grid[below, right] != VACANT,
-                         grid[y, right] != VACANT, arch and grid[up, right] != VACANT)
-            if code == -1:
-                seed, u = _uniform(seed)
-                code = ROLL_LEFT if u < 0.5 else ROLL_RIGHT
-        if code == STAY:
-            break
-        if code == ROLL_LEFT:
-            x = x - 1 if x > 0 else width - 1
-        elif code == ROLL_RIGHT:
-            x = x + 1 if x < width - 1 else 0
-        y -= 1
-    grid[y, x] = grain
-    gx[grain] = x
-    gy[grain] = y
-    _occupy(heights, row_count, x, y)
-    state[0] = seed
     out[0] = grain
     out[1] = hole_x
     out[2] = hole_y
     out[3] = size
     out[4] = distinct
     out[5] = lifetime
-    out[6] = x
-    out[7] = y
+    out[6] = gx[grain]
+    out[7] = gy[grain]
     return True
 
 

@@ -339,6 +339,8 @@ class LatticePile:
             pile._grid,
             pile._gx,
             pile._gy,
+            np.zeros(width, dtype=np.int64),
+            np.zeros(pile._grid.shape[0], dtype=np.int64),
             _deposition_codes(deposition, model)[1],
             _deposition_codes(deposition, model)[0],
             _seed_from(generator),
