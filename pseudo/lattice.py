@@ -249,6 +249,7 @@ class LatticePile:
         self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
         self._out = np.zeros(8, dtype=np.int64)
+        self._state = np.zeros(1, dtype=np.uint64)
 
     # ------------------------------------------------------------------ building
     @classmethod
@@ -338,6 +339,8 @@ class LatticePile:
             pile._grid,
             pile._gx,
             pile._gy,
+            np.zeros(width, dtype=np.int64),
+            np.zeros(pile._grid.shape[0], dtype=np.int64),
             _deposition_codes(deposition, model)[1],
             _deposition_codes(deposition, model)[0],
             _seed_from(generator),
@@ -404,6 +407,10 @@ class LatticePile:
         height = max(height, self._top + _HEADROOM + 2)
         self._grid = np.full((height, self.width), kernels.VACANT, dtype=np.int32)
         self._grid[self._gy, self._gx] = np.arange(self._gx.shape[0], dtype=np.int32)
+        # Column heights and grains per row, which the kernels keep up to date.
+        self._heights = np.zeros(self.width, dtype=np.int64)
+        np.maximum.at(self._heights, self._gx, self._gy + 1)
+        self._row_count = np.bincount(self._gy, minlength=height).astype(np.int64)
 
     def _ensure_headroom(self, minimum_height: int = 0) -> None:
         """Grow the grid so that vacant rows remain above the highest grain.
@@ -462,6 +469,25 @@ class LatticePile:
                         radius=0.5, width=float(self.width), boundary=self.boundary,
                         lattice=True)
 
+    def site_counts(self) -> tuple[np.ndarray, np.ndarray]:
+        """Copies of the grains per row (up to the highest grain) and the column heights.
+
+        ``row_counts[y]`` is the number of grains in row ``y``; ``heights[x]`` is one
+        more than the highest occupied row of column ``x`` (0 if empty).  The kernels
+        keep both move by move, so this costs O(height + L), not O(N); it is what
+        :func:`comparison.measure.packing.lattice_packing_fraction` reads.
+        """
+        return self._row_count[: self._top + 2].copy(), self._heights.copy()
+
+    def surface_grains(self) -> np.ndarray:
+        """Indices of the highest grain of every non-empty column (int64), in O(L).
+
+        The grains seen from above (:mod:`comparison.measure.surface`), read from the
+        column heights the kernels keep instead of from all N sites.
+        """
+        columns = np.flatnonzero(self._heights > 0)
+        return self._grid[self._heights[columns] - 1, columns].astype(np.int64)
+
     def unstable_count(self) -> int:
         """How many grains the rules of the pile's model would move now (0 at rest)."""
         return int(kernels.count_unstable(self._grid, self._gx, self._gy, MODELS[self.model]))
@@ -479,6 +505,8 @@ class LatticePile:
                 self._grid,
                 self._gx,
                 self._gy,
+                self._heights,
+                self._row_count,
                 MODELS[self.model],
                 UPDATE_ORDERS[self.update_order],
                 EXAMINES[self.examine],
@@ -504,6 +532,8 @@ class LatticePile:
             self._grid,
             self._gx,
             self._gy,
+            self._heights,
+            self._row_count,
             MODELS[self.model],
             UPDATE_ORDERS[self.update_order],
             EXAMINES[self.examine],
@@ -528,12 +558,16 @@ class LatticePile:
     def avalanche(self) -> Event:
         """Remove a bottom grain, relax in time steps, re-deposit it at a random column."""
         self._ensure_headroom()
+        # The stream of this event, seeded as _seed_from does, in an array kept for it.
+        self._state[0] = self._rng.integers(2**63)
         ok = kernels.avalanche(
             self._grid,
             self._gx,
             self._gy,
+            self._heights,
+            self._row_count,
             *self._perturbation_codes(),
-            _seed_from(self._rng),
+            self._state,
             self._work,
             self._times,
             self._stamps,
@@ -543,18 +577,18 @@ class LatticePile:
         if not ok:  # pragma: no cover - headroom is ensured and row 0 is never empty
             msg = "no grain could be removed or re-deposited"
             raise RuntimeError(msg)
-        out = self._out
+        removed, hole_x, hole_y, size, distinct, lifetime, x, y = self._out.tolist()
         self.events += 1
-        self._top = max(self._top, int(out[7]))
-        distinct = int(out[4])
+        if y > self._top:
+            self._top = y
         return Event(
-            removed=int(out[0]),
-            size=int(out[3]),
+            removed=removed,
+            size=size,
             grains=distinct,
-            lifetime=int(out[5]),
+            lifetime=lifetime,
             moved=self._moved[:distinct].copy(),
-            removed_xy=(float(out[1]), float(out[2])),
-            replaced_xy=(float(out[6]), float(out[7])),
+            removed_xy=(float(hole_x), float(hole_y)),
+            replaced_xy=(float(x), float(y)),
         )
 
     def avalanches(self, count: int) -> dict[str, np.ndarray]:
@@ -587,6 +621,8 @@ class LatticePile:
                 self._grid,
                 self._gx,
                 self._gy,
+                self._heights,
+                self._row_count,
                 *self._perturbation_codes(),
                 seeds,
                 self._work,

@@ -49,3 +49,20 @@ def error_line(err: str) -> str:
                                 if not line.startswith(" ")] if usage else lines
     assert len(body) == 1, err
     return body[0]
+
+
+#: The event-table columns an engine decides, in the order the change detectors hash them.
+KERNEL_COLUMNS = ("event", "removed", "size", "grains", "lifetime", "packing_fraction")
+
+
+def kernel_columns_digest(table) -> str:
+    """sha256 of the engine-decided columns of an event table (little-endian int64, float64
+    for the packing fraction): what a byte change detector pins, so that the table file
+    can gain columns the driver measures (``reached_surface``) without the kernel changing."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name in KERNEL_COLUMNS:
+        dtype = "<f8" if name == "packing_fraction" else "<i8"
+        digest.update(np.ascontiguousarray(table[name].to_numpy(), dtype=dtype).tobytes())
+    return digest.hexdigest()

@@ -4,7 +4,7 @@ The expected hashes were taken from the kernels' own output (they are not an
 independent truth): a run with L = 30, N = 600, seed 1 and the default options.
 What is pinned is what the kernel decides: the bytes of the event table's columns
 that the engine fills (little-endian int64, float64 for the packing fraction, in
-the order of ``KERNEL_COLUMNS``), and the final snapshot file.  The table file
+the order of ``conftest.KERNEL_COLUMNS``), and the final snapshot file.  The table file
 itself may gain columns measured by the driver (``reached_surface``) without the
 kernel changing; its columns were hashed from the same run as the file hashes
 that were pinned before (the file of version 2 was
@@ -20,16 +20,13 @@ from __future__ import annotations
 
 import hashlib
 
-import numpy as np
 import pytest
+from conftest import kernel_columns_digest
 
 from comparison.runs.driver import run
 from comparison.runs.io import read_events
 from pseudo import _disc_kernels_v1
 from pseudo.discs import DiscPile
-
-#: The event-table columns the engine decides, in the order they are hashed.
-KERNEL_COLUMNS = ("event", "removed", "size", "grains", "lifetime", "packing_fraction")
 
 #: sha256 of the kernel columns and of the final snapshot, per kernel version.
 EXPECTED = {
@@ -42,14 +39,6 @@ EXPECTED = {
 }
 
 
-def _columns_digest(table) -> str:
-    digest = hashlib.sha256()
-    for name in KERNEL_COLUMNS:
-        dtype = "<f8" if name == "packing_fraction" else "<i8"
-        digest.update(np.ascontiguousarray(table[name].to_numpy(), dtype=dtype).tobytes())
-    return digest.hexdigest()
-
-
 @pytest.mark.parametrize("version", sorted(EXPECTED))
 def test_a_2000_event_run_keeps_its_bytes(tmp_path, monkeypatch, version):
     if version != DiscPile.KERNEL_VERSION:
@@ -58,6 +47,6 @@ def test_a_2000_event_run_keeps_its_bytes(tmp_path, monkeypatch, version):
     out = run(engine="pseudo", width=30, grains=600, events=2000, seed=1,
               out=tmp_path / "run", progress=False)
     expected = dict(EXPECTED[version])
-    assert _columns_digest(read_events(out / "avalanches.parquet")) == expected.pop("columns")
+    assert kernel_columns_digest(read_events(out / "avalanches.parquet")) == expected.pop("columns")
     for name, digest in expected.items():
         assert hashlib.sha256((out / name).read_bytes()).hexdigest() == digest, name

@@ -97,3 +97,13 @@ def test_older_tables_and_checkpoints_read_as_not_measured(tmp_path):
     del columns["size"]
     with pytest.raises(InputError, match="no rows for size"):
         checkpoint_rows({CHECKPOINT_ROW_PREFIX + k: v for k, v in columns.items()}, "old")
+
+
+def test_the_lattice_s_own_top_grains_are_the_exposed_sites_event_after_event():
+    from comparison.runs.driver import surface_mask
+    from comparison.runs.engines import deposit
+
+    pile = deposit("lattice-a", grains=300, width=20, rng=np.random.default_rng(4))
+    for _ in range(30):
+        assert np.array_equal(surface_mask(pile), exposed_grains(pile.geometry()))
+        pile.avalanche()

@@ -34,7 +34,7 @@ import numpy as np
 
 from comparison._common import fresh_seed
 from comparison._version import __version__
-from comparison.measure.packing import packing_fraction
+from comparison.measure.packing import lattice_packing_fraction, packing_fraction
 from comparison.measure.surface import exposed_grains, reaches_surface
 from comparison.runs import engines
 from comparison.runs.io import (
@@ -51,7 +51,7 @@ from comparison.runs.io import (
 )
 from engine_api import InputError, check_count
 
-__all__ = ["RunRequest", "run", "snapshot_name"]
+__all__ = ["RunRequest", "record_event", "run", "snapshot_name"]
 
 RUN_FORMAT = 1
 
@@ -257,24 +257,11 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
                         f"N={request['grains']}", progress)
     # The grains seen from above before each event, to tell whether its avalanche
     # reached the surface (comparison.measure.surface).
-    exposed = exposed_grains(pile.geometry())
+    exposed = surface_mask(pile)
     with _deferred_interrupt() as interrupted:
         try:
             while done < total:
-                event = pile.avalanche()
-                columns["event"][done] = done
-                columns["removed"][done] = event.removed
-                columns["size"][done] = event.size
-                columns["grains"][done] = event.grains
-                columns["lifetime"][done] = event.lifetime
-                columns["reached_surface"][done] = reaches_surface(exposed, event.moved)
-                for name in optional:
-                    columns[name][done] = getattr(event, name)
-                # Supports are only needed for the snapshots kept, not for the packing
-                # fraction of every event.
-                geometry = pile.geometry()
-                columns["packing_fraction"][done] = _safe_packing_fraction(geometry)
-                exposed = exposed_grains(geometry)
+                exposed = record_event(columns, done, pile.avalanche(), pile, exposed)
                 done += 1
                 if (every is not None and done % every == 0) or done == total:
                     write_snapshot(snapshots / snapshot_name(done), pile.snapshot())
@@ -296,6 +283,48 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     write_json(out / "run.json", metadata)
     checkpoint_path.unlink(missing_ok=True)
     return out
+
+
+def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any,
+                 exposed_before: np.ndarray) -> np.ndarray:
+    """Write ``event`` and the pile's bulk packing fraction after it to row ``row`` of the
+    event table: all the driver does per event besides the avalanche itself.
+
+    ``exposed_before`` is :func:`surface_mask` of the pile before the event (whether
+    the avalanche reached the surface); returns the mask after it, for the next event.
+    """
+    columns["event"][row] = row
+    columns["removed"][row] = event.removed
+    columns["size"][row] = event.size
+    columns["grains"][row] = event.grains
+    columns["lifetime"][row] = event.lifetime
+    columns["reached_surface"][row] = reaches_surface(exposed_before, event.moved)
+    for name in OPTIONAL_EVENT_COLUMNS:
+        if name in columns:
+            columns[name][row] = getattr(event, name)
+    # Supports are only needed for the snapshots kept, not for the packing
+    # fraction of every event.
+    if getattr(pile, "site_counts", None) is not None:
+        columns["packing_fraction"][row] = _safe_packing_fraction(pile)
+        return surface_mask(pile)
+    geometry = pile.geometry()
+    columns["packing_fraction"][row] = _safe_geometry_fraction(geometry)
+    return exposed_grains(geometry)
+
+
+def surface_mask(pile: Any) -> np.ndarray:
+    """Which grains are seen from above now (:func:`comparison.measure.surface.exposed_grains`).
+
+    An engine that knows its top grains (``surface_grains``, the lattice: the highest
+    site of each column) answers in O(L); any other is measured from its geometry.
+    """
+    surface_grains = getattr(pile, "surface_grains", None)
+    if surface_grains is None:
+        return exposed_grains(pile.geometry())
+    indices = surface_grains()
+    mask = np.zeros(pile.n, dtype=bool)
+    mask[indices] = True
+    return mask
 
 
 class _deferred_interrupt:
@@ -322,8 +351,23 @@ class _deferred_interrupt:
             signal.signal(signal.SIGINT, self._previous)
 
 
-def _safe_packing_fraction(geometry) -> float:
-    """The bulk packing fraction, or NaN when the pile is too low for a bulk band."""
+def _safe_packing_fraction(pile) -> float:
+    """The bulk packing fraction, or NaN when the pile is too low for a bulk band.
+
+    An engine that keeps its grains per row and column heights (``site_counts``,
+    the lattice) is read from them in O(height); any other from its geometry in
+    O(N).  The two give the same value (``lattice_packing_fraction``).
+    """
+    site_counts = getattr(pile, "site_counts", None)
+    if site_counts is None:
+        return _safe_geometry_fraction(pile.geometry())
+    try:
+        return lattice_packing_fraction(*site_counts())
+    except ValueError:
+        return math.nan
+
+
+def _safe_geometry_fraction(geometry) -> float:
     try:
         return packing_fraction(geometry)
     except ValueError:
