@@ -48,10 +48,19 @@ def _engine_names() -> list[str]:
     return list(ENGINES)
 
 
-def _add_pile_arguments(parser: argparse.ArgumentParser) -> None:
+def _add_pile_arguments(parser: argparse.ArgumentParser, *, start: bool = False) -> None:
     parser.add_argument("--engine", required=True, help=f"one of {', '.join(_engine_names())}")
-    parser.add_argument("--width", type=int, required=True, help="bin width L in grid cells")
-    parser.add_argument("--grains", type=int, required=True, help="number of grains N")
+    if start:
+        parser.add_argument("--from", dest="start", default=None, metavar="SNAPSHOT",
+                            help="start the chain from this snapshot (.npz, any disc engine), "
+                                 "settled by the engine, instead of depositing; --width, "
+                                 "--grains and --boundary default to the snapshot's and must "
+                                 "equal them if given")
+    suffix = " (default with --from: the snapshot's)" if start else ""
+    parser.add_argument("--width", type=int, required=not start,
+                        help=f"bin width L in grid cells{suffix}")
+    parser.add_argument("--grains", type=int, required=not start,
+                        help=f"number of grains N{suffix}")
     parser.add_argument("--seed", type=int, default=None,
                         help="root seed (a fresh one is drawn and recorded if omitted)")
     add_engine_options(parser)
@@ -136,7 +145,7 @@ def _build_parser() -> _Parser:
     deposit.add_argument("--out", required=True, help="snapshot file to write (.npz)")
 
     run = commands.add_parser("run", help="perturb a packing K times, keeping every event")
-    _add_pile_arguments(run)
+    _add_pile_arguments(run, start=True)
     run.add_argument("--events", type=int, required=True, help="number of perturbations K")
     run.add_argument("--snapshot-every", type=int, default=None,
                      help="keep a snapshot every M events")
@@ -254,10 +263,13 @@ def _deposit(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from comparison.runs.driver import run
 
+    if args.start is None and (args.width is None or args.grains is None):
+        raise UsageError("avalanches run: error: --width and --grains are required "
+                         "(unless the run starts --from a snapshot)")
     out = run(engine=args.engine, width=args.width, grains=args.grains, events=args.events,
               seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
               resume=args.resume, progress=False if args.quiet else None,
-              checkpoint_seconds=args.checkpoint_seconds,
+              checkpoint_seconds=args.checkpoint_seconds, start=args.start,
               **engine_options(args, args.engine))
     print(f"run complete: {out}")
     return 0

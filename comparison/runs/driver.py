@@ -19,6 +19,7 @@ seed.
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import math
 import os
@@ -59,13 +60,65 @@ def snapshot_name(events_done: int) -> str:
 
 
 class RunRequest(dict):
-    """What a run was asked to do: everything that determines its output."""
+    """What a run was asked to do: everything that determines its output.
+
+    A run started from a snapshot file has ``start_sha256``, the SHA-256 of the file's
+    bytes (the file, not its name, determines the run).
+    """
 
     @classmethod
     def build(cls, *, engine: str, width: int, grains: int, events: int, seed: int,
-              snapshot_every: int | None, options: dict[str, Any]) -> RunRequest:
-        return cls(engine=engine, width=width, grains=grains, events=events, seed=seed,
-                   snapshot_every=snapshot_every, options=dict(sorted(options.items())))
+              snapshot_every: int | None, options: dict[str, Any],
+              start_sha256: str | None = None) -> RunRequest:
+        request = cls(engine=engine, width=width, grains=grains, events=events, seed=seed,
+                      snapshot_every=snapshot_every, options=dict(sorted(options.items())))
+        if start_sha256 is not None:
+            request["start_sha256"] = start_sha256
+        return request
+
+
+class _Start:
+    """A start snapshot read from a file: the path as given, its hash, the snapshot."""
+
+    def __init__(self, path: str | os.PathLike[str]) -> None:
+        import zipfile
+
+        from comparison.runs.io import read_snapshot
+
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise InputError(f"start snapshot {self.path} is not a file")
+        data = self.path.read_bytes()
+        self.sha256 = hashlib.sha256(data).hexdigest()
+        try:
+            self.snapshot = read_snapshot(self.path)
+        except (zipfile.BadZipFile, KeyError, OSError, ValueError) as error:
+            raise InputError(f"{self.path} is not a snapshot ({type(error).__name__})") \
+                from None
+        if self.snapshot.lattice:
+            raise InputError(f"{self.path} is a lattice snapshot; a disc engine cannot "
+                             "start from it")
+
+    def check(self, engine: str, width: int | None, grains: int | None,
+              options: dict[str, Any]) -> tuple[int, int]:
+        """Width and grain count of the run: the snapshot's, refusing other values asked."""
+        cls = engines.engine_class(engine)
+        if not hasattr(cls, "from_snapshot"):
+            raise InputError(f"engine {engine!r} cannot start from a snapshot")
+        snapshot = self.snapshot
+        if not float(snapshot.width).is_integer():
+            raise InputError(f"the snapshot is {snapshot.width:g} wide; a run needs an "
+                             "integer width")
+        boundary = options.get("boundary", snapshot.boundary)
+        if (width is not None and float(width) != snapshot.width) or \
+                boundary != snapshot.boundary:
+            asked = f"{float(width if width is not None else snapshot.width):g}"
+            raise InputError(f"the snapshot is {snapshot.width:g} wide with "
+                             f"{snapshot.boundary} sides, asked for {asked} wide with "
+                             f"{boundary} sides")
+        if grains is not None and grains != snapshot.n:
+            raise InputError(f"the snapshot holds {snapshot.n} grains, asked for {grains}")
+        return int(snapshot.width), snapshot.n
 
 
 def _progress_bar(total: int, initial: int, description: str, enabled: bool | None):
@@ -77,18 +130,22 @@ def _progress_bar(total: int, initial: int, description: str, enabled: bool | No
                 dynamic_ncols=True, smoothing=0.05)
 
 
-def run(*, engine: str, width: int, grains: int, events: int, out: str | os.PathLike[str],
-        seed: int | None = None, snapshot_every: int | None = None, resume: bool = False,
+def run(*, engine: str, width: int | None = None, grains: int | None = None, events: int,
+        out: str | os.PathLike[str], seed: int | None = None,
+        snapshot_every: int | None = None, resume: bool = False,
         progress: bool | None = None, checkpoint_seconds: float = 30.0,
-        on_event: Callable[[int], None] | None = None, **options: Any) -> Path:
-    """Run ``events`` perturbations of a fresh packing and keep everything on disk.
+        on_event: Callable[[int], None] | None = None,
+        start: str | os.PathLike[str] | None = None, **options: Any) -> Path:
+    """Run ``events`` perturbations of a fresh packing (or of a given one) and keep
+    everything on disk.
 
     Parameters
     ----------
     engine : str
         Name from :data:`comparison.runs.engines.ENGINES`.
     width, grains : int
-        Bin width L (cells) and number of grains N.
+        Bin width L (cells) and number of grains N; with ``start`` they default to
+        the snapshot's and, if given, must equal them.
     events : int
         Number of perturbations (removal, avalanche, re-deposition), ``>= 0``.
     out : path
@@ -110,6 +167,13 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
     on_event : callable, optional
         Called with the number of events done after each event (tests use it to
         interrupt a run at a chosen moment).
+    start : path, optional
+        A snapshot file (``.npz``) of any disc engine to start the chain from instead
+        of depositing: the engine settles it under its own rules (``from_snapshot``)
+        and ``run.json`` records the largest and median settling displacement
+        (diameters).  Its width and boundary (``--boundary``, default the snapshot's)
+        must be the ones asked.  The SHA-256 of the file is part of the request, so a
+        ``resume`` with another file is refused.
     **options
         Engine options (``delta``, ``boundary``, ``update_order``, ``friction``, ...).
 
@@ -126,12 +190,19 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
     """
     out = Path(out)
     events = check_count(events, "events", 0)
+    engines.engine_class(engine)
+    options = {key: value for key, value in options.items() if value is not None}
+    start_file = None
+    if start is not None:
+        start_file = _Start(start)
+        width, grains = start_file.check(engine, width, grains, options)
+    if width is None or grains is None:
+        raise InputError("a run needs a width and a grain count, or a start snapshot")
     width = check_count(width, "width", 1)
     grains = check_count(grains, "grains", 1)
     if snapshot_every is not None:
         snapshot_every = check_count(snapshot_every, "snapshot_every", 1)
-    engines.engine_class(engine)
-    options = {key: value for key, value in options.items() if value is not None}
+    start_sha256 = None if start_file is None else start_file.sha256
 
     if resume:
         if not (out / "run.json").is_file():
@@ -141,7 +212,7 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
             seed = int(recorded["request"]["seed"])
         request = RunRequest.build(engine=engine, width=width, grains=grains, events=events,
                                    seed=int(seed), snapshot_every=snapshot_every,
-                                   options=options)
+                                   options=options, start_sha256=start_sha256)
         expected = json.loads(json.dumps(request))
         if recorded["request"] != expected:
             differing = sorted(
@@ -160,7 +231,8 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         if recorded_kernel != current_kernel:
             raise InputError(f"cannot resume {out}: it was made by kernel version "
                              f"{recorded_kernel}, this code runs version {current_kernel}")
-        return _continue(out, request, progress, checkpoint_seconds, on_event)
+        return _continue(out, request, progress, checkpoint_seconds, on_event,
+                         start=start_file)
 
     if out.exists():
         raise InputError(f"run directory {out} already exists (use --resume to continue it)")
@@ -168,12 +240,13 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         raise InputError(f"{out.parent} is not a folder")
     seed = fresh_seed() if seed is None else check_count(seed, "seed", 0)
     request = RunRequest.build(engine=engine, width=width, grains=grains, events=events,
-                               seed=seed, snapshot_every=snapshot_every, options=options)
+                               seed=seed, snapshot_every=snapshot_every, options=options,
+                               start_sha256=start_sha256)
     # Build the initial pile before creating anything, so bad options write nothing.
-    pile = _deposit(request)
+    pile = _deposit(request, start_file)
     out.mkdir(parents=True)
     (out / "snapshots").mkdir()
-    write_json(out / "run.json", {
+    metadata = {
         "format": RUN_FORMAT,
         "request": request,
         "parameters": pile.parameters(),
@@ -181,17 +254,34 @@ def run(*, engine: str, width: int, grains: int, events: int, out: str | os.Path
         "kernel_version": getattr(pile, "KERNEL_VERSION", None),
         "started": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "status": "running",
-        "command": _command_line(request, out),
-    })
-    return _continue(out, request, progress, checkpoint_seconds, on_event, pile=pile)
+        "command": _command_line(request, out, start_file),
+    }
+    if start_file is not None:
+        metadata["start"] = _start_record(start_file, pile)
+    write_json(out / "run.json", metadata)
+    return _continue(out, request, progress, checkpoint_seconds, on_event, pile=pile,
+                     start=start_file)
+
+
+def _start_record(start: _Start, pile: Any) -> dict[str, Any]:
+    """What ``run.json`` says of a start snapshot and of its settling by the engine."""
+    diameter = 2.0 * start.snapshot.radius
+    settling = np.asarray(pile.settling_displacement, dtype=np.float64) / diameter
+    return {"file": str(start.path), "sha256": start.sha256, "source": start.snapshot.source,
+            "settling_largest_diameters": float(settling.max(initial=0.0)),
+            "settling_median_diameters": float(np.median(settling)) if settling.size else 0.0}
 
 
 def run_command(*, engine: str, width: int, grains: int, events: int, seed: int,
-                options: dict[str, Any], snapshot_every: int | None, out: Any) -> str:
+                options: dict[str, Any], snapshot_every: int | None, out: Any,
+                start: Any = None) -> str:
     """The ``avalanches run`` command of a run, as recorded in ``run.json`` and printed by
-    the report: options in name order, then the snapshot interval, then ``--out``."""
+    the report: the start snapshot if any, options in name order, then the snapshot
+    interval, then ``--out``."""
     parts = [f"avalanches run --engine {engine} --width {width}",
              f"--grains {grains} --events {events} --seed {seed}"]
+    if start is not None:
+        parts.append(f"--from {start}")
     parts += [f"--{key.replace('_', '-')} {value}" for key, value in sorted(options.items())]
     if snapshot_every:
         parts.append(f"--snapshot-every {snapshot_every}")
@@ -199,22 +289,29 @@ def run_command(*, engine: str, width: int, grains: int, events: int, seed: int,
     return " ".join(parts)
 
 
-def _command_line(request: dict[str, Any], out: Path) -> str:
+def _command_line(request: dict[str, Any], out: Path, start: _Start | None = None) -> str:
     return run_command(engine=request["engine"], width=request["width"],
                        grains=request["grains"], events=request["events"],
                        seed=request["seed"], options=request["options"],
-                       snapshot_every=request["snapshot_every"], out=out)
+                       snapshot_every=request["snapshot_every"], out=out,
+                       start=None if start is None else start.path)
 
 
-def _deposit(request: dict[str, Any]):
+def _deposit(request: dict[str, Any], start: _Start | None = None):
+    """The initial pile: deposited, or ``start`` settled by the engine (same generator)."""
     rng = np.random.default_rng(np.random.SeedSequence(request["seed"]))
+    if start is not None:
+        cls = engines.engine_class(request["engine"])
+        return cls.from_snapshot(start.snapshot, rng=rng,
+                                 **{**request["options"], **engines.fixed_options(
+                                     request["engine"])})
     return engines.deposit(request["engine"], grains=request["grains"], width=request["width"],
                            rng=rng, **request["options"])
 
 
 def _continue(out: Path, request: dict[str, Any], progress: bool | None,
               checkpoint_seconds: float, on_event: Callable[[int], None] | None,
-              pile=None) -> Path:
+              pile=None, start: _Start | None = None) -> Path:
     total = request["events"]
     every = request["snapshot_every"]
     columns = {name: np.zeros(total, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
@@ -227,7 +324,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
             columns[name][:done] = state.pop(CHECKPOINT_ROW_PREFIX + name)
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
-        pile = _deposit(request)
+        pile = _deposit(request, start)
     snapshots = out / "snapshots"
     if done == 0:
         write_snapshot(snapshots / snapshot_name(0), pile.snapshot())
