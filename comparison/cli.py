@@ -192,9 +192,19 @@ def _build_parser() -> _Parser:
                         help="file to write (default: the snapshot's name with .xyz)")
 
     compare = commands.add_parser(
-        "compare", help="every engine's response to the same removals from one packing")
+        "compare", help="every engine's response to the same removals from one packing",
+        description="Every engine's response to the same removals from one packing.  An "
+                    "engine option (--delta, --stiffness, ...) applies to every listed "
+                    "engine that takes it and is refused only if none does; an option "
+                    "written into one engine (pseudo:delta=0.05) applies to that reading "
+                    "only and wins over the common one.")
     compare.add_argument("--engines", required=True,
-                         help="comma-separated engines among pseudo, lammps, pymunk")
+                         help="comma-separated engines among pseudo, lammps, pymunk; an "
+                              "engine may carry options of its own reading, "
+                              "NAME:OPTION=VALUE[:OPTION=VALUE...] (e.g. "
+                              "pseudo,pseudo:delta=0.05,pseudo:update_order=sweep,lammps "
+                              "compares three readings of the pseudo-dynamics with the DEM); "
+                              "an engine given twice is a second pile of it (label NAME#2)")
     start = compare.add_mutually_exclusive_group(required=True)
     start.add_argument("--from", dest="start", default=None, metavar="SNAPSHOT",
                        help="start snapshot (.npz) of any disc engine")
@@ -220,6 +230,11 @@ def _build_parser() -> _Parser:
                          help="displacement (diameters) above which a grain counts as "
                               "displaced (default: %(default)s)")
     compare.add_argument("--out", required=True, help="output folder (must not exist)")
+    # The start fixes the geometry, so --boundary is compare's own and --radius is the
+    # start's; the lattice automata cannot start from a snapshot.  Every other engine
+    # option applies to each listed engine that takes it.
+    add_engine_options(compare, exclude=("boundary", "radius", "examine", "deposition",
+                                         "removal"))
 
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -374,11 +389,14 @@ def _compare(args: argparse.Namespace) -> int:
     import zipfile
 
     from comparison.report.compare import check_out, write_compare
-    from comparison.runs.compare import combine, compare
+    from comparison.runs.compare import combine, compare, engine_options, parse_engines
     from comparison.runs.engines import deposit
     from comparison.runs.io import read_snapshot
 
     engines = [name.strip() for name in args.engines.split(",") if name.strip()]
+    common = _given_engine_options(args)
+    specs = parse_engines(engines)
+    engine_options(specs, common)
     check_out(args.out)
     if args.threshold is not None and not args.threshold > 0:
         raise InputError(f"--threshold must be positive, got {args.threshold}")
@@ -401,8 +419,9 @@ def _compare(args: argparse.Namespace) -> int:
     else:
         if args.width is None:
             raise InputError("--grains needs --width")
-        boundary = args.boundary or ("walls" if "pymunk" in engines else "periodic")
-        if "pymunk" in engines and boundary != "walls":
+        with_pymunk = any(spec.name == "pymunk" for spec in specs)
+        boundary = args.boundary or ("walls" if with_pymunk else "periodic")
+        if with_pymunk and boundary != "walls":
             raise InputError("pymunk has side walls only: compare it with --boundary walls")
     if args.starts < 1 or (args.starts > 1 and args.start is not None):
         raise InputError("--starts must be at least 1, and more than 1 only with --grains")
@@ -420,10 +439,10 @@ def _compare(args: argparse.Namespace) -> int:
                     pile.close()
             start = {"source": snapshot.source, "deposit_seeds": list(
                 range(args.seed, args.seed + args.starts))}
-        if "pymunk" in engines and snapshot.boundary != "walls":
+        if any(spec.name == "pymunk" for spec in specs) and snapshot.boundary != "walls":
             raise InputError("pymunk has side walls only: the start must have walls")
         comparisons.append(compare(engines, snapshot, removals=args.removals, seed=seed,
-                                   threshold=args.threshold))
+                                   threshold=args.threshold, options=common))
     comparison = combine(comparisons)
     start.update(grains=snapshot.n, width=snapshot.width, boundary=snapshot.boundary)
     given = [f"--from {Path(args.start).name}"] if args.start else [
@@ -431,12 +450,24 @@ def _compare(args: argparse.Namespace) -> int:
         f"--starts {args.starts}"]
     given += [f"--width {args.width}"] if args.width is not None else []
     given += [f"--boundary {args.boundary}"] if args.boundary else []
+    given += [f"--{key.replace('_', '-')} {value}" for key, value in sorted(common.items())]
     command = " ".join(["avalanches compare --engines", ",".join(engines), *given,
                         f"--seed {args.seed} --removals {args.removals}",
                         f"--threshold {args.threshold:g} --out {Path(args.out).name}"])
     out = write_compare(comparison, args.out, command=command, start=start)
     print((out / "compare.md").read_text().split("## Pairs", 1)[0].rstrip())
     return 0
+
+
+def _given_engine_options(args: argparse.Namespace) -> dict:
+    """The engine options given on a compare command line (checked per engine later);
+    ``--boundary`` there is compare's own (the start's geometry)."""
+    from comparison.runs.compare import GEOMETRY_OPTIONS
+    from comparison.runs.options import ENGINE_OPTIONS
+
+    return {option.name: getattr(args, option.name) for option in ENGINE_OPTIONS
+            if option.name not in GEOMETRY_OPTIONS
+            and getattr(args, option.name, None) is not None}
 
 
 def _bench(args: argparse.Namespace) -> int:

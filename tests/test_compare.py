@@ -311,3 +311,57 @@ def test_summary_by_hand():
     assert pair["both_quiet_fraction"] == 0.5
     assert document["engines_summary"]["a"]["settling_largest"] == 0.4
     assert document["engines_summary"]["a"]["settling_median"] == 0.2
+
+
+# -- engine options and readings of one engine ------------------------------------------
+
+
+def test_a_reading_at_the_default_value_is_the_engine_itself(start_walls):
+    result = compare_runs.compare(["pseudo", "pseudo:delta=0.1", "pseudo:delta=0.05"],
+                                  start_walls, removals=6, seed=2)
+    assert result.engines == ("pseudo", "pseudo:delta=0.1", "pseudo:delta=0.05")
+    assert result.options["pseudo:delta=0.05"]["delta"] == 0.05
+    assert result.options["pseudo:delta=0.1"] == result.options["pseudo"]
+    for a, b in zip(result.responses["pseudo"], result.responses["pseudo:delta=0.1"],
+                    strict=True):
+        assert np.array_equal(a.displacement, b.displacement)
+    # Not vacuous: the other step length is another dynamics, and it shows.
+    assert any(not np.array_equal(a.displacement, b.displacement)
+               for a, b in zip(result.responses["pseudo"],
+                               result.responses["pseudo:delta=0.05"], strict=True))
+
+
+def test_common_options_go_to_the_engines_that_take_them(tmp_path, capsys, snapshot_file):
+    import json
+
+    out = tmp_path / "out"
+    status, _ = _run(["compare", "--from", str(snapshot_file), "--engines",
+                      "pseudo,pymunk,pymunk:friction=0.9", "--removals", "2",
+                      "--friction", "0.2", "--delta", "0.05", "--out", str(out)], capsys)
+    assert status == 0
+    document = json.loads((out / "compare.json").read_text())
+    assert document["options"]["pseudo"]["delta"] == 0.05
+    assert "friction" not in document["options"]["pseudo"]
+    assert document["options"]["pymunk"]["friction"] == 0.2
+    assert document["options"]["pymunk:friction=0.9"]["friction"] == 0.9  # its own wins
+    assert "--friction 0.2" in document["command"] and "--delta 0.05" in document["command"]
+
+
+@pytest.mark.parametrize(("engines", "extra", "message"), [
+    ("pseudo,pymunk", ["--stiffness", "3e4"], "none of the engines"),
+    ("pseudo:friction=0.5", [], "not to pseudo"),
+    ("pseudo:colour=red", [], "unknown engine option"),
+    ("pseudo:delta", [], "OPTION=VALUE"),
+    ("pseudo:delta=fast", [], "takes a number"),
+    ("pseudo:update_order=upwards", [], "not one of"),
+    ("pseudo:boundary=periodic", [], "fixed by the common start"),
+    ("pseudo:delta=0.9", [], "delta"),
+])
+def test_bad_engine_options_one_line_exit_2_nothing_written(tmp_path, capsys, snapshot_file,
+                                                            engines, extra, message):
+    argv = ["compare", "--from", str(snapshot_file), "--engines", engines, "--removals", "2",
+            "--out", str(tmp_path / "out"), *extra]
+    status, err = _run(argv, capsys)
+    assert status == 2
+    assert message in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["start.npz"]

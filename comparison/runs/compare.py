@@ -29,6 +29,7 @@ import numpy as np
 
 from comparison.measure.packing import default_band, packing_fraction
 from comparison.runs.engines import engine_class, fixed_options
+from comparison.runs.options import option_value, options_for_engines
 from engine_api import Geometry, InputError, Snapshot, check_count, check_number
 from engine_api.space import minimum_image
 
@@ -36,12 +37,14 @@ __all__ = [
     "COMPARABLE_ENGINES",
     "DEFAULT_THRESHOLD",
     "Comparison",
+    "EngineSpec",
     "Response",
     "combine",
     "compare",
     "draw_removals",
     "floor_of",
     "pair_metrics",
+    "parse_engines",
     "start_piles",
     "summary",
 ]
@@ -54,6 +57,11 @@ DEFAULT_THRESHOLD = 0.1
 FLOOR_TOLERANCE = 1e-9
 #: "One engine moves nothing, the other more than this many grains."
 DISAGREE_SIZE = 10
+#: Separates an engine from the options of one reading of it: ``pseudo:delta=0.05``,
+#: ``pseudo:update_order=sweep:support_gap=0.01``.
+VARIANT_SEPARATOR = ":"
+#: Options a reading may not set: the common start fixes the geometry.
+GEOMETRY_OPTIONS = ("boundary", "radius")
 
 
 @dataclass(frozen=True)
@@ -101,28 +109,89 @@ class Comparison:
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
-def _check_engines(engines: Sequence[str]) -> tuple[str, ...]:
-    """The labels of the engines: the name, or ``name#k`` for its k-th repeat (k >= 2).
+@dataclass(frozen=True)
+class EngineSpec:
+    """One engine of a comparison: its label, its engine name, the options of this reading.
 
-    An engine may be given more than once (two independent piles of it from the same
-    start and seed: the check that the comparison itself adds nothing).
+    ``options`` are the reading's own (``pseudo:delta=0.05`` -> ``{"delta": 0.05}``);
+    options given for the whole comparison are added where the engine takes them.
     """
-    names = tuple(engines)
-    if not names:
+
+    label: str
+    name: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+
+def _option_text(value: Any) -> str:
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def _parse_engine(text: str) -> tuple[str, dict[str, Any]]:
+    """``"pseudo:delta=0.05"`` -> ``("pseudo", {"delta": 0.05})``, every part checked."""
+    name, *parts = [part.strip() for part in str(text).split(VARIANT_SEPARATOR)]
+    engine_class(name)  # InputError for an unknown name
+    if name not in COMPARABLE_ENGINES:
+        raise InputError(f"engine {name!r} cannot start from a snapshot; "
+                         f"choose among {', '.join(COMPARABLE_ENGINES)}")
+    options: dict[str, Any] = {}
+    for part in parts:
+        key, equals, value = part.partition("=")
+        key = key.strip().lstrip("-").replace("-", "_")
+        if not equals or not key or not value.strip():
+            raise InputError(f"an engine reading is NAME{VARIANT_SEPARATOR}OPTION=VALUE..., "
+                             f"got {text!r}")
+        if key in GEOMETRY_OPTIONS:
+            raise InputError(f"{key} is fixed by the common start, not by one engine "
+                             f"({text!r})")
+        if key in options:
+            raise InputError(f"{key} is given twice in {text!r}")
+        options[key] = option_value(key, name, value.strip())
+    return name, options
+
+
+def parse_engines(engines: Sequence[str]) -> list[EngineSpec]:
+    """The engines of a comparison, each with its label.
+
+    An engine is a name among :data:`COMPARABLE_ENGINES`, optionally followed by
+    options of this reading of it, ``name:OPTION=VALUE:OPTION=VALUE`` (for example
+    ``pseudo:delta=0.05``), so that two readings of one engine can be compared.  The
+    label is the name with the reading's options in name order; an engine given more
+    than once (two independent piles of it from the same start and seed: the check
+    that the comparison itself adds nothing) is labelled ``label#k`` for its k-th
+    repeat (k >= 2).
+    """
+    texts = tuple(engines)
+    if not texts:
         raise InputError("compare needs at least one engine")
-    labels = []
-    for name in names:
-        engine_class(name)  # InputError for an unknown name
-        if name not in COMPARABLE_ENGINES:
-            raise InputError(f"engine {name!r} cannot start from a snapshot; "
-                             f"choose among {', '.join(COMPARABLE_ENGINES)}")
-        repeat = sum(1 for label in labels if _engine_name(label) == name)
-        labels.append(name if repeat == 0 else f"{name}#{repeat + 1}")
-    return tuple(labels)
+    specs: list[EngineSpec] = []
+    for text in texts:
+        name, options = _parse_engine(text)
+        base = VARIANT_SEPARATOR.join([name, *(f"{key}={_option_text(options[key])}"
+                                               for key in sorted(options))])
+        repeat = sum(1 for spec in specs if spec.label.split("#", 1)[0] == base)
+        specs.append(EngineSpec(base if repeat == 0 else f"{base}#{repeat + 1}", name,
+                                options))
+    return specs
 
 
-def _engine_name(label: str) -> str:
-    return label.split("#", 1)[0]
+def _check_engines(engines: Sequence[str]) -> tuple[str, ...]:
+    return tuple(spec.label for spec in parse_engines(engines))
+
+
+def engine_options(specs: Sequence[EngineSpec],
+                   common: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """The options each engine of ``specs`` is built with, by label.
+
+    ``common`` are options given for the whole comparison (keyword -> value): each goes
+    to every engine that takes it, and is refused only when none does; a reading's own
+    options take precedence.
+    """
+    common = {key: value for key, value in dict(common or {}).items() if value is not None}
+    for key in common:
+        if key in GEOMETRY_OPTIONS:
+            raise InputError(f"{key} is fixed by the common start")
+    by_name = options_for_engines(common, [spec.name for spec in specs])
+    return {spec.label: {**by_name[spec.name], **spec.options} for spec in specs}
 
 
 def floor_of(geometry: Geometry | Snapshot) -> np.ndarray:
@@ -145,20 +214,21 @@ def draw_removals(candidates: np.ndarray, count: int, seed: int) -> np.ndarray:
 
 
 def start_piles(engines: Sequence[str], snapshot: Snapshot, *, seed: int,
-                options: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+                options: Mapping[str, Any] | None = None) -> dict[str, Any]:
     """Each engine's pile from ``snapshot`` (``from_snapshot``, generator seeded by ``seed``),
-    by label (see ``_check_engines``).
+    by label (see :func:`parse_engines`).
 
-    ``options`` maps an engine name to its engine options.  A failure closes the
-    LAMMPS workers already started.
+    ``options`` are engine options for the whole comparison (see :func:`engine_options`).
+    A failure closes the LAMMPS workers already started.
     """
-    options = dict(options or {})
+    specs = parse_engines(engines)
+    built = engine_options(specs, options)
     piles: dict[str, Any] = {}
     try:
-        for label in _check_engines(engines):
-            name = _engine_name(label)
-            merged = {**dict(options.get(name, {})), **fixed_options(name)}
-            piles[label] = engine_class(name).from_snapshot(snapshot, rng=seed, **merged)
+        for spec in specs:
+            merged = {**built[spec.label], **fixed_options(spec.name)}
+            piles[spec.label] = engine_class(spec.name).from_snapshot(snapshot, rng=seed,
+                                                                      **merged)
     except BaseException:
         _close(piles)
         raise
@@ -190,14 +260,15 @@ def _response(start: Geometry, band: Any, x_after: np.ndarray, y_after: np.ndarr
 
 def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int,
             threshold: float = DEFAULT_THRESHOLD,
-            options: Mapping[str, Mapping[str, Any]] | None = None) -> Comparison:
+            options: Mapping[str, Any] | None = None) -> Comparison:
     """Every engine's response to the same K floor removals from one start.
 
     Parameters
     ----------
     engines : sequence of str
-        Names among :data:`COMPARABLE_ENGINES`; a repeated name is a second pile of
-        the same engine, labelled ``name#2``.
+        Names among :data:`COMPARABLE_ENGINES`, each optionally with options of its
+        own reading (``pseudo:delta=0.05``, see :func:`parse_engines`); a repeated
+        one is a second pile of the same engine, labelled ``label#2``.
     start : Snapshot
         The common start, from any engine (settled by each, see ``from_snapshot``).
     removals : int
@@ -207,9 +278,11 @@ def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int
     threshold : float
         Displacement (diameters) above which a grain counts as displaced.
     options : mapping, optional
-        Engine options by engine name.
+        Engine options for the whole comparison (keyword -> value), each applied to
+        the engines that take it (:func:`engine_options`).
     """
     names = _check_engines(engines)
+    engine_options(parse_engines(engines), options)  # refused before any pile is built
     removals = check_count(removals, "removals", 1)
     threshold = check_number(threshold, "threshold", positive=True)
     if removals > floor_of(start).size:

@@ -14,14 +14,15 @@ import argparse
 import dataclasses
 import importlib
 import inspect
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from engine_api import InputError
 
 __all__ = ["ENGINE_OPTIONS", "GROUPS", "EngineOption", "add_engine_options",
-           "engine_defaults", "engine_options"]
+           "engine_defaults", "engine_options", "option_value", "options_for_engines"]
 
 DISCS = ("pseudo", "pymunk", "reference", "lammps")
 LATTICE = ("lattice-a", "lattice-b")
@@ -148,12 +149,17 @@ def _default_text(option: EngineOption) -> str:
                                     for value, engines in by_value.items())
 
 
-def add_engine_options(parser: argparse.ArgumentParser) -> None:
+def add_engine_options(parser: argparse.ArgumentParser, *,
+                       exclude: Sequence[str] = ()) -> None:
     """Add every engine option to ``parser``, one argument group per engine family.
 
-    All default to None (the engine's own default, shown in the help).
+    All default to None (the engine's own default, shown in the help).  Options named
+    in ``exclude`` are left out (a subcommand that gives one its own meaning).
     """
-    for title, names in GROUPS:
+    for title, group_names in GROUPS:
+        names = tuple(name for name in group_names if name not in exclude)
+        if not names:
+            continue
         group = parser.add_argument_group(f"options of {title}")
         for name in names:
             option = _BY_NAME[name]
@@ -182,3 +188,54 @@ def engine_options(args: argparse.Namespace, engine: str | None = None) -> dict[
                 raise InputError(f"{option.flag} applies to {', '.join(option.engines)}, "
                                  f"not to {engine}")
     return given
+
+
+def option_value(name: str, engine: str, text: Any) -> Any:
+    """The value of engine option ``name`` for ``engine`` read from ``text``.
+
+    ``name`` may be written as on the command line (``--support-gap``) or as a keyword
+    (``support_gap``).  :class:`engine_api.InputError` for an unknown option, one that
+    ``engine`` does not take, a number that is not one, or a name outside the engine's
+    choices.  (A number outside the engine's range is refused by the engine.)
+    """
+    key = str(name).strip().lstrip("-").replace("-", "_")
+    option = _BY_NAME.get(key)
+    if option is None:
+        raise InputError(f"unknown engine option {name!r}; the options are "
+                         f"{', '.join(sorted(_BY_NAME))}")
+    if engine not in option.engines:
+        raise InputError(f"{option.flag} applies to {', '.join(option.engines)}, "
+                         f"not to {engine}")
+    if option.type is float:
+        try:
+            number = float(text)
+        except (TypeError, ValueError):
+            raise InputError(f"{option.flag} takes a number, got {text!r}") from None
+        if not math.isfinite(number):
+            raise InputError(f"{option.flag} must be finite, got {text!r}")
+        return number
+    value = option.type(text)
+    for module, table, engines in option.choices or ():
+        if engine in engines:
+            allowed = list(getattr(importlib.import_module(module), table))
+            if value not in allowed:
+                raise InputError(f"{option.flag} {value} is not one of {', '.join(allowed)} "
+                                 f"(engine {engine})")
+    return value
+
+
+def options_for_engines(given: Mapping[str, Any], engines: Sequence[str]) -> dict[str, dict]:
+    """The options of ``given`` that each of ``engines`` takes, by engine name.
+
+    An option is refused (:class:`engine_api.InputError`) only when none of ``engines``
+    takes it, so that one command line can set, say, ``--delta`` for the
+    pseudo-dynamics and ``--stiffness`` for LAMMPS in one comparison.
+    """
+    names = list(dict.fromkeys(engines))
+    for key in given:
+        option = _BY_NAME[key]
+        if not any(engine in option.engines for engine in names):
+            raise InputError(f"{option.flag} applies to {', '.join(option.engines)}; none of "
+                             f"the engines given ({', '.join(names)}) takes it")
+    return {engine: {key: value for key, value in given.items()
+                     if engine in _BY_NAME[key].engines} for engine in names}
