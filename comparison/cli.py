@@ -221,8 +221,17 @@ def _build_parser() -> _Parser:
     compare.add_argument("--seed", type=int, default=0,
                          help="seeds the deposit, the draw of removals and every engine "
                               "(default: %(default)s)")
-    compare.add_argument("--removals", type=int, required=True,
-                         help="number of removals K (per start)")
+    compare.add_argument("--removals", type=int, default=None,
+                         help="number of independent removals K (per start), each from "
+                              "the same settled state; required unless --chain is given")
+    compare.add_argument("--chain", type=int, default=None, metavar="EVENTS",
+                         help="also (or only) a chained comparison of EVENTS events: each "
+                              "engine follows its own chain from the start, event k "
+                              "removing the floor grain nearest a drawn x and re-dropping "
+                              "it at a drawn x, the same draws for every engine")
+    compare.add_argument("--same-place", type=float, default=0.1, metavar="D",
+                         help="with --chain: distance (diameters) within which a grain is "
+                              "at the same place in two chains (default: %(default)s)")
     compare.add_argument("--starts", type=int, default=1,
                          help="with --grains: deposits with seeds seed, seed + 1, ...; K "
                               "removals from each (a start has about L / 2R floor grains)")
@@ -389,7 +398,7 @@ def _compare(args: argparse.Namespace) -> int:
     import zipfile
 
     from comparison.report.compare import check_out, write_compare
-    from comparison.runs.compare import combine, compare, engine_options, parse_engines
+    from comparison.runs.compare import chain, combine, compare, engine_options, parse_engines
     from comparison.runs.engines import deposit
     from comparison.runs.io import read_snapshot
 
@@ -400,8 +409,16 @@ def _compare(args: argparse.Namespace) -> int:
     check_out(args.out)
     if args.threshold is not None and not args.threshold > 0:
         raise InputError(f"--threshold must be positive, got {args.threshold}")
-    if args.removals < 1:
+    if args.removals is None and args.chain is None:
+        raise InputError("give --removals K, --chain EVENTS, or both")
+    if args.removals is not None and args.removals < 1:
         raise InputError(f"--removals must be at least 1, got {args.removals}")
+    if args.chain is not None and args.chain < 1:
+        raise InputError(f"--chain must be at least 1, got {args.chain}")
+    if not args.same_place > 0:
+        raise InputError(f"--same-place must be positive, got {args.same_place}")
+    if args.chain is not None and args.starts > 1:
+        raise InputError("--chain follows one start; --starts more than 1 only without it")
     if args.start is not None:
         source = Path(args.start)
         if not source.is_file():
@@ -441,9 +458,14 @@ def _compare(args: argparse.Namespace) -> int:
                 range(args.seed, args.seed + args.starts))}
         if any(spec.name == "pymunk" for spec in specs) and snapshot.boundary != "walls":
             raise InputError("pymunk has side walls only: the start must have walls")
-        comparisons.append(compare(engines, snapshot, removals=args.removals, seed=seed,
-                                   threshold=args.threshold, options=common))
-    comparison = combine(comparisons)
+        if args.removals is not None:
+            comparisons.append(compare(engines, snapshot, removals=args.removals, seed=seed,
+                                       threshold=args.threshold, options=common))
+    chained = None
+    if args.chain is not None:
+        chained = chain(engines, snapshot, events=args.chain, seed=args.seed,
+                        threshold=args.threshold, same_place=args.same_place, options=common)
+    comparison = combine(comparisons) if comparisons else None
     start.update(grains=snapshot.n, width=snapshot.width, boundary=snapshot.boundary)
     given = [f"--from {Path(args.start).name}"] if args.start else [
         f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}",
@@ -451,11 +473,17 @@ def _compare(args: argparse.Namespace) -> int:
     given += [f"--width {args.width}"] if args.width is not None else []
     given += [f"--boundary {args.boundary}"] if args.boundary else []
     given += [f"--{key.replace('_', '-')} {value}" for key, value in sorted(common.items())]
+    given += [f"--seed {args.seed}"]
+    given += [f"--removals {args.removals}"] if args.removals is not None else []
+    given += [f"--chain {args.chain} --same-place {args.same_place:g}"] \
+        if args.chain is not None else []
     command = " ".join(["avalanches compare --engines", ",".join(engines), *given,
-                        f"--seed {args.seed} --removals {args.removals}",
                         f"--threshold {args.threshold:g} --out {Path(args.out).name}"])
-    out = write_compare(comparison, args.out, command=command, start=start)
-    print((out / "compare.md").read_text().split("## Pairs", 1)[0].rstrip())
+    out = write_compare(comparison, args.out, command=command, start=start, chain=chained)
+    text = (out / "compare.md").read_text()
+    print(text.split("## Pairs", 1)[0].split("## Chained comparison", 1)[0].rstrip())
+    if chained is not None:
+        print("\n" + text.split("## Chained comparison", 1)[1].split("![chain]", 1)[0].strip())
     return 0
 
 

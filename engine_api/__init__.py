@@ -42,10 +42,13 @@ __all__ = [
     "Geometry",
     "InputError",
     "Pile",
+    "PositionalPile",
     "Snapshot",
     "check_count",
     "check_number",
     "check_same_radius",
+    "drop_position",
+    "nearest_floor_grain",
     "start_geometry",
 ]
 
@@ -295,3 +298,51 @@ class Pile(Protocol):
     def from_checkpoint(cls, state: dict[str, np.ndarray]) -> Pile: ...
 
     def parameters(self) -> dict[str, Any]: ...
+
+
+def nearest_floor_grain(floor: np.ndarray, x: np.ndarray, at: float, width: float,
+                        periodic: bool) -> int:
+    """The grain of ``floor`` (indices) whose centre is nearest ``x = at`` along the floor.
+
+    Distances by the minimum image in a periodic bin; equal distances go to the lower
+    index, so that the choice depends on the positions only.  ``RuntimeError`` when
+    ``floor`` is empty (a pile with no floor grain is a broken state, not bad input).
+    """
+    floor = np.sort(np.asarray(floor, dtype=np.int64))
+    if floor.size == 0:
+        raise RuntimeError("no grain on the floor to remove")
+    dx = np.asarray(x, dtype=np.float64)[floor] - float(at)
+    if periodic:
+        dx = dx - width * np.round(dx / width)
+    return int(floor[int(np.argmin(np.abs(dx)))])
+
+
+def drop_position(at: float, width: float, radius: float, periodic: bool) -> float:
+    """Where a grain asked to be dropped at ``x = at`` is released.
+
+    Periodic: ``at`` folded into ``[0, L)``; walls: clipped into ``[R, L - R]``, where
+    a disc centre fits between the walls.
+    """
+    at = float(at)
+    if not math.isfinite(at):
+        raise InputError(f"drop x must be finite, got {at!r}")
+    if periodic:
+        folded = at % width
+        return 0.0 if folded >= width else float(folded)
+    return float(min(max(at, radius), width - radius))
+
+
+@runtime_checkable
+class PositionalPile(Protocol):
+    """A pile that can be perturbed at given places (the chained comparison).
+
+    ``avalanche_at(remove_x, drop_x)`` is :meth:`Pile.avalanche` with the two random
+    places given instead of drawn: the floor grain nearest ``remove_x``
+    (:func:`nearest_floor_grain`, by the engine's own floor) is removed, the bin
+    relaxed, and the grain re-deposited from above at ``drop_position(drop_x)``.
+    Other random numbers of the dynamics (the pseudo-dynamics' update order) still
+    come from the pile's generator.  Engines that follow the same sequence of places
+    from the same start can then be compared event by event.
+    """
+
+    def avalanche_at(self, remove_x: float, drop_x: float) -> Event: ...

@@ -36,6 +36,8 @@ from engine_api import (
     Snapshot,
     check_count,
     check_same_radius,
+    drop_position,
+    nearest_floor_grain,
     start_geometry,
 )
 from engine_api.space import minimum_image
@@ -525,13 +527,30 @@ class DiscPile:
         avalanche runs :func:`pseudo._disc_kernels.relax`; the disc then falls from above
         the pile at a uniformly random x (:func:`pseudo._disc_kernels.deposit_one`).
         """
-        p = self.params
         floor = self.floor_grains()
         if floor.shape[0] == 0:
             raise RuntimeError("no disc touches the floor; nothing to remove")
         removed = int(floor[self._rng.integers(floor.shape[0])])
         update_seed = int(self._rng.integers(2**63))
-        x_release = self._release_positions(p, self._rng, 1)
+        x_release = self._release_positions(self.params, self._rng, 1)
+        return self._avalanche(removed, update_seed, float(x_release[0]))
+
+    def avalanche_at(self, remove_x: float, drop_x: float) -> Event:
+        """:meth:`avalanche` at given places (:class:`engine_api.PositionalPile`).
+
+        The floor disc nearest ``remove_x`` goes; the update order of the avalanche
+        still draws from the pile's generator; the disc is re-deposited at
+        :func:`engine_api.drop_position` of ``drop_x``.
+        """
+        p = self.params
+        removed = nearest_floor_grain(self.floor_grains(), self._x, remove_x, p.width,
+                                      p.periodic)
+        update_seed = int(self._rng.integers(2**63))
+        return self._avalanche(removed, update_seed,
+                               drop_position(drop_x, p.width, p.radius, p.periodic))
+
+    def _avalanche(self, removed: int, update_seed: int, x_release: float) -> Event:
+        p = self.params
         hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
         _disc_kernels.lift(removed, self._x, self._y, self._cell)
         status, size, lifetime, distinct, self._token = self._relax(
@@ -541,7 +560,7 @@ class DiscPile:
         )
         _raise_for_status(status, "avalanche")
         moved = np.sort(self._moved_list[:distinct])
-        self._redeposit(removed, float(x_release[0]))
+        self._redeposit(removed, x_release)
         return Event(removed=removed, size=int(size), grains=int(distinct),
                      lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))

@@ -128,6 +128,8 @@ from engine_api import (
     Snapshot,
     check_count,
     check_same_radius,
+    drop_position,
+    nearest_floor_grain,
     start_geometry,
 )
 from reference._lammps import TYPE_FROZEN, Worker
@@ -677,12 +679,24 @@ class LammpsPile:
             ``size = grains`` = discs displaced by more than ``move_threshold * d``
             by the avalanche; ``lifetime`` = its time steps until rest.
         """
-        p = self.params
         floor = np.flatnonzero(self._type == TYPE_FROZEN)
         if floor.size == 0:
             raise RuntimeError("no disc on the floor to remove")
         removed = int(floor[self._rng.integers(floor.size)])
-        x0 = self._drop_x()
+        return self._avalanche(removed, self._drop_x())
+
+    def avalanche_at(self, remove_x: float, drop_x: float) -> Event:
+        """:meth:`avalanche` at given places (:class:`engine_api.PositionalPile`): the
+        frozen floor disc nearest ``remove_x`` goes and is re-dropped at
+        :func:`engine_api.drop_position` of ``drop_x``; no random number is drawn."""
+        p = self.params
+        periodic = p.boundary == "periodic"
+        removed = nearest_floor_grain(np.flatnonzero(self._type == TYPE_FROZEN), self._x,
+                                      remove_x, p.width, periodic)
+        return self._avalanche(removed, drop_position(drop_x, p.width, p.radius, periodic))
+
+    def _avalanche(self, removed: int, x0: float) -> Event:
+        p = self.params
         removed_xy = (float(self._x[removed]), float(self._y[removed]))
         x_before, y_before = self._x, self._y
         result = self._worker.call("avalanche", index=removed, x0=x0)

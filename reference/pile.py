@@ -31,6 +31,8 @@ from engine_api import (
     check_count,
     check_number,
     check_same_radius,
+    drop_position,
+    nearest_floor_grain,
     start_geometry,
 )
 from reference._chipmunk import PARTNER_FLOOR, PARTNER_WALL_LEFT, PARTNER_WALL_RIGHT, Bin
@@ -639,6 +641,22 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         if floor.size == 0:
             raise RuntimeError("no disc on the floor to remove")
         removed = int(floor[self._rng.integers(floor.size)])
+        # The relaxation draws no random number: the drop is drawn here, in the order
+        # the generator has always been used.
+        x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
+        return self._avalanche(removed, x0)
+
+    def avalanche_at(self, remove_x: float, drop_x: float) -> Event:
+        """:meth:`avalanche` at given places (:class:`engine_api.PositionalPile`): the
+        frozen floor disc nearest ``remove_x`` goes, and is re-dropped at ``drop_x``
+        clipped into ``[R, L - R]``; no random number is drawn."""
+        p = self.params
+        removed = nearest_floor_grain(np.flatnonzero(self._frozen), self._x, remove_x,
+                                      p.width, periodic=False)
+        return self._avalanche(removed, drop_position(drop_x, p.width, p.radius, False))
+
+    def _avalanche(self, removed: int, x0: float) -> Event:
+        p = self.params
         removed_xy = (float(self._x[removed]), float(self._y[removed]))
         x_before = self._x.copy()
         y_before = self._y.copy()
@@ -655,7 +673,6 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
 
         present = np.ones(p.grains, dtype=bool)
         present[removed] = False
-        x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
         y0 = _top_contact_height(self._x[present], self._y[present], x0, p.radius)
         space_bin.add_disc(removed, x0, y0 + p.drop_gap * 2.0 * p.radius, False)
         redeposit = self._relax(space_bin)

@@ -365,3 +365,156 @@ def test_bad_engine_options_one_line_exit_2_nothing_written(tmp_path, capsys, sn
     assert status == 2
     assert message in err and err.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["start.npz"]
+
+
+# -- the chained comparison --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("boundary", ["periodic", "walls"])
+def test_avalanche_at_removes_the_nearest_floor_grain_and_drops_it_there(boundary):
+    pile = DiscPile.deposit(grains=120, width=12, rng=6, boundary=boundary)
+    floor = pile.floor_grains()
+    x = pile.geometry().x
+    target = int(floor[len(floor) // 2])
+    event = pile.avalanche_at(float(x[target]) + 0.01, 5.5)
+    assert event.removed == target
+    # Dropped at x = 5.5, it lands where it rolls to: within a few diameters of it.
+    assert abs(pile.geometry().x[target] - 5.5) < 4 * 2 * pile.params.radius
+    # Across the periodic seam the nearest floor grain is found by the minimum image.
+    if boundary == "periodic":
+        floor = pile.floor_grains()
+        x = pile.geometry().x
+        lowest = int(floor[np.argmin(x[floor])])
+        highest = int(floor[np.argmax(x[floor])])
+        expected = lowest if x[lowest] < 12.0 - x[highest] else highest
+        assert pile.avalanche_at(0.0, 3.0).removed == expected
+
+
+def test_nearest_floor_grain_and_drop_position_by_hand():
+    from engine_api import drop_position, nearest_floor_grain
+
+    x = np.array([0.5, 3.0, 9.8, 5.0])
+    assert nearest_floor_grain(np.array([0, 1, 2]), x, 9.9, 10.0, periodic=True) == 2
+    # At 0.2: 0.3 from 0.5 and 0.4 from 9.8 across the seam; at 0.1: 0.4 and 0.3.
+    assert nearest_floor_grain(np.array([0, 1, 2]), x, 0.2, 10.0, periodic=True) == 0
+    assert nearest_floor_grain(np.array([0, 1, 2]), x, 0.1, 10.0, periodic=True) == 2
+    # 0.1 from grain 2 (9.8) across the seam, 0.4 from grain 0 (0.5).
+    assert nearest_floor_grain(np.array([0, 2]), x, 9.9 + 10.0, 10.0, periodic=True) == 2
+    assert nearest_floor_grain(np.array([0, 2]), x, 9.95, 10.0, periodic=False) == 2
+    # Equal distances go to the lower index: 4.0 is 1 from grains 1 and 3.
+    assert nearest_floor_grain(np.array([3, 1]), x, 4.0, 10.0, periodic=False) == 1
+    assert drop_position(10.25, 10.0, 0.7, periodic=True) == pytest.approx(0.25, abs=1e-12)
+    assert drop_position(-0.5, 10.0, 0.7, periodic=True) == 9.5
+    assert drop_position(9.9, 10.0, 0.7, periodic=False) == 9.3
+    assert drop_position(0.0, 10.0, 0.7, periodic=False) == 0.7
+
+
+def test_a_chain_of_an_engine_with_itself_is_identical_at_every_event(start_walls):
+    result = compare_runs.chain(["pseudo", "pseudo", "pymunk", "pymunk"], start_walls,
+                                events=8, seed=3)
+    for a, b in (("pseudo", "pseudo#2"), ("pymunk", "pymunk#2")):
+        assert np.array_equal(result.positions[a], result.positions[b])
+        assert np.array_equal(result.removed[a], result.removed[b])
+        assert np.all(compare_runs.same_place_fraction(result, a, b) == 1.0)
+    # Not vacuous: the chains do move, and the two engines' states part.
+    assert sum(d.size for d in result.displaced["pseudo"]) > 0
+    assert compare_runs.same_place_fraction(result, "pseudo", "pymunk")[-1] < 1.0
+
+
+def test_every_engine_is_given_the_same_places(start_walls, monkeypatch):
+    seen: dict[str, list[tuple[float, float]]] = {}
+    for cls in (DiscPile, RigidPile):
+        original = cls.avalanche_at
+
+        def spy(self, remove_x, drop_x, original=original):
+            seen.setdefault(type(self).__name__, []).append((remove_x, drop_x))
+            return original(self, remove_x, drop_x)
+
+        monkeypatch.setattr(cls, "avalanche_at", spy)
+    result = compare_runs.chain(["pseudo", "pymunk"], start_walls, events=5, seed=9)
+    expected = list(zip(result.remove_x.tolist(), result.drop_x.tolist(), strict=True))
+    assert seen["DiscPile"] == seen["RigidPile"] == expected
+    # The places are the seed's: uniform in [R, L - R] for walls, another seed others.
+    again = compare_runs.draw_places(5, 9, start_walls.width, start_walls.radius, False)
+    assert np.array_equal(again[0], result.remove_x) and np.array_equal(again[1], result.drop_x)
+    assert np.all((result.remove_x >= start_walls.radius)
+                  & (result.remove_x <= start_walls.width - start_walls.radius))
+    other = compare_runs.draw_places(5, 10, start_walls.width, start_walls.radius, False)
+    assert not np.array_equal(other[0], result.remove_x)
+
+
+def test_chain_same_place_and_jaccard_by_hand():
+    # Two grains; after event 0 grain 1 is 0.05 d apart (same place), after event 1 it
+    # is 0.5 d apart: fractions 1, 1, 1/2.  Displaced sets {1} and {1}, then {0} and {}.
+    d = 2.0
+    positions_a = np.array([[[1.0, 1.0], [3.0, 1.0]]] * 3)
+    positions_b = positions_a.copy()
+    positions_b[1, 1, 0] += 0.05 * d
+    positions_b[2, 1, 0] += 0.5 * d
+    result = compare_runs.Chain(
+        engines=("a", "b"), remove_x=np.zeros(2), drop_x=np.zeros(2), threshold=0.1,
+        same_place=0.1, seed=0, width=10.0, radius=1.0, periodic=False,
+        removed={"a": np.array([0, 0]), "b": np.array([0, 1])},
+        displaced={"a": [np.array([1]), np.array([0])], "b": [np.array([1]), np.array([])]},
+        packing={"a": np.zeros(3), "b": np.zeros(3)},
+        positions={"a": positions_a, "b": positions_b})
+    assert compare_runs.same_place_fraction(result, "a", "b").tolist() == [1.0, 1.0, 0.5]
+    rows = compare_runs.chain_pair_table(result)
+    assert rows["jaccard"] == [1.0, 0.0]
+    assert rows["same_removed"] == [True, False]
+    pair = compare_runs.chain_summary(result)["pairs"]["a-b"]
+    assert pair["first_event_below_half"] is None  # 1/2 is not below one half
+    assert pair["same_removed_fraction"] == 0.5
+
+
+def test_chain_on_the_command_line_writes_its_table_and_section(tmp_path, capsys,
+                                                                snapshot_file):
+    import json
+
+    import pandas as pd
+
+    out = tmp_path / "out"
+    status, _ = _run(["compare", "--from", str(snapshot_file), "--engines", "pseudo,pymunk",
+                      "--chain", "4", "--out", str(out)], capsys)
+    assert status == 0
+    assert sorted(p.name for p in out.iterdir()) == [
+        "chain.parquet", "chain.png", "chain_pairs.parquet", "compare.json", "compare.md"]
+    table = pd.read_parquet(out / "chain.parquet")
+    assert table["event"].tolist() == [0, 0, 1, 1, 2, 2, 3, 3]
+    document = json.loads((out / "compare.json").read_text())
+    assert set(document["chain"]["pairs"]) == {"pseudo-pymunk"}
+    assert "## Chained comparison" in (out / "compare.md").read_text()
+    again = tmp_path / "again"
+    assert _run(["compare", "--from", str(snapshot_file), "--engines", "pseudo,pymunk",
+                 "--chain", "4", "--out", str(again)], capsys)[0] == 0
+    for name in ("chain.parquet", "chain_pairs.parquet"):
+        assert (out / name).read_bytes() == (again / name).read_bytes()
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--chain", "0"], "--chain"),
+    (["--chain", "3", "--same-place", "0"], "--same-place"),
+    ([], "--removals K, --chain EVENTS"),
+])
+def test_bad_chain_input_one_line_exit_2_nothing_written(tmp_path, capsys, snapshot_file,
+                                                         extra, message):
+    argv = ["compare", "--from", str(snapshot_file), "--engines", "pseudo",
+            "--out", str(tmp_path / "out"), *extra]
+    status, err = _run(argv, capsys)
+    assert status == 2
+    assert message in err and err.count("\n") == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["start.npz"]
+
+
+@pytest.mark.slow
+def test_lammps_avalanche_at_and_a_chain_with_itself():
+    from reference.lammps import LammpsPile
+
+    start = DiscPile.deposit(grains=60, width=8, rng=5).snapshot()
+    result = compare_runs.chain(["lammps", "lammps"], start, events=3, seed=2)
+    assert np.array_equal(result.positions["lammps"], result.positions["lammps#2"])
+    with LammpsPile.from_snapshot(start, rng=1) as pile:
+        floor = np.flatnonzero(pile.frozen)
+        x = pile.geometry().x
+        target = int(floor[0])
+        assert pile.avalanche_at(float(x[target]), 4.0).removed == target

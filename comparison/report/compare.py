@@ -9,6 +9,12 @@ Files in the output folder (which must not exist; it is made whole or not at all
   ``jaccard.png`` (the Jaccard distribution per pair) and ``removal.png`` (one
   typical removal drawn side by side per engine, displaced discs coloured by
   displacement, in the style of the paper's Fig. 1).
+
+A chained comparison (:func:`comparison.runs.compare.chain`) adds ``chain.parquet``
+(one row per event and engine), ``chain_pairs.parquet`` (one row per event and pair),
+its summary under ``chain`` in ``compare.json``, and ``chain.png`` (the fraction of
+grains at the same place and the packing fraction against the event number) with its
+section in ``compare.md``.  Either part may be given alone.
 """
 
 from __future__ import annotations
@@ -24,7 +30,18 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import EllipseCollection
 from matplotlib.figure import Figure
 
-from comparison.runs.compare import Comparison, engine_table, pair_table, pairs, summary
+from comparison.runs.compare import (
+    Chain,
+    Comparison,
+    chain_pair_table,
+    chain_pairs,
+    chain_summary,
+    chain_table,
+    engine_table,
+    pair_table,
+    pairs,
+    summary,
+)
 from comparison.runs.io import atomic_write_bytes, write_json
 from engine_api import InputError
 
@@ -224,28 +241,118 @@ def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
     return "\n".join(lines)
 
 
-def write_compare(comparison: Comparison, out: str | os.PathLike[str], *, command: str,
-                  start: dict[str, Any]) -> Path:
-    """Write every file of the comparison into the new folder ``out``.
+def _plot_chain(chain: Chain, path: Path) -> None:
+    from comparison.runs.compare import same_place_fraction
+
+    figure = Figure(figsize=(9.0, 3.6), layout="constrained")
+    FigureCanvasAgg(figure)
+    same_ax = figure.add_subplot(1, 2, 1)
+    events = np.arange(chain.remove_x.size + 1)
+    for first, second in chain_pairs(chain):
+        same_ax.plot(events, same_place_fraction(chain, first, second),
+                     label=f"{first} vs {second}", linewidth=1.0)
+    same_ax.set_xlabel("events")
+    same_ax.set_ylabel(f"fraction of grains within {chain.same_place:g} d")
+    same_ax.set_ylim(-0.02, 1.02)
+    if chain_pairs(chain):
+        same_ax.legend(fontsize=7)
+    packing_ax = figure.add_subplot(1, 2, 2)
+    for name in chain.engines:
+        packing_ax.plot(events, chain.packing[name], label=name, linewidth=1.0)
+    packing_ax.set_xlabel("events")
+    packing_ax.set_ylabel("packing fraction (bulk band)")
+    packing_ax.legend(fontsize=7)
+    _save(figure, path)
+
+
+def _chain_markdown(document: dict[str, Any]) -> list[str]:
+    lines = [
+        "## Chained comparison",
+        "",
+        f"From the same start, {document['events']} events in every engine at the same "
+        "places: event k removes the floor grain nearest a drawn x (each engine its own "
+        "nearest floor grain) and re-drops it at a drawn x, the draws the same for "
+        f"every engine (seed {document['seed']}); each engine follows its own chain.  "
+        f"A grain is at the same place in two chains when its centres lie within "
+        f"{document['same_place_diameters']:g} diameters; an event's displaced set is "
+        f"the grains (other than the removed one) that moved more than "
+        f"{document['threshold_diameters']:g} diameters in the event.",
+        "",
+        "| engine | packing fraction at the start | after the last event | mean displaced "
+        "per event |",
+        "|---|---|---|---|",
+    ]
+    for name, row in document["engines_summary"].items():
+        lines.append(f"| {name} | {_number(row['packing_start'])} | "
+                     f"{_number(row['packing_end'])} | {_number(row['mean_displaced'])} |")
+    lines += [
+        "",
+        "| pair | same place at the start | at the end | first event below one half | "
+        "same grain removed | median Jaccard of the events | where something moves |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for pair, row in document["pairs"].items():
+        below = row["first_event_below_half"]
+        lines.append(f"| {pair} | {_number(row['same_place_start'])} | "
+                     f"{_number(row['same_place_end'])} | "
+                     f"{'never' if below is None else below} | "
+                     f"{_number(row['same_removed_fraction'])} | "
+                     f"{_number(row['median_jaccard'])} | "
+                     f"{_number(row['median_jaccard_moving'])} |")
+    lines += [
+        "",
+        "![chain](chain.png)",
+        "",
+        "Left: the fraction of grains at the same place in two chains against the number "
+        "of events (1 at the start, once every engine has settled it, if the settlings "
+        "agree).  Right: each chain's bulk packing fraction.",
+        "",
+    ]
+    return lines
+
+
+def write_compare(comparison: Comparison | None, out: str | os.PathLike[str], *,
+                  command: str, start: dict[str, Any], chain: Chain | None = None) -> Path:
+    """Write every file of the comparison (and of the chain, if any) into the new
+    folder ``out``.
 
     ``start`` describes the common start (``source``, ``grains``, ``width``,
     ``boundary`` and, if read from a file, ``path``).  Files are written into a
     temporary sibling folder renamed into place at the end.
     """
+    if comparison is None and chain is None:
+        raise ValueError("nothing to write: neither a comparison nor a chain")
     out = check_out(out)
     staging = out.with_name(f".{out.name}.tmp-{os.getpid()}")
     staging.mkdir()
     try:
-        rows = pair_table(comparison)
-        atomic_write_bytes(staging / "compare.parquet", parquet_bytes(engine_table(comparison)))
-        atomic_write_bytes(staging / "pairs.parquet", parquet_bytes(rows))
-        document = _finite({**summary(comparison), "command": command, "start": start})
+        document: dict[str, Any] = {"command": command, "start": start}
+        markdown: list[str] = []
+        if comparison is not None:
+            rows = pair_table(comparison)
+            atomic_write_bytes(staging / "compare.parquet",
+                               parquet_bytes(engine_table(comparison)))
+            atomic_write_bytes(staging / "pairs.parquet", parquet_bytes(rows))
+            document = _finite({**summary(comparison), **document})
+            typical = typical_removal(comparison)
+            _plot_sizes(comparison, staging / "sizes.png")
+            _plot_jaccard(comparison, rows, staging / "jaccard.png")
+            _plot_removal(comparison, typical, staging / "removal.png")
+            markdown.append(_markdown(comparison, document, typical, command))
+        else:
+            markdown.append("\n".join([
+                "# Event-by-event comparison", "", f"Command: `{command}`", "",
+                f"Start: {start['source']} snapshot, N = {start['grains']}, "
+                f"L = {start['width']:g}, {start['boundary']}.", ""]))
+        if chain is not None:
+            atomic_write_bytes(staging / "chain.parquet", parquet_bytes(chain_table(chain)))
+            atomic_write_bytes(staging / "chain_pairs.parquet",
+                               parquet_bytes(chain_pair_table(chain)))
+            document["chain"] = _finite(chain_summary(chain))
+            _plot_chain(chain, staging / "chain.png")
+            markdown.append("\n".join(_chain_markdown(document["chain"])))
         write_json(staging / "compare.json", document)
-        typical = typical_removal(comparison)
-        _plot_sizes(comparison, staging / "sizes.png")
-        _plot_jaccard(comparison, rows, staging / "jaccard.png")
-        _plot_removal(comparison, typical, staging / "removal.png")
-        (staging / "compare.md").write_text(_markdown(comparison, document, typical, command))
+        (staging / "compare.md").write_text("\n".join(markdown))
         os.replace(staging, out)
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)

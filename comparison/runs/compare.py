@@ -35,16 +35,24 @@ from engine_api.space import minimum_image
 
 __all__ = [
     "COMPARABLE_ENGINES",
+    "DEFAULT_SAME_PLACE",
     "DEFAULT_THRESHOLD",
+    "Chain",
     "Comparison",
     "EngineSpec",
     "Response",
+    "chain",
+    "chain_pair_table",
+    "chain_summary",
+    "chain_table",
     "combine",
     "compare",
+    "draw_places",
     "draw_removals",
     "floor_of",
     "pair_metrics",
     "parse_engines",
+    "same_place_fraction",
     "start_piles",
     "summary",
 ]
@@ -493,3 +501,202 @@ def engine_table(comparison: Comparison) -> dict[str, Any]:
             rows["displaced"].append(response.displaced.tolist())
             rows["displacement"].append(response.displacement.astype(np.float32).tolist())
     return rows
+
+
+# -- the chained comparison ------------------------------------------------------------
+
+#: Default distance (diameters) within which a grain is "at the same place" in two
+#: engines' chains: the displacement threshold, so that a grain two engines agree did
+#: not move counts as at the same place.
+DEFAULT_SAME_PLACE = DEFAULT_THRESHOLD
+#: Draws of the chain's places come from their own stream of the seed, so that they do
+#: not depend on how many draws the independent removals made.
+CHAIN_STREAM = 1
+
+
+@dataclass
+class Chain:
+    """A chained comparison: every engine follows the same places from one start.
+
+    Event ``k`` removes, in each engine, the floor grain nearest ``remove_x[k]`` and
+    re-deposits it at ``drop_x[k]`` (``avalanche_at``).  Per engine and event:
+    ``removed`` the grain that engine removed, ``displaced`` the grains (other than
+    the removed one) that moved more than ``threshold`` diameters in the whole event
+    (avalanche and re-deposition), ``packing`` the bulk packing fraction after the
+    event (the common band rule, :func:`comparison.measure.packing.default_band`,
+    NaN when the pile is too low for a band), ``positions`` the centres after the event
+    (shape (events + 1, N, 2), the settled start first).
+    """
+
+    engines: tuple[str, ...]
+    remove_x: np.ndarray
+    drop_x: np.ndarray
+    threshold: float
+    same_place: float
+    seed: int
+    width: float
+    radius: float
+    periodic: bool
+    removed: dict[str, np.ndarray]
+    displaced: dict[str, list[np.ndarray]]
+    packing: dict[str, np.ndarray]
+    positions: dict[str, np.ndarray]
+    options: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+
+def draw_places(events: int, seed: int, width: float, radius: float,
+                periodic: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The removal and drop abscissae of a chain of ``events``: uniform on ``[0, L)``
+    (periodic) or ``[R, L - R]`` (walls), from ``default_rng([seed, CHAIN_STREAM])``,
+    removal then drop for each event."""
+    low, high = (0.0, width) if periodic else (radius, width - radius)
+    places = np.random.default_rng([int(seed), CHAIN_STREAM]).uniform(low, high,
+                                                                       size=(events, 2))
+    return places[:, 0].copy(), places[:, 1].copy()
+
+
+def _safe_packing(geometry: Geometry) -> float:
+    try:
+        return float(packing_fraction(geometry))
+    except ValueError:
+        return math.nan
+
+
+def chain(engines: Sequence[str], start: Snapshot, *, events: int, seed: int,
+          threshold: float = DEFAULT_THRESHOLD, same_place: float = DEFAULT_SAME_PLACE,
+          options: Mapping[str, Any] | None = None) -> Chain:
+    """Every engine's own chain of ``events`` perturbations at the same places.
+
+    Parameters are those of :func:`compare` (``events`` instead of ``removals``) and
+    ``same_place``, the distance (diameters) within which a grain counts as at the same
+    place in two chains (:func:`chain_pair_table`).
+    """
+    names = _check_engines(engines)
+    engine_options(parse_engines(engines), options)
+    events = check_count(events, "chain events", 1)
+    threshold = check_number(threshold, "threshold", positive=True)
+    same_place = check_number(same_place, "same_place", positive=True)
+    remove_x, drop_x = draw_places(events, seed, start.width, start.radius, start.periodic)
+    piles = start_piles(engines, start, seed=seed, options=options)
+    diameter = 2.0 * start.radius
+    try:
+        removed = {name: np.zeros(events, dtype=np.int64) for name in names}
+        displaced: dict[str, list[np.ndarray]] = {name: [] for name in names}
+        packing = {name: np.zeros(events + 1) for name in names}
+        positions = {name: np.zeros((events + 1, start.n, 2)) for name in names}
+        for name, pile in piles.items():
+            geometry = pile.geometry()
+            positions[name][0] = np.column_stack([geometry.x, geometry.y])
+            packing[name][0] = _safe_packing(geometry)
+        for k in range(events):
+            for name, pile in piles.items():
+                before = positions[name][k]
+                event = pile.avalanche_at(float(remove_x[k]), float(drop_x[k]))
+                geometry = pile.geometry()
+                after = np.column_stack([geometry.x, geometry.y])
+                dx = minimum_image(after[:, 0] - before[:, 0], start.width, start.periodic)
+                moved = np.hypot(dx, after[:, 1] - before[:, 1]) / diameter
+                moved[event.removed] = 0.0
+                removed[name][k] = event.removed
+                displaced[name].append(np.flatnonzero(moved > threshold).astype(np.int64))
+                positions[name][k + 1] = after
+                packing[name][k + 1] = _safe_packing(geometry)
+        used = {name: pile.parameters() for name, pile in piles.items()}
+    finally:
+        _close(piles)
+    return Chain(engines=names, remove_x=remove_x, drop_x=drop_x, threshold=threshold,
+                 same_place=same_place, seed=int(seed), width=start.width,
+                 radius=start.radius, periodic=start.periodic, removed=removed,
+                 displaced=displaced, packing=packing, positions=positions, options=used)
+
+
+def same_place_fraction(chain_result: Chain, first: str, second: str) -> np.ndarray:
+    """Per state (the settled start, then after each event) the fraction of grains whose
+    centres in the two chains lie within ``same_place`` diameters (minimum image)."""
+    a = chain_result.positions[first]
+    b = chain_result.positions[second]
+    dx = minimum_image(a[:, :, 0] - b[:, :, 0], chain_result.width, chain_result.periodic)
+    distance = np.hypot(dx, a[:, :, 1] - b[:, :, 1]) / (2.0 * chain_result.radius)
+    return np.mean(distance <= chain_result.same_place, axis=1)
+
+
+def chain_pairs(chain_result: Chain) -> list[tuple[str, str]]:
+    return list(itertools.combinations(chain_result.engines, 2))
+
+
+def _jaccard(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.union1d(a, b)
+    return 1.0 if union.size == 0 else np.intersect1d(a, b).size / union.size
+
+
+def chain_table(chain_result: Chain) -> dict[str, list[Any]]:
+    """One row per event and engine (the packing fraction after the event)."""
+    rows: dict[str, list[Any]] = {name: [] for name in (
+        "event", "engine", "remove_x", "drop_x", "removed", "displaced_count",
+        "packing_fraction", "displaced")}
+    for k in range(chain_result.remove_x.size):
+        for name in chain_result.engines:
+            rows["event"].append(k)
+            rows["engine"].append(name)
+            rows["remove_x"].append(float(chain_result.remove_x[k]))
+            rows["drop_x"].append(float(chain_result.drop_x[k]))
+            rows["removed"].append(int(chain_result.removed[name][k]))
+            rows["displaced_count"].append(int(chain_result.displaced[name][k].size))
+            rows["packing_fraction"].append(float(chain_result.packing[name][k + 1]))
+            rows["displaced"].append(chain_result.displaced[name][k].tolist())
+    return rows
+
+
+def chain_pair_table(chain_result: Chain) -> dict[str, list[Any]]:
+    """One row per event and pair: the fraction of grains at the same place after the
+    event, the Jaccard overlap of the event's displaced sets, whether both removed the
+    same grain."""
+    rows: dict[str, list[Any]] = {name: [] for name in (
+        "event", "first", "second", "same_place_fraction", "jaccard", "same_removed")}
+    for first, second in chain_pairs(chain_result):
+        same = same_place_fraction(chain_result, first, second)
+        for k in range(chain_result.remove_x.size):
+            rows["event"].append(k)
+            rows["first"].append(first)
+            rows["second"].append(second)
+            rows["same_place_fraction"].append(float(same[k + 1]))
+            rows["jaccard"].append(_jaccard(chain_result.displaced[first][k],
+                                            chain_result.displaced[second][k]))
+            rows["same_removed"].append(bool(chain_result.removed[first][k]
+                                             == chain_result.removed[second][k]))
+    return rows
+
+
+def chain_summary(chain_result: Chain) -> dict[str, Any]:
+    """The JSON summary of a chain: per engine the packing fraction at the start and
+    after the last event; per pair the same-place fraction at the start and at the
+    end, the first event after which it is below one half (None if never), the
+    fraction of events that removed the same grain, and the median Jaccard of the
+    events' displaced sets (all events, and those where something moved)."""
+    per_engine = {name: {"packing_start": float(chain_result.packing[name][0]),
+                         "packing_end": float(chain_result.packing[name][-1]),
+                         "mean_displaced": float(np.mean([d.size for d in
+                                                          chain_result.displaced[name]]))}
+                  for name in chain_result.engines}
+    per_pair = {}
+    for first, second in chain_pairs(chain_result):
+        same = same_place_fraction(chain_result, first, second)
+        below = np.flatnonzero(same[1:] < 0.5)
+        jaccard = np.array([_jaccard(a, b) for a, b in zip(
+            chain_result.displaced[first], chain_result.displaced[second], strict=True)])
+        moving = np.array([a.size + b.size > 0 for a, b in zip(
+            chain_result.displaced[first], chain_result.displaced[second], strict=True)])
+        per_pair[f"{first}-{second}"] = {
+            "same_place_start": float(same[0]),
+            "same_place_end": float(same[-1]),
+            "first_event_below_half": int(below[0]) if below.size else None,
+            "same_removed_fraction": float(np.mean(chain_result.removed[first]
+                                                   == chain_result.removed[second])),
+            "median_jaccard": float(np.median(jaccard)),
+            "median_jaccard_moving": float(np.median(jaccard[moving])) if moving.any()
+            else math.nan,
+        }
+    return {"engines": list(chain_result.engines), "events": int(chain_result.remove_x.size),
+            "seed": chain_result.seed, "threshold_diameters": chain_result.threshold,
+            "same_place_diameters": chain_result.same_place, "engines_summary": per_engine,
+            "pairs": per_pair, "options": chain_result.options}
