@@ -10,6 +10,7 @@ exception is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import traceback
@@ -239,6 +240,14 @@ def _build_parser() -> _Parser:
                          help="displacement (diameters) above which a grain counts as "
                               "displaced (default: %(default)s)")
     compare.add_argument("--out", required=True, help="output folder (must not exist)")
+    compare.add_argument("--workers", type=int, default=None,
+                         help="spread the independent removals over a local Dask cluster "
+                              "of W single-threaded worker processes (as sweep does; each "
+                              "settles its own piles, a LAMMPS pile in a process of its "
+                              "own); default: every removal in this process")
+    compare.add_argument("--scheduler", default=None,
+                         help="address of a running Dask scheduler to spread the "
+                              "removals over instead")
     # The start fixes the geometry, so --boundary is compare's own and --radius is the
     # start's; the lattice automata cannot start from a snapshot.  Every other engine
     # option applies to each listed engine that takes it.
@@ -417,6 +426,10 @@ def _compare(args: argparse.Namespace) -> int:
         raise InputError(f"--chain must be at least 1, got {args.chain}")
     if not args.same_place > 0:
         raise InputError(f"--same-place must be positive, got {args.same_place}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("give --workers (a local cluster) or --scheduler, not both")
     if args.chain is not None and args.starts > 1:
         raise InputError("--chain follows one start; --starts more than 1 only without it")
     if args.start is not None:
@@ -443,24 +456,32 @@ def _compare(args: argparse.Namespace) -> int:
     if args.starts < 1 or (args.starts > 1 and args.start is not None):
         raise InputError("--starts must be at least 1, and more than 1 only with --grains")
     comparisons = []
-    for offset in range(args.starts):
-        seed = args.seed + offset
-        if args.start is None:
-            options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
-            pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
-                           rng=seed, **options)
-            try:
-                snapshot = pile.snapshot()
-            finally:
-                if hasattr(pile, "close"):
-                    pile.close()
-            start = {"source": snapshot.source, "deposit_seeds": list(
-                range(args.seed, args.seed + args.starts))}
-        if any(spec.name == "pymunk" for spec in specs) and snapshot.boundary != "walls":
-            raise InputError("pymunk has side walls only: the start must have walls")
-        if args.removals is not None:
-            comparisons.append(compare(engines, snapshot, removals=args.removals, seed=seed,
-                                       threshold=args.threshold, options=common))
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.removals is not None and (args.workers is not None or
+                                          args.scheduler is not None):
+            from comparison.runs.sweep import dask_client
+
+            client = stack.enter_context(dask_client(args.scheduler, args.workers or 1))
+        for offset in range(args.starts):
+            seed = args.seed + offset
+            if args.start is None:
+                options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
+                pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
+                               rng=seed, **options)
+                try:
+                    snapshot = pile.snapshot()
+                finally:
+                    if hasattr(pile, "close"):
+                        pile.close()
+                start = {"source": snapshot.source, "deposit_seeds": list(
+                    range(args.seed, args.seed + args.starts))}
+            if any(spec.name == "pymunk" for spec in specs) and snapshot.boundary != "walls":
+                raise InputError("pymunk has side walls only: the start must have walls")
+            if args.removals is not None:
+                comparisons.append(compare(engines, snapshot, removals=args.removals,
+                                           seed=seed, threshold=args.threshold,
+                                           options=common, client=client))
     chained = None
     if args.chain is not None:
         chained = chain(engines, snapshot, events=args.chain, seed=args.seed,

@@ -565,12 +565,15 @@ class DiscPile:
                      lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))
 
-    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+    def removal_response(self, removed: int, *,
+                         update_seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Centres after disc ``removed`` is taken out and the avalanche relaxed once.
 
         The pile itself is left as it was (the avalanche runs on copies), so that
         every removal starts from the same state; no re-deposition.  The update
-        order's random numbers come from the pile's generator, which advances.
+        order's random numbers come from ``update_seed`` if given (so that a removal's
+        response does not depend on the removals before it), else from the pile's
+        generator, which advances.
 
         Returns
         -------
@@ -581,7 +584,9 @@ class DiscPile:
         removed = check_count(removed, "removed", 0)
         if removed >= p.grains:
             raise InputError(f"removed must be below {p.grains}, got {removed}")
-        update_seed = int(self._rng.integers(2**63))
+        if update_seed is None:
+            update_seed = int(self._rng.integers(2**63))
+        update_seed = check_count(update_seed, "update_seed", 0)
         x, y, cell = self._x.copy(), self._y.copy(), self._cell.copy()
         hole_x, hole_y = float(x[removed]), float(y[removed])
         _disc_kernels.lift(removed, x, y, cell)

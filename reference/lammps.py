@@ -713,20 +713,23 @@ class LammpsPile:
                      removed_xy=removed_xy,
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))
 
-    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+    def removal_response(self, removed: int, *,
+                         update_seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Centres after disc ``removed`` is taken out and the bin relaxed once to rest.
 
         The pile itself is left as it was: the bin is saved as a restart before
         and restored from it after, and the first removal of a pile is preceded
         by the same restore, so that every removal starts from the same restart
         (positions, velocities, contact history); no re-deposition, no random
-        number drawn.
+        number drawn (``update_seed``, the pseudo-dynamics' update order, has nothing
+        to seed here and is ignored).
 
         Returns
         -------
         x, y : ndarray, shape (N,)
             Centres at rest after the removal; the removed disc's are NaN.
         """
+        del update_seed
         n = self._x.size
         if isinstance(removed, bool) or not isinstance(removed, int | np.integer) or \
                 not 0 <= removed < n:

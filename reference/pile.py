@@ -690,18 +690,22 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             replaced_xy=(float(self._x[removed]), float(self._y[removed])),
         )
 
-    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+    def removal_response(self, removed: int, *,
+                         update_seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Centres after disc ``removed`` is taken out and the bin relaxed once to rest.
 
         The pile itself is left as it was (the relaxation runs in a space built
         from the stored state, as :meth:`avalanche` does), so that every removal
-        starts from the same state; no re-deposition, no random number drawn.
+        starts from the same state; no re-deposition, no random number drawn
+        (``update_seed``, the pseudo-dynamics' update order, has nothing to seed here
+        and is ignored).
 
         Returns
         -------
         x, y : ndarray, shape (N,)
             Centres at rest after the removal; the removed disc's are NaN.
         """
+        del update_seed
         removed = check_count(removed, "removed", 0)
         if removed >= self.params.grains:
             raise InputError(f"removed must be below {self.params.grains}, got {removed}")

@@ -518,3 +518,35 @@ def test_lammps_avalanche_at_and_a_chain_with_itself():
         x = pile.geometry().x
         target = int(floor[0])
         assert pile.avalanche_at(float(x[target]), 4.0).removed == target
+
+
+# -- the removals on Dask ----------------------------------------------------------------
+
+
+def test_removals_on_dask_are_the_same_bytes_as_in_one_process(start_walls):
+    from comparison.report.compare import parquet_bytes
+    from comparison.runs.sweep import dask_client
+
+    alone = compare_runs.compare(["pseudo", "pymunk"], start_walls, removals=6, seed=2)
+    with dask_client(None, 2) as client:
+        spread = compare_runs.compare(["pseudo", "pymunk"], start_walls, removals=6, seed=2,
+                                      client=client, chunks=3)
+    assert np.array_equal(alone.removals, spread.removals)
+    assert parquet_bytes(compare_runs.engine_table(alone)) == \
+        parquet_bytes(compare_runs.engine_table(spread))
+    # A removal's response is a function of its own update-order seed only: removal k
+    # alone on a fresh pile gives the same field, and another seed another field for
+    # some k (so the seed, not the order the removals ran in, is what matters).
+    pile = DiscPile.from_snapshot(start_walls, rng=99)
+    start = pile.geometry()
+    differs = False
+    for k, removed in enumerate(alone.removals.tolist()):
+        x, y = pile.removal_response(removed, update_seed=compare_runs.removal_seed(2, k))
+        dx = np.hypot(x - start.x, y - start.y) / (2 * start.radius)
+        dx[removed] = 0.0
+        assert np.array_equal(dx, alone.responses["pseudo"][k].displacement)
+        x, y = pile.removal_response(removed, update_seed=compare_runs.removal_seed(3, k))
+        other = np.hypot(x - start.x, y - start.y) / (2 * start.radius)
+        other[removed] = 0.0
+        differs |= not np.array_equal(other, dx)
+    assert differs

@@ -65,6 +65,11 @@ DEFAULT_THRESHOLD = 0.1
 FLOOR_TOLERANCE = 1e-9
 #: "One engine moves nothing, the other more than this many grains."
 DISAGREE_SIZE = 10
+#: Streams of the seed: the update order of removal k is seeded by
+#: ``SeedSequence([seed, REMOVAL_STREAM, k])``, so that a removal's response does not
+#: depend on which removals ran before it in the same process (the removals may be
+#: spread over Dask workers).
+REMOVAL_STREAM = 2
 #: Separates an engine from the options of one reading of it: ``pseudo:delta=0.05``,
 #: ``pseudo:update_order=sweep:support_gap=0.01``.
 VARIANT_SEPARATOR = ":"
@@ -268,7 +273,8 @@ def _response(start: Geometry, band: Any, x_after: np.ndarray, y_after: np.ndarr
 
 def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int,
             threshold: float = DEFAULT_THRESHOLD,
-            options: Mapping[str, Any] | None = None) -> Comparison:
+            options: Mapping[str, Any] | None = None, client: Any = None,
+            chunks: int | None = None) -> Comparison:
     """Every engine's response to the same K floor removals from one start.
 
     Parameters
@@ -288,6 +294,12 @@ def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int
     options : mapping, optional
         Engine options for the whole comparison (keyword -> value), each applied to
         the engines that take it (:func:`engine_options`).
+    client : dask.distributed.Client, optional
+        Spread the removals over the cluster's workers, in ``chunks`` contiguous parts
+        (default one per worker); each task settles its own piles from ``start`` (a
+        LAMMPS pile is a process of its own) and must find the start the client
+        settled.  Every removal's update order has its own seed
+        (:func:`removal_seed`), so the responses are the same bytes either way.
     """
     names = _check_engines(engines)
     engine_options(parse_engines(engines), options)  # refused before any pile is built
@@ -303,23 +315,86 @@ def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int
         for name in names[1:]:
             common = np.intersect1d(common, floor_of(starts[name]))
         drawn = draw_removals(common, removals, seed)
-        bands = {name: default_band(geometry) for name, geometry in starts.items()}
-        responses: dict[str, list[Response]] = {name: [] for name in names}
-        for removed in drawn:
-            for name in names:
-                x_after, y_after = piles[name].removal_response(int(removed))
-                responses[name].append(_response(starts[name], bands[name], x_after, y_after,
-                                                 int(removed), threshold))
         settling = {name: np.asarray(pile.settling_displacement) / (2.0 * start.radius)
                     for name, pile in piles.items()}
         used = {name: pile.parameters() for name, pile in piles.items()}
+        if client is None:
+            responses = _responses(piles, starts, list(enumerate(drawn.tolist())), seed,
+                                   threshold)
     finally:
         _close(piles)
+    if client is not None:
+        responses = _distributed_responses(client, engines, start, starts, drawn, seed,
+                                           threshold, options, chunks)
     removed_xy = np.column_stack([start.x[drawn], start.y[drawn]])
     return Comparison(engines=names, removals=drawn, removed_xy=removed_xy,
                       threshold=threshold, seed=int(seed), responses=responses,
                       settling=settling, starts=[starts],
                       start_index=np.zeros(drawn.size, dtype=np.int64), options=used)
+
+
+def removal_seed(seed: int, k: int) -> int:
+    """The update-order seed of removal ``k`` (see :data:`REMOVAL_STREAM`)."""
+    state = np.random.SeedSequence([int(seed), REMOVAL_STREAM, int(k)]).generate_state(
+        1, np.uint64)
+    return int(state[0] >> np.uint64(1))
+
+
+def _responses(piles: Mapping[str, Any], starts: Mapping[str, Geometry],
+               removals: Sequence[tuple[int, int]], seed: int,
+               threshold: float) -> dict[str, list[Response]]:
+    """Every engine's response to each ``(k, grain)`` of ``removals``, by label."""
+    bands = {name: default_band(geometry) for name, geometry in starts.items()}
+    responses: dict[str, list[Response]] = {name: [] for name in piles}
+    for k, removed in removals:
+        for name, pile in piles.items():
+            x_after, y_after = pile.removal_response(int(removed),
+                                                     update_seed=removal_seed(seed, k))
+            responses[name].append(_response(starts[name], bands[name], x_after, y_after,
+                                             int(removed), threshold))
+    return responses
+
+
+def _respond_chunk(engines: Sequence[str], start: Snapshot, starts: Mapping[str, Geometry],
+                   removals: Sequence[tuple[int, int]], seed: int, threshold: float,
+                   options: Mapping[str, Any] | None) -> dict[str, list[Response]]:
+    """One Dask task: the piles settled afresh from ``start``, then their responses.
+
+    The settled state must be the one the client measured (settling draws no random
+    number); a difference is a bug (an engine whose settling is not reproducible), not
+    something to average over.
+    """
+    piles = start_piles(engines, start, seed=seed, options=options)
+    try:
+        for name, pile in piles.items():
+            here = pile.geometry()
+            if not (np.array_equal(here.x, starts[name].x)
+                    and np.array_equal(here.y, starts[name].y)):
+                raise RuntimeError(f"{name}: the start settled differently in a Dask worker")
+        return _responses(piles, starts, removals, seed, threshold)
+    finally:
+        _close(piles)
+
+
+def _distributed_responses(client: Any, engines: Sequence[str], start: Snapshot,
+                           starts: Mapping[str, Geometry], drawn: np.ndarray, seed: int,
+                           threshold: float, options: Mapping[str, Any] | None,
+                           chunks: int | None) -> dict[str, list[Response]]:
+    """The removals in ``chunks`` contiguous parts (default: one per worker), one task each."""
+    removals = list(enumerate(drawn.tolist()))
+    if chunks is None:
+        chunks = max(1, len(client.scheduler_info().get("workers", {})))
+    chunks = max(1, min(int(chunks), len(removals)))
+    parts = [list(part) for part in np.array_split(np.arange(len(removals)), chunks)]
+    futures = [client.submit(_respond_chunk, list(engines), start, dict(starts),
+                             [removals[k] for k in part], seed, threshold,
+                             dict(options or {}), pure=False) for part in parts]
+    results = client.gather(futures)
+    responses: dict[str, list[Response]] = {name: [] for name in starts}
+    for result in results:  # in submission order, which is removal order
+        for name, part in result.items():
+            responses[name].extend(part)
+    return responses
 
 
 def combine(comparisons: Sequence[Comparison]) -> Comparison:

@@ -553,6 +553,11 @@ def _client(scheduler: str | None, workers: int) -> Iterator[Any]:
         yield client
 
 
+#: The cluster a sweep runs on, for other commands that spread independent work the
+#: same way (``compare --workers``).
+dask_client = _client
+
+
 def _reporter(progress: bool | Callable[[SweepProgress], Any] | None,
               out: Path) -> Callable[[SweepProgress], None]:
     if callable(progress):
