@@ -407,8 +407,14 @@ def _compare(args: argparse.Namespace) -> int:
     import zipfile
 
     from comparison.report.compare import check_out, write_compare
-    from comparison.runs.compare import chain, combine, compare, engine_options, parse_engines
-    from comparison.runs.engines import deposit
+    from comparison.runs.compare import (
+        chain,
+        compare,
+        compare_deposits,
+        deposit_start,
+        engine_options,
+        parse_engines,
+    )
     from comparison.runs.io import read_snapshot
 
     engines = [name.strip() for name in args.engines.split(",") if name.strip()]
@@ -455,7 +461,7 @@ def _compare(args: argparse.Namespace) -> int:
             raise InputError("pymunk has side walls only: compare it with --boundary walls")
     if args.starts < 1 or (args.starts > 1 and args.start is not None):
         raise InputError("--starts must be at least 1, and more than 1 only with --grains")
-    comparisons = []
+    comparison = None
     with contextlib.ExitStack() as stack:
         client = None
         if args.removals is not None and (args.workers is not None or
@@ -463,31 +469,31 @@ def _compare(args: argparse.Namespace) -> int:
             from comparison.runs.sweep import dask_client
 
             client = stack.enter_context(dask_client(args.scheduler, args.workers or 1))
-        for offset in range(args.starts):
-            seed = args.seed + offset
-            if args.start is None:
-                options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
-                pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
-                               rng=seed, **options)
-                try:
-                    snapshot = pile.snapshot()
-                finally:
-                    if hasattr(pile, "close"):
-                        pile.close()
-                start = {"source": snapshot.source, "deposit_seeds": list(
-                    range(args.seed, args.seed + args.starts))}
+        if args.start is None:
+            start = {"source": args.deposit_engine,
+                     "deposit_seeds": list(range(args.seed, args.seed + args.starts))}
+            if args.removals is not None:
+                comparison, snapshot = compare_deposits(
+                    engines, grains=args.grains, width=args.width, boundary=boundary,
+                    removals=args.removals, seed=args.seed, starts=args.starts,
+                    deposit_engine=args.deposit_engine, threshold=args.threshold,
+                    options=common, client=client)
+            else:
+                snapshot = deposit_start(args.deposit_engine, grains=args.grains,
+                                         width=args.width, boundary=boundary, seed=args.seed)
+        else:
             if any(spec.name == "pymunk" for spec in specs) and snapshot.boundary != "walls":
                 raise InputError("pymunk has side walls only: the start must have walls")
             if args.removals is not None:
-                comparisons.append(compare(engines, snapshot, removals=args.removals,
-                                           seed=seed, threshold=args.threshold,
-                                           options=common, client=client))
+                comparison = compare(engines, snapshot, removals=args.removals,
+                                     seed=args.seed, threshold=args.threshold,
+                                     options=common, client=client)
     chained = None
     if args.chain is not None:
         chained = chain(engines, snapshot, events=args.chain, seed=args.seed,
                         threshold=args.threshold, same_place=args.same_place, options=common)
-    comparison = combine(comparisons) if comparisons else None
-    start.update(grains=snapshot.n, width=snapshot.width, boundary=snapshot.boundary)
+    start.update(source=snapshot.source, grains=snapshot.n, width=snapshot.width,
+                 boundary=snapshot.boundary)
     given = [f"--from {Path(args.start).name}"] if args.start else [
         f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}",
         f"--starts {args.starts}"]

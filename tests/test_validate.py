@@ -84,7 +84,8 @@ def tiny_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("validation")
     # The LAMMPS runs (walls at L = 8, N = 24; periodic at L = 10, N = 40) take a few
     # seconds each, most of it starting LAMMPS.
-    plan = _plan("tiny", (12, 150, 120), (10, 250), (8, 24, 4), (8, 10), 250, dem=(10, 40, 4))
+    plan = _plan("tiny", (12, 150, 120), (10, 250), (8, 24, 4), (8, 10), 250, dem=(10, 40, 4),
+                 compare=(8, 24, 2, 2))
     validate(out, plan=plan, progress=False)
     return out, plan
 
@@ -228,9 +229,10 @@ def test_the_plans_hold_the_dem_runs():
 def test_second_validate_reuses_the_runs(tiny_report):
     out, plan = tiny_report
     table = out / "runs" / plan.main["discs"].name / "avalanches.parquet"
-    stamp = table.stat().st_mtime_ns
+    compared = out / "compare" / plan.compare.name / "compare.parquet"
+    stamps = table.stat().st_mtime_ns, compared.stat().st_mtime_ns
     validate(out, plan=plan, progress=False)
-    assert table.stat().st_mtime_ns == stamp
+    assert (table.stat().st_mtime_ns, compared.stat().st_mtime_ns) == stamps
 
 
 def test_two_reports_of_the_same_runs_are_the_same_bytes(tiny_report):
@@ -307,3 +309,54 @@ def test_straight_part_cutoff_finds_the_trough_before_a_bump_and_nothing_without
     assert cutoff is not None and cutoff < bump.min()
     assert np.mean(power <= cutoff) >= 0.99
     assert straight_part_cutoff(np.floor(rng.pareto(0.8, 20_000) + 1).astype(np.int64)) is None
+
+
+def test_compare_section_reports_the_comparison_and_its_command_remakes_it(tiny_report,
+                                                                          capsys, monkeypatch):
+    import json
+    import shlex
+
+    from comparison.cli import main
+
+    out, plan = tiny_report
+    text = (out / "report.md").read_text()
+    section = text.split("### The same removal in every engine", 1)[1].split("\n## ", 1)[0]
+    assert f"`{plan.compare.command()}`" in section
+    document = json.loads((out / "compare" / "compare" / "compare.json").read_text())
+    assert set(document["pairs"]) == {"pseudo-pymunk", "pseudo-lammps", "pymunk-lammps"}
+    assert document["removals"] == 4
+    for pair, row in document["pairs"].items():
+        low, high = row["median_jaccard_interval"]
+        cells = f"| {pair} | {row['median_jaccard']:.3g} [{low:.3g}, {high:.3g}] |"
+        assert cells in section
+        spearman = row["size_spearman"]
+        assert section.split(f"| {pair} |", 1)[1].split("\n", 1)[0].rstrip().endswith(
+            f"| {'n/a' if spearman is None else f'{spearman:.3g}'} |")
+    assert plan.compare.name in text.split("## Provenance", 1)[1]
+    # The printed command, run from the report's folder into another folder, makes the
+    # same table.  LAMMPS rows are left out: a LAMMPS pile restored from its restart
+    # file has been seen to relax to positions differing by ~5e-4 cells from one worker
+    # process to another (reference.lammps.LammpsPile.removal_response; the pseudo and
+    # pymunk rows must agree exactly).
+    import pandas as pd
+
+    monkeypatch.chdir(out)
+    argv = shlex.split(plan.compare.command(out="again"))[1:]
+    assert main(argv) == 0
+    capsys.readouterr()
+    again = pd.read_parquet(out / "again" / "compare.parquet")
+    made = pd.read_parquet(out / "compare" / "compare" / "compare.parquet")
+    assert again["engine"].tolist() == made["engine"].tolist()
+    exact = (made["engine"] != "lammps").to_numpy()
+    for column in ("removed", "size", "packing_change", "displacement"):
+        assert [np.asarray(v).tolist() for v in again[column][exact]] == \
+            [np.asarray(v).tolist() for v in made[column][exact]], column
+
+
+def test_the_quick_plan_compares_the_three_disc_engines_on_a_small_walled_bin():
+    from comparison.report.plan import PLANS
+
+    quick = PLANS["quick"]().compare
+    assert quick.engines == ("pseudo", "pymunk", "lammps")
+    assert (quick.width, quick.grains, quick.boundary, quick.total_removals) == \
+        (12, 60, "walls", 10)

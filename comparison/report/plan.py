@@ -23,7 +23,7 @@ import numpy as np
 from comparison.paper import FIG1_GRAINS, FIG1_WIDTH, INITIAL_PACKING_WIDTH
 from comparison.runs.io import read_events, read_snapshot
 
-__all__ = ["PLANS", "Plan", "RunSpec", "first_snapshot", "last_snapshot", "load_series",
+__all__ = ["PLANS", "ComparePlan", "Plan", "RunSpec", "first_snapshot", "last_snapshot", "load_series",
            "paper_scale_folders", "today"]
 
 
@@ -51,6 +51,42 @@ class RunSpec:
 
 
 @dataclass(frozen=True)
+class ComparePlan:
+    """The event-by-event comparison of a validation (``avalanches compare`` from deposits).
+
+    ``removals`` per start, from ``starts`` deposits of ``deposit_engine`` with seeds
+    ``seed``, ``seed + 1``, ...: a start has only about ``L / 2R`` floor grains.
+    """
+
+    name: str
+    engines: tuple[str, ...]
+    width: int
+    grains: int
+    boundary: str
+    removals: int
+    starts: int
+    seed: int = 1
+    deposit_engine: str = "pseudo"
+    threshold: float = 0.1
+
+    def command(self, out: Path | str | None = None) -> str:
+        """The ``avalanches compare`` command run from the report's folder (output in
+        ``compare/NAME`` unless ``out`` is given; ``compare.json`` records it with the
+        folder's name only), in the order the command itself records its words."""
+        return " ".join([
+            "avalanches compare --engines", ",".join(self.engines),
+            f"--grains {self.grains} --deposit-engine {self.deposit_engine}",
+            f"--starts {self.starts} --width {self.width} --boundary {self.boundary}",
+            f"--seed {self.seed} --removals {self.removals}",
+            f"--threshold {self.threshold:g} --out "
+            f"{Path('compare') / self.name if out is None else out}"])
+
+    @property
+    def total_removals(self) -> int:
+        return self.removals * self.starts
+
+
+@dataclass(frozen=True)
 class Plan:
     """The runs of one validation, by role."""
 
@@ -65,6 +101,8 @@ class Plan:
     initial_seeds: int = 10
     #: width, grains (the paper's Fig. 1), avalanches before the picture
     figure1: tuple[int, int, int] = (FIG1_WIDTH, FIG1_GRAINS, 200)
+    #: the event-by-event comparison of the engines from common starts, if any
+    compare: ComparePlan | None = None
 
     def seeds_of(self, role: str) -> list[RunSpec]:
         """The runs of ``role`` at every seed of the plan (only the main run if none)."""
@@ -101,13 +139,16 @@ def _lammps(name, size, **options) -> RunSpec:
 def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
           reference: tuple[int, int, int], scaling_widths: tuple[int, ...],
           scaling_events: int, seeds: tuple[int, ...] = (1, 2),
-          dem: tuple[int, int, int] | None = None) -> Plan:
+          dem: tuple[int, int, int] | None = None,
+          compare: tuple[int, int, int, int] | None = None) -> Plan:
     """The plan of ``label``: sizes are (L, N, events), lattice (L, events).
 
     ``reference`` is the size of the walled rigid-body runs (pymunk, and LAMMPS
     beside it with the same sequential pour); ``dem``, if given, the periodic size
     at which the LAMMPS DEM (default physics, mu = 0.5) and the disc pseudo-dynamics
-    run side by side (roles ``dem`` and ``dem-discs``).
+    run side by side (roles ``dem`` and ``dem-discs``); ``compare``, if given, the
+    (L, N, removals per start, starts) of the walled event-by-event comparison of the
+    pseudo-dynamics, pymunk and LAMMPS from pseudo-dynamics deposits.
     """
     width, grains, events = disc
     base = _disc("discs", width, grains, events)
@@ -155,7 +196,12 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
         "lattice-b": [main["lattice-b"], *(_lattice(f"lattice-b-seed-{s}", "b", *lattice, seed=s)
                                            for s in seeds if s != 1)],
     }
-    return Plan(label, main, choices, scaling, replicas)
+    compared = None
+    if compare is not None:
+        compare_width, compare_grains, removals, starts = compare
+        compared = ComparePlan("compare", ("pseudo", "pymunk", "lammps"), compare_width,
+                               compare_grains, "walls", removals, starts)
+    return Plan(label, main, choices, scaling, replicas, compare=compared)
 
 
 #: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
@@ -168,9 +214,10 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
 #: so that hexagonal rows cannot close up around the periodic bin exactly.
 PLANS: dict[str, Callable[[], Plan]] = {
     "quick": lambda: _plan("quick", (30, 600, 1500), (32, 4000), (10, 60, 40), (16, 24, 32),
-                           3000, seeds=(1, 2, 3), dem=(22, 300, 40)),
+                           3000, seeds=(1, 2, 3), dem=(22, 300, 40), compare=(12, 60, 5, 2)),
     "full": lambda: _plan("full", (40, 1070, 4000), (64, 20000), (12, 80, 150),
-                          (24, 32, 48, 64), 10000, seeds=(1, 2, 3, 4, 5), dem=(52, 1000, 300)),
+                          (24, 32, 48, 64), 10000, seeds=(1, 2, 3, 4, 5), dem=(52, 1000, 300),
+                          compare=(12, 80, 6, 10)),
 }
 
 

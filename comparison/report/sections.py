@@ -575,6 +575,57 @@ def dem_section(inputs: ReportInputs) -> list[str]:
     return lines
 
 
+def compare_section(inputs: ReportInputs) -> list[str]:
+    """The engines' responses to the same removals from the same starts (``compare.json``)."""
+    import json
+
+    spec = inputs.plan.compare
+    if spec is None:
+        return []
+    document = json.loads((inputs.out / "compare" / spec.name / "compare.json").read_text())
+    lines = [
+        "### The same removal in every engine (event-by-event comparison)",
+        "",
+        f"`{spec.command()}`",
+        "",
+        f"L = {spec.width}, N = {spec.grains}, {spec.boundary}; {document['removals']} floor "
+        f"grains drawn from {document['starts']} pseudo-dynamics deposits (seeds "
+        f"{spec.seed} to {spec.seed + spec.starts - 1}), each removed in every engine from "
+        "that engine's own settling of the same deposit and relaxed once (no "
+        f"re-deposition).  Displaced: moved more than {document['threshold_diameters']:g} "
+        "diameters, one threshold for every engine.  The median Jaccard overlap of the "
+        "displaced sets has a 95 % bootstrap interval (1000 resamples of the removals); "
+        "removals where both engines move nothing count as Jaccard 1, so the median "
+        "over the removals where something moves is given beside it.",
+        "",
+        "| pair | median Jaccard [95 %] | where something moves [95 %] | one moves nothing, "
+        f"the other > {document['disagree_size']} grains | both nothing | size correlation "
+        "(Spearman) |",
+        "|---|---|---|---|---|---|",
+    ]
+
+    def number(value) -> str:
+        return "n/a" if value is None else f"{value:.3g}"
+
+    for pair, row in document["pairs"].items():
+        low, high = row["median_jaccard_interval"]
+        moving_low, moving_high = row["median_jaccard_moving_interval"]
+        lines.append(f"| {pair} | {number(row['median_jaccard'])} [{number(low)}, "
+                     f"{number(high)}] | {number(row['median_jaccard_moving'])} "
+                     f"[{number(moving_low)}, {number(moving_high)}] | "
+                     f"{number(row['one_quiet_other_large_fraction'])} | "
+                     f"{number(row['both_quiet_fraction'])} | "
+                     f"{number(row['size_spearman'])} |")
+    lines += ["", "| engine | largest settling of the starts (d) | median settling (d) | "
+              "mean displaced | removals with nothing displaced |", "|---|---|---|---|---|"]
+    for name, row in document["engines_summary"].items():
+        lines.append(f"| {name} | {number(row['settling_largest'])} | "
+                     f"{number(row['settling_median'])} | {number(row['mean_size'])} | "
+                     f"{number(row['quiet_fraction'])} |")
+    lines += ["", f"Figures and tables: `compare/{spec.name}/compare.md`.", ""]
+    return lines
+
+
 def figures_heading(inputs: ReportInputs) -> list[str]:  # noqa: ARG001 (a section's signature)
     return ["## Figures", ""]
 
@@ -747,6 +798,8 @@ def provenance_section(inputs: ReportInputs) -> list[str]:
         "|---|---|---|---|",
         *[f"| {spec.name} | `{spec.command()}` | {spec.seed} | {spec.events} |"
           for spec in plan.runs()],
+        *([f"| {plan.compare.name} | `{plan.compare.command()}` | {plan.compare.seed} "
+           f"| {plan.compare.total_removals} removals |"] if plan.compare else []),
         "",
         *[f"| paper scale{', ' + pool.label if pool.label else ''}, seed {run.seed} "
           f"| `{_relocated(run.command, folders[run.path])}` | {run.seed} | {run.events}"
@@ -771,6 +824,7 @@ SECTIONS: tuple[Callable[[ReportInputs], list[str]], ...] = (
     summary_section,
     reference_section,
     dem_section,
+    compare_section,
     figures_heading,
     figure1_section,
     figure2_section,

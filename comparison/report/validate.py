@@ -25,7 +25,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from comparison._version import __version__
-from comparison.report.plan import PLANS, Plan, RunSpec, paper_scale_folders
+from comparison.report.plan import PLANS, ComparePlan, Plan, RunSpec, paper_scale_folders
 from comparison.runs.io import read_json, write_json
 from engine_api import InputError
 
@@ -51,6 +51,34 @@ def _run_one(spec: RunSpec, root: str, progress: bool | None) -> str:
     run(out=out, progress=progress, engine=spec.engine, width=spec.width, grains=spec.grains,
         events=spec.events, seed=spec.seed, snapshot_every=spec.snapshot_every, **spec.options)
     return spec.name
+
+
+def _compare_one(spec: ComparePlan, root: Path) -> Path:
+    """Make (or reuse) the plan's comparison in ``root/compare/NAME``.
+
+    Reused when its ``compare.json`` records the same command; otherwise made afresh
+    (the comparison is deterministic, so the files are those the printed command makes).
+    """
+    import json
+
+    from comparison.report.compare import write_compare
+    from comparison.runs.compare import compare_deposits
+
+    out = root / "compare" / spec.name
+    expected = spec.command(out=spec.name)
+    if (out / "compare.json").is_file():
+        if json.loads((out / "compare.json").read_text()).get("command") == expected:
+            return out
+        shutil.rmtree(out)  # another plan's comparison: ours to redo
+    out.parent.mkdir(parents=True, exist_ok=True)
+    comparison, snapshot = compare_deposits(
+        list(spec.engines), grains=spec.grains, width=spec.width, boundary=spec.boundary,
+        removals=spec.removals, seed=spec.seed, starts=spec.starts,
+        deposit_engine=spec.deposit_engine, threshold=spec.threshold)
+    start = {"source": snapshot.source,
+             "deposit_seeds": list(range(spec.seed, spec.seed + spec.starts)),
+             "grains": snapshot.n, "width": snapshot.width, "boundary": snapshot.boundary}
+    return write_compare(comparison, out, command=expected, start=start)
 
 
 def _check_out(out: Path) -> None:
@@ -112,6 +140,10 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
             futures = [pool.submit(_run_one, spec, str(out), False) for spec in specs]
             for index, future in enumerate(futures, 1):
                 _say(f"[{index}/{len(specs)}] {future.result()} done")
+    if plan.compare is not None:
+        _say(f"{plan.compare.name}: {', '.join(plan.compare.engines)} from the same starts, "
+             f"{plan.compare.total_removals} removals")
+        _compare_one(plan.compare, out)
     _say("measuring and drawing the report")
     from comparison.report.sections import write_report
 

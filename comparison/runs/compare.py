@@ -47,6 +47,8 @@ __all__ = [
     "chain_table",
     "combine",
     "compare",
+    "compare_deposits",
+    "deposit_start",
     "draw_places",
     "draw_removals",
     "floor_of",
@@ -395,6 +397,47 @@ def _distributed_responses(client: Any, engines: Sequence[str], start: Snapshot,
         for name, part in result.items():
             responses[name].extend(part)
     return responses
+
+
+def deposit_start(engine: str, *, grains: int, width: int, boundary: str,
+                  seed: int) -> Snapshot:
+    """A start deposited by ``engine`` with its defaults (generator seeded by ``seed``).
+
+    pymunk has walls only and takes no ``boundary``; the others are given it.
+    """
+    from comparison.runs.engines import deposit
+
+    options = {} if engine in ("pymunk", "reference") else {"boundary": boundary}
+    pile = deposit(engine, grains=grains, width=width, rng=seed, **options)
+    try:
+        return pile.snapshot()
+    finally:
+        if hasattr(pile, "close"):
+            pile.close()
+
+
+def compare_deposits(engines: Sequence[str], *, grains: int, width: int, boundary: str,
+                     removals: int, seed: int, starts: int = 1, deposit_engine: str = "pseudo",
+                     threshold: float = DEFAULT_THRESHOLD,
+                     options: Mapping[str, Any] | None = None,
+                     client: Any = None) -> tuple[Comparison, Snapshot]:
+    """:func:`compare` from ``starts`` deposits (seeds ``seed``, ``seed + 1``, ...), each
+    with ``removals`` removals drawn by its own seed, joined by :func:`combine`.
+
+    What ``avalanches compare --grains`` does; returns the comparison and the last start.
+    """
+    starts = check_count(starts, "starts", 1)
+    specs = parse_engines(engines)
+    engine_options(specs, options)
+    if any(spec.name == "pymunk" for spec in specs) and boundary != "walls":
+        raise InputError("pymunk has side walls only: compare it with --boundary walls")
+    comparisons = []
+    for offset in range(starts):
+        snapshot = deposit_start(deposit_engine, grains=grains, width=width,
+                                 boundary=boundary, seed=seed + offset)
+        comparisons.append(compare(engines, snapshot, removals=removals, seed=seed + offset,
+                                   threshold=threshold, options=options, client=client))
+    return combine(comparisons), snapshot
 
 
 def combine(comparisons: Sequence[Comparison]) -> Comparison:
