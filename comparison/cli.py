@@ -412,15 +412,15 @@ def _compare(args: argparse.Namespace) -> int:
         compare,
         compare_deposits,
         deposit_start,
-        engine_options,
         parse_engines,
+        reading_options,
     )
     from comparison.runs.io import read_snapshot
 
     engines = [name.strip() for name in args.engines.split(",") if name.strip()]
     common = _given_engine_options(args)
     specs = parse_engines(engines)
-    engine_options(specs, common)
+    reading_options(specs, common)
     check_out(args.out)
     if args.threshold is not None and not args.threshold > 0:
         raise InputError(f"--threshold must be positive, got {args.threshold}")

@@ -15,6 +15,14 @@ engines (:func:`pair_metrics`): the Jaccard overlap ``|A & B| / |A | B|`` of the
 displaced sets (1 when both are empty), the Pearson correlation of the per-grain
 displacements over the grains displaced in either engine, the size ratio, and whether
 both agree that nothing moves.
+
+An engine may be one reading of it, ``pseudo:delta=0.05`` (:func:`parse_engines`), so
+that dynamics choices of one engine are compared with each other and with the DEM.
+
+The chained comparison (:func:`chain`): from the same start every engine follows its
+own chain of perturbations at the same places (``avalanche_at``: the floor grain
+nearest a drawn x removed, re-dropped at a drawn x), and the fraction of grains at the
+same place in two chains measures how fast they diverge.
 """
 
 from __future__ import annotations
@@ -54,6 +62,7 @@ __all__ = [
     "floor_of",
     "pair_metrics",
     "parse_engines",
+    "reading_options",
     "same_place_fraction",
     "start_piles",
     "summary",
@@ -193,7 +202,7 @@ def _check_engines(engines: Sequence[str]) -> tuple[str, ...]:
     return tuple(spec.label for spec in parse_engines(engines))
 
 
-def engine_options(specs: Sequence[EngineSpec],
+def reading_options(specs: Sequence[EngineSpec],
                    common: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
     """The options each engine of ``specs`` is built with, by label.
 
@@ -233,11 +242,11 @@ def start_piles(engines: Sequence[str], snapshot: Snapshot, *, seed: int,
     """Each engine's pile from ``snapshot`` (``from_snapshot``, generator seeded by ``seed``),
     by label (see :func:`parse_engines`).
 
-    ``options`` are engine options for the whole comparison (see :func:`engine_options`).
+    ``options`` are engine options for the whole comparison (see :func:`reading_options`).
     A failure closes the LAMMPS workers already started.
     """
     specs = parse_engines(engines)
-    built = engine_options(specs, options)
+    built = reading_options(specs, options)
     piles: dict[str, Any] = {}
     try:
         for spec in specs:
@@ -295,7 +304,7 @@ def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int
         Displacement (diameters) above which a grain counts as displaced.
     options : mapping, optional
         Engine options for the whole comparison (keyword -> value), each applied to
-        the engines that take it (:func:`engine_options`).
+        the engines that take it (:func:`reading_options`).
     client : dask.distributed.Client, optional
         Spread the removals over the cluster's workers, in ``chunks`` contiguous parts
         (default one per worker); each task settles its own piles from ``start`` (a
@@ -304,7 +313,7 @@ def compare(engines: Sequence[str], start: Snapshot, *, removals: int, seed: int
         (:func:`removal_seed`), so the responses are the same bytes either way.
     """
     names = _check_engines(engines)
-    engine_options(parse_engines(engines), options)  # refused before any pile is built
+    reading_options(parse_engines(engines), options)  # refused before any pile is built
     removals = check_count(removals, "removals", 1)
     threshold = check_number(threshold, "threshold", positive=True)
     if removals > floor_of(start).size:
@@ -428,7 +437,7 @@ def compare_deposits(engines: Sequence[str], *, grains: int, width: int, boundar
     """
     starts = check_count(starts, "starts", 1)
     specs = parse_engines(engines)
-    engine_options(specs, options)
+    reading_options(specs, options)
     if any(spec.name == "pymunk" for spec in specs) and boundary != "walls":
         raise InputError("pymunk has side walls only: compare it with --boundary walls")
     comparisons = []
@@ -690,7 +699,7 @@ def chain(engines: Sequence[str], start: Snapshot, *, events: int, seed: int,
     place in two chains (:func:`chain_pair_table`).
     """
     names = _check_engines(engines)
-    engine_options(parse_engines(engines), options)
+    reading_options(parse_engines(engines), options)
     events = check_count(events, "chain events", 1)
     threshold = check_number(threshold, "threshold", positive=True)
     same_place = check_number(same_place, "same_place", positive=True)
