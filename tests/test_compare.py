@@ -463,7 +463,7 @@ def test_chain_same_place_and_jaccard_by_hand():
     assert rows["jaccard"] == [1.0, 0.0]
     assert rows["same_removed"] == [True, False]
     pair = compare_runs.chain_summary(result)["pairs"]["a-b"]
-    assert pair["first_event_below_half"] is None  # 1/2 is not below one half
+    assert pair["events_to_below_half"] is None  # 1/2 is not below one half
     assert pair["same_removed_fraction"] == 0.5
 
 
@@ -550,3 +550,19 @@ def test_removals_on_dask_are_the_same_bytes_as_in_one_process(start_walls):
         other[removed] = 0.0
         differs |= not np.array_equal(other, dx)
     assert differs
+
+
+def test_events_to_below_half_counts_events_not_states():
+    # Fractions 1 at the start, then 1, 0.25: below one half after 2 events.
+    d = 2.0
+    positions = np.array([[[1.0, 1.0], [3.0, 1.0], [5.0, 1.0], [7.0, 1.0]]] * 3)
+    moved = positions.copy()
+    moved[2, 1:, 0] += 0.5 * d
+    empty = [np.array([], dtype=np.int64)] * 2
+    result = compare_runs.Chain(
+        engines=("a", "b"), remove_x=np.zeros(2), drop_x=np.zeros(2), threshold=0.1,
+        same_place=0.1, seed=0, width=10.0, radius=1.0, periodic=False,
+        removed={"a": np.zeros(2, np.int64), "b": np.zeros(2, np.int64)},
+        displaced={"a": empty, "b": empty}, packing={"a": np.zeros(3), "b": np.zeros(3)},
+        positions={"a": positions, "b": moved})
+    assert compare_runs.chain_summary(result)["pairs"]["a-b"]["events_to_below_half"] == 2

@@ -287,12 +287,12 @@ def _chain_markdown(document: dict[str, Any]) -> list[str]:
                      f"{_number(row['packing_end'])} | {_number(row['mean_displaced'])} |")
     lines += [
         "",
-        "| pair | same place at the start | at the end | first event below one half | "
+        "| pair | same place at the start | at the end | events until below one half | "
         "same grain removed | median Jaccard of the events | where something moves |",
         "|---|---|---|---|---|---|---|",
     ]
     for pair, row in document["pairs"].items():
-        below = row["first_event_below_half"]
+        below = row["events_to_below_half"]
         lines.append(f"| {pair} | {_number(row['same_place_start'])} | "
                      f"{_number(row['same_place_end'])} | "
                      f"{'never' if below is None else below} | "

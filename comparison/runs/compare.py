@@ -797,7 +797,7 @@ def chain_pair_table(chain_result: Chain) -> dict[str, list[Any]]:
 def chain_summary(chain_result: Chain) -> dict[str, Any]:
     """The JSON summary of a chain: per engine the packing fraction at the start and
     after the last event; per pair the same-place fraction at the start and at the
-    end, the first event after which it is below one half (None if never), the
+    end, the number of events after which it is first below one half (None if never), the
     fraction of events that removed the same grain, and the median Jaccard of the
     events' displaced sets (all events, and those where something moved)."""
     per_engine = {name: {"packing_start": float(chain_result.packing[name][0]),
@@ -816,7 +816,7 @@ def chain_summary(chain_result: Chain) -> dict[str, Any]:
         per_pair[f"{first}-{second}"] = {
             "same_place_start": float(same[0]),
             "same_place_end": float(same[-1]),
-            "first_event_below_half": int(below[0]) if below.size else None,
+            "events_to_below_half": int(below[0]) + 1 if below.size else None,
             "same_removed_fraction": float(np.mean(chain_result.removed[first]
                                                    == chain_result.removed[second])),
             "median_jaccard": float(np.median(jaccard)),
