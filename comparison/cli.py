@@ -10,6 +10,7 @@ exception is a bug and keeps its traceback.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import traceback
@@ -48,10 +49,19 @@ def _engine_names() -> list[str]:
     return list(ENGINES)
 
 
-def _add_pile_arguments(parser: argparse.ArgumentParser) -> None:
+def _add_pile_arguments(parser: argparse.ArgumentParser, *, start: bool = False) -> None:
     parser.add_argument("--engine", required=True, help=f"one of {', '.join(_engine_names())}")
-    parser.add_argument("--width", type=int, required=True, help="bin width L in grid cells")
-    parser.add_argument("--grains", type=int, required=True, help="number of grains N")
+    if start:
+        parser.add_argument("--from", dest="start", default=None, metavar="SNAPSHOT",
+                            help="start the chain from this snapshot (.npz, any disc engine), "
+                                 "settled by the engine, instead of depositing; --width, "
+                                 "--grains and --boundary default to the snapshot's and must "
+                                 "equal them if given")
+    suffix = " (default with --from: the snapshot's)" if start else ""
+    parser.add_argument("--width", type=int, required=not start,
+                        help=f"bin width L in grid cells{suffix}")
+    parser.add_argument("--grains", type=int, required=not start,
+                        help=f"number of grains N{suffix}")
     parser.add_argument("--seed", type=int, default=None,
                         help="root seed (a fresh one is drawn and recorded if omitted)")
     add_engine_options(parser)
@@ -136,7 +146,7 @@ def _build_parser() -> _Parser:
     deposit.add_argument("--out", required=True, help="snapshot file to write (.npz)")
 
     run = commands.add_parser("run", help="perturb a packing K times, keeping every event")
-    _add_pile_arguments(run)
+    _add_pile_arguments(run, start=True)
     run.add_argument("--events", type=int, required=True, help="number of perturbations K")
     run.add_argument("--snapshot-every", type=int, default=None,
                      help="keep a snapshot every M events")
@@ -197,9 +207,19 @@ def _build_parser() -> _Parser:
                         help="file to write (default: the snapshot's name with .xyz)")
 
     compare = commands.add_parser(
-        "compare", help="every engine's response to the same removals from one packing")
+        "compare", help="every engine's response to the same removals from one packing",
+        description="Every engine's response to the same removals from one packing.  An "
+                    "engine option (--delta, --stiffness, ...) applies to every listed "
+                    "engine that takes it and is refused only if none does; an option "
+                    "written into one engine (pseudo:delta=0.05) applies to that reading "
+                    "only and wins over the common one.")
     compare.add_argument("--engines", required=True,
-                         help="comma-separated engines among pseudo, lammps, pymunk")
+                         help="comma-separated engines among pseudo, lammps, pymunk; an "
+                              "engine may carry options of its own reading, "
+                              "NAME:OPTION=VALUE[:OPTION=VALUE...] (e.g. "
+                              "pseudo,pseudo:delta=0.05,pseudo:update_order=sweep,lammps "
+                              "compares three readings of the pseudo-dynamics with the DEM); "
+                              "an engine given twice is a second pile of it (label NAME#2)")
     start = compare.add_mutually_exclusive_group(required=True)
     start.add_argument("--from", dest="start", default=None, metavar="SNAPSHOT",
                        help="start snapshot (.npz) of any disc engine")
@@ -216,8 +236,17 @@ def _build_parser() -> _Parser:
     compare.add_argument("--seed", type=int, default=0,
                          help="seeds the deposit, the draw of removals and every engine "
                               "(default: %(default)s)")
-    compare.add_argument("--removals", type=int, required=True,
-                         help="number of removals K (per start)")
+    compare.add_argument("--removals", type=int, default=None,
+                         help="number of independent removals K (per start), each from "
+                              "the same settled state; required unless --chain is given")
+    compare.add_argument("--chain", type=int, default=None, metavar="EVENTS",
+                         help="also (or only) a chained comparison of EVENTS events: each "
+                              "engine follows its own chain from the start, event k "
+                              "removing the floor grain nearest a drawn x and re-dropping "
+                              "it at a drawn x, the same draws for every engine")
+    compare.add_argument("--same-place", type=float, default=0.1, metavar="D",
+                         help="with --chain: distance (diameters) within which a grain is "
+                              "at the same place in two chains (default: %(default)s)")
     compare.add_argument("--starts", type=int, default=1,
                          help="with --grains: deposits with seeds seed, seed + 1, ...; K "
                               "removals from each (a start has about L / 2R floor grains)")
@@ -225,6 +254,19 @@ def _build_parser() -> _Parser:
                          help="displacement (diameters) above which a grain counts as "
                               "displaced (default: %(default)s)")
     compare.add_argument("--out", required=True, help="output folder (must not exist)")
+    compare.add_argument("--workers", type=int, default=None,
+                         help="spread the independent removals over a local Dask cluster "
+                              "of W single-threaded worker processes (as sweep does; each "
+                              "settles its own piles, a LAMMPS pile in a process of its "
+                              "own); default: every removal in this process")
+    compare.add_argument("--scheduler", default=None,
+                         help="address of a running Dask scheduler to spread the "
+                              "removals over instead")
+    # The start fixes the geometry, so --boundary is compare's own and --radius is the
+    # start's; the lattice automata cannot start from a snapshot.  Every other engine
+    # option applies to each listed engine that takes it.
+    add_engine_options(compare, exclude=("boundary", "radius", "examine", "deposition",
+                                         "removal"))
 
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
@@ -268,10 +310,13 @@ def _deposit(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     from comparison.runs.driver import run
 
+    if args.start is None and (args.width is None or args.grains is None):
+        raise UsageError("avalanches run: error: --width and --grains are required "
+                         "(unless the run starts --from a snapshot)")
     out = run(engine=args.engine, width=args.width, grains=args.grains, events=args.events,
               seed=args.seed, snapshot_every=args.snapshot_every, out=args.out,
               resume=args.resume, progress=False if args.quiet else None,
-              checkpoint_seconds=args.checkpoint_seconds,
+              checkpoint_seconds=args.checkpoint_seconds, start=args.start,
               **engine_options(args, args.engine))
     print(f"run complete: {out}")
     return 0
@@ -391,16 +436,37 @@ def _compare(args: argparse.Namespace) -> int:
     import zipfile
 
     from comparison.report.compare import check_out, write_compare
-    from comparison.runs.compare import combine, compare
-    from comparison.runs.engines import deposit
+    from comparison.runs.compare import (
+        chain,
+        compare,
+        compare_deposits,
+        deposit_start,
+        parse_engines,
+        reading_options,
+    )
     from comparison.runs.io import read_snapshot
 
     engines = [name.strip() for name in args.engines.split(",") if name.strip()]
+    common = _given_engine_options(args)
+    specs = parse_engines(engines)
+    reading_options(specs, common)
     check_out(args.out)
     if args.threshold is not None and not args.threshold > 0:
         raise InputError(f"--threshold must be positive, got {args.threshold}")
-    if args.removals < 1:
+    if args.removals is None and args.chain is None:
+        raise InputError("give --removals K, --chain EVENTS, or both")
+    if args.removals is not None and args.removals < 1:
         raise InputError(f"--removals must be at least 1, got {args.removals}")
+    if args.chain is not None and args.chain < 1:
+        raise InputError(f"--chain must be at least 1, got {args.chain}")
+    if not args.same_place > 0:
+        raise InputError(f"--same-place must be positive, got {args.same_place}")
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be at least 1, got {args.workers}")
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("give --workers (a local cluster) or --scheduler, not both")
+    if args.chain is not None and args.starts > 1:
+        raise InputError("--chain follows one start; --starts more than 1 only without it")
     if args.start is not None:
         source = Path(args.start)
         if not source.is_file():
@@ -418,42 +484,74 @@ def _compare(args: argparse.Namespace) -> int:
     else:
         if args.width is None:
             raise InputError("--grains needs --width")
-        boundary = args.boundary or ("walls" if "pymunk" in engines else "periodic")
-        if "pymunk" in engines and boundary != "walls":
+        with_pymunk = any(spec.name == "pymunk" for spec in specs)
+        boundary = args.boundary or ("walls" if with_pymunk else "periodic")
+        if with_pymunk and boundary != "walls":
             raise InputError("pymunk has side walls only: compare it with --boundary walls")
     if args.starts < 1 or (args.starts > 1 and args.start is not None):
         raise InputError("--starts must be at least 1, and more than 1 only with --grains")
-    comparisons = []
-    for offset in range(args.starts):
-        seed = args.seed + offset
+    comparison = None
+    with contextlib.ExitStack() as stack:
+        client = None
+        if args.removals is not None and (args.workers is not None or
+                                          args.scheduler is not None):
+            from comparison.runs.sweep import dask_client
+
+            client = stack.enter_context(dask_client(args.scheduler, args.workers or 1))
         if args.start is None:
-            options = {} if args.deposit_engine == "pymunk" else {"boundary": boundary}
-            pile = deposit(args.deposit_engine, grains=args.grains, width=args.width,
-                           rng=seed, **options)
-            try:
-                snapshot = pile.snapshot()
-            finally:
-                if hasattr(pile, "close"):
-                    pile.close()
-            start = {"source": snapshot.source, "deposit_seeds": list(
-                range(args.seed, args.seed + args.starts))}
-        if "pymunk" in engines and snapshot.boundary != "walls":
-            raise InputError("pymunk has side walls only: the start must have walls")
-        comparisons.append(compare(engines, snapshot, removals=args.removals, seed=seed,
-                                   threshold=args.threshold))
-    comparison = combine(comparisons)
-    start.update(grains=snapshot.n, width=snapshot.width, boundary=snapshot.boundary)
+            start = {"source": args.deposit_engine,
+                     "deposit_seeds": list(range(args.seed, args.seed + args.starts))}
+            if args.removals is not None:
+                comparison, snapshot = compare_deposits(
+                    engines, grains=args.grains, width=args.width, boundary=boundary,
+                    removals=args.removals, seed=args.seed, starts=args.starts,
+                    deposit_engine=args.deposit_engine, threshold=args.threshold,
+                    options=common, client=client)
+            else:
+                snapshot = deposit_start(args.deposit_engine, grains=args.grains,
+                                         width=args.width, boundary=boundary, seed=args.seed)
+        else:
+            if any(spec.name == "pymunk" for spec in specs) and snapshot.boundary != "walls":
+                raise InputError("pymunk has side walls only: the start must have walls")
+            if args.removals is not None:
+                comparison = compare(engines, snapshot, removals=args.removals,
+                                     seed=args.seed, threshold=args.threshold,
+                                     options=common, client=client)
+    chained = None
+    if args.chain is not None:
+        chained = chain(engines, snapshot, events=args.chain, seed=args.seed,
+                        threshold=args.threshold, same_place=args.same_place, options=common)
+    start.update(source=snapshot.source, grains=snapshot.n, width=snapshot.width,
+                 boundary=snapshot.boundary)
     given = [f"--from {Path(args.start).name}"] if args.start else [
         f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}",
         f"--starts {args.starts}"]
     given += [f"--width {args.width}"] if args.width is not None else []
     given += [f"--boundary {args.boundary}"] if args.boundary else []
+    given += [f"--{key.replace('_', '-')} {value}" for key, value in sorted(common.items())]
+    given += [f"--seed {args.seed}"]
+    given += [f"--removals {args.removals}"] if args.removals is not None else []
+    given += [f"--chain {args.chain} --same-place {args.same_place:g}"] \
+        if args.chain is not None else []
     command = " ".join(["avalanches compare --engines", ",".join(engines), *given,
-                        f"--seed {args.seed} --removals {args.removals}",
                         f"--threshold {args.threshold:g} --out {Path(args.out).name}"])
-    out = write_compare(comparison, args.out, command=command, start=start)
-    print((out / "compare.md").read_text().split("## Pairs", 1)[0].rstrip())
+    out = write_compare(comparison, args.out, command=command, start=start, chain=chained)
+    text = (out / "compare.md").read_text()
+    print(text.split("## Pairs", 1)[0].split("## Chained comparison", 1)[0].rstrip())
+    if chained is not None:
+        print("\n" + text.split("## Chained comparison", 1)[1].split("![chain]", 1)[0].strip())
     return 0
+
+
+def _given_engine_options(args: argparse.Namespace) -> dict:
+    """The engine options given on a compare command line (checked per engine later);
+    ``--boundary`` there is compare's own (the start's geometry)."""
+    from comparison.runs.compare import GEOMETRY_OPTIONS
+    from comparison.runs.options import ENGINE_OPTIONS
+
+    return {option.name: getattr(args, option.name) for option in ENGINE_OPTIONS
+            if option.name not in GEOMETRY_OPTIONS
+            and getattr(args, option.name, None) is not None}
 
 
 def _bench(args: argparse.Namespace) -> int:

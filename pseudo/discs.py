@@ -36,6 +36,8 @@ from engine_api import (
     Snapshot,
     check_count,
     check_same_radius,
+    drop_position,
+    nearest_floor_grain,
     start_geometry,
 )
 from engine_api.space import minimum_image
@@ -606,20 +608,37 @@ class DiscPile:
         recorded: the same events under the default rules); the disc then falls from above
         the pile at a uniformly random x (:func:`pseudo._disc_kernels.deposit_one`).
         """
-        p = self.params
         floor = self.floor_grains()
         if floor.shape[0] == 0:
             raise RuntimeError("no disc touches the floor; nothing to remove")
         removed = int(floor[self._rng.integers(floor.shape[0])])
         update_seed = int(self._rng.integers(2**63))
-        x_release = self._release_positions(p, self._rng, 1)
+        x_release = self._release_positions(self.params, self._rng, 1)
+        return self._avalanche(removed, update_seed, float(x_release[0]))
+
+    def avalanche_at(self, remove_x: float, drop_x: float) -> Event:
+        """:meth:`avalanche` at given places (:class:`engine_api.PositionalPile`).
+
+        The floor disc nearest ``remove_x`` goes; the update order of the avalanche
+        still draws from the pile's generator; the disc is re-deposited at
+        :func:`engine_api.drop_position` of ``drop_x``.
+        """
+        p = self.params
+        removed = nearest_floor_grain(self.floor_grains(), self._x, remove_x, p.width,
+                                      p.periodic)
+        update_seed = int(self._rng.integers(2**63))
+        return self._avalanche(removed, update_seed,
+                               drop_position(drop_x, p.width, p.radius, p.periodic))
+
+    def _avalanche(self, removed: int, update_seed: int, x_release: float) -> Event:
+        p = self.params
         hole_x, hole_y = float(self._x[removed]), float(self._y[removed])
         _disc_kernels.lift(removed, self._x, self._y, self._cell)
         status, size, lifetime, distinct, path = self._relax_hole(
             hole_x, hole_y, self._x, self._y, self._cell, update_seed)
         _raise_for_status(status, "avalanche")
         moved = np.sort(self._moved_list[:distinct])
-        self._redeposit(removed, float(x_release[0]))
+        self._redeposit(removed, x_release)
         return Event(removed=removed, size=int(size), grains=int(distinct),
                      lifetime=int(lifetime), moved=moved, removed_xy=(hole_x, hole_y),
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])),
@@ -654,12 +673,15 @@ class DiscPile:
         ``record_path = "yes"``)."""
         return ("path",) if self.params.record_path == "yes" else ()
 
-    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+    def removal_response(self, removed: int, *,
+                         update_seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Centres after disc ``removed`` is taken out and the avalanche relaxed once.
 
         The pile itself is left as it was (the avalanche runs on copies), so that
         every removal starts from the same state; no re-deposition.  The update
-        order's random numbers come from the pile's generator, which advances.
+        order's random numbers come from ``update_seed`` if given (so that a removal's
+        response does not depend on the removals before it), else from the pile's
+        generator, which advances.
 
         Returns
         -------
@@ -670,7 +692,9 @@ class DiscPile:
         removed = check_count(removed, "removed", 0)
         if removed >= p.grains:
             raise InputError(f"removed must be below {p.grains}, got {removed}")
-        update_seed = int(self._rng.integers(2**63))
+        if update_seed is None:
+            update_seed = int(self._rng.integers(2**63))
+        update_seed = check_count(update_seed, "update_seed", 0)
         x, y, cell = self._x.copy(), self._y.copy(), self._cell.copy()
         hole_x, hole_y = float(x[removed]), float(y[removed])
         _disc_kernels.lift(removed, x, y, cell)

@@ -128,6 +128,8 @@ from engine_api import (
     Snapshot,
     check_count,
     check_same_radius,
+    drop_position,
+    nearest_floor_grain,
     start_geometry,
 )
 from reference._lammps import TYPE_FROZEN, Worker
@@ -677,12 +679,24 @@ class LammpsPile:
             ``size = grains`` = discs displaced by more than ``move_threshold * d``
             by the avalanche; ``lifetime`` = its time steps until rest.
         """
-        p = self.params
         floor = np.flatnonzero(self._type == TYPE_FROZEN)
         if floor.size == 0:
             raise RuntimeError("no disc on the floor to remove")
         removed = int(floor[self._rng.integers(floor.size)])
-        x0 = self._drop_x()
+        return self._avalanche(removed, self._drop_x())
+
+    def avalanche_at(self, remove_x: float, drop_x: float) -> Event:
+        """:meth:`avalanche` at given places (:class:`engine_api.PositionalPile`): the
+        frozen floor disc nearest ``remove_x`` goes and is re-dropped at
+        :func:`engine_api.drop_position` of ``drop_x``; no random number is drawn."""
+        p = self.params
+        periodic = p.boundary == "periodic"
+        removed = nearest_floor_grain(np.flatnonzero(self._type == TYPE_FROZEN), self._x,
+                                      remove_x, p.width, periodic)
+        return self._avalanche(removed, drop_position(drop_x, p.width, p.radius, periodic))
+
+    def _avalanche(self, removed: int, x0: float) -> Event:
+        p = self.params
         removed_xy = (float(self._x[removed]), float(self._y[removed]))
         x_before, y_before = self._x, self._y
         result = self._worker.call("avalanche", index=removed, x0=x0)
@@ -699,20 +713,23 @@ class LammpsPile:
                      removed_xy=removed_xy,
                      replaced_xy=(float(self._x[removed]), float(self._y[removed])))
 
-    def removal_response(self, removed: int) -> tuple[np.ndarray, np.ndarray]:
+    def removal_response(self, removed: int, *,
+                         update_seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Centres after disc ``removed`` is taken out and the bin relaxed once to rest.
 
         The pile itself is left as it was: the bin is saved as a restart before
         and restored from it after, and the first removal of a pile is preceded
         by the same restore, so that every removal starts from the same restart
         (positions, velocities, contact history); no re-deposition, no random
-        number drawn.
+        number drawn (``update_seed``, the pseudo-dynamics' update order, has nothing
+        to seed here and is ignored).
 
         Returns
         -------
         x, y : ndarray, shape (N,)
             Centres at rest after the removal; the removed disc's are NaN.
         """
+        del update_seed
         n = self._x.size
         if isinstance(removed, bool) or not isinstance(removed, int | np.integer) or \
                 not 0 <= removed < n:

@@ -55,14 +55,15 @@ def error_line(err: str) -> str:
 KERNEL_COLUMNS = ("event", "removed", "size", "grains", "lifetime", "packing_fraction")
 
 
-def kernel_columns_digest(table) -> str:
+def kernel_columns_digest(table, extra: tuple[str, ...] = ()) -> str:
     """sha256 of the engine-decided columns of an event table (little-endian int64, float64
     for the packing fraction): what a byte change detector pins, so that the table file
-    can gain columns the driver measures (``reached_surface``) without the kernel changing."""
+    can gain columns the driver measures (``reached_surface``) without the kernel changing.
+    ``extra`` names optional engine columns hashed after them (``path``, float64)."""
     import hashlib
 
     digest = hashlib.sha256()
-    for name in KERNEL_COLUMNS:
-        dtype = "<f8" if name == "packing_fraction" else "<i8"
+    for name in (*KERNEL_COLUMNS, *extra):
+        dtype = "<f8" if name in ("packing_fraction", "path") else "<i8"
         digest.update(np.ascontiguousarray(table[name].to_numpy(), dtype=dtype).tobytes())
     return digest.hexdigest()

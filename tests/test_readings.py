@@ -9,7 +9,6 @@ invariants after every event under every reading are in ``test_invariants``.
 
 from __future__ import annotations
 
-import hashlib
 import math
 import os
 import signal
@@ -17,7 +16,7 @@ import signal
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import error_line
+from conftest import error_line, kernel_columns_digest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from slow_discs import relax_all_discs, relax_queue, relax_synchronous
@@ -25,7 +24,7 @@ from slow_discs import relax_all_discs, relax_queue, relax_synchronous
 from comparison.cli import main
 from comparison.report.analyze import analyze_run
 from comparison.runs.driver import run
-from comparison.runs.io import read_run_events
+from comparison.runs.io import read_events, read_run_events
 from pseudo import _disc_kernels
 from pseudo._random import new_state
 from pseudo.discs import (
@@ -373,19 +372,21 @@ def test_the_gap_per_delta_is_the_gap_in_effect_and_recorded(tmp_path):
 
 # -- change detectors -----------------------------------------------------------------
 
-#: sha256 of ``avalanches.parquet`` of a 300-event run (L = 15, N = 200, seed 1, the path
-#: recorded) under each reading.  Taken from the kernels' own output: a change detector,
-#: not an independent truth.  A change of these bytes is a change of the reading's
+#: sha256 of the engine's event columns and the path (``conftest.kernel_columns_digest``)
+#: of a 300-event run (L = 15, N = 200, seed 1, the path recorded) under each reading.
+#: Taken from the kernels' own output: a change detector, not an independent truth.  They
+#: were hashed from the same runs whose table files were pinned first (queue 0012c197...,
+#: synchronous 366f5d25..., until-contact 4678111f..., gap per delta ae777a02...).  A change of these bytes is a change of the reading's
 #: dynamics (or of the path's arithmetic) and needs a statistical comparison.
 READING_HASHES = {
     "queue": ({"update_order": "queue"},
-              "0012c197ac9c1339a7afcffa1ce1107b56727d57e3b2fa173577be894911bfad"),
+              "82aab98ac327d02d23a577ab0a7637f7702acdd94c851d4edeae4049c2d8d5f2"),
     "synchronous": ({"update_order": "synchronous"},
-                    "366f5d2540804d24ddb78fab2ca59c1e3775ebc4065324c4bcdbcfbadbd98bff"),
+                    "b29590395a3e9e32eae1ac24ca945429b4bfb9231c035796fb0b49e1447495bc"),
     "until-contact": ({"roll": "until-contact"},
-                      "4678111f954956ebba6438f161b9c24466d19cb43bcf1957c51b25f3f70f5f18"),
+                      "95c0257b4aa62b06242bc64d8917acaa016623a222ede3f405921c17da6ce575"),
     "gap-per-delta": ({"support_gap_per_delta": 0.1},
-                      "ae777a02a1bf18035ba99810d9ff1f86f784f98681f79633125723f29a7ca474"),
+                      "f78ecbe05aae1eaaa3743c9b751ef3894dde076659da0248710633ffd9d2cabc"),
 }
 
 
@@ -394,4 +395,5 @@ def test_a_300_event_run_under_a_reading_keeps_its_bytes(tmp_path, reading):
     options, digest = READING_HASHES[reading]
     out = run(engine="pseudo", width=15, grains=200, events=300, seed=1, out=tmp_path / "r",
               progress=False, record_path="yes", **options)
-    assert hashlib.sha256((out / "avalanches.parquet").read_bytes()).hexdigest() == digest
+    table = read_events(out / "avalanches.parquet")
+    assert kernel_columns_digest(table, extra=("path",)) == digest
