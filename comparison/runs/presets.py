@@ -42,7 +42,15 @@ class Preset:
 
 #: Every preset by name.  The values of ``paper`` are copied from the readings map;
 #: ``tests/test_presets.py`` checks them against ``reports/readings/map.json``.
-PRESETS: dict[str, Preset] = {}
+PRESETS: dict[str, Preset] = {
+    "paper": Preset(
+        name="paper",
+        options={"pseudo": {"roll": "until-contact"}},
+        source={"pseudo": "rank 1 of reports/readings/map.md at the Fig. 1 height, "
+                          "L = 40, N = 453: D = 0.27, the plateau, tau_s and the Fig. 1 "
+                          "share within two combined errors, no straight part of D(t)"},
+    ),
+}
 
 
 def apply_preset(name: str | None, engine: str, given: dict[str, Any]) -> dict[str, Any]:
