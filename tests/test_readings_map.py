@@ -208,3 +208,17 @@ def test_the_validation_report_shows_the_ranking_of_the_map_beside_it(two_sweeps
     first = document["readings"][0]
     assert any(line.startswith(f"| 1 | `{first['label']}` |") for line in lines)
     assert sum(line.startswith("| ") and "`" in line for line in lines) == len(document["readings"])
+
+
+def test_a_heat_map_cell_is_the_reading_with_every_other_option_at_its_default():
+    from comparison.report.readings import _lookup
+
+    rolled = _reading("pseudo", {"roll": "until-contact"})
+    default = _reading("pseudo", {})
+    entries = [{"engine": "pseudo", "options": dict(r.options), "label": r.label}
+               for r in (rolled, default)]
+    # The rolled reading comes first and matches every option the grid names; it must
+    # not stand in for the default.
+    assert _lookup(entries, "pseudo", {"update_order": "random"})["label"] == "default"
+    assert _lookup(entries, "pseudo", {"roll": "until-contact"})["label"] == "roll=until-contact"
+    assert _lookup(entries, "pseudo", {"delta": 0.2}) is None

@@ -415,9 +415,12 @@ def _combinations(vary: Mapping[str, list[Any]]):
         yield dict(zip(names, values, strict=True))
 
 
-def _lookup(entries: list[dict[str, Any]], options: Mapping[str, Any]) -> dict[str, Any] | None:
+def _lookup(entries: list[dict[str, Any]], engine: str, given: Mapping[str, Any]
+            ) -> dict[str, Any] | None:
+    """The entry of the reading ``given`` (every other option at the engine's default)."""
+    wanted = dict(_reading(engine, given).options)
     for entry in entries:
-        if all(entry["options"].get(k) == v for k, v in options.items()):
+        if entry["engine"] == engine and entry["options"] == wanted:
             return entry
     return None
 
@@ -438,7 +441,7 @@ HEAT_QUANTITIES = (("plateau", "shallow", "plateau packing fraction (Fig. 1 heig
 
 
 def _strongest_pair(vary: Mapping[str, list[Any]], base: Mapping[str, Any],
-                    entries: list[dict[str, Any]]) -> tuple[str, str] | None:
+                    entries: list[dict[str, Any]], engine: str) -> tuple[str, str] | None:
     """The two varied options whose values move the Fig. 1-height plateau most: for each,
     the range of the plateau over its values, the others at ``base``."""
     varied = [name for name in sorted(vary) if len(vary[name]) > 1]
@@ -446,7 +449,7 @@ def _strongest_pair(vary: Mapping[str, list[Any]], base: Mapping[str, Any],
         return None
     effect = {}
     for name in varied:
-        values = [_value(_lookup(entries, {**base, name: v}), "shallow", "plateau")
+        values = [_value(_lookup(entries, engine, {**base, name: v}), "shallow", "plateau")
                   for v in vary[name]]
         finite = [v for v in values if math.isfinite(v)]
         effect[name] = max(finite) - min(finite) if len(finite) > 1 else 0.0
@@ -467,7 +470,7 @@ def _heat_maps(result: ReadingsMap, grid: dict[str, Any], out: Path) -> list[str
     base = {name: (defaults.get(name) if defaults.get(name) in values else values[0])
             for name, values in vary.items()}
     base.update(grid["options"])
-    pair = _strongest_pair(vary, base, entries)
+    pair = _strongest_pair(vary, base, entries, engine)
     if pair is None:
         return []
     rows_name, cols_name = pair
@@ -476,7 +479,8 @@ def _heat_maps(result: ReadingsMap, grid: dict[str, Any], out: Path) -> list[str
     FigureCanvasAgg(figure)
     for k, (name, geometry, caption) in enumerate(HEAT_QUANTITIES):
         ax = figure.add_subplot(1, len(HEAT_QUANTITIES), k + 1)
-        grid_values = np.array([[_value(_lookup(entries, {**fixed, rows_name: r, cols_name: c}),
+        grid_values = np.array([[_value(_lookup(entries, engine,
+                                                {**fixed, rows_name: r, cols_name: c}),
                                         geometry, name)
                                  for c in vary[cols_name]] for r in vary[rows_name]])
         image = ax.imshow(grid_values, origin="lower", cmap="viridis", aspect="auto")
