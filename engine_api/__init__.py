@@ -16,6 +16,11 @@ radius is ``R = 1/sqrt(2) + 1e-6`` (one disc centre per cell at most, so the
 For the lattice automata ``x`` and ``y`` are integer site coordinates and the
 radius is 0.5.  The floor is the line ``y = 0``.
 
+Size dispersity: a snapshot may carry one radius per grain (``radii``); without it
+(``radii is None``) every grain has ``radius``.  The disc pseudo-dynamics and the
+lattice automata are monodisperse; the two references can draw dispersed radii.
+Measurements take :meth:`Snapshot.grain_radii` and work for both.
+
 Support codes, used in ``support_left`` / ``support_right``:
 
 * ``>= 0``: index of the supporting grain,
@@ -122,8 +127,15 @@ def start_geometry(snapshot: Snapshot, options: dict[str, Any]) -> tuple[Any, st
     return width, boundary, radius
 
 
-def check_same_radius(snapshot: Snapshot, radius: Any) -> None:
-    """:class:`InputError` unless the pile's ``radius`` is the snapshot's (to 1e-12)."""
+def check_same_radius(snapshot: Snapshot, radius: Any, *, dispersed: bool = False) -> None:
+    """:class:`InputError` unless the pile's ``radius`` is the snapshot's (to 1e-12).
+
+    A snapshot with per-grain ``radii`` is refused unless ``dispersed`` (an engine
+    that takes one radius per disc); its ``radius`` must still match.
+    """
+    if snapshot.radii is not None and not dispersed:
+        raise InputError("the snapshot's discs have several radii (size dispersity); this "
+                         "engine's discs all have one radius")
     if abs(snapshot.radius - float(radius)) > 1e-12:
         raise InputError(f"the snapshot's discs have radius {snapshot.radius:.9g}, "
                          f"the pile's {float(radius):.9g}")
@@ -153,7 +165,23 @@ def _set_geometry_fields(obj: Any) -> int:
     object.__setattr__(obj, "radius", float(obj.radius))
     object.__setattr__(obj, "width", float(obj.width))
     object.__setattr__(obj, "lattice", bool(obj.lattice))
-    return int(x.shape[0])
+    n = int(x.shape[0])
+    if obj.radii is not None:
+        radii = _as_array(obj.radii, np.float64, "radii", n)
+        if obj.lattice:
+            raise InputError("lattice sites have no per-grain radii")
+        if not np.all(np.isfinite(radii) & (radii > 0)):
+            raise InputError("radii must be positive and finite")
+        object.__setattr__(obj, "radii", radii)
+    return n
+
+
+def _grain_radii(obj: Any) -> np.ndarray:
+    if obj.radii is not None:
+        return obj.radii
+    radii = np.full(obj.n, obj.radius)
+    radii.setflags(write=False)
+    return radii
 
 
 @dataclass(frozen=True)
@@ -177,6 +205,10 @@ class Snapshot:
         ``"reference"``, or anything a user builds by hand).
     lattice : bool
         True for the lattice automata: ``x``, ``y`` are integer site coordinates.
+    radii : ndarray of float64, shape (N,), or None
+        Per-grain radii of a size-dispersed packing; None (the default) when every
+        grain has ``radius``.  With ``radii``, ``radius`` is the engine's nominal
+        radius R, the unit its dispersity is drawn around.
     """
 
     x: np.ndarray
@@ -188,6 +220,7 @@ class Snapshot:
     support_right: np.ndarray
     source: str
     lattice: bool = False
+    radii: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         n = _set_geometry_fields(self)
@@ -208,6 +241,15 @@ class Snapshot:
     def periodic(self) -> bool:
         return self.boundary == "periodic"
 
+    @property
+    def dispersed(self) -> bool:
+        """True when the grains carry radii of their own (``radii`` is not None)."""
+        return self.radii is not None
+
+    def grain_radii(self) -> np.ndarray:
+        """Radius of every grain (``radii``, or ``radius`` repeated); read-only."""
+        return _grain_radii(self)
+
 
 @dataclass(frozen=True)
 class Geometry:
@@ -224,6 +266,7 @@ class Geometry:
     width: float
     boundary: str
     lattice: bool = False
+    radii: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         _set_geometry_fields(self)
@@ -235,6 +278,14 @@ class Geometry:
     @property
     def periodic(self) -> bool:
         return self.boundary == "periodic"
+
+    @property
+    def dispersed(self) -> bool:
+        return self.radii is not None
+
+    def grain_radii(self) -> np.ndarray:
+        """Radius of every grain (``radii``, or ``radius`` repeated); read-only."""
+        return _grain_radii(self)
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ functions.
 The bin
 -------
 * Discs of radius ``R`` and unit mass (moment ``R**2 / 2``, a uniform disc),
+  or of their own radius and mass (size dispersity, :meth:`Bin.add_disc`),
   elasticity 0, shape friction ``sqrt(mu)``: Chipmunk multiplies the two
   shapes' frictions, so every disc-disc and disc-wall contact has Coulomb
   coefficient ``mu``.
@@ -128,6 +129,7 @@ class Bin:
 
         self.bodies: list[pymunk.Body | None] = [None] * int(grains)
         self.frozen = np.zeros(int(grains), dtype=bool)
+        self.radii = np.full(int(grains), self.radius)
         self._index_of_id: dict[int, int] = {}
         # Sorted body ids and their grain indices (-1 for the floor and wall
         # bodies), rebuilt after a disc is added or removed, so that each
@@ -139,20 +141,26 @@ class Bin:
 
     # -- building ---------------------------------------------------------------
 
-    def add_disc(self, index: int, x: float, y: float, frozen: bool) -> None:
-        """Put grain ``index`` at ``(x, y)`` at rest; static if ``frozen``."""
+    def add_disc(self, index: int, x: float, y: float, frozen: bool,
+                 radius: float | None = None, mass: float = 1.0) -> None:
+        """Put grain ``index`` at ``(x, y)`` at rest; static if ``frozen``.
+
+        ``radius`` defaults to the bin's; ``mass`` to 1.
+        """
+        radius = self.radius if radius is None else float(radius)
         if frozen:
             body = pymunk.Body(body_type=pymunk.Body.STATIC)
         else:
-            moment = pymunk.moment_for_circle(1.0, 0.0, self.radius)
-            body = pymunk.Body(1.0, moment)
+            moment = pymunk.moment_for_circle(float(mass), 0.0, radius)
+            body = pymunk.Body(float(mass), moment)
         body.position = (float(x), float(y))
-        shape = pymunk.Circle(body, self.radius)
+        shape = pymunk.Circle(body, radius)
         shape.collision_type = _DISC
         shape.friction = self.shape_friction
         shape.elasticity = 0.0
         self.space.add(body, shape)
         self.bodies[index] = body
+        self.radii[index] = radius
         self.frozen[index] = frozen
         self._index_of_id[body.id] = index
         self._lookup = None
@@ -166,7 +174,7 @@ class Bin:
         body.body_type = pymunk.Body.STATIC
         body.velocity = (0.0, 0.0)
         body.angular_velocity = 0.0
-        body.position = (body.position.x, self.radius)
+        body.position = (body.position.x, float(self.radii[self._index_of_id[body.id]]))
         space.reindex_shapes_for_body(body)
         self.frozen[self._index_of_id[body.id]] = True
 

@@ -75,20 +75,28 @@ def load_lammps():
 
 
 def top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float,
-                       period: float | None) -> float:
+                       period: float | None, radii: np.ndarray | None = None) -> float:
     """Height of a disc centre falling vertically at ``x0`` at its first contact.
 
-    The highest ``y_j + sqrt(4R^2 - dx_j^2)`` over the discs with ``|dx_j| < 2R``
-    (``dx`` the minimum image when ``period`` is given), or ``R`` (the floor).
+    The highest ``y_j + sqrt(D_j^2 - dx_j^2)`` over the discs with ``|dx_j| < D_j``
+    (``dx`` the minimum image when ``period`` is given), or ``R`` (the floor);
+    the contact distance ``D_j`` is ``2R`` or, with the discs' ``radii``,
+    ``R + r_j`` (``R = radius``, the falling disc's).
     """
-    diameter = 2.0 * radius
     dx = np.asarray(x) - x0
     if period is not None:
         dx -= period * np.round(dx / period)
-    near = np.abs(dx) < diameter
+    if radii is None:
+        reach = 2.0 * radius
+        near = np.abs(dx) < reach
+        if not near.any():
+            return radius
+        return float(np.max(np.asarray(y)[near] + np.sqrt(reach * reach - dx[near] ** 2)))
+    reach = radius + np.asarray(radii)
+    near = np.abs(dx) < reach
     if not near.any():
         return radius
-    return float(np.max(np.asarray(y)[near] + np.sqrt(diameter * diameter - dx[near] ** 2)))
+    return float(np.max(np.asarray(y)[near] + np.sqrt(reach[near] ** 2 - dx[near] ** 2)))
 
 
 # -- the parent's side ------------------------------------------------------------------
@@ -308,38 +316,42 @@ class Simulation:
         if index < present.size:
             present[index] = False
         period = self.p["width"] if self.p["boundary"] == "periodic" else None
-        # With radii of different sizes, contact is at the sum of the radii; the
-        # search uses the largest radius so the drop never starts in contact.
-        reach = 0.5 * (radius + self.p["radius_max"])
-        y0 = top_contact_height(state["x"][present], state["y"][present], x0, reach, period)
-        y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"] + radius - reach
+        if self.p.get("dispersed"):
+            # Contact at the sum of the radii; the gap a fraction of the largest diameter.
+            y0 = top_contact_height(state["x"][present], state["y"][present], x0, radius,
+                                    period, radii=state["radius"][present])
+            y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"]
+        else:
+            reach = 0.5 * (radius + self.p["radius_max"])
+            y0 = top_contact_height(state["x"][present], state["y"][present], x0, reach, period)
+            y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"] + radius - reach
         if y0 + radius > self.p["box_top"]:
             raise RuntimeError(f"the pile reached the top of the LAMMPS box ({self.p['box_top']})")
         return x0, y0
 
-    def add_discs(self, x0: list[float], radius: list[float]) -> None:
+    def add_discs(self, x0: list[float], radius: list[float], mass: list[float]) -> None:
         """Release new discs at rest above the pile at ``x0`` (ids follow on)."""
-        for x_drop, r_new in zip(x0, radius, strict=True):
+        for x_drop, r_new, m_new in zip(x0, radius, mass, strict=True):
             index = self.lmp.get_natoms()
             x_new, y_new = self._place(index, x_drop, r_new)
             atom = index + 1
             self._commands(f"""
                 create_atoms 1 single {x_new!r} {y_new!r} 0.0
                 set atom {atom} diameter {2.0 * r_new!r}
-                set atom {atom} mass {self.p['mass']!r}
+                set atom {atom} mass {m_new!r}
             """)
         self._regroup()
         self._first_run = True
 
     def add_discs_at(self, x: list[float], y: list[float], frozen: list[bool],
-                     radius: list[float]) -> None:
+                     radius: list[float], mass: list[float]) -> None:
         """Place discs by hand, at rest (frozen ones on the floor)."""
-        for x_new, y_new, stuck, r_new in zip(x, y, frozen, radius, strict=True):
+        for x_new, y_new, stuck, r_new, m_new in zip(x, y, frozen, radius, mass, strict=True):
             atom = self.lmp.get_natoms() + 1
             self._commands(f"""
                 create_atoms {TYPE_FROZEN if stuck else TYPE_MOBILE} single {x_new!r} {y_new!r} 0.0
                 set atom {atom} diameter {2.0 * r_new!r}
-                set atom {atom} mass {self.p['mass']!r}
+                set atom {atom} mass {m_new!r}
             """)
         self._regroup()
         self._first_run = True

@@ -74,6 +74,19 @@ in the next tau, enough to miscount an avalanche's grains at the 0.1 d
 threshold).  A relaxation that has not come
 to rest after ``max_settle_time`` ends there (``last_relaxation`` records it).
 
+Size dispersity
+---------------
+``dispersity="none"`` (default, the paper's monodisperse discs),
+``"bidisperse"`` (50:50, radii in ratio 1.2) or ``"uniform"`` (radii uniform
+in ``[0.9 R, 1.1 R]``); ``R`` stays the mean radius and the unit of length,
+gravity and time, masses are ``(r_i / R)^2``, and the radii are drawn from the
+pile's generator before the pour (:mod:`reference.dispersity`).  Contacts are
+at ``r_i + r_j``; the default time step is taken from the contact time of
+the lightest pair (two smallest discs), the damping ``gamma_n`` from the
+nominal disc (for Hookean contacts LAMMPS multiplies it by each pair's
+``m_eff``).  Displacement thresholds, drop gaps and the overlap limit stay
+fractions of the nominal diameter ``d = 2R``.
+
 Pouring, undermining, supports
 ------------------------------
 * ``pour="rain"`` (default): ``rain_batch`` discs (default ``L / (4R)``, half a
@@ -131,8 +144,17 @@ from engine_api import (
     start_geometry,
 )
 from reference._lammps import TYPE_FROZEN, Worker
+from reference.dispersity import (
+    DISPERSITIES,
+    check_dispersity,
+    disc_masses,
+    draw_radii,
+    infer_dispersity,
+    radius_range,
+)
 
-__all__ = ["CONTACTS", "DEFAULT_RADIUS", "POURS", "LammpsParameters", "LammpsPile", "Relaxation"]
+__all__ = ["CONTACTS", "DEFAULT_RADIUS", "DISPERSITIES", "POURS", "LammpsParameters",
+           "LammpsPile", "Relaxation"]
 
 POURS = ("sequential", "rain")
 CONTACTS = ("hooke", "hertz")
@@ -201,7 +223,9 @@ class LammpsParameters:
     rain_batch : int
         Discs per rain batch; 0 means ``max(1, int(L / (4R)))`` (half a row).
     radius : float
-        Disc radius R (cells).
+        Disc radius R (cells); the mean radius with size dispersity.
+    dispersity : {"none", "bidisperse", "uniform"}
+        Size dispersity (module docstring; default none, as in the paper).
     time_step : float
         Integration step (tau); 0 means ``t_c / 25`` (module docstring).
     rest_speed : float
@@ -239,6 +263,7 @@ class LammpsParameters:
     pour: str = "rain"
     rain_batch: int = 0
     radius: float = DEFAULT_RADIUS
+    dispersity: str = "none"
     time_step: float = 0.0
     rest_speed: float = 0.01
     rest_time: float = 0.5
@@ -276,9 +301,11 @@ class LammpsParameters:
             raise InputError(f"pour must be one of {POURS}, got {self.pour!r}")
         if self.contact not in CONTACTS:
             raise InputError(f"contact must be one of {CONTACTS}, got {self.contact!r}")
-        if not self.width > 2.0 * self.radius:
+        check_dispersity(self.dispersity)
+        if not self.width > 2.0 * self.radius_max:
             raise InputError(
-                f"width must exceed the diameter 2R = {2.0 * self.radius:g}, got {self.width:g}"
+                f"width must exceed the largest diameter {2.0 * self.radius_max:g}, "
+                f"got {self.width:g}"
             )
         contact_time = self.contact_time
         if self.time_step == 0.0:
@@ -310,6 +337,16 @@ class LammpsParameters:
         return 2.0 * self.radius
 
     @property
+    def radius_min(self) -> float:
+        """Smallest disc radius the dispersity allows (``radius`` without dispersity)."""
+        return radius_range(self.dispersity, self.radius)[0]
+
+    @property
+    def radius_max(self) -> float:
+        """Largest disc radius the dispersity allows (``radius`` without dispersity)."""
+        return radius_range(self.dispersity, self.radius)[1]
+
+    @property
     def kn(self) -> float:
         """Hookean normal stiffness, ``stiffness * m g / d``."""
         return self.stiffness * self.mass * self.gravity / self.diameter
@@ -323,13 +360,19 @@ class LammpsParameters:
 
     @property
     def contact_time(self) -> float:
-        """Duration of a binary contact, ``pi / sqrt(w0^2 - gamma_n^2 / 4)`` (tau)."""
+        """Duration of a binary contact, ``pi / sqrt(w0^2 - gamma_n^2 / 4)`` (tau).
+
+        Of the lightest pair, two discs of the smallest radius (mass
+        ``(r_min / R)^2``), with size dispersity.
+        """
         stiffness = self.kn
         if self.contact == "hertz":
             # Tangent stiffness 3/2 k_n sqrt(delta / delta_ref) at 1 % of d.
             reference = self.mass * self.gravity / self.kn
             stiffness *= 1.5 * math.sqrt(HERTZ_REFERENCE_OVERLAP * self.diameter / reference)
-        omega_sq = stiffness / (0.5 * self.mass)
+        lightest = self.mass if self.dispersity == "none" else \
+            self.mass * (self.radius_min / self.radius) ** 2
+        omega_sq = stiffness / (0.5 * lightest)
         damping = self.gamma_n
         return math.pi / math.sqrt(omega_sq - 0.25 * damping * damping)
 
@@ -353,12 +396,13 @@ class LammpsParameters:
         # Room above the pile: a pile at packing fraction 0.4, one rain batch
         # stacked on it, and ten diameters.
         rows_of_batch = self.batch / max(1.0, self.width / self.diameter) + 2.0
-        pile_height = self.grains * math.pi * self.radius**2 / (0.4 * self.width)
+        pile_height = self.grains * math.pi * self.radius_max**2 / (0.4 * self.width)
         box_top = pile_height + (rows_of_batch + 10.0) * self.diameter
         return {
             "boundary": self.boundary,
             "width": self.width,
-            "radius_max": self.radius,
+            "radius_max": self.radius_max,
+            "dispersed": self.dispersity != "none",
             "mass": self.mass,
             "gravity": self.gravity,
             "contact": self.contact,
@@ -411,17 +455,19 @@ def _generator_from_state(text: str) -> np.random.Generator:
     return np.random.Generator(bit_generator)
 
 
-def contacts(x: np.ndarray, y: np.ndarray, radius: float, width: float,
+def contacts(x: np.ndarray, y: np.ndarray, radius: float | np.ndarray, width: float,
              periodic: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every pair of discs closer than 2R: ``(i, j, dx, overlap)`` with ``dx = x_j - x_i``.
+    """Every pair of discs closer than the sum of their radii: ``(i, j, dx, overlap)``.
 
-    ``dx`` is the minimum image when ``periodic``; ``i < j``.
+    ``radius`` is one radius or one per disc; ``dx = x_j - x_i``, the minimum
+    image when ``periodic``; ``i < j``.
     """
     n = x.size
     if n < 2:
         empty = np.zeros(0, np.int64)
         return empty, empty, np.zeros(0), np.zeros(0)
-    diameter = 2.0 * radius
+    radii = np.broadcast_to(np.asarray(radius, dtype=np.float64), x.shape)
+    diameter = 2.0 * float(radii.max())
     points = np.column_stack([x, y - min(0.0, float(y.min()))])
     if periodic:
         height = float(points[:, 1].max()) + 4.0 * diameter
@@ -435,8 +481,9 @@ def contacts(x: np.ndarray, y: np.ndarray, radius: float, width: float,
         dx -= width * np.round(dx / width)
     dy = y[j] - y[i]
     distance = np.hypot(dx, dy)
-    touching = distance < diameter
-    return i[touching], j[touching], dx[touching], diameter - distance[touching]
+    reach = radii[i] + radii[j]
+    touching = distance < reach
+    return i[touching], j[touching], dx[touching], reach[touching] - distance[touching]
 
 
 class LammpsPile:
@@ -485,11 +532,12 @@ class LammpsPile:
         """
         params = cls._parameters(grains=grains, width=width, **options)
         generator = np.random.default_rng(rng)
+        radii = draw_radii(params.dispersity, params.grains, params.radius, generator)
         worker = Worker()
         try:
             worker.call("start", params=params.worker_parameters())
             pile = cls(params, worker, generator)
-            pile._pour()
+            pile._pour(np.full(params.grains, params.radius) if radii is None else radii)
         except BaseException:
             worker.close()
             raise
@@ -497,18 +545,31 @@ class LammpsPile:
 
     @classmethod
     def from_positions(cls, x: Any, y: Any, *, width: float, frozen: Any = None,
-                       rng: Any = None, **options: Any) -> LammpsPile:
+                       radii: Any = None, rng: Any = None, **options: Any) -> LammpsPile:
         """Discs placed by hand at rest (not relaxed; call :meth:`settle`).
 
-        ``frozen`` marks discs stuck on the floor (their ``y`` must be ``R``).
+        ``frozen`` marks discs stuck on the floor (their ``y`` must be their
+        radius).  ``radii`` (one per disc) must lie in the range of the
+        ``dispersity`` option, which is inferred from them when not given
+        (:func:`reference.dispersity.infer_dispersity`).
         """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         if x.ndim != 1 or y.shape != x.shape:
             raise InputError(f"x and y must be 1-d of equal length, got {x.shape}, {y.shape}")
+        nominal = float(options.get("radius", DEFAULT_RADIUS))
+        if radii is not None:
+            radii = np.asarray(radii, dtype=np.float64)
+            if radii.shape != x.shape or not np.all(np.isfinite(radii) & (radii > 0)):
+                raise InputError(f"radii must be {x.size} positive numbers")
+            options.setdefault("dispersity", infer_dispersity(radii, nominal))
         params = cls._parameters(grains=x.size, width=width, **options)
+        r = np.full(x.size, params.radius) if radii is None else radii
+        low, high = params.radius_min, params.radius_max
+        if np.any(r < low * (1 - 1e-12)) or np.any(r > high * (1 + 1e-12)):
+            raise InputError(f"radii must lie in [{low:.6g}, {high:.6g}] for dispersity "
+                             f"{params.dispersity!r}")
         frozen = np.zeros(x.size, bool) if frozen is None else np.asarray(frozen, bool)
-        r = params.radius
         if np.any(y < r - 1e-12) or (params.boundary == "walls" and (
                 np.any(x < r) or np.any(x > params.width - r))):
             raise InputError("every disc must lie inside the walls and above the floor")
@@ -516,7 +577,7 @@ class LammpsPile:
         try:
             worker.call("start", params=params.worker_parameters())
             worker.call("add_discs_at", x=x.tolist(), y=y.tolist(), frozen=frozen.tolist(),
-                        radius=[r] * x.size)
+                        radius=r.tolist(), mass=disc_masses(r, params.radius).tolist())
             return cls(params, worker, np.random.default_rng(rng))
         except BaseException:
             worker.close()
@@ -533,20 +594,23 @@ class LammpsPile:
         packing are loaded until the springs carry the weight (overlaps of order
         ``mg / k_n``), discs held by a friction the receiving engine lacks move.
         How far each disc moved (minimum image) is in ``settling_displacement``
-        (cell units); the relaxation in ``last_relaxation["settle"]``.
+        (cell units); the relaxation in ``last_relaxation["settle"]``.  A
+        size-dispersed snapshot keeps its radii.
 
         ``options`` are :class:`LammpsParameters` fields; ``width``, ``boundary`` and
         ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
         """
         _, boundary, radius = start_geometry(snapshot, options)
-        check_same_radius(snapshot, radius)
+        check_same_radius(snapshot, radius, dispersed=True)
+        radii = snapshot.grain_radii()
         x = np.array(snapshot.x, dtype=np.float64)
         if boundary == "walls":
-            x = np.clip(x, radius, snapshot.width - radius)
-        frozen = snapshot.y <= radius + 1e-9
-        y = np.where(frozen, radius, np.maximum(snapshot.y, radius))
+            x = np.clip(x, radii, snapshot.width - radii)
+        frozen = snapshot.y <= radii + 1e-9
+        y = np.where(frozen, radii, np.maximum(snapshot.y, radii))
         pile = cls.from_positions(x, y, width=snapshot.width, frozen=frozen, rng=rng,
-                                  boundary=boundary, radius=radius, **options)
+                                  radii=snapshot.radii, boundary=boundary, radius=radius,
+                                  **options)
         try:
             pile.last_relaxation = {"settle": pile.settle()}
         except BaseException:
@@ -575,25 +639,27 @@ class LammpsPile:
 
     # -- running ----------------------------------------------------------------------
 
-    def _drop_x(self) -> float:
+    def _drop_x(self, radius: float) -> float:
         p = self.params
         if p.boundary == "periodic":
             return float(self._rng.uniform(0.0, p.width))
-        return float(self._rng.uniform(p.radius, p.width - p.radius))
+        return float(self._rng.uniform(radius, p.width - radius))
 
     def _relaxation(self, record: dict[str, Any]) -> Relaxation:
         self.steps_total += int(record["steps"])
         return Relaxation(int(record["steps"]), int(record["lifetime"]),
                           bool(record["at_rest"]), self.params.time_step)
 
-    def _pour(self) -> None:
+    def _pour(self, radii: np.ndarray) -> None:
         p = self.params
         batch = 1 if p.pour == "sequential" else p.batch
         placed = 0
         while placed < p.grains:
             count = min(batch, p.grains - placed)
-            x0 = [self._drop_x() for _ in range(count)]
-            self._worker.call("add_discs", x0=x0, radius=[p.radius] * count)
+            radius = radii[placed:placed + count]
+            x0 = [self._drop_x(float(r)) for r in radius]
+            self._worker.call("add_discs", x0=x0, radius=radius.tolist(),
+                              mass=disc_masses(radius, p.radius).tolist())
             self._relaxation(self._worker.call("relax"))
             placed += count
         self._read_state()
@@ -616,6 +682,7 @@ class LammpsPile:
         self._removal_start = None
         self._x = state["x"]
         self._y = state["y"]
+        self._radii = state["radius"]
         self._type = state["type"]
         self._velocity = state["v"]
         self._supports()
@@ -626,7 +693,7 @@ class LammpsPile:
         n = self._x.size
         left = np.full(n, SUPPORT_NONE, dtype=np.int64)
         right = np.full(n, SUPPORT_NONE, dtype=np.int64)
-        i, j, dx, overlap = contacts(self._x, self._y, p.radius, p.width,
+        i, j, dx, overlap = contacts(self._x, self._y, self._radii, p.width,
                                      p.boundary == "periodic")
         # Each contact as seen from its upper disc: (disc, partner, side, overlap).
         i_upper = self._y[i] > self._y[j]
@@ -636,7 +703,7 @@ class LammpsPile:
         side = np.where(dx_partner < 0.0, 0, 1)
         code = partner.copy()
         if p.boundary == "walls":
-            r = p.radius
+            r = self._radii
             for on_wall, wall_side, depth in (
                 (self._x < r, 0, r - self._x),
                 (self._x > p.width - r, 1, self._x - (p.width - r)),
@@ -682,7 +749,7 @@ class LammpsPile:
         if floor.size == 0:
             raise RuntimeError("no disc on the floor to remove")
         removed = int(floor[self._rng.integers(floor.size)])
-        x0 = self._drop_x()
+        x0 = self._drop_x(float(self._radii[removed]))
         removed_xy = (float(self._x[removed]), float(self._y[removed]))
         x_before, y_before = self._x, self._y
         result = self._worker.call("avalanche", index=removed, x0=x0)
@@ -735,17 +802,30 @@ class LammpsPile:
 
     # -- the Pile protocol -------------------------------------------------------------
 
+    def _snapshot_radii(self) -> np.ndarray | None:
+        """Per-disc radii for a snapshot: None for monodisperse discs."""
+        if self.params.dispersity == "none" and np.all(self._radii == self.params.radius):
+            return None
+        return self._radii.copy()
+
     def geometry(self) -> Geometry:
         """The centres now, without supports."""
         return Geometry(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
-                        width=self.params.width, boundary=self.params.boundary)
+                        width=self.params.width, boundary=self.params.boundary,
+                        radii=self._snapshot_radii())
 
     def snapshot(self) -> Snapshot:
         """The configuration at rest: centres, supports, geometry (cell units)."""
         return Snapshot(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
                         width=self.params.width, boundary=self.params.boundary,
                         support_left=self._support_left.copy(),
-                        support_right=self._support_right.copy(), source=self.source)
+                        support_right=self._support_right.copy(), source=self.source,
+                        radii=self._snapshot_radii())
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Radius of every disc (cells); a copy."""
+        return self._radii.copy()
 
     @property
     def frozen(self) -> np.ndarray:
@@ -758,12 +838,16 @@ class LammpsPile:
         return self._velocity / self.params.diameter
 
     def max_overlap(self) -> float:
-        """Largest overlap between two discs or a disc and the floor or a wall (fraction of d)."""
+        """Largest overlap between two discs or a disc and the floor or a wall (fraction of d).
+
+        ``d = 2R`` the nominal diameter.
+        """
         p = self.params
-        _, _, _, overlap = contacts(self._x, self._y, p.radius, p.width, p.boundary == "periodic")
-        depths = [overlap, p.radius - self._y]
+        r = self._radii
+        _, _, _, overlap = contacts(self._x, self._y, r, p.width, p.boundary == "periodic")
+        depths = [overlap, r - self._y]
         if p.boundary == "walls":
-            depths += [p.radius - self._x, self._x - (p.width - p.radius)]
+            depths += [r - self._x, self._x - (p.width - r)]
         return max(0.0, float(np.max(np.concatenate(depths)))) / p.diameter
 
     _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (

@@ -7,7 +7,9 @@ like the disc engine: a floor disc removed, the bin relaxed to rest, the disc re
 Size = grains = discs displaced by more than ``move_threshold * 2R``; lifetime = time
 steps to rest.  The physics, the rest criterion (displacements over sliding windows, not
 speeds), the pours, exact resume and the support rule are set out in
-``docs/reference-pymunk.md``.
+``docs/reference-pymunk.md``.  Size dispersity (``dispersity``, off by default) is
+that of the LAMMPS reference, :mod:`reference.dispersity`: ``R`` the mean radius,
+masses ``(r_i / R)^2``, radii drawn from the pile's generator before the pour.
 """
 
 from __future__ import annotations
@@ -34,6 +36,14 @@ from engine_api import (
     start_geometry,
 )
 from reference._chipmunk import PARTNER_FLOOR, PARTNER_WALL_LEFT, PARTNER_WALL_RIGHT, Bin
+from reference._lammps import top_contact_height
+from reference.dispersity import (
+    check_dispersity,
+    disc_masses,
+    draw_radii,
+    infer_dispersity,
+    radius_range,
+)
 
 __all__ = ["DEFAULT_RADIUS", "POURS", "Relaxation", "RigidParameters", "RigidPile"]
 
@@ -81,6 +91,8 @@ class RigidParameters:
         Longest relaxation (units of tau) before giving up on rest.
     boundary : str
         Always ``"walls"`` (pymunk has no periodic boundary).
+    dispersity : {"none", "bidisperse", "uniform"}
+        Size dispersity (module docstring; default none).
     """
 
     grains: int
@@ -99,6 +111,7 @@ class RigidParameters:
     drop_gap: float = 0.1
     max_settle_time: float = 500.0
     boundary: str = "walls"
+    dispersity: str = "none"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -131,9 +144,11 @@ class RigidParameters:
                 f"the reference engine has side walls only (pymunk has no periodic "
                 f"boundary): boundary must be 'walls', got {self.boundary!r}"
             )
-        if not self.width > 2.0 * self.radius:
+        check_dispersity(self.dispersity)
+        largest = radius_range(self.dispersity, self.radius)[1]
+        if not self.width > 2.0 * largest:
             raise InputError(
-                f"width must exceed the diameter 2R = {2.0 * self.radius}, got {self.width}"
+                f"width must exceed the largest diameter {2.0 * largest}, got {self.width}"
             )
         if not self.max_settle_time > self.rest_time:
             raise InputError(
@@ -178,20 +193,6 @@ class Relaxation:
     def lifetime_time(self) -> float:
         """Physical time until rest (units of tau)."""
         return self.lifetime * self.time_step
-
-
-def _top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float) -> float:
-    """Height of a disc centre falling vertically at ``x0`` at its first contact.
-
-    The highest ``y_j + sqrt(4R^2 - (x0 - x_j)^2)`` over discs with
-    ``|x0 - x_j| < 2R``, or ``R`` (the floor) if there are none.
-    """
-    diameter = 2.0 * radius
-    dx = x - x0
-    near = np.abs(dx) < diameter
-    if not near.any():
-        return radius
-    return float(np.max(y[near] + np.sqrt(diameter * diameter - dx[near] ** 2)))
 
 
 def _generator_state(rng: np.random.Generator) -> np.ndarray:
@@ -240,9 +241,14 @@ class RigidPile:
         rng: np.random.Generator,
         events: int = 0,
         steps_total: int = 0,
+        radii: np.ndarray | None = None,
     ) -> None:
         n = params.grains
         self.params = params
+        #: Per-disc radii of a size-dispersed pile (None: every disc has ``radius``).
+        self._radii = None if radii is None else np.array(radii, dtype=np.float64)
+        if self._radii is not None and self._radii.shape != (n,):
+            raise InputError(f"radii must have shape ({n},), got {self._radii.shape}")
         self._x = np.array(x, dtype=np.float64)
         self._y = np.array(y, dtype=np.float64)
         self._frozen = np.array(frozen, dtype=bool)
@@ -288,6 +294,7 @@ class RigidPile:
         drop_gap: float = 0.1,
         max_settle_time: float = 500.0,
         max_height: float | None = None,
+        dispersity: str = "none",
         **unknown: Any,
     ) -> RigidPile:
         """Pour ``grains`` discs into a bin of width ``width`` and let them settle.
@@ -301,7 +308,7 @@ class RigidPile:
         rng : None, int, SeedSequence or Generator
             Source of randomness (``np.random.default_rng(rng)``).
         friction, boundary, pour, radius, rain_batch, time_step, substeps, iterations, \
-slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
+slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time, dispersity
             See :class:`RigidParameters`.
         max_height : float, optional
             Height of the bin (cell units): ``ValueError`` if N discs cannot fit
@@ -338,6 +345,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             drop_gap=drop_gap,
             max_settle_time=max_settle_time,
             boundary=boundary,
+            dispersity=dispersity,
         )
         if max_height is not None:
             max_height = check_number(max_height, "max_height", positive=True)
@@ -359,6 +367,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             support_left=np.full(n, SUPPORT_NONE, dtype=np.int64),
             support_right=np.full(n, SUPPORT_NONE, dtype=np.int64),
             rng=generator,
+            radii=draw_radii(params.dispersity, n, params.radius, generator),
         )
         pile._pour()
         if max_height is not None and float(np.max(pile._y)) + params.radius > max_height:
@@ -376,6 +385,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         *,
         width: float,
         frozen: Any = None,
+        radii: Any = None,
         rng: Any = None,
         **options: Any,
     ) -> RigidPile:
@@ -388,8 +398,11 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         width : float
             Bin width L (cell units).
         frozen : array_like of bool, shape (N,), optional
-            Discs stuck on the floor (their ``y`` is set to ``R``).  Default:
-            none.
+            Discs stuck on the floor (their ``y`` is set to their radius).
+            Default: none.
+        radii : array_like of float, shape (N,), optional
+            Per-disc radii (size dispersity); the ``dispersity`` option is
+            inferred from them when not given.
         rng : None, int, SeedSequence or Generator
             Source of randomness for later avalanches.
         **options
@@ -403,16 +416,27 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         unknown = sorted(set(options) - names)
         if unknown:
             raise InputError(f"unknown option(s) for the reference engine: {', '.join(unknown)}")
+        if radii is not None:
+            radii = np.asarray(radii, dtype=np.float64)
+            if radii.shape != x.shape or not np.all(np.isfinite(radii) & (radii > 0)):
+                raise InputError(f"radii must be {x.size} positive numbers")
+            options.setdefault("dispersity", infer_dispersity(
+                radii, float(options.get("radius", DEFAULT_RADIUS))))
         params = RigidParameters(grains=x.size, width=width, **options)
         frozen = np.zeros(x.size, dtype=bool) if frozen is None else np.asarray(frozen, bool)
         if frozen.shape != x.shape:
             raise InputError(f"frozen must have shape {x.shape}, got {frozen.shape}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             raise InputError("x and y must be finite")
-        r = params.radius
+        r = params.radius if radii is None else radii
+        if radii is not None:
+            low, high = radius_range(params.dispersity, params.radius)
+            if np.any(radii < low * (1 - 1e-12)) or np.any(radii > high * (1 + 1e-12)):
+                raise InputError(f"radii must lie in [{low:.6g}, {high:.6g}] for dispersity "
+                                 f"{params.dispersity!r}")
         if np.any(x < r) or np.any(x > params.width - r) or np.any(y < r):
             raise InputError("every disc must lie inside the walls and above the floor")
-        y[frozen] = r
+        y[frozen] = r if radii is None else radii[frozen]
         n = x.size
         return cls(
             params,
@@ -422,6 +446,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             support_left=np.full(n, SUPPORT_NONE, dtype=np.int64),
             support_right=np.full(n, SUPPORT_NONE, dtype=np.int64),
             rng=np.random.default_rng(rng),
+            radii=radii,
         )
 
     @classmethod
@@ -439,15 +464,16 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
         """
         _, boundary, radius = start_geometry(snapshot, options)
-        check_same_radius(snapshot, radius)
+        check_same_radius(snapshot, radius, dispersed=True)
         if boundary != "walls":
             raise InputError("the reference engine has side walls only: a periodic snapshot "
                              "cannot start it")
-        x = np.clip(snapshot.x, radius, snapshot.width - radius)
-        y = np.maximum(snapshot.y, radius)
-        frozen = snapshot.y <= radius + 1e-9
+        radii = snapshot.grain_radii()
+        x = np.clip(snapshot.x, radii, snapshot.width - radii)
+        y = np.maximum(snapshot.y, radii)
+        frozen = snapshot.y <= radii + 1e-9
         pile = cls.from_positions(x, y, width=snapshot.width, frozen=frozen, rng=rng,
-                                  radius=radius, **options)
+                                  radii=snapshot.radii, radius=radius, **options)
         pile.last_relaxation = {"settle": pile.settle()}
         pile.settling_displacement = np.hypot(pile._x - snapshot.x, pile._y - snapshot.y)
         return pile
@@ -488,8 +514,26 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         space_bin = self._new_bin()
         for index in range(self.params.grains):
             if index != exclude:
-                space_bin.add_disc(index, self._x[index], self._y[index], self._frozen[index])
+                self._add_disc(space_bin, index, self._x[index], self._y[index],
+                               self._frozen[index])
         return space_bin
+
+    def _disc_radius(self, index: int) -> float:
+        return self.params.radius if self._radii is None else float(self._radii[index])
+
+    def _add_disc(self, space_bin: Bin, index: int, x: float, y: float, frozen: bool) -> None:
+        if self._radii is None:
+            space_bin.add_disc(index, x, y, frozen)
+            return
+        radius = float(self._radii[index])
+        space_bin.add_disc(index, x, y, frozen, radius=radius,
+                           mass=float(disc_masses(radius, self.params.radius)))
+
+    def _drop_height(self, present: np.ndarray, x0: float, index: int) -> float:
+        """Centre height of disc ``index`` falling at ``x0`` at its first contact."""
+        radii = None if self._radii is None else self._radii[present]
+        return top_contact_height(self._x[present], self._y[present], x0,
+                                  self._disc_radius(index), None, radii=radii)
 
     def _pour(self) -> None:
         p = self.params
@@ -503,11 +547,12 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         while next_index < p.grains:
             count = min(batch, p.grains - next_index)
             for _ in range(count):
-                x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
+                r = self._disc_radius(next_index)
+                x0 = float(self._rng.uniform(r, p.width - r))
                 # Above the pile and above the discs already released in this
                 # batch, so that no two discs start in contact.
-                y0 = _top_contact_height(self._x[placed], self._y[placed], x0, p.radius) + gap
-                space_bin.add_disc(next_index, x0, y0, False)
+                y0 = self._drop_height(placed, x0, next_index) + gap
+                self._add_disc(space_bin, next_index, x0, y0, False)
                 self._x[next_index] = x0
                 self._y[next_index] = y0
                 placed[next_index] = True
@@ -601,7 +646,12 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
     def geometry(self) -> Geometry:
         """The centres now, without supports."""
         return Geometry(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
-                        width=self.params.width, boundary="walls")
+                        width=self.params.width, boundary="walls", radii=self.radii)
+
+    @property
+    def radii(self) -> np.ndarray | None:
+        """Per-disc radii of a size-dispersed pile (None if monodisperse); a copy."""
+        return None if self._radii is None else self._radii.copy()
 
     def snapshot(self) -> Snapshot:
         """The configuration at rest: centres, supports, geometry (cell units)."""
@@ -615,6 +665,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             support_right=self._support_right.copy(),
             source=self.source,
             lattice=False,
+            radii=self.radii,
         )
 
     @property
@@ -655,9 +706,10 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
 
         present = np.ones(p.grains, dtype=bool)
         present[removed] = False
-        x0 = float(self._rng.uniform(p.radius, p.width - p.radius))
-        y0 = _top_contact_height(self._x[present], self._y[present], x0, p.radius)
-        space_bin.add_disc(removed, x0, y0 + p.drop_gap * 2.0 * p.radius, False)
+        r = self._disc_radius(removed)
+        x0 = float(self._rng.uniform(r, p.width - r))
+        y0 = self._drop_height(present, x0, removed)
+        self._add_disc(space_bin, removed, x0, y0 + p.drop_gap * 2.0 * p.radius, False)
         redeposit = self._relax(space_bin)
         self._read_positions(space_bin)
         self._read_supports(space_bin)
@@ -715,9 +767,9 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
         """Everything the future events depend on, as numpy arrays.
 
         The generator state and the parameters are JSON strings in 0-d str
-        arrays.
+        arrays; a size-dispersed pile adds ``radii``.
         """
-        return {
+        state = {
             "x": self._x.copy(),
             "y": self._y.copy(),
             "frozen": self._frozen.copy(),
@@ -728,6 +780,9 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             "events": np.array(self.events, dtype=np.int64),
             "steps_total": np.array(self.steps_total, dtype=np.int64),
         }
+        if self._radii is not None:
+            state["radii"] = self._radii.copy()
+        return state
 
     @classmethod
     def from_checkpoint(cls, state: dict[str, np.ndarray]) -> RigidPile:
@@ -751,6 +806,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time
             rng=_generator_from_state(str(np.asarray(state["rng_state"])[()])),
             events=int(np.asarray(state["events"])[()]),
             steps_total=int(np.asarray(state["steps_total"])[()]),
+            radii=None if "radii" not in state else np.asarray(state["radii"], np.float64),
         )
 
     def parameters(self) -> dict[str, Any]:

@@ -87,7 +87,9 @@ def effective_supports(
         return left, right
     x, y, width = snapshot.x, snapshot.y, snapshot.width
     periodic = snapshot.periodic
-    reach = 2.0 * snapshot.radius + contact_tolerance
+    radii = snapshot.grain_radii()
+    # Contact at the sum of the radii; the tree searches the largest such sum.
+    reach = 2.0 * float(radii.max()) + contact_tolerance
     if periodic:
         # Periodic in x only: the y box is too tall for any pair to wrap in y.
         tall = float(np.ptp(y)) * 2.0 + 4.0 * reach + 1.0
@@ -104,6 +106,10 @@ def effective_supports(
     other = np.concatenate([pairs[:, 1], pairs[:, 0]])
     dx = minimum_image(x[other] - x[grain], width, periodic)
     dy = y[other] - y[grain]
+    contact = radii[grain] + radii[other]
+    if snapshot.dispersed:
+        near = np.hypot(dx, dy) <= contact + contact_tolerance
+        grain, other, dx, dy, contact = grain[near], other[near], dx[near], dy[near], contact[near]
     for needs, held, side, target in ((needs_right, left, 1.0, right), (needs_left, right, -1.0, left)):
         rows = needs[grain] & ((dx > 0) if side > 0 else (dx <= 0)) & (other != held[grain])
         if not rows.any():
@@ -122,7 +128,8 @@ def effective_supports(
             continue
         # Surface gap, overlaps counted as 0: the disc actually touching blocks,
         # not a near neighbour within the tolerance.
-        gap = np.maximum(np.hypot(dx[rows][blocking], dy[rows][blocking]) - 2.0 * snapshot.radius, 0.0)
+        gap = np.maximum(np.hypot(dx[rows][blocking], dy[rows][blocking])
+                         - contact[rows][blocking], 0.0)
         # Per grain: the closest contact, then the one furthest along the roll.
         order = np.lexsort((-along, gap, g))
         g, o = g[order], o[order]

@@ -7,7 +7,8 @@ one.  The local bond-orientational order parameter of disc ``j`` is
     psi_6(j) = (1 / n_j) sum_{k in N(j)} exp(6 i theta_jk),
 
 where ``N(j)`` are the ``n_j`` discs whose centres lie within ``cutoff``
-diameters of ``j``'s (separations along x by the minimum image in a periodic
+diameters of ``j``'s (``cutoff * (r_j + r_k)`` for a size-dispersed packing:
+the cutoff is in units of the contact distance of the pair; separations along x by the minimum image in a periodic
 bin, :func:`engine_api.space.minimum_image`) and ``theta_jk`` is the angle of
 the bond from ``j`` to ``k`` to the x axis.  ``|psi_6(j)| = 1`` when the
 neighbours sit at multiples of 60 degrees (hexagonal order, any number of
@@ -101,7 +102,7 @@ def _check(snapshot: Any, cutoff: Any) -> float:
     cutoff = float(cutoff)
     if not (math.isfinite(cutoff) and cutoff > 0):
         raise InputError(f"cutoff must be a positive number of diameters, got {cutoff!r}")
-    reach = cutoff * 2.0 * snapshot.radius
+    reach = cutoff * 2.0 * float(np.max(snapshot.grain_radii()))
     if snapshot.periodic and not snapshot.width > 2.0 * reach:
         # Beyond L/2 the minimum image would count one neighbour twice.
         raise InputError(f"a periodic bin of width {snapshot.width:g} is too narrow for a "
@@ -120,7 +121,8 @@ def local_psi6(snapshot: Snapshot | Geometry,
     neighbours : ndarray of int64, shape (N,)
     """
     cutoff = _check(snapshot, cutoff)
-    reach = cutoff * 2.0 * snapshot.radius
+    radii = snapshot.grain_radii()
+    reach = cutoff * 2.0 * float(np.max(radii))
     x = np.asarray(snapshot.x, dtype=np.float64)
     y = np.asarray(snapshot.y, dtype=np.float64)
     if snapshot.periodic:
@@ -137,6 +139,11 @@ def local_psi6(snapshot: Snapshot | Geometry,
     first, second = pairs[:, 0], pairs[:, 1]
     dx = minimum_image(x[second] - x[first], snapshot.width, snapshot.periodic)
     dy = y[second] - y[first]
+    if snapshot.dispersed:
+        # The tree found pairs within the largest contact distance; keep those
+        # within the cutoff of their own.
+        near = np.hypot(dx, dy) <= cutoff * (radii[first] + radii[second])
+        first, second, dx, dy = first[near], second[near], dx[near], dy[near]
     # The bond k -> j points the other way: its angle differs by pi, 6 pi in psi_6.
     bond = np.exp(6j * np.arctan2(dy, dx))
     total = np.zeros(snapshot.n, dtype=np.complex128)

@@ -4,7 +4,9 @@ The bulk packing fraction of every engine (discs and lattice sites alike) is
 measured in one band, :func:`default_band`, whose docstring states the rule;
 it keeps away from the two places where a pile is not bulk, the floor layer
 and the rough top surface.  The area of each grain inside the band is computed
-exactly (circle-band or square-band intersection), not by counting pixels.
+exactly (circle-band or square-band intersection), not by counting pixels,
+with each disc's own radius when the snapshot is size-dispersed
+(:meth:`engine_api.Snapshot.grain_radii`).
 
 :func:`profile_bulk` is a second, independent reading of the same bulk: the
 mean of the density profile phi(y) over the middle half of the pile, far from
@@ -56,14 +58,22 @@ class Band:
         return self.top - self.bottom
 
 
-def _area_below(offset: np.ndarray, radius: float) -> np.ndarray:
-    """Area of a disc of radius R below a line ``offset`` above its centre."""
+def _area_below(offset: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
+    """Area of a disc of radius r below a line ``offset`` above its centre.
+
+    ``r^2 (pi/2 + arcsin(h/r)) + h sqrt(r^2 - h^2)`` with ``h = offset`` clipped
+    to ``[-r, r]`` (the circular segment); ``radius`` may be one per disc.
+    """
+    radius = np.asarray(radius, dtype=np.float64)
     h = np.clip(offset, -radius, radius)
     return radius**2 * (0.5 * np.pi + np.arcsin(h / radius)) + h * np.sqrt(radius**2 - h**2)
 
 
-def band_area(y: np.ndarray, radius: float, band: Band) -> float:
-    """Total area of discs of radius R centred at heights ``y`` inside ``band``."""
+def band_area(y: np.ndarray, radius: float | np.ndarray, band: Band) -> float:
+    """Total area inside ``band`` of discs centred at heights ``y``.
+
+    ``radius`` is one radius for every disc or an array of one per disc.
+    """
     y = np.asarray(y, dtype=np.float64)
     inside = _area_below(band.top - y, radius) - _area_below(band.bottom - y, radius)
     return float(inside.sum())
@@ -78,11 +88,11 @@ def top_surface(snapshot: Snapshot | Geometry) -> np.ndarray:
     """
     width = snapshot.width
     columns = int(np.ceil(width))
-    radius = snapshot.radius
+    radius = snapshot.grain_radii()
     heights = np.zeros(columns)
-    # Each disc covers the column centres within R of its own centre: at most
-    # ceil(2R) + 1 of them.
-    span = int(np.ceil(2 * radius)) + 1
+    # Each disc covers the column centres within its radius r of its own
+    # centre: at most ceil(2r) + 1 of them.
+    span = int(np.ceil(2 * float(radius.max()))) + 1 if snapshot.n else 0
     base = np.floor(snapshot.x - radius).astype(np.int64)
     for shift in range(span + 1):
         column = base + shift
@@ -94,7 +104,7 @@ def top_surface(snapshot: Snapshot | Geometry) -> np.ndarray:
             covered &= (column >= 0) & (column < columns)
         if not covered.any():
             continue
-        top = snapshot.y[covered] + np.sqrt(radius**2 - dx[covered] ** 2)
+        top = snapshot.y[covered] + np.sqrt(radius[covered] ** 2 - dx[covered] ** 2)
         np.maximum.at(heights, column[covered], top)
     return heights
 
@@ -158,10 +168,21 @@ def _site_band_fraction(y: np.ndarray, width: int, bottom: float, top: float) ->
     return float(overlap.sum() / (width * (top - bottom)))
 
 
+def _largest_radius(snapshot: Snapshot | Geometry) -> float:
+    """The largest grain radius (``radius`` for a monodisperse snapshot)."""
+    if snapshot.radii is None or snapshot.n == 0:
+        return snapshot.radius
+    return float(snapshot.radii.max())
+
+
 def _floor_layer_top(snapshot: Snapshot | Geometry) -> float:
-    """Top of a grain resting on the floor: ``2R`` for discs, ``1/2`` for lattice sites."""
-    lowest_centre = 0.0 if snapshot.lattice else snapshot.radius
-    return lowest_centre + snapshot.radius
+    """Top of a grain resting on the floor: ``2R`` for discs, ``1/2`` for lattice sites.
+
+    With size dispersity, the top of the largest disc resting on the floor.
+    """
+    if snapshot.lattice:
+        return snapshot.radius
+    return 2.0 * _largest_radius(snapshot)
 
 
 def default_band(snapshot: Snapshot | Geometry) -> Band:
@@ -180,14 +201,15 @@ def default_band(snapshot: Snapshot | Geometry) -> Band:
       vacancy that is open to the surface.
 
     For the lattice both ends are half-integers, so the band is the whole rows
-    ``1 <= y <= h_min - 2`` (``h_min`` the lowest column height).
+    ``1 <= y <= h_min - 2`` (``h_min`` the lowest column height).  With size
+    dispersity ``d`` is the largest diameter, at both ends.
 
     Raises
     ------
     InputError
         If the pile is too low for the band to hold anything.
     """
-    diameter = 2.0 * snapshot.radius
+    diameter = 2.0 * _largest_radius(snapshot)
     return Band(bottom=_floor_layer_top(snapshot),
                 top=float(surface_heights(snapshot).min()) - diameter)
 
@@ -214,7 +236,7 @@ def packing_fraction(snapshot: Snapshot | Geometry, band: Band | tuple[float, fl
     if snapshot.lattice:
         _, y, width = _sites(snapshot)
         return _site_band_fraction(y, width, band.bottom, band.top)
-    return band_area(snapshot.y, snapshot.radius, band) / (snapshot.width * band.height)
+    return band_area(snapshot.y, snapshot.grain_radii(), band) / (snapshot.width * band.height)
 
 
 @dataclass(frozen=True)
@@ -242,15 +264,16 @@ def _area_below_edges(snapshot: Snapshot | Geometry, edges: np.ndarray) -> np.nd
     y = np.asarray(snapshot.y, dtype=np.float64)
     if snapshot.lattice:
         return np.array([np.clip(edge - (y - 0.5), 0.0, 1.0).sum() for edge in edges])
-    return np.array([_area_below(edge - y, snapshot.radius).sum() for edge in edges])
+    radius = snapshot.grain_radii()
+    return np.array([_area_below(edge - y, radius).sum() for edge in edges])
 
 
 def density_profile(snapshot: Snapshot | Geometry, bin_height: float | None = None) -> DensityProfile:
     """phi(y) from the floor to the highest grain top, in bins of ``bin_height``.
 
-    The default bin is one radius for discs and one row for the lattice.  The
-    bins start at the floor: ``y = 0`` for discs, ``y = -1/2`` (the bottom of
-    row 0) for the lattice.
+    The default bin is one radius for discs (the nominal ``radius`` with size
+    dispersity) and one row for the lattice.  The bins start at the floor:
+    ``y = 0`` for discs, ``y = -1/2`` (the bottom of row 0) for the lattice.
     """
     radius = snapshot.radius
     if bin_height is None:
@@ -259,7 +282,7 @@ def density_profile(snapshot: Snapshot | Geometry, bin_height: float | None = No
     if not bin_height > 0:
         raise InputError(f"bin_height must be positive, got {bin_height}")
     floor = -0.5 if snapshot.lattice else 0.0
-    top = float(snapshot.y.max() + radius)
+    top = float(np.max(snapshot.y + snapshot.grain_radii()))
     edges = np.arange(floor, top + bin_height, bin_height)
     phi = np.diff(_area_below_edges(snapshot, edges)) / (snapshot.width * bin_height)
     return DensityProfile(edges=edges, phi=phi)
@@ -277,7 +300,8 @@ def profile_bulk(snapshot: Snapshot | Geometry) -> float:
     The mean of :func:`density_profile` (slabs one diameter high, from the
     floor) over the slabs lying wholly between a quarter and three quarters of
     the way from the floor to the lowest surface point ``s_min``
-    (:data:`PROFILE_BULK_RANGE`).  Unlike :func:`default_band`, which takes
+    (:data:`PROFILE_BULK_RANGE`; with size dispersity the slabs are one
+    nominal diameter ``2 radius`` high).  Unlike :func:`default_band`, which takes
     everything but one diameter at each end, this leaves out a quarter of the
     pile at each end, so a density gradient near the floor or the surface does
     not enter; the two agree when the profile is flat.

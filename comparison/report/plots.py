@@ -87,7 +87,7 @@ def plot_distribution(
 def plot_arches(snapshot: Snapshot, ax: Axes | None = None) -> Axes:
     """Draw a packing with its arches highlighted (one colour per arch, links as lines).
 
-    Discs are drawn at their radius; lattice grains as unit squares on their
+    Discs are drawn at their own radius; lattice grains as unit squares on their
     sites.  Grains in no arch are light grey.
     """
     ax = _new_axes(ax, size=(6.0, 6.0))
@@ -96,7 +96,7 @@ def plot_arches(snapshot: Snapshot, ax: Axes | None = None) -> Axes:
     palette = _palette()
     for k, group in enumerate(groups):
         colour[group] = palette(k % palette.N)
-    diameter = 2.0 * snapshot.radius
+    diameter = 2.0 * snapshot.grain_radii()
     if snapshot.lattice:
         ax.scatter(snapshot.x, snapshot.y, c=colour, marker="s", s=(72.0 * 4.0 / max(snapshot.width, 1.0)) ** 2,
                    edgecolors="none")

@@ -92,8 +92,12 @@ def read_npz(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
 
 
 def snapshot_arrays(snapshot: Snapshot) -> dict[str, np.ndarray]:
-    """The arrays of the snapshot file format (see ``shared/design.md``)."""
-    return {
+    """The arrays of the snapshot file format (see ``shared/design.md``).
+
+    A size-dispersed snapshot adds ``radii`` (one per grain); a monodisperse one
+    has no such entry, so its file is what it always was.
+    """
+    arrays = {
         "x": snapshot.x,
         "y": snapshot.y,
         "radius": np.float64(snapshot.radius),
@@ -104,6 +108,9 @@ def snapshot_arrays(snapshot: Snapshot) -> dict[str, np.ndarray]:
         "source": np.str_(snapshot.source),
         "lattice": np.bool_(snapshot.lattice),
     }
+    if snapshot.radii is not None:
+        arrays["radii"] = snapshot.radii
+    return arrays
 
 
 def write_snapshot(path: str | os.PathLike[str], snapshot: Snapshot) -> None:
@@ -122,6 +129,7 @@ def read_snapshot(path: str | os.PathLike[str]) -> Snapshot:
         support_right=data["support_right"],
         source=str(data["source"]),
         lattice=bool(data["lattice"]),
+        radii=data.get("radii"),
     )
 
 

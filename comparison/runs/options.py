@@ -91,6 +91,9 @@ ENGINE_OPTIONS: tuple[EngineOption, ...] = (
     EngineOption("pour", REFERENCES, "initial packing: one disc at a time, or rain "
                  "in batches", choices=(("reference.pile", "POURS", ("pymunk", "reference")),
                           ("reference.lammps", "POURS", ("lammps",)))),
+    EngineOption("dispersity", REFERENCES, "size dispersity: none, a 50:50 mixture of radii "
+                 "in ratio 1.2, or radii uniform in [0.9 R, 1.1 R] (R the mean radius)",
+                 choices=(("reference.dispersity", "DISPERSITIES", REFERENCES),)),
     EngineOption("time_step", REFERENCES, "time step in tau = sqrt(2R/g) (lammps: 0 = "
                  "contact time / 25)", float),
     EngineOption("contact", ("lammps",), "normal contact law (tangential history in both)",
@@ -109,7 +112,7 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
      ("update_order",)),
     ("disc pseudo-dynamics (pseudo)", ("delta", "support_gap")),
     ("lattice automata (lattice-a, lattice-b)", ("examine", "deposition", "removal")),
-    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "time_step")),
+    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "dispersity", "time_step")),
     ("LAMMPS DEM reference (lammps)", ("contact", "restitution", "stiffness",
                                        "rolling_friction")),
 )

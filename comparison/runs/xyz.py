@@ -10,6 +10,7 @@ grain.  The comment line carries
 * ``source``, ``boundary`` and ``lattice`` of the snapshot.
 
 Positions are ``x y 0`` in cell units (``z = 0``: the packing is two-dimensional);
+the radius column is each grain's own (size-dispersed snapshots) or the one radius;
 supports are grain indices (0-based) or the codes of :mod:`engine_api`
 (``-1`` floor, ``-2`` wall, ``-3`` none).  Every grain has species ``X``, the
 placeholder element of ASE (atomic number 0) that OVITO reads as a particle type.
@@ -32,6 +33,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
+
 from comparison.runs.io import atomic_write_bytes
 from engine_api import InputError, Snapshot
 
@@ -53,17 +56,18 @@ def _word(text: str) -> str:
 
 def extxyz_text(snapshot: Snapshot) -> str:
     """The extended-XYZ text of ``snapshot`` (one frame, ending without a newline)."""
-    top = float(snapshot.y.max()) + 2.0 * snapshot.radius if snapshot.n else 2.0 * snapshot.radius
+    radii = snapshot.grain_radii()
+    top = float(np.max(snapshot.y + 2.0 * radii)) if snapshot.n else 2.0 * snapshot.radius
     header = (f'Lattice="{_number(snapshot.width)} 0 0 0 {_number(round(top, 12))} 0 0 0 1" '
               f"Properties={_PROPERTIES} "
               f'pbc="{"T" if snapshot.periodic else "F"} F F" '
               f"source={_word(snapshot.source)} boundary={snapshot.boundary} "
               f"lattice={'T' if snapshot.lattice else 'F'}")
-    radius = _number(snapshot.radius)
     lines = [str(snapshot.n), header]
-    lines += [f"X {_number(x)} {_number(y)} 0 {radius} {int(left)} {int(right)}"
-              for x, y, left, right in zip(snapshot.x, snapshot.y, snapshot.support_left,
-                                           snapshot.support_right, strict=True)]
+    lines += [f"X {_number(x)} {_number(y)} 0 {_number(radius)} {int(left)} {int(right)}"
+              for x, y, radius, left, right in zip(snapshot.x, snapshot.y, radii,
+                                                   snapshot.support_left,
+                                                   snapshot.support_right, strict=True)]
     return "\n".join(lines)
 
 
