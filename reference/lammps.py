@@ -67,7 +67,7 @@ check ``t0`` on if every check in ``[t0, t0 + rest_time]`` finds every mobile
 disc slower than ``rest_speed`` and none farther than
 ``rest_speed * rest_time`` from where it was at ``t0``.  The lifetime is the
 number of time steps until ``t0``.  The allowed drift: a disc at rest moves
-less than ``rest_speed`` (0.01 d) per tau afterwards (measured: at most
+less than ``rest_speed`` (0.01 d) per tau afterwards (measured at k_n = 1e4: at most
 0.0027 d in the 2 tau after an avalanche at N = 1000, L = 52, and 0.0013 d at
 N = 60); a rest speed of 0.05 lets slow rolling through (about 0.1 d of drift
 in the next tau, enough to miscount an avalanche's grains at the 0.1 d
@@ -200,14 +200,16 @@ class LammpsParameters:
         0.1: strongly inelastic, close to the critical damping at which piles
         settle fastest, and like the pseudo-dynamics, which has no bouncing).
     stiffness : float
-        Normal stiffness k_n in mg/d (default 1e4: a disc's own weight
-        overlaps by 1e-4 d and the contact time is 0.028 tau).  Measured on
-        rain pours at N = 1000, L = 52 (about 27 rows): median overlap at the
-        bottom 0.0016 d, largest 0.5 % of d at mu = 0.5 and 0.6 % at mu = 1.0,
-        but 1.6 % at mu = 0.1, where the pour crystallises and the load
-        gathers on a few discs wedged between floor discs; the overlap falls
-        as 1/k_n and the time step as 1/sqrt(k_n), so ``stiffness=3e4`` keeps
-        that case below 1 % at 1.7 times the cost.
+        Normal stiffness k_n in mg/d (default 3e4: a disc's own weight
+        overlaps by 3.3e-5 d and the contact time is 0.016 tau).  The default
+        is the softest round value that keeps the largest overlap at rest below
+        1 % of d over the friction study at N = 1000: on rain pours at
+        N = 1000, L = 52 (about 27 rows, seed 1) k_n = 1e4 left largest
+        overlaps of 0.52 % of d at mu = 0.5 and 0.62 % at mu = 1.0 but 1.65 %
+        at mu = 0.1, where the pour crystallises and the load gathers on a few
+        discs wedged between floor discs; 3e4 leaves 0.59 % there (the
+        overlap falls as 1/k_n).  The time step falls as 1/sqrt(k_n): 3e4
+        costs 1.73 times the steps of 1e4.
     contact : {"hooke", "hertz"}
         Normal contact law (default Hookean, one contact time for every
         collision).
@@ -236,7 +238,7 @@ class LammpsParameters:
         period of a disc rocking in a notch.
     check_interval : float
         Time between rest checks and floor-freeze checks (tau); default 0.05,
-        about two contact times: coarse enough to cost nothing, fine enough
+        about three contact times: coarse enough to cost nothing, fine enough
         that a disc reaching the floor is frozen within 0.05 d of travel.
     move_threshold : float
         Displacement (fraction of d) above which a disc counts as displaced by
@@ -256,7 +258,7 @@ class LammpsParameters:
     width: float
     friction: float = 0.5
     restitution: float = 0.1
-    stiffness: float = 1.0e4
+    stiffness: float = 3.0e4
     contact: str = "hooke"
     rolling_friction: float = 0.0
     boundary: str = "periodic"

@@ -25,7 +25,7 @@ D = 2.0 * R
 #: Largest overlap at rest, fraction of a diameter (the engine's stated bound).
 MAX_OVERLAP = 0.01
 #: A contact at rest is within this fraction of d of touching (overlap under a
-#: few discs' weight is 1e-4 d each at the default stiffness).
+#: few discs' weight is 3.3e-5 d each at the default stiffness).
 TOUCHING = 1.0e-3
 
 
@@ -393,3 +393,26 @@ def test_a_missing_lammps_library_is_one_line(tmp_path, monkeypatch, capsys):
     assert status == 1
     assert err.count("\n") == 1 and "cannot load LAMMPS" in err and "libmpi.so.12" in err
     assert not out.exists()
+
+
+def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refused(tmp_path):
+    # A run made when the default stiffness was 1e4 and killed before its first
+    # checkpoint: pouring it again with today's default would be another run.
+    from comparison.runs.driver import run
+    from comparison.runs.io import write_json
+
+    out = run(engine="lammps", width=9, grains=20, events=1, seed=3, out=tmp_path / "run",
+              progress=False)
+    metadata = read_json(out / "run.json")
+    metadata["status"] = "running"
+    metadata["parameters"]["stiffness"] = 1.0e4
+    write_json(out / "run.json", metadata)
+    (out / "avalanches.parquet").unlink()
+    for snapshot in (out / "snapshots").glob("event-*.npz"):
+        snapshot.unlink()
+    before = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
+    with pytest.raises(ValueError, match=r"stiffness 10000\.0 there, 30000\.0 here"):
+        run(engine="lammps", width=9, grains=20, events=1, seed=3, out=out, resume=True,
+            progress=False)
+    after = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
+    assert after == before

@@ -228,6 +228,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
         pile = _deposit(request)
+        _check_same_parameters(out, pile)
     snapshots = out / "snapshots"
     if done == 0:
         write_snapshot(snapshots / snapshot_name(0), pile.snapshot())
@@ -275,6 +276,30 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     write_json(out / "run.json", metadata)
     checkpoint_path.unlink(missing_ok=True)
     return out
+
+
+def _check_same_parameters(out: Path, pile) -> None:
+    """Refuse to redo a run (resumed before its first checkpoint) with other parameters.
+
+    A checkpoint carries the parameters it was made with; a run killed before
+    its first one is poured again from its request, and an engine default that
+    changed since (say the LAMMPS stiffness) would silently give another run
+    than the one ``run.json`` describes.  Keys ``run.json`` lacks (parameters
+    added later) are not compared.
+    """
+    recorded = read_json(out / "run.json").get("parameters")
+    if not isinstance(recorded, dict):
+        return
+    current = json.loads(json.dumps(pile.parameters()))
+    differing = sorted(key for key in recorded if current.get(key) != recorded[key])
+    if differing:
+        close = getattr(pile, "close", None)
+        if close is not None:
+            close()
+        raise InputError(
+            f"cannot resume {out}: this code's engine defaults differ from its run.json ("
+            + ", ".join(f"{key} {recorded[key]!r} there, {current.get(key)!r} here"
+                        for key in differing) + ")")
 
 
 class _deferred_interrupt:
