@@ -223,6 +223,31 @@ class Simulation:
             timestep {p['time_step']!r}
             thermo 0
         """)
+        self._define_halt()
+
+    def _define_halt(self) -> None:
+        """A halt at the first check where the rest test can change anything.
+
+        Between two checks that find a mobile disc faster than the rest speed
+        and none touching the floor, the rest test of :meth:`relax` does
+        nothing (no disc to freeze, no quiet span to start).  LAMMPS finds the
+        first check that is not of that kind itself (``fix halt`` every
+        ``check_steps``, on the same reductions in the same double
+        arithmetic: ``vx*vx + vy*vy`` and ``y < radius`` of the mobile discs),
+        so the moving part of a relaxation is one ``run`` instead of one per
+        check.  Disarmed (``halt_armed`` 0) outside that part.
+        """
+        p = self.p
+        rest_speed_sq = p["rest_speed_abs"] ** 2
+        self._commands(f"""
+            variable speed_sq atom (type=={TYPE_MOBILE})*(vx*vx+vy*vy)
+            variable touching atom (type=={TYPE_MOBILE})*(y<radius)
+            compute fastest all reduce max v_speed_sq
+            compute touching all reduce max v_touching
+            variable halt_armed equal 0
+            variable halt_now equal v_halt_armed*((c_touching>0)||(c_fastest<{rest_speed_sq!r}))
+            fix halt_at_check all halt {p['check_steps']} v_halt_now != 0.0 error continue message no
+        """)
 
     def start(self, params: dict[str, Any]) -> None:
         """An empty bin: box, contact law, fixes."""
@@ -421,7 +446,10 @@ class Simulation:
         ``[t0, t0 + rest_steps]`` finds every mobile disc slower than
         ``rest_speed`` and no mobile disc farther than ``rest_speed * rest_time``
         from where it was at ``t0``.  Returns steps simulated, the lifetime
-        (steps until ``t0``) and whether rest was reached.
+        (steps until ``t0``) and whether rest was reached.  Outside a quiet
+        span the run goes on inside LAMMPS up to the next check that can
+        freeze a disc or start a quiet span (:meth:`_define_halt`): the same
+        checks, the same bits, a fraction of the calls.
         """
         p = self.p
         check, rest_steps, max_steps = p["check_steps"], p["rest_steps"], p["max_settle_steps"]
@@ -431,6 +459,10 @@ class Simulation:
         quiet_since = None
         anchor = None
         at_rest = False
+        # The halt's checks fall on multiples of check_steps of LAMMPS's step
+        # counter; a relaxation starts on one unless advance() ran in between.
+        start = int(self.lmp.extract_global("ntimestep"))
+        aligned = start % check == 0
         while True:
             # The first check is at step 0, so that a relaxation in which
             # nothing moves has lifetime 0.
@@ -463,8 +495,15 @@ class Simulation:
                 break
             if steps >= max_steps:
                 break
-            self._run(check)
-            steps += check
+            if quiet_since is None and aligned:
+                # Moving: run to the next check the rest test acts on.
+                self.lmp.command("variable halt_armed equal 1")
+                self._run(max_steps - steps)
+                self.lmp.command("variable halt_armed equal 0")
+                steps = int(self.lmp.extract_global("ntimestep")) - start
+            else:
+                self._run(check)
+                steps += check
         lifetime = quiet_since if at_rest else steps
         return {"steps": steps, "lifetime": lifetime, "at_rest": at_rest}
 
