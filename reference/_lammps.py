@@ -462,7 +462,7 @@ class Simulation:
         # The halt's checks fall on multiples of check_steps of LAMMPS's step
         # counter; a relaxation starts on one unless advance() ran in between.
         start = int(self.lmp.extract_global("ntimestep"))
-        aligned = start % check == 0
+        aligned = start % check == 0 and p.get("halt_between_checks", True)
         while True:
             # The first check is at step 0, so that a relaxation in which
             # nothing moves has lifetime 0.

@@ -165,6 +165,10 @@ MAX_STEP_PER_CONTACT = 0.1
 DEFAULT_STEP_PER_CONTACT = 1.0 / 25.0
 #: Overlap (fraction of d) at which the Hertzian contact time is taken.
 HERTZ_REFERENCE_OVERLAP = 0.01
+#: Run the moving part of a relaxation inside LAMMPS up to the next check the rest
+#: test acts on (``reference._lammps.Simulation.relax``).  Results do not depend on it;
+#: False runs one LAMMPS ``run`` per check (the benchmark and a test compare the two).
+HALT_BETWEEN_CHECKS = True
 
 
 def _check_number(name: str, value: Any, *, low: float, low_open: bool,
@@ -425,6 +429,7 @@ class LammpsParameters:
             "max_settle_steps": check_steps * max(1, math.ceil(
                 self.max_settle_time / (check_steps * dt))),
             "rest_speed_abs": self.rest_speed * self.diameter,  # sqrt(2Rg) = d / tau
+            "halt_between_checks": HALT_BETWEEN_CHECKS,
         }
 
 

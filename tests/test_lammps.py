@@ -416,3 +416,18 @@ def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refus
             progress=False)
     after = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
     assert after == before
+
+
+def test_running_between_checks_inside_lammps_changes_no_bit(monkeypatch):
+    import reference.lammps
+
+    def events():
+        with LammpsPile.deposit(grains=40, width=9, rng=5, dispersity="uniform") as pile:
+            rows = [pile.avalanche() for _ in range(2)]
+            snapshot = pile.snapshot()
+            return ([(e.removed, e.size, e.lifetime) for e in rows], pile.steps_total,
+                    snapshot.x.tobytes() + snapshot.y.tobytes())
+
+    halted = events()
+    monkeypatch.setattr(reference.lammps, "HALT_BETWEEN_CHECKS", False)
+    assert events() == halted

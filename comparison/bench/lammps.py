@@ -3,12 +3,15 @@
 Each size pours a periodic LAMMPS pile with ``pour="rain"`` in about 15
 batches (the pour is set-up, not what is timed), then times ``events``
 avalanches: undermining, relaxation to rest, re-deposition and its
-relaxation, all included, with the default physics (Hookean, mu = 0.5,
-``time_step = t_c / 25``, rest speed 0.01).  In the same invocation the disc
+relaxation, all included, with the default physics (Hookean, k_n = 3e4 mg/d,
+mu = 0.5, ``time_step = t_c / 25``, rest speed 0.01).  In the same invocation the disc
 pseudo-dynamics (periodic, same N and L) and, up to ``_PYMUNK_MAX_GRAINS``,
 the pymunk reference (walls, its only boundary, same N and L) are timed the
 same way, and the ratios of avalanches per second are reported: on a shared
-machine only ratios measured in one run mean something.
+machine only ratios measured in one run mean something.  The same avalanches are
+also timed from the same checkpoint with one LAMMPS ``run`` per rest check
+(``reference.lammps.HALT_BETWEEN_CHECKS`` off, the code before the halt between
+checks; the events are bit for bit the same), for the speed-up that gives.
 
 Widths follow ``L = 1.65 sqrt(N)`` cells (L = 52 at N = 1000): the pile is
 about as tall as it is wide, as in the paper's pictures.
@@ -50,6 +53,7 @@ def _time_avalanches(pile: Any, events: int) -> tuple[float, int]:
 
 
 def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any]]:
+    import reference.lammps
     from pseudo.discs import DiscPile
     from reference.lammps import LammpsPile
     from reference.pile import RigidPile
@@ -60,14 +64,24 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
     with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
                             rain_batch=batch) as pile:
         deposit_seconds = time.perf_counter() - start
+        poured = pile.checkpoint()
         seconds, steps = _time_avalanches(pile, events)
     lammps_rate = events / seconds
+    reference.lammps.HALT_BETWEEN_CHECKS = False
+    try:
+        with LammpsPile.from_checkpoint(poured) as pile:
+            per_check_seconds, _ = _time_avalanches(pile, events)
+    finally:
+        reference.lammps.HALT_BETWEEN_CHECKS = True
     details = {"grains": grains, "width": width, "events": events, "seed": _SEED,
                "pour": "rain", "rain_batch": batch}
     results = [
         {"name": f"lammps avalanches per second, N={grains}", "value": lammps_rate,
          "unit": "avalanches/s", "engine": "lammps", "seconds": seconds, "steps": steps,
          "deposit_seconds": deposit_seconds, **details},
+        {"name": f"lammps speed-up of running between checks inside LAMMPS, N={grains}",
+         "value": per_check_seconds / seconds, "unit": "ratio", "engine": "lammps",
+         "seconds": seconds, "per_check_seconds": per_check_seconds, **details},
         {"name": f"lammps microseconds per disc-step, N={grains}",
          "value": 1e6 * seconds / (steps * grains), "unit": "us", "engine": "lammps",
          "seconds": seconds, "steps": steps, **details},
