@@ -526,7 +526,42 @@ class LammpsPile:
         self.settling_displacement: np.ndarray | None = None
         # The restart every removal_response starts from (written at the first one).
         self._removal_start: bytes | None = None
+        #: The restart the worker was last started from (None once the state moved on).
+        self._restart: bytes | None = None
+        # A worker started ahead, for the next cycle.
+        self._spare: Worker | None = None
         self._read_state()
+
+    def _cycle(self) -> None:
+        """Write a restart and go on in a fresh worker that has read it.
+
+        Writing a restart re-initialises LAMMPS, re-maps the atoms into the box and,
+        with ``newton on``, repacks the contact history of pairs across the periodic
+        boundary, which changes what the same instance computes next (forces off
+        by 1e-3 mg on the discs at x = L after one step, seen at k_n = 3e4), and
+        an instance that reads the restart differs again.  Going through a
+        restart after every pour and avalanche, resumed or not, makes a run
+        saved at any moment, or never, the same run.  The next worker is
+        started ahead, while the current one computes.
+        """
+        restart = self._worker.call("write_restart")
+        if self.params.rolling_friction > 0:
+            # A pile with rolling resistance (pair granular) read back from a
+            # restart loses discs in its next avalanche (seen at N = 30); until
+            # that is understood it goes on in the worker that wrote the restart.
+            self._restart = restart
+            return
+        worker = self._spare if self._spare is not None else Worker()
+        self._spare = None
+        try:
+            worker.call("restore", params=self.params.worker_parameters(), restart=restart)
+        except BaseException:
+            worker.close()
+            raise
+        self._worker.close()
+        self._worker = worker
+        self._restart = restart
+        self._spare = Worker()
 
     # -- construction ---------------------------------------------------------------
 
@@ -545,6 +580,7 @@ class LammpsPile:
             worker.call("start", params=params.worker_parameters())
             pile = cls(params, worker, generator)
             pile._pour(np.full(params.grains, params.radius) if radii is None else radii)
+            pile._cycle()
         except BaseException:
             worker.close()
             raise
@@ -635,8 +671,11 @@ class LammpsPile:
         return LammpsParameters(**options)
 
     def close(self) -> None:
-        """End the LAMMPS worker process (also done when the pile is collected)."""
+        """End the LAMMPS worker processes (also done when the pile is collected)."""
         self._worker.close()
+        if self._spare is not None:
+            self._spare.close()
+            self._spare = None
 
     def __enter__(self) -> Self:
         return self
@@ -685,8 +724,10 @@ class LammpsPile:
     def _read_state(self, state: dict[str, np.ndarray] | None = None) -> None:
         if state is None:
             state = self._worker.call("state")
-        # The state changed: the next removal_response saves it afresh.
+        # The state changed: the next removal_response saves it afresh, and so
+        # does the next checkpoint.
         self._removal_start = None
+        self._restart = None
         self._x = state["x"]
         self._y = state["y"]
         self._radii = state["radius"]
@@ -767,6 +808,7 @@ class LammpsPile:
         self.last_relaxation = {"avalanche": self._relaxation(result["avalanche"]),
                                 "redeposit": self._relaxation(result["redeposit"])}
         self._read_state(result["after_redeposit"])
+        self._cycle()
         self.events += 1
         return Event(removed=removed, size=int(moved.size), grains=int(moved.size),
                      lifetime=self.last_relaxation["avalanche"].lifetime, moved=moved,
@@ -862,8 +904,15 @@ class LammpsPile:
     )
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        """The LAMMPS restart file (bytes as uint8), the generator state and counters."""
-        restart = self._worker.call("write_restart")
+        """The LAMMPS restart file (bytes as uint8), the generator state and counters.
+
+        The restart is the one the pile went through at the end of its last
+        pour or avalanche (:meth:`_cycle`), so a pile resumed from it continues
+        from exactly the state the saved pile continued from.
+        """
+        if self._restart is None:
+            self._cycle()
+        restart = self._restart
         return {
             "restart": np.frombuffer(restart, dtype=np.uint8).copy(),
             "rng_state": _generator_state(self._rng),
@@ -883,13 +932,15 @@ class LammpsPile:
         worker = Worker()
         try:
             worker.call("restore", params=params.worker_parameters(), restart=restart)
-            return cls(params, worker,
+            pile = cls(params, worker,
                        _generator_from_state(str(np.asarray(state["rng_state"])[()])),
                        events=int(np.asarray(state["events"])[()]),
                        steps_total=int(np.asarray(state["steps_total"])[()]))
         except BaseException:
             worker.close()
             raise
+        pile._restart = restart
+        return pile
 
     def parameters(self) -> dict[str, Any]:
         """Every parameter that changes results (JSON-able; valid ``deposit`` keywords).

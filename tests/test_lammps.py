@@ -431,3 +431,30 @@ def test_running_between_checks_inside_lammps_changes_no_bit(monkeypatch):
     halted = events()
     monkeypatch.setattr(reference.lammps, "HALT_BETWEEN_CHECKS", False)
     assert events() == halted
+
+
+def test_checkpoints_taken_or_not_and_a_resume_give_the_same_run():
+    # Seed 21 at N = 40 has a state (after the fourth avalanche) whose restart,
+    # written from a live instance and read back, once changed the next forces
+    # on the discs across x = L by 1e-3 mg: the pile now goes through a restart
+    # after every avalanche, so saving it (or not) cannot change the run.
+    def events(mode):
+        pile = LammpsPile.deposit(grains=40, width=9, rng=21)
+        try:
+            rows = []
+            for event in range(6):
+                if mode == "every":
+                    pile.checkpoint()
+                if mode == "resume" and event == 4:
+                    state = pile.checkpoint()
+                    pile.close()
+                    pile = LammpsPile.from_checkpoint(state)
+                rows.append(pile.avalanche())
+            snapshot = pile.snapshot()
+        finally:
+            pile.close()
+        return [(e.removed, e.size, e.lifetime) for e in rows], snapshot.x.tobytes()
+
+    never = events("never")
+    assert events("every") == never
+    assert events("resume") == never
