@@ -75,20 +75,28 @@ def load_lammps():
 
 
 def top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float,
-                       period: float | None) -> float:
+                       period: float | None, radii: np.ndarray | None = None) -> float:
     """Height of a disc centre falling vertically at ``x0`` at its first contact.
 
-    The highest ``y_j + sqrt(4R^2 - dx_j^2)`` over the discs with ``|dx_j| < 2R``
-    (``dx`` the minimum image when ``period`` is given), or ``R`` (the floor).
+    The highest ``y_j + sqrt(D_j^2 - dx_j^2)`` over the discs with ``|dx_j| < D_j``
+    (``dx`` the minimum image when ``period`` is given), or ``R`` (the floor);
+    the contact distance ``D_j`` is ``2R`` or, with the discs' ``radii``,
+    ``R + r_j`` (``R = radius``, the falling disc's).
     """
-    diameter = 2.0 * radius
     dx = np.asarray(x) - x0
     if period is not None:
         dx -= period * np.round(dx / period)
-    near = np.abs(dx) < diameter
+    if radii is None:
+        reach = 2.0 * radius
+        near = np.abs(dx) < reach
+        if not near.any():
+            return radius
+        return float(np.max(np.asarray(y)[near] + np.sqrt(reach * reach - dx[near] ** 2)))
+    reach = radius + np.asarray(radii)
+    near = np.abs(dx) < reach
     if not near.any():
         return radius
-    return float(np.max(np.asarray(y)[near] + np.sqrt(diameter * diameter - dx[near] ** 2)))
+    return float(np.max(np.asarray(y)[near] + np.sqrt(reach[near] ** 2 - dx[near] ** 2)))
 
 
 # -- the parent's side ------------------------------------------------------------------
@@ -215,6 +223,31 @@ class Simulation:
             timestep {p['time_step']!r}
             thermo 0
         """)
+        self._define_halt()
+
+    def _define_halt(self) -> None:
+        """A halt at the first check where the rest test can change anything.
+
+        Between two checks that find a mobile disc faster than the rest speed
+        and none touching the floor, the rest test of :meth:`relax` does
+        nothing (no disc to freeze, no quiet span to start).  LAMMPS finds the
+        first check that is not of that kind itself (``fix halt`` every
+        ``check_steps``, on the same reductions in the same double
+        arithmetic: ``vx*vx + vy*vy`` and ``y < radius`` of the mobile discs),
+        so the moving part of a relaxation is one ``run`` instead of one per
+        check.  Disarmed (``halt_armed`` 0) outside that part.
+        """
+        p = self.p
+        rest_speed_sq = p["rest_speed_abs"] ** 2
+        self._commands(f"""
+            variable speed_sq atom (type=={TYPE_MOBILE})*(vx*vx+vy*vy)
+            variable touching atom (type=={TYPE_MOBILE})*(y<radius)
+            compute fastest all reduce max v_speed_sq
+            compute touching all reduce max v_touching
+            variable halt_armed equal 0
+            variable halt_now equal v_halt_armed*((c_touching>0)||(c_fastest<{rest_speed_sq!r}))
+            fix halt_at_check all halt {p['check_steps']} v_halt_now != 0.0 error continue message no
+        """)
 
     def start(self, params: dict[str, Any]) -> None:
         """An empty bin: box, contact law, fixes."""
@@ -308,38 +341,42 @@ class Simulation:
         if index < present.size:
             present[index] = False
         period = self.p["width"] if self.p["boundary"] == "periodic" else None
-        # With radii of different sizes, contact is at the sum of the radii; the
-        # search uses the largest radius so the drop never starts in contact.
-        reach = 0.5 * (radius + self.p["radius_max"])
-        y0 = top_contact_height(state["x"][present], state["y"][present], x0, reach, period)
-        y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"] + radius - reach
+        if self.p.get("dispersed"):
+            # Contact at the sum of the radii; the gap a fraction of the largest diameter.
+            y0 = top_contact_height(state["x"][present], state["y"][present], x0, radius,
+                                    period, radii=state["radius"][present])
+            y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"]
+        else:
+            reach = 0.5 * (radius + self.p["radius_max"])
+            y0 = top_contact_height(state["x"][present], state["y"][present], x0, reach, period)
+            y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"] + radius - reach
         if y0 + radius > self.p["box_top"]:
             raise RuntimeError(f"the pile reached the top of the LAMMPS box ({self.p['box_top']})")
         return x0, y0
 
-    def add_discs(self, x0: list[float], radius: list[float]) -> None:
+    def add_discs(self, x0: list[float], radius: list[float], mass: list[float]) -> None:
         """Release new discs at rest above the pile at ``x0`` (ids follow on)."""
-        for x_drop, r_new in zip(x0, radius, strict=True):
+        for x_drop, r_new, m_new in zip(x0, radius, mass, strict=True):
             index = self.lmp.get_natoms()
             x_new, y_new = self._place(index, x_drop, r_new)
             atom = index + 1
             self._commands(f"""
                 create_atoms 1 single {x_new!r} {y_new!r} 0.0
                 set atom {atom} diameter {2.0 * r_new!r}
-                set atom {atom} mass {self.p['mass']!r}
+                set atom {atom} mass {m_new!r}
             """)
         self._regroup()
         self._first_run = True
 
     def add_discs_at(self, x: list[float], y: list[float], frozen: list[bool],
-                     radius: list[float]) -> None:
+                     radius: list[float], mass: list[float]) -> None:
         """Place discs by hand, at rest (frozen ones on the floor)."""
-        for x_new, y_new, stuck, r_new in zip(x, y, frozen, radius, strict=True):
+        for x_new, y_new, stuck, r_new, m_new in zip(x, y, frozen, radius, mass, strict=True):
             atom = self.lmp.get_natoms() + 1
             self._commands(f"""
                 create_atoms {TYPE_FROZEN if stuck else TYPE_MOBILE} single {x_new!r} {y_new!r} 0.0
                 set atom {atom} diameter {2.0 * r_new!r}
-                set atom {atom} mass {self.p['mass']!r}
+                set atom {atom} mass {m_new!r}
             """)
         self._regroup()
         self._first_run = True
@@ -409,7 +446,10 @@ class Simulation:
         ``[t0, t0 + rest_steps]`` finds every mobile disc slower than
         ``rest_speed`` and no mobile disc farther than ``rest_speed * rest_time``
         from where it was at ``t0``.  Returns steps simulated, the lifetime
-        (steps until ``t0``) and whether rest was reached.
+        (steps until ``t0``) and whether rest was reached.  Outside a quiet
+        span the run goes on inside LAMMPS up to the next check that can
+        freeze a disc or start a quiet span (:meth:`_define_halt`): the same
+        checks, the same bits, a fraction of the calls.
         """
         p = self.p
         check, rest_steps, max_steps = p["check_steps"], p["rest_steps"], p["max_settle_steps"]
@@ -419,6 +459,10 @@ class Simulation:
         quiet_since = None
         anchor = None
         at_rest = False
+        # The halt's checks fall on multiples of check_steps of LAMMPS's step
+        # counter; a relaxation starts on one unless advance() ran in between.
+        start = int(self.lmp.extract_global("ntimestep"))
+        aligned = start % check == 0 and p.get("halt_between_checks", True)
         while True:
             # The first check is at step 0, so that a relaxation in which
             # nothing moves has lifetime 0.
@@ -451,8 +495,15 @@ class Simulation:
                 break
             if steps >= max_steps:
                 break
-            self._run(check)
-            steps += check
+            if quiet_since is None and aligned:
+                # Moving: run to the next check the rest test acts on.
+                self.lmp.command("variable halt_armed equal 1")
+                self._run(max_steps - steps)
+                self.lmp.command("variable halt_armed equal 0")
+                steps = int(self.lmp.extract_global("ntimestep")) - start
+            else:
+                self._run(check)
+                steps += check
         lifetime = quiet_since if at_rest else steps
         return {"steps": steps, "lifetime": lifetime, "at_rest": at_rest}
 

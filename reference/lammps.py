@@ -67,12 +67,25 @@ check ``t0`` on if every check in ``[t0, t0 + rest_time]`` finds every mobile
 disc slower than ``rest_speed`` and none farther than
 ``rest_speed * rest_time`` from where it was at ``t0``.  The lifetime is the
 number of time steps until ``t0``.  The allowed drift: a disc at rest moves
-less than ``rest_speed`` (0.01 d) per tau afterwards (measured: at most
+less than ``rest_speed`` (0.01 d) per tau afterwards (measured at k_n = 1e4: at most
 0.0027 d in the 2 tau after an avalanche at N = 1000, L = 52, and 0.0013 d at
 N = 60); a rest speed of 0.05 lets slow rolling through (about 0.1 d of drift
 in the next tau, enough to miscount an avalanche's grains at the 0.1 d
 threshold).  A relaxation that has not come
 to rest after ``max_settle_time`` ends there (``last_relaxation`` records it).
+
+Size dispersity
+---------------
+``dispersity="none"`` (default, the paper's monodisperse discs),
+``"bidisperse"`` (50:50, radii in ratio 1.2) or ``"uniform"`` (radii uniform
+in ``[0.9 R, 1.1 R]``); ``R`` stays the mean radius and the unit of length,
+gravity and time, masses are ``(r_i / R)^2``, and the radii are drawn from the
+pile's generator before the pour (:mod:`reference.dispersity`).  Contacts are
+at ``r_i + r_j``; the default time step is taken from the contact time of
+the lightest pair (two smallest discs), the damping ``gamma_n`` from the
+nominal disc (for Hookean contacts LAMMPS multiplies it by each pair's
+``m_eff``).  Displacement thresholds, drop gaps and the overlap limit stay
+fractions of the nominal diameter ``d = 2R``.
 
 Pouring, undermining, supports
 ------------------------------
@@ -133,8 +146,17 @@ from engine_api import (
     start_geometry,
 )
 from reference._lammps import TYPE_FROZEN, Worker
+from reference.dispersity import (
+    DISPERSITIES,
+    check_dispersity,
+    disc_masses,
+    draw_radii,
+    infer_dispersity,
+    radius_range,
+)
 
-__all__ = ["CONTACTS", "DEFAULT_RADIUS", "POURS", "LammpsParameters", "LammpsPile", "Relaxation"]
+__all__ = ["CONTACTS", "DEFAULT_RADIUS", "DISPERSITIES", "POURS", "LammpsParameters",
+           "LammpsPile", "Relaxation"]
 
 POURS = ("sequential", "rain")
 CONTACTS = ("hooke", "hertz")
@@ -145,6 +167,10 @@ MAX_STEP_PER_CONTACT = 0.1
 DEFAULT_STEP_PER_CONTACT = 1.0 / 25.0
 #: Overlap (fraction of d) at which the Hertzian contact time is taken.
 HERTZ_REFERENCE_OVERLAP = 0.01
+#: Run the moving part of a relaxation inside LAMMPS up to the next check the rest
+#: test acts on (``reference._lammps.Simulation.relax``).  Results do not depend on it;
+#: False runs one LAMMPS ``run`` per check (the benchmark and a test compare the two).
+HALT_BETWEEN_CHECKS = True
 
 
 def _check_number(name: str, value: Any, *, low: float, low_open: bool,
@@ -180,14 +206,16 @@ class LammpsParameters:
         0.1: strongly inelastic, close to the critical damping at which piles
         settle fastest, and like the pseudo-dynamics, which has no bouncing).
     stiffness : float
-        Normal stiffness k_n in mg/d (default 1e4: a disc's own weight
-        overlaps by 1e-4 d and the contact time is 0.028 tau).  Measured on
-        rain pours at N = 1000, L = 52 (about 27 rows): median overlap at the
-        bottom 0.0016 d, largest 0.5 % of d at mu = 0.5 and 0.6 % at mu = 1.0,
-        but 1.6 % at mu = 0.1, where the pour crystallises and the load
-        gathers on a few discs wedged between floor discs; the overlap falls
-        as 1/k_n and the time step as 1/sqrt(k_n), so ``stiffness=3e4`` keeps
-        that case below 1 % at 1.7 times the cost.
+        Normal stiffness k_n in mg/d (default 3e4: a disc's own weight
+        overlaps by 3.3e-5 d and the contact time is 0.016 tau).  The default
+        is the softest round value that keeps the largest overlap at rest below
+        1 % of d over the friction study at N = 1000: on rain pours at
+        N = 1000, L = 52 (about 27 rows, seed 1) k_n = 1e4 left largest
+        overlaps of 0.52 % of d at mu = 0.5 and 0.62 % at mu = 1.0 but 1.65 %
+        at mu = 0.1, where the pour crystallises and the load gathers on a few
+        discs wedged between floor discs; 3e4 leaves 0.59 % there (the
+        overlap falls as 1/k_n).  The time step falls as 1/sqrt(k_n): 3e4
+        costs 1.73 times the steps of 1e4.
     contact : {"hooke", "hertz"}
         Normal contact law (default Hookean, one contact time for every
         collision).
@@ -203,7 +231,9 @@ class LammpsParameters:
     rain_batch : int
         Discs per rain batch; 0 means ``max(1, int(L / (4R)))`` (half a row).
     radius : float
-        Disc radius R (cells).
+        Disc radius R (cells); the mean radius with size dispersity.
+    dispersity : {"none", "bidisperse", "uniform"}
+        Size dispersity (module docstring; default none, as in the paper).
     time_step : float
         Integration step (tau); 0 means ``t_c / 25`` (module docstring).
     rest_speed : float
@@ -214,7 +244,7 @@ class LammpsParameters:
         period of a disc rocking in a notch.
     check_interval : float
         Time between rest checks and floor-freeze checks (tau); default 0.05,
-        about two contact times: coarse enough to cost nothing, fine enough
+        about three contact times: coarse enough to cost nothing, fine enough
         that a disc reaching the floor is frozen within 0.05 d of travel.
     move_threshold : float
         Displacement (fraction of d) above which a disc counts as displaced by
@@ -234,13 +264,14 @@ class LammpsParameters:
     width: float
     friction: float = 0.5
     restitution: float = 0.1
-    stiffness: float = 1.0e4
+    stiffness: float = 3.0e4
     contact: str = "hooke"
     rolling_friction: float = 0.0
     boundary: str = "periodic"
     pour: str = "rain"
     rain_batch: int = 0
     radius: float = DEFAULT_RADIUS
+    dispersity: str = "none"
     time_step: float = 0.0
     rest_speed: float = 0.01
     rest_time: float = 0.5
@@ -278,9 +309,11 @@ class LammpsParameters:
             raise InputError(f"pour must be one of {POURS}, got {self.pour!r}")
         if self.contact not in CONTACTS:
             raise InputError(f"contact must be one of {CONTACTS}, got {self.contact!r}")
-        if not self.width > 2.0 * self.radius:
+        check_dispersity(self.dispersity)
+        if not self.width > 2.0 * self.radius_max:
             raise InputError(
-                f"width must exceed the diameter 2R = {2.0 * self.radius:g}, got {self.width:g}"
+                f"width must exceed the largest diameter {2.0 * self.radius_max:g}, "
+                f"got {self.width:g}"
             )
         contact_time = self.contact_time
         if self.time_step == 0.0:
@@ -312,6 +345,16 @@ class LammpsParameters:
         return 2.0 * self.radius
 
     @property
+    def radius_min(self) -> float:
+        """Smallest disc radius the dispersity allows (``radius`` without dispersity)."""
+        return radius_range(self.dispersity, self.radius)[0]
+
+    @property
+    def radius_max(self) -> float:
+        """Largest disc radius the dispersity allows (``radius`` without dispersity)."""
+        return radius_range(self.dispersity, self.radius)[1]
+
+    @property
     def kn(self) -> float:
         """Hookean normal stiffness, ``stiffness * m g / d``."""
         return self.stiffness * self.mass * self.gravity / self.diameter
@@ -325,13 +368,19 @@ class LammpsParameters:
 
     @property
     def contact_time(self) -> float:
-        """Duration of a binary contact, ``pi / sqrt(w0^2 - gamma_n^2 / 4)`` (tau)."""
+        """Duration of a binary contact, ``pi / sqrt(w0^2 - gamma_n^2 / 4)`` (tau).
+
+        Of the lightest pair, two discs of the smallest radius (mass
+        ``(r_min / R)^2``), with size dispersity.
+        """
         stiffness = self.kn
         if self.contact == "hertz":
             # Tangent stiffness 3/2 k_n sqrt(delta / delta_ref) at 1 % of d.
             reference = self.mass * self.gravity / self.kn
             stiffness *= 1.5 * math.sqrt(HERTZ_REFERENCE_OVERLAP * self.diameter / reference)
-        omega_sq = stiffness / (0.5 * self.mass)
+        lightest = self.mass if self.dispersity == "none" else \
+            self.mass * (self.radius_min / self.radius) ** 2
+        omega_sq = stiffness / (0.5 * lightest)
         damping = self.gamma_n
         return math.pi / math.sqrt(omega_sq - 0.25 * damping * damping)
 
@@ -355,12 +404,13 @@ class LammpsParameters:
         # Room above the pile: a pile at packing fraction 0.4, one rain batch
         # stacked on it, and ten diameters.
         rows_of_batch = self.batch / max(1.0, self.width / self.diameter) + 2.0
-        pile_height = self.grains * math.pi * self.radius**2 / (0.4 * self.width)
+        pile_height = self.grains * math.pi * self.radius_max**2 / (0.4 * self.width)
         box_top = pile_height + (rows_of_batch + 10.0) * self.diameter
         return {
             "boundary": self.boundary,
             "width": self.width,
-            "radius_max": self.radius,
+            "radius_max": self.radius_max,
+            "dispersed": self.dispersity != "none",
             "mass": self.mass,
             "gravity": self.gravity,
             "contact": self.contact,
@@ -381,6 +431,7 @@ class LammpsParameters:
             "max_settle_steps": check_steps * max(1, math.ceil(
                 self.max_settle_time / (check_steps * dt))),
             "rest_speed_abs": self.rest_speed * self.diameter,  # sqrt(2Rg) = d / tau
+            "halt_between_checks": HALT_BETWEEN_CHECKS,
         }
 
 
@@ -413,17 +464,19 @@ def _generator_from_state(text: str) -> np.random.Generator:
     return np.random.Generator(bit_generator)
 
 
-def contacts(x: np.ndarray, y: np.ndarray, radius: float, width: float,
+def contacts(x: np.ndarray, y: np.ndarray, radius: float | np.ndarray, width: float,
              periodic: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Every pair of discs closer than 2R: ``(i, j, dx, overlap)`` with ``dx = x_j - x_i``.
+    """Every pair of discs closer than the sum of their radii: ``(i, j, dx, overlap)``.
 
-    ``dx`` is the minimum image when ``periodic``; ``i < j``.
+    ``radius`` is one radius or one per disc; ``dx = x_j - x_i``, the minimum
+    image when ``periodic``; ``i < j``.
     """
     n = x.size
     if n < 2:
         empty = np.zeros(0, np.int64)
         return empty, empty, np.zeros(0), np.zeros(0)
-    diameter = 2.0 * radius
+    radii = np.broadcast_to(np.asarray(radius, dtype=np.float64), x.shape)
+    diameter = 2.0 * float(radii.max())
     points = np.column_stack([x, y - min(0.0, float(y.min()))])
     if periodic:
         height = float(points[:, 1].max()) + 4.0 * diameter
@@ -437,8 +490,9 @@ def contacts(x: np.ndarray, y: np.ndarray, radius: float, width: float,
         dx -= width * np.round(dx / width)
     dy = y[j] - y[i]
     distance = np.hypot(dx, dy)
-    touching = distance < diameter
-    return i[touching], j[touching], dx[touching], diameter - distance[touching]
+    reach = radii[i] + radii[j]
+    touching = distance < reach
+    return i[touching], j[touching], dx[touching], reach[touching] - distance[touching]
 
 
 class LammpsPile:
@@ -474,7 +528,42 @@ class LammpsPile:
         self.settling_displacement: np.ndarray | None = None
         # The restart every removal_response starts from (written at the first one).
         self._removal_start: bytes | None = None
+        #: The restart the worker was last started from (None once the state moved on).
+        self._restart: bytes | None = None
+        # A worker started ahead, for the next cycle.
+        self._spare: Worker | None = None
         self._read_state()
+
+    def _cycle(self) -> None:
+        """Write a restart and go on in a fresh worker that has read it.
+
+        Writing a restart re-initialises LAMMPS, re-maps the atoms into the box and,
+        with ``newton on``, repacks the contact history of pairs across the periodic
+        boundary, which changes what the same instance computes next (forces off
+        by 1e-3 mg on the discs at x = L after one step, seen at k_n = 3e4), and
+        an instance that reads the restart differs again.  Going through a
+        restart after every pour and avalanche, resumed or not, makes a run
+        saved at any moment, or never, the same run.  The next worker is
+        started ahead, while the current one computes.
+        """
+        restart = self._worker.call("write_restart")
+        if self.params.rolling_friction > 0:
+            # A pile with rolling resistance (pair granular) read back from a
+            # restart loses discs in its next avalanche (seen at N = 30); until
+            # that is understood it goes on in the worker that wrote the restart.
+            self._restart = restart
+            return
+        worker = self._spare if self._spare is not None else Worker()
+        self._spare = None
+        try:
+            worker.call("restore", params=self.params.worker_parameters(), restart=restart)
+        except BaseException:
+            worker.close()
+            raise
+        self._worker.close()
+        self._worker = worker
+        self._restart = restart
+        self._spare = Worker()
 
     # -- construction ---------------------------------------------------------------
 
@@ -487,11 +576,13 @@ class LammpsPile:
         """
         params = cls._parameters(grains=grains, width=width, **options)
         generator = np.random.default_rng(rng)
+        radii = draw_radii(params.dispersity, params.grains, params.radius, generator)
         worker = Worker()
         try:
             worker.call("start", params=params.worker_parameters())
             pile = cls(params, worker, generator)
-            pile._pour()
+            pile._pour(np.full(params.grains, params.radius) if radii is None else radii)
+            pile._cycle()
         except BaseException:
             worker.close()
             raise
@@ -499,18 +590,31 @@ class LammpsPile:
 
     @classmethod
     def from_positions(cls, x: Any, y: Any, *, width: float, frozen: Any = None,
-                       rng: Any = None, **options: Any) -> LammpsPile:
+                       radii: Any = None, rng: Any = None, **options: Any) -> LammpsPile:
         """Discs placed by hand at rest (not relaxed; call :meth:`settle`).
 
-        ``frozen`` marks discs stuck on the floor (their ``y`` must be ``R``).
+        ``frozen`` marks discs stuck on the floor (their ``y`` must be their
+        radius).  ``radii`` (one per disc) must lie in the range of the
+        ``dispersity`` option, which is inferred from them when not given
+        (:func:`reference.dispersity.infer_dispersity`).
         """
         x = np.asarray(x, dtype=np.float64)
         y = np.asarray(y, dtype=np.float64)
         if x.ndim != 1 or y.shape != x.shape:
             raise InputError(f"x and y must be 1-d of equal length, got {x.shape}, {y.shape}")
+        nominal = float(options.get("radius", DEFAULT_RADIUS))
+        if radii is not None:
+            radii = np.asarray(radii, dtype=np.float64)
+            if radii.shape != x.shape or not np.all(np.isfinite(radii) & (radii > 0)):
+                raise InputError(f"radii must be {x.size} positive numbers")
+            options.setdefault("dispersity", infer_dispersity(radii, nominal))
         params = cls._parameters(grains=x.size, width=width, **options)
+        r = np.full(x.size, params.radius) if radii is None else radii
+        low, high = params.radius_min, params.radius_max
+        if np.any(r < low * (1 - 1e-12)) or np.any(r > high * (1 + 1e-12)):
+            raise InputError(f"radii must lie in [{low:.6g}, {high:.6g}] for dispersity "
+                             f"{params.dispersity!r}")
         frozen = np.zeros(x.size, bool) if frozen is None else np.asarray(frozen, bool)
-        r = params.radius
         if np.any(y < r - 1e-12) or (params.boundary == "walls" and (
                 np.any(x < r) or np.any(x > params.width - r))):
             raise InputError("every disc must lie inside the walls and above the floor")
@@ -518,7 +622,7 @@ class LammpsPile:
         try:
             worker.call("start", params=params.worker_parameters())
             worker.call("add_discs_at", x=x.tolist(), y=y.tolist(), frozen=frozen.tolist(),
-                        radius=[r] * x.size)
+                        radius=r.tolist(), mass=disc_masses(r, params.radius).tolist())
             return cls(params, worker, np.random.default_rng(rng))
         except BaseException:
             worker.close()
@@ -535,20 +639,23 @@ class LammpsPile:
         packing are loaded until the springs carry the weight (overlaps of order
         ``mg / k_n``), discs held by a friction the receiving engine lacks move.
         How far each disc moved (minimum image) is in ``settling_displacement``
-        (cell units); the relaxation in ``last_relaxation["settle"]``.
+        (cell units); the relaxation in ``last_relaxation["settle"]``.  A
+        size-dispersed snapshot keeps its radii.
 
         ``options`` are :class:`LammpsParameters` fields; ``width``, ``boundary`` and
         ``radius``, if given, must equal the snapshot's (``InputError`` otherwise).
         """
         _, boundary, radius = start_geometry(snapshot, options)
-        check_same_radius(snapshot, radius)
+        check_same_radius(snapshot, radius, dispersed=True)
+        radii = snapshot.grain_radii()
         x = np.array(snapshot.x, dtype=np.float64)
         if boundary == "walls":
-            x = np.clip(x, radius, snapshot.width - radius)
-        frozen = snapshot.y <= radius + 1e-9
-        y = np.where(frozen, radius, np.maximum(snapshot.y, radius))
+            x = np.clip(x, radii, snapshot.width - radii)
+        frozen = snapshot.y <= radii + 1e-9
+        y = np.where(frozen, radii, np.maximum(snapshot.y, radii))
         pile = cls.from_positions(x, y, width=snapshot.width, frozen=frozen, rng=rng,
-                                  boundary=boundary, radius=radius, **options)
+                                  radii=snapshot.radii, boundary=boundary, radius=radius,
+                                  **options)
         try:
             pile.last_relaxation = {"settle": pile.settle()}
         except BaseException:
@@ -566,8 +673,11 @@ class LammpsPile:
         return LammpsParameters(**options)
 
     def close(self) -> None:
-        """End the LAMMPS worker process (also done when the pile is collected)."""
+        """End the LAMMPS worker processes (also done when the pile is collected)."""
         self._worker.close()
+        if self._spare is not None:
+            self._spare.close()
+            self._spare = None
 
     def __enter__(self) -> Self:
         return self
@@ -577,25 +687,27 @@ class LammpsPile:
 
     # -- running ----------------------------------------------------------------------
 
-    def _drop_x(self) -> float:
+    def _drop_x(self, radius: float) -> float:
         p = self.params
         if p.boundary == "periodic":
             return float(self._rng.uniform(0.0, p.width))
-        return float(self._rng.uniform(p.radius, p.width - p.radius))
+        return float(self._rng.uniform(radius, p.width - radius))
 
     def _relaxation(self, record: dict[str, Any]) -> Relaxation:
         self.steps_total += int(record["steps"])
         return Relaxation(int(record["steps"]), int(record["lifetime"]),
                           bool(record["at_rest"]), self.params.time_step)
 
-    def _pour(self) -> None:
+    def _pour(self, radii: np.ndarray) -> None:
         p = self.params
         batch = 1 if p.pour == "sequential" else p.batch
         placed = 0
         while placed < p.grains:
             count = min(batch, p.grains - placed)
-            x0 = [self._drop_x() for _ in range(count)]
-            self._worker.call("add_discs", x0=x0, radius=[p.radius] * count)
+            radius = radii[placed:placed + count]
+            x0 = [self._drop_x(float(r)) for r in radius]
+            self._worker.call("add_discs", x0=x0, radius=radius.tolist(),
+                              mass=disc_masses(radius, p.radius).tolist())
             self._relaxation(self._worker.call("relax"))
             placed += count
         self._read_state()
@@ -614,10 +726,13 @@ class LammpsPile:
     def _read_state(self, state: dict[str, np.ndarray] | None = None) -> None:
         if state is None:
             state = self._worker.call("state")
-        # The state changed: the next removal_response saves it afresh.
+        # The state changed: the next removal_response saves it afresh, and so
+        # does the next checkpoint.
         self._removal_start = None
+        self._restart = None
         self._x = state["x"]
         self._y = state["y"]
+        self._radii = state["radius"]
         self._type = state["type"]
         self._velocity = state["v"]
         self._supports()
@@ -628,7 +743,7 @@ class LammpsPile:
         n = self._x.size
         left = np.full(n, SUPPORT_NONE, dtype=np.int64)
         right = np.full(n, SUPPORT_NONE, dtype=np.int64)
-        i, j, dx, overlap = contacts(self._x, self._y, p.radius, p.width,
+        i, j, dx, overlap = contacts(self._x, self._y, self._radii, p.width,
                                      p.boundary == "periodic")
         # Each contact as seen from its upper disc: (disc, partner, side, overlap).
         i_upper = self._y[i] > self._y[j]
@@ -638,7 +753,7 @@ class LammpsPile:
         side = np.where(dx_partner < 0.0, 0, 1)
         code = partner.copy()
         if p.boundary == "walls":
-            r = p.radius
+            r = self._radii
             for on_wall, wall_side, depth in (
                 (self._x < r, 0, r - self._x),
                 (self._x > p.width - r, 1, self._x - (p.width - r)),
@@ -683,17 +798,19 @@ class LammpsPile:
         if floor.size == 0:
             raise RuntimeError("no disc on the floor to remove")
         removed = int(floor[self._rng.integers(floor.size)])
-        return self._avalanche(removed, self._drop_x())
+        return self._avalanche(removed, self._drop_x(float(self._radii[removed])))
 
     def avalanche_at(self, remove_x: float, drop_x: float) -> Event:
         """:meth:`avalanche` at given places (:class:`engine_api.PositionalPile`): the
         frozen floor disc nearest ``remove_x`` goes and is re-dropped at
-        :func:`engine_api.drop_position` of ``drop_x``; no random number is drawn."""
+        :func:`engine_api.drop_position` of ``drop_x`` (for its own radius); no random
+        number is drawn."""
         p = self.params
         periodic = p.boundary == "periodic"
         removed = nearest_floor_grain(np.flatnonzero(self._type == TYPE_FROZEN), self._x,
                                       remove_x, p.width, periodic)
-        return self._avalanche(removed, drop_position(drop_x, p.width, p.radius, periodic))
+        return self._avalanche(removed, drop_position(drop_x, p.width,
+                                                      float(self._radii[removed]), periodic))
 
     def _avalanche(self, removed: int, x0: float) -> Event:
         p = self.params
@@ -707,6 +824,7 @@ class LammpsPile:
         self.last_relaxation = {"avalanche": self._relaxation(result["avalanche"]),
                                 "redeposit": self._relaxation(result["redeposit"])}
         self._read_state(result["after_redeposit"])
+        self._cycle()
         self.events += 1
         return Event(removed=removed, size=int(moved.size), grains=int(moved.size),
                      lifetime=self.last_relaxation["avalanche"].lifetime, moved=moved,
@@ -752,17 +870,30 @@ class LammpsPile:
 
     # -- the Pile protocol -------------------------------------------------------------
 
+    def _snapshot_radii(self) -> np.ndarray | None:
+        """Per-disc radii for a snapshot: None for monodisperse discs."""
+        if self.params.dispersity == "none" and np.all(self._radii == self.params.radius):
+            return None
+        return self._radii.copy()
+
     def geometry(self) -> Geometry:
         """The centres now, without supports."""
         return Geometry(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
-                        width=self.params.width, boundary=self.params.boundary)
+                        width=self.params.width, boundary=self.params.boundary,
+                        radii=self._snapshot_radii())
 
     def snapshot(self) -> Snapshot:
         """The configuration at rest: centres, supports, geometry (cell units)."""
         return Snapshot(x=self._x.copy(), y=self._y.copy(), radius=self.params.radius,
                         width=self.params.width, boundary=self.params.boundary,
                         support_left=self._support_left.copy(),
-                        support_right=self._support_right.copy(), source=self.source)
+                        support_right=self._support_right.copy(), source=self.source,
+                        radii=self._snapshot_radii())
+
+    @property
+    def radii(self) -> np.ndarray:
+        """Radius of every disc (cells); a copy."""
+        return self._radii.copy()
 
     @property
     def frozen(self) -> np.ndarray:
@@ -775,12 +906,16 @@ class LammpsPile:
         return self._velocity / self.params.diameter
 
     def max_overlap(self) -> float:
-        """Largest overlap between two discs or a disc and the floor or a wall (fraction of d)."""
+        """Largest overlap between two discs or a disc and the floor or a wall (fraction of d).
+
+        ``d = 2R`` the nominal diameter.
+        """
         p = self.params
-        _, _, _, overlap = contacts(self._x, self._y, p.radius, p.width, p.boundary == "periodic")
-        depths = [overlap, p.radius - self._y]
+        r = self._radii
+        _, _, _, overlap = contacts(self._x, self._y, r, p.width, p.boundary == "periodic")
+        depths = [overlap, r - self._y]
         if p.boundary == "walls":
-            depths += [p.radius - self._x, self._x - (p.width - p.radius)]
+            depths += [r - self._x, self._x - (p.width - r)]
         return max(0.0, float(np.max(np.concatenate(depths)))) / p.diameter
 
     _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (
@@ -788,8 +923,15 @@ class LammpsPile:
     )
 
     def checkpoint(self) -> dict[str, np.ndarray]:
-        """The LAMMPS restart file (bytes as uint8), the generator state and counters."""
-        restart = self._worker.call("write_restart")
+        """The LAMMPS restart file (bytes as uint8), the generator state and counters.
+
+        The restart is the one the pile went through at the end of its last
+        pour or avalanche (:meth:`_cycle`), so a pile resumed from it continues
+        from exactly the state the saved pile continued from.
+        """
+        if self._restart is None:
+            self._cycle()
+        restart = self._restart
         return {
             "restart": np.frombuffer(restart, dtype=np.uint8).copy(),
             "rng_state": _generator_state(self._rng),
@@ -809,13 +951,15 @@ class LammpsPile:
         worker = Worker()
         try:
             worker.call("restore", params=params.worker_parameters(), restart=restart)
-            return cls(params, worker,
+            pile = cls(params, worker,
                        _generator_from_state(str(np.asarray(state["rng_state"])[()])),
                        events=int(np.asarray(state["events"])[()]),
                        steps_total=int(np.asarray(state["steps_total"])[()]))
         except BaseException:
             worker.close()
             raise
+        pile._restart = restart
+        return pile
 
     def parameters(self) -> dict[str, Any]:
         """Every parameter that changes results (JSON-able; valid ``deposit`` keywords).

@@ -25,7 +25,7 @@ D = 2.0 * R
 #: Largest overlap at rest, fraction of a diameter (the engine's stated bound).
 MAX_OVERLAP = 0.01
 #: A contact at rest is within this fraction of d of touching (overlap under a
-#: few discs' weight is 1e-4 d each at the default stiffness).
+#: few discs' weight is 3.3e-5 d each at the default stiffness).
 TOUCHING = 1.0e-3
 
 
@@ -393,3 +393,68 @@ def test_a_missing_lammps_library_is_one_line(tmp_path, monkeypatch, capsys):
     assert status == 1
     assert err.count("\n") == 1 and "cannot load LAMMPS" in err and "libmpi.so.12" in err
     assert not out.exists()
+
+
+def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refused(tmp_path):
+    # A run made when the default stiffness was 1e4 and killed before its first
+    # checkpoint: pouring it again with today's default would be another run.
+    from comparison.runs.driver import run
+    from comparison.runs.io import write_json
+
+    out = run(engine="lammps", width=9, grains=20, events=1, seed=3, out=tmp_path / "run",
+              progress=False)
+    metadata = read_json(out / "run.json")
+    metadata["status"] = "running"
+    metadata["parameters"]["stiffness"] = 1.0e4
+    write_json(out / "run.json", metadata)
+    (out / "avalanches.parquet").unlink()
+    for snapshot in (out / "snapshots").glob("event-*.npz"):
+        snapshot.unlink()
+    before = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
+    with pytest.raises(ValueError, match=r"stiffness 10000\.0 there, 30000\.0 here"):
+        run(engine="lammps", width=9, grains=20, events=1, seed=3, out=out, resume=True,
+            progress=False)
+    after = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
+    assert after == before
+
+
+def test_running_between_checks_inside_lammps_changes_no_bit(monkeypatch):
+    import reference.lammps
+
+    def events():
+        with LammpsPile.deposit(grains=40, width=9, rng=5, dispersity="uniform") as pile:
+            rows = [pile.avalanche() for _ in range(2)]
+            snapshot = pile.snapshot()
+            return ([(e.removed, e.size, e.lifetime) for e in rows], pile.steps_total,
+                    snapshot.x.tobytes() + snapshot.y.tobytes())
+
+    halted = events()
+    monkeypatch.setattr(reference.lammps, "HALT_BETWEEN_CHECKS", False)
+    assert events() == halted
+
+
+def test_checkpoints_taken_or_not_and_a_resume_give_the_same_run():
+    # Seed 21 at N = 40 has a state (after the fourth avalanche) whose restart,
+    # written from a live instance and read back, once changed the next forces
+    # on the discs across x = L by 1e-3 mg: the pile now goes through a restart
+    # after every avalanche, so saving it (or not) cannot change the run.
+    def events(mode):
+        pile = LammpsPile.deposit(grains=40, width=9, rng=21)
+        try:
+            rows = []
+            for event in range(6):
+                if mode == "every":
+                    pile.checkpoint()
+                if mode == "resume" and event == 4:
+                    state = pile.checkpoint()
+                    pile.close()
+                    pile = LammpsPile.from_checkpoint(state)
+                rows.append(pile.avalanche())
+            snapshot = pile.snapshot()
+        finally:
+            pile.close()
+        return [(e.removed, e.size, e.lifetime) for e in rows], snapshot.x.tobytes()
+
+    never = events("never")
+    assert events("every") == never
+    assert events("resume") == never

@@ -107,3 +107,14 @@ def test_the_lattice_s_own_top_grains_are_the_exposed_sites_event_after_event():
     for _ in range(30):
         assert np.array_equal(surface_mask(pile), exposed_grains(pile.geometry()))
         pile.avalanche()
+
+
+def test_a_small_disc_in_the_shadow_of_a_large_one_is_hidden():
+    # A disc of radius 0.5 just below the top of one of radius 1.5 centred 0.6 away: its
+    # whole outline lies under the large one's.  With one radius for both it would show.
+    x, y = np.array([2.0, 2.6]), np.array([1.5, 1.9])
+    dispersed = Geometry(x=x, y=y, radius=1.0, width=6.0, boundary="walls",
+                         radii=np.array([1.5, 0.5]))
+    assert exposed_grains(dispersed).tolist() == [True, False]
+    same = Geometry(x=x, y=y, radius=1.0, width=6.0, boundary="walls")
+    assert exposed_grains(same).tolist() == [True, True]

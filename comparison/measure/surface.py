@@ -1,7 +1,7 @@
 """Which grains lie on the top surface, and whether an avalanche reached it.
 
 A disc is *exposed* when part of its upper outline can be seen from straight above:
-at some horizontal position ``x`` its top ``y_i + sqrt(R^2 - (x - x_i)^2)`` is the
+at some horizontal position ``x`` its top ``y_i + sqrt(r_i^2 - (x - x_i)^2)`` is the
 highest of all discs over ``x`` (the first disc in index order where two tie
 exactly).  The positions are sampled, ``samples_per_cell`` per
 cell, at the sample centres ``(k + 1/2) / samples_per_cell`` (the column centres of
@@ -72,8 +72,9 @@ def exposed_grains(geometry: Geometry | Snapshot, *,
     if geometry.lattice:
         _exposed_sites(np.round(x).astype(np.int64), y, int(round(geometry.width)), exposed)
         return exposed
-    _exposed_discs(x, y, float(geometry.radius), float(geometry.width), geometry.periodic,
-                   samples_per_cell, exposed)
+    radii = np.asarray(geometry.grain_radii(), dtype=np.float64)
+    _exposed_discs(x, y, radii, float(geometry.width), geometry.periodic, samples_per_cell,
+                   exposed)
     return exposed
 
 
@@ -92,17 +93,19 @@ def _exposed_sites(columns, y, width, exposed):
 
 
 @njit(cache=True)
-def _exposed_discs(x, y, radius, width, periodic, samples_per_cell, exposed):
+def _exposed_discs(x, y, radii, width, periodic, samples_per_cell, exposed):
     """Mark in ``exposed`` the discs highest over at least one sample (a compiled loop:
     it runs after every event, and at N = 10^4 the array version cost a fifth of an
     avalanche)."""
     spacing = 1.0 / samples_per_cell
     samples = int(math.ceil(width * samples_per_cell))
-    # A disc covers the samples within R of its centre: at most 2R / spacing + 1.
-    span = int(math.ceil(2.0 * radius / spacing)) + 1
     envelope = np.full(samples, -np.inf)
     owner = np.full(samples, -1, dtype=np.int64)
     for grain in range(x.shape[0]):
+        radius = radii[grain]
+        # A disc covers the samples within its radius r of its centre: at most
+        # 2r / spacing + 1 of them.
+        span = int(math.ceil(2.0 * radius / spacing)) + 1
         base = int(math.floor((x[grain] - radius) / spacing))
         for shift in range(span + 1):
             sample = base + shift

@@ -329,6 +329,7 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
     elif pile is None:
         pile = _deposit(request, start)
+        _check_same_parameters(out, pile)
     # The optional columns the engine fills (none for most engines).
     optional = {name: OPTIONAL_EVENT_COLUMNS[name]
                 for name in getattr(pile, "optional_columns", lambda: ())()}
@@ -422,6 +423,30 @@ def surface_mask(pile: Any) -> np.ndarray:
     mask = np.zeros(pile.n, dtype=bool)
     mask[indices] = True
     return mask
+
+
+def _check_same_parameters(out: Path, pile) -> None:
+    """Refuse to redo a run (resumed before its first checkpoint) with other parameters.
+
+    A checkpoint carries the parameters it was made with; a run killed before
+    its first one is poured again from its request, and an engine default that
+    changed since (say the LAMMPS stiffness) would silently give another run
+    than the one ``run.json`` describes.  Keys ``run.json`` lacks (parameters
+    added later) are not compared.
+    """
+    recorded = read_json(out / "run.json").get("parameters")
+    if not isinstance(recorded, dict):
+        return
+    current = json.loads(json.dumps(pile.parameters()))
+    differing = sorted(key for key in recorded if current.get(key) != recorded[key])
+    if differing:
+        close = getattr(pile, "close", None)
+        if close is not None:
+            close()
+        raise InputError(
+            f"cannot resume {out}: this code's engine defaults differ from its run.json ("
+            + ", ".join(f"{key} {recorded[key]!r} there, {current.get(key)!r} here"
+                        for key in differing) + ")")
 
 
 class _deferred_interrupt:

@@ -104,6 +104,9 @@ ENGINE_OPTIONS: tuple[EngineOption, ...] = (
     EngineOption("pour", REFERENCES, "initial packing: one disc at a time, or rain "
                  "in batches", choices=(("reference.pile", "POURS", ("pymunk", "reference")),
                           ("reference.lammps", "POURS", ("lammps",)))),
+    EngineOption("dispersity", REFERENCES, "size dispersity: none, a 50:50 mixture of radii "
+                 "in ratio 1.2, or radii uniform in [0.9 R, 1.1 R] (R the mean radius)",
+                 choices=(("reference.dispersity", "DISPERSITIES", REFERENCES),)),
     EngineOption("time_step", REFERENCES, "time step in tau = sqrt(2R/g) (lammps: 0 = "
                  "contact time / 25)", float),
     EngineOption("contact", ("lammps",), "normal contact law (tangential history in both)",
@@ -123,7 +126,7 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("disc pseudo-dynamics (pseudo)", ("delta", "support_gap", "support_gap_per_delta",
                                        "support_rule", "roll", "record_path")),
     ("lattice automata (lattice-a, lattice-b)", ("examine", "deposition", "removal")),
-    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "time_step")),
+    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "dispersity", "time_step")),
     ("LAMMPS DEM reference (lammps)", ("contact", "restitution", "stiffness",
                                        "rolling_friction")),
 )
