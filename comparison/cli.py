@@ -191,6 +191,9 @@ def _build_parser() -> _Parser:
                           help="small systems: a few minutes on 2 cores")
     validate.add_argument("--out", default="reports/validation", help="report folder")
     validate.add_argument("--jobs", type=int, default=1, help="runs executed at once")
+    validate.add_argument("--compares", nargs="+", default=None, metavar="DIR",
+                          help="avalanches compare folders made beforehand (larger sizes) "
+                               "to set beside the plan's comparison")
     validate.add_argument("--paper-scale", nargs="+", default=None, metavar="RUN",
                           help="disc runs at the paper's N (made with avalanches run) to pool "
                                "into Fig. 2 at the paper's size")
@@ -391,7 +394,8 @@ def _readings(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from comparison.report.validate import validate
 
-    validate(args.out, quick=args.quick, jobs=args.jobs, paper_scale=args.paper_scale)
+    validate(args.out, quick=args.quick, jobs=args.jobs, paper_scale=args.paper_scale,
+             compares=args.compares)
     return 0
 
 

@@ -222,3 +222,31 @@ def test_a_heat_map_cell_is_the_reading_with_every_other_option_at_its_default()
     assert _lookup(entries, "pseudo", {"update_order": "random"})["label"] == "default"
     assert _lookup(entries, "pseudo", {"roll": "until-contact"})["label"] == "roll=until-contact"
     assert _lookup(entries, "pseudo", {"delta": 0.2}) is None
+
+
+def test_comparisons_made_beforehand_get_a_row_per_pair_and_their_command(tmp_path):
+    from comparison.report.sections import ReportInputs, extra_compares_section
+
+    row = {"median_jaccard": 0.5, "median_jaccard_interval": [0.25, 0.75],
+           "median_jaccard_moving": 0.125, "median_jaccard_moving_interval": [0.0, 0.5],
+           "one_quiet_other_large_fraction": 0.0625, "both_quiet_fraction": 0.25,
+           "size_spearman": 0.875}
+    document = {"pairs": {"pseudo-lammps": row, "pymunk-lammps": row}, "removals": 200,
+                "starts": 20, "start": {"deposit_seeds": [1, 2]},
+                "command": "avalanches compare --engines pseudo,lammps --out big"}
+    inputs = ReportInputs(out=tmp_path, plan=None, results={}, command="",
+                          compares=(("compares/big", document),))
+    lines = extra_compares_section(inputs)
+    assert ("| compares/big | 20 deposit(s) | 200 | pseudo-lammps | 0.5 [0.25, 0.75] | "
+            "0.125 [0, 0.5] | 0.0625 | 0.25 | 0.875 |") in lines
+    assert "- compares/big: `avalanches compare --engines pseudo,lammps --out big`" in lines
+    assert extra_compares_section(ReportInputs(out=tmp_path, plan=None, results={},
+                                               command="")) == []
+
+
+def test_validate_refuses_a_compare_folder_without_compare_json(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["validate", "--quick", "--out", str(out), "--compares",
+                 str(tmp_path / "nothing")]) == 2
+    assert "not an avalanches compare folder" in capsys.readouterr().err
+    assert not out.exists()

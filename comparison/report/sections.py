@@ -264,6 +264,7 @@ class ReportInputs:
     results: dict[str, dict]
     command: str
     paper_scale: tuple = ()
+    compares: tuple = ()
 
     @property
     def runs(self) -> Path:
@@ -627,6 +628,42 @@ def compare_section(inputs: ReportInputs) -> list[str]:
     return lines
 
 
+def extra_compares_section(inputs: ReportInputs) -> list[str]:
+    """Comparisons made beforehand (``validate --compares``): one row per pair, with the
+    command of each beside it."""
+    if not inputs.compares:
+        return []
+    lines = ["### The same removals at larger sizes (comparisons made beforehand)", "",
+             "Each made by the command below it (run where its folder lies, "
+             "`compares/NAME` beside this report); the columns as above.", "",
+             "| comparison | start | removals | pair | median Jaccard [95 %] | where something "
+             "moves [95 %] | one moves nothing, the other > 10 | both nothing | size "
+             "Spearman |", "|---|---|---|---|---|---|---|---|---|"]
+
+    def number(value) -> str:
+        return "n/a" if value is None else f"{value:.3g}"
+
+    for folder, document in inputs.compares:
+        start = document.get("start")
+        start_text = (f"snapshot {start['path']} ({start['source']})"
+                      if isinstance(start, dict) and start.get("path")
+                      else f"{document['starts']} deposit(s)")
+        for pair, row in document["pairs"].items():
+            low, high = row["median_jaccard_interval"]
+            moving_low, moving_high = row["median_jaccard_moving_interval"]
+            lines.append(f"| {folder} | {start_text} | {document['removals']} | {pair} | "
+                         f"{number(row['median_jaccard'])} [{number(low)}, {number(high)}] | "
+                         f"{number(row['median_jaccard_moving'])} [{number(moving_low)}, "
+                         f"{number(moving_high)}] | "
+                         f"{number(row['one_quiet_other_large_fraction'])} | "
+                         f"{number(row['both_quiet_fraction'])} | "
+                         f"{number(row['size_spearman'])} |")
+    lines.append("")
+    for folder, document in inputs.compares:
+        lines.append(f"- {folder}: `{document['command']}`")
+    return [*lines, ""]
+
+
 def figures_heading(inputs: ReportInputs) -> list[str]:  # noqa: ARG001 (a section's signature)
     return ["## Figures", ""]
 
@@ -869,6 +906,7 @@ SECTIONS: tuple[Callable[[ReportInputs], list[str]], ...] = (
     reference_section,
     dem_section,
     compare_section,
+    extra_compares_section,
     figures_heading,
     figure1_section,
     figure2_section,
@@ -884,7 +922,7 @@ SECTIONS: tuple[Callable[[ReportInputs], list[str]], ...] = (
 )
 
 
-def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path:
+def write_report(out: Path, plan: Plan, *, command: str, paper_scale=(), compares=()) -> Path:
     """Analyse the plan's runs in ``out/runs`` and write ``out/report.md`` with figures.
 
     ``paper_scale`` holds :class:`comparison.report.distributions.PooledDistributions` of disc
@@ -892,7 +930,7 @@ def write_report(out: Path, plan: Plan, *, command: str, paper_scale=()) -> Path
     distributions get a figure each.  The report is the lines of :data:`SECTIONS`.
     """
     results = {spec.name: analyze_run(out / "runs" / spec.name) for spec in plan.runs()}
-    inputs = ReportInputs(out, plan, results, command, tuple(paper_scale))
+    inputs = ReportInputs(out, plan, results, command, tuple(paper_scale), tuple(compares))
     lines = [line for section in SECTIONS for line in section(inputs)]
     (out / "report.md").write_text("\n".join(lines))
     return out / "report.md"

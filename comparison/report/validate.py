@@ -91,7 +91,7 @@ def _check_out(out: Path) -> None:
 
 def validate(out: str | Path = "reports/validation", *, quick: bool = False, jobs: int = 1,
              plan: Plan | None = None, progress: bool | None = None,
-             paper_scale: list[str] | None = None) -> Path:
+             paper_scale: list[str] | None = None, compares: list[str] | None = None) -> Path:
     """Run the plan, analyse every run, write ``report.md`` and its figures into ``out``.
 
     Parameters
@@ -113,6 +113,9 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
         (:mod:`comparison.report.distributions`); each model gets its summary rows and its
         Fig. 2 at the paper's size.  Runs still going are read up to their last
         checkpoint.
+    compares : list of str, optional
+        Output folders of ``avalanches compare`` made beforehand (larger sizes than the
+        plan's); each gets its rows in the report, with its command.
     """
     out = Path(out)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
@@ -124,6 +127,8 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
 
         # Read and checked before anything is written.
         pooled = [pool_runs(group) for group in group_by_model(list(paper_scale))]
+    extra = [(f"compares/{Path(folder).name}", _read_compare(folder))
+             for folder in compares or ()]
     plan = plan or PLANS["quick" if quick else "full"]()
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / MARKER, {"plan": plan.label, "package_version": __version__,
@@ -147,18 +152,31 @@ def validate(out: str | Path = "reports/validation", *, quick: bool = False, job
     _say("measuring and drawing the report")
     from comparison.report.sections import write_report
 
-    write_report(out, plan, command=_validate_command(plan.label, paper_scale),
-                 paper_scale=pooled)
+    write_report(out, plan, command=_validate_command(plan.label, paper_scale, compares),
+                 paper_scale=pooled, compares=extra)
     _say(f"report: {out / 'report.md'}")
     return out / "report.md"
 
 
-def _validate_command(label: str, paper_scale: list[str] | None = None) -> str:
+def _validate_command(label: str, paper_scale: list[str] | None = None,
+                      compares: list[str] | None = None) -> str:
     """The command that remakes the report from the report's own folder."""
     command = f"avalanches validate{' --quick' if label == 'quick' else ''} --out ."
     if paper_scale:
         command += " --paper-scale " + " ".join(paper_scale_folders(paper_scale).values())
+    if compares:
+        command += " --compares " + " ".join(f"compares/{Path(f).name}" for f in compares)
     return command
+
+
+def _read_compare(folder: str) -> dict:
+    """The ``compare.json`` of an ``avalanches compare`` folder (InputError if there is none)."""
+    import json
+
+    path = Path(folder) / "compare.json"
+    if not path.is_file():
+        raise InputError(f"{folder}: not an avalanches compare folder (no compare.json)")
+    return json.loads(path.read_text())
 
 
 def _say(message: str) -> None:
