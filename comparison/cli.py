@@ -527,7 +527,11 @@ def _compare(args: argparse.Namespace) -> int:
                         threshold=args.threshold, same_place=args.same_place, options=common)
     start.update(source=snapshot.source, grains=snapshot.n, width=snapshot.width,
                  boundary=snapshot.boundary)
-    given = [f"--from {Path(args.start).name}"] if args.start else [
+    # The snapshot as given when relative (the command is rerun from the same folder);
+    # an absolute path of this machine is shortened to its name.
+    start_path = Path(args.start).name if args.start and Path(args.start).is_absolute() \
+        else args.start
+    given = [f"--from {start_path}"] if args.start else [
         f"--grains {args.grains}", f"--deposit-engine {args.deposit_engine}",
         f"--starts {args.starts}"]
     given += [f"--width {args.width}"] if args.width is not None else []

@@ -566,3 +566,16 @@ def test_events_to_below_half_counts_events_not_states():
         displaced={"a": empty, "b": empty}, packing={"a": np.zeros(3), "b": np.zeros(3)},
         positions={"a": positions, "b": moved})
     assert compare_runs.chain_summary(result)["pairs"]["a-b"]["events_to_below_half"] == 2
+
+
+def test_a_relative_start_is_recorded_as_given_so_the_command_reruns(tmp_path, monkeypatch):
+    import json
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "chain" / "snapshots").mkdir(parents=True)
+    pile = DiscPile.deposit(grains=60, width=12, rng=np.random.default_rng(3))
+    write_snapshot(tmp_path / "chain" / "snapshots" / "event-0000010.npz", pile.snapshot())
+    assert main(["compare", "--engines", "pseudo,pseudo:delta=0.05", "--from",
+                 "chain/snapshots/event-0000010.npz", "--removals", "2", "--out", "c"]) == 0
+    command = json.loads((tmp_path / "c" / "compare.json").read_text())["command"]
+    assert "--from chain/snapshots/event-0000010.npz " in command

@@ -250,3 +250,15 @@ def test_validate_refuses_a_compare_folder_without_compare_json(tmp_path, capsys
                  str(tmp_path / "nothing")]) == 2
     assert "not an avalanches compare folder" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_a_compare_started_from_a_run_s_snapshot_names_the_run_that_made_it(tmp_path):
+    from comparison.report.validate import _read_compare
+
+    (tmp_path / "chain").mkdir()
+    write_json(tmp_path / "chain" / "run.json", {"command": "avalanches run --out chain"})
+    (tmp_path / "c").mkdir()
+    write_json(tmp_path / "c" / "compare.json", {
+        "command": "avalanches compare --engines pseudo,lammps --from "
+                   "chain/snapshots/event-0000010.npz --out c"})
+    assert _read_compare(str(tmp_path / "c"))["start_command"] == "avalanches run --out chain"

@@ -659,8 +659,14 @@ def extra_compares_section(inputs: ReportInputs) -> list[str]:
                          f"{number(row['both_quiet_fraction'])} | "
                          f"{number(row['size_spearman'])} |")
     lines.append("")
+    starts = []
     for folder, document in inputs.compares:
         lines.append(f"- {folder}: `{document['command']}`")
+        if document.get("start_command") and document["start_command"] not in starts:
+            starts.append(document["start_command"])
+    if starts:
+        lines += ["", "The start snapshots come from the runs made by:", "",
+                  *[f"- `{command}`" for command in starts]]
     return [*lines, ""]
 
 

@@ -176,7 +176,16 @@ def _read_compare(folder: str) -> dict:
     path = Path(folder) / "compare.json"
     if not path.is_file():
         raise InputError(f"{folder}: not an avalanches compare folder (no compare.json)")
-    return json.loads(path.read_text())
+    document = json.loads(path.read_text())
+    # A start snapshot kept in a run directory (RUN/snapshots/event-N.npz, relative to the
+    # folder the comparison was made in): that run's command makes the start.
+    parts = document["command"].split()
+    if "--from" in parts:
+        snapshot = Path(parts[parts.index("--from") + 1])
+        run_json = Path(folder).parent / snapshot.parent.parent / "run.json"
+        if snapshot.parent.name == "snapshots" and run_json.is_file():
+            document["start_command"] = read_json(run_json).get("command")
+    return document
 
 
 def _say(message: str) -> None:
