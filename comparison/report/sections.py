@@ -577,6 +577,11 @@ def dem_section(inputs: ReportInputs) -> list[str]:
     return lines
 
 
+def _number(value) -> str:
+    """A comparison statistic to three significant figures, or n/a."""
+    return "n/a" if value is None else f"{value:.3g}"
+
+
 def compare_section(inputs: ReportInputs) -> list[str]:
     """The engines' responses to the same removals from the same starts (``compare.json``)."""
     import json
@@ -606,24 +611,21 @@ def compare_section(inputs: ReportInputs) -> list[str]:
         "|---|---|---|---|---|---|",
     ]
 
-    def number(value) -> str:
-        return "n/a" if value is None else f"{value:.3g}"
-
     for pair, row in document["pairs"].items():
         low, high = row["median_jaccard_interval"]
         moving_low, moving_high = row["median_jaccard_moving_interval"]
-        lines.append(f"| {pair} | {number(row['median_jaccard'])} [{number(low)}, "
-                     f"{number(high)}] | {number(row['median_jaccard_moving'])} "
-                     f"[{number(moving_low)}, {number(moving_high)}] | "
-                     f"{number(row['one_quiet_other_large_fraction'])} | "
-                     f"{number(row['both_quiet_fraction'])} | "
-                     f"{number(row['size_spearman'])} |")
+        lines.append(f"| {pair} | {_number(row['median_jaccard'])} [{_number(low)}, "
+                     f"{_number(high)}] | {_number(row['median_jaccard_moving'])} "
+                     f"[{_number(moving_low)}, {_number(moving_high)}] | "
+                     f"{_number(row['one_quiet_other_large_fraction'])} | "
+                     f"{_number(row['both_quiet_fraction'])} | "
+                     f"{_number(row['size_spearman'])} |")
     lines += ["", "| engine | largest settling of the starts (d) | median settling (d) | "
               "mean displaced | removals with nothing displaced |", "|---|---|---|---|---|"]
     for name, row in document["engines_summary"].items():
-        lines.append(f"| {name} | {number(row['settling_largest'])} | "
-                     f"{number(row['settling_median'])} | {number(row['mean_size'])} | "
-                     f"{number(row['quiet_fraction'])} |")
+        lines.append(f"| {name} | {_number(row['settling_largest'])} | "
+                     f"{_number(row['settling_median'])} | {_number(row['mean_size'])} | "
+                     f"{_number(row['quiet_fraction'])} |")
     lines += ["", f"Figures and tables: `compare/{spec.name}/compare.md`.", ""]
     return lines
 
@@ -640,9 +642,6 @@ def extra_compares_section(inputs: ReportInputs) -> list[str]:
              "moves [95 %] | one moves nothing, the other > 10 | both nothing | size "
              "Spearman |", "|---|---|---|---|---|---|---|---|---|"]
 
-    def number(value) -> str:
-        return "n/a" if value is None else f"{value:.3g}"
-
     for folder, document in inputs.compares:
         start = document.get("start")
         start_text = (f"snapshot {start['path']} ({start['source']})"
@@ -652,12 +651,12 @@ def extra_compares_section(inputs: ReportInputs) -> list[str]:
             low, high = row["median_jaccard_interval"]
             moving_low, moving_high = row["median_jaccard_moving_interval"]
             lines.append(f"| {folder} | {start_text} | {document['removals']} | {pair} | "
-                         f"{number(row['median_jaccard'])} [{number(low)}, {number(high)}] | "
-                         f"{number(row['median_jaccard_moving'])} [{number(moving_low)}, "
-                         f"{number(moving_high)}] | "
-                         f"{number(row['one_quiet_other_large_fraction'])} | "
-                         f"{number(row['both_quiet_fraction'])} | "
-                         f"{number(row['size_spearman'])} |")
+                         f"{_number(row['median_jaccard'])} [{_number(low)}, {_number(high)}] | "
+                         f"{_number(row['median_jaccard_moving'])} [{_number(moving_low)}, "
+                         f"{_number(moving_high)}] | "
+                         f"{_number(row['one_quiet_other_large_fraction'])} | "
+                         f"{_number(row['both_quiet_fraction'])} | "
+                         f"{_number(row['size_spearman'])} |")
     lines.append("")
     starts = []
     for folder, document in inputs.compares:
