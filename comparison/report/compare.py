@@ -45,7 +45,8 @@ from comparison.runs.compare import (
 from comparison.runs.io import atomic_write_bytes, write_json
 from engine_api import InputError
 
-__all__ = ["check_out", "parquet_bytes", "typical_removal", "write_compare"]
+__all__ = ["check_out", "engine_cells", "pair_cells", "parquet_bytes", "typical_removal",
+           "write_compare"]
 
 DPI = 110
 
@@ -176,6 +177,29 @@ def _number(value: float) -> str:
         else f"{value:.3g}"
 
 
+def pair_cells(row: dict[str, Any], *, correlation: bool = False) -> str:
+    """The cells of one engine pair's row of a comparison table, from ``compare.json``'s
+    ``pairs``: median Jaccard [95 %], the same where something moves [95 %], (the median
+    displacement correlation,) one quiet and the other large, both quiet, size Spearman."""
+    low, high = row["median_jaccard_interval"]
+    moving_low, moving_high = row["median_jaccard_moving_interval"]
+    cells = [f"{_number(row['median_jaccard'])} [{_number(low)}, {_number(high)}]",
+             f"{_number(row['median_jaccard_moving'])} [{_number(moving_low)}, "
+             f"{_number(moving_high)}]"]
+    if correlation:
+        cells.append(_number(row["median_correlation"]))
+    cells += [_number(row[key]) for key in ("one_quiet_other_large_fraction",
+                                            "both_quiet_fraction", "size_spearman")]
+    return " | ".join(cells)
+
+
+def engine_cells(row: dict[str, Any]) -> str:
+    """The cells of one engine's row, from ``compare.json``'s ``engines_summary``: largest
+    and median settling, mean size, fraction of removals with nothing displaced."""
+    return " | ".join(_number(row[key]) for key in ("settling_largest", "settling_median",
+                                                   "mean_size", "quiet_fraction"))
+
+
 def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
               command: str) -> str:
     lines = [
@@ -197,9 +221,7 @@ def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
         "|---|---|---|---|---|",
     ]
     for name, row in document["engines_summary"].items():
-        lines.append(f"| {name} | {_number(row['settling_largest'])} | "
-                     f"{_number(row['settling_median'])} | {_number(row['mean_size'])} | "
-                     f"{_number(row['quiet_fraction'])} |")
+        lines.append(f"| {name} | {engine_cells(row)} |")
     lines += [
         "",
         "## Pairs",
@@ -211,15 +233,7 @@ def _markdown(comparison: Comparison, document: dict[str, Any], typical: int,
         "|---|---|---|---|---|---|---|",
     ]
     for pair, row in document["pairs"].items():
-        low, high = row["median_jaccard_interval"]
-        moving_low, moving_high = row["median_jaccard_moving_interval"]
-        lines.append(f"| {pair} | {_number(row['median_jaccard'])} [{_number(low)}, "
-                     f"{_number(high)}] | {_number(row['median_jaccard_moving'])} "
-                     f"[{_number(moving_low)}, {_number(moving_high)}] | "
-                     f"{_number(row['median_correlation'])} | "
-                     f"{_number(row['one_quiet_other_large_fraction'])} | "
-                     f"{_number(row['both_quiet_fraction'])} | "
-                     f"{_number(row['size_spearman'])} |")
+        lines.append(f"| {pair} | {pair_cells(row, correlation=True)} |")
     lines += [
         "",
         "The displacement correlation is Pearson's over the grains displaced in either "

@@ -31,6 +31,7 @@ from comparison.measure.fits import fit_power_law, straight_part
 from comparison.measure.packing import packing_fraction, profile_bulk
 from comparison.paper import PaperValue, verdict
 from comparison.report.analyze import analyze_run
+from comparison.report.compare import engine_cells, pair_cells
 from comparison.report.plan import (
     Plan,
     first_snapshot,
@@ -577,15 +578,8 @@ def dem_section(inputs: ReportInputs) -> list[str]:
     return lines
 
 
-def _number(value) -> str:
-    """A comparison statistic to three significant figures, or n/a."""
-    return "n/a" if value is None else f"{value:.3g}"
-
-
 def compare_section(inputs: ReportInputs) -> list[str]:
     """The engines' responses to the same removals from the same starts (``compare.json``)."""
-    import json
-
     spec = inputs.plan.compare
     if spec is None:
         return []
@@ -612,20 +606,11 @@ def compare_section(inputs: ReportInputs) -> list[str]:
     ]
 
     for pair, row in document["pairs"].items():
-        low, high = row["median_jaccard_interval"]
-        moving_low, moving_high = row["median_jaccard_moving_interval"]
-        lines.append(f"| {pair} | {_number(row['median_jaccard'])} [{_number(low)}, "
-                     f"{_number(high)}] | {_number(row['median_jaccard_moving'])} "
-                     f"[{_number(moving_low)}, {_number(moving_high)}] | "
-                     f"{_number(row['one_quiet_other_large_fraction'])} | "
-                     f"{_number(row['both_quiet_fraction'])} | "
-                     f"{_number(row['size_spearman'])} |")
+        lines.append(f"| {pair} | {pair_cells(row)} |")
     lines += ["", "| engine | largest settling of the starts (d) | median settling (d) | "
               "mean displaced | removals with nothing displaced |", "|---|---|---|---|---|"]
     for name, row in document["engines_summary"].items():
-        lines.append(f"| {name} | {_number(row['settling_largest'])} | "
-                     f"{_number(row['settling_median'])} | {_number(row['mean_size'])} | "
-                     f"{_number(row['quiet_fraction'])} |")
+        lines.append(f"| {name} | {engine_cells(row)} |")
     lines += ["", f"Figures and tables: `compare/{spec.name}/compare.md`.", ""]
     return lines
 
@@ -648,15 +633,8 @@ def extra_compares_section(inputs: ReportInputs) -> list[str]:
                       if isinstance(start, dict) and start.get("path")
                       else f"{document['starts']} deposit(s)")
         for pair, row in document["pairs"].items():
-            low, high = row["median_jaccard_interval"]
-            moving_low, moving_high = row["median_jaccard_moving_interval"]
             lines.append(f"| {folder} | {start_text} | {document['removals']} | {pair} | "
-                         f"{_number(row['median_jaccard'])} [{_number(low)}, {_number(high)}] | "
-                         f"{_number(row['median_jaccard_moving'])} [{_number(moving_low)}, "
-                         f"{_number(moving_high)}] | "
-                         f"{_number(row['one_quiet_other_large_fraction'])} | "
-                         f"{_number(row['both_quiet_fraction'])} | "
-                         f"{_number(row['size_spearman'])} |")
+                         f"{pair_cells(row)} |")
     lines.append("")
     starts = []
     for folder, document in inputs.compares:
