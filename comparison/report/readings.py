@@ -401,18 +401,11 @@ def _field(entry: dict[str, Any], geometry: str, name: str) -> str:
 
 def _varied_grid(sweeps_request: list[dict[str, Any]]) -> dict[str, Any] | None:
     """The request of the grid sweep with the most combinations, or None."""
-    grids = [(len(list(_combinations(r["vary"]))), r) for r in sweeps_request if r.get("vary")]
+    grids = [(math.prod(len(values) for values in r["vary"].values()), r)
+             for r in sweeps_request if r.get("vary")]
     if not grids:
         return None
     return max(grids, key=lambda pair: pair[0])[1]
-
-
-def _combinations(vary: Mapping[str, list[Any]]):
-    import itertools
-
-    names = sorted(vary)
-    for values in itertools.product(*(vary[name] for name in names)):
-        yield dict(zip(names, values, strict=True))
 
 
 def _lookup(entries: list[dict[str, Any]], engine: str, given: Mapping[str, Any]
