@@ -262,3 +262,10 @@ def test_a_compare_started_from_a_run_s_snapshot_names_the_run_that_made_it(tmp_
         "command": "avalanches compare --engines pseudo,lammps --from "
                    "chain/snapshots/event-0000010.npz --out c"})
     assert _read_compare(str(tmp_path / "c"))["start_command"] == "avalanches run --out chain"
+
+
+def test_too_few_bootstrap_resamples_are_refused_before_anything_is_written(tmp_path, capsys):
+    out = tmp_path / "map"
+    assert main(["readings", str(tmp_path), "--bootstrap", "1", "--out", str(out)]) == 2
+    assert "--bootstrap must be at least 2" in capsys.readouterr().err
+    assert not out.exists()
