@@ -32,10 +32,14 @@ for them.
 :func:`relax` (an avalanche in time steps) is the hot path: it applies the same
 rule, with the same arithmetic, written out in its own body on the discs it
 gathered once per examined disc, with scalar helpers (:func:`_blocking_sweep`,
-:func:`_wall_sweep`) shared with :func:`roll_among`; the agenda heap is written out
-there too.  No array is passed to a compiled function inside its loop: each such
-call costs atomic reference-count updates, which took a sixth of the time.  Its
-equality with :func:`try_move` applied to every disc is tested.
+:func:`_wall_sweep`) shared with :func:`roll_among`; its agenda (a bucket queue) is
+written out there too.  No array is passed to a compiled function inside its loop:
+each such call costs atomic reference-count updates, which took a sixth of the time.
+It gathers only the discs within reach of a move (the cells and discs further away
+cannot take part in any rule), and keeps the step's agenda in buckets of the order
+key instead of a binary heap, whose sift-down was a fifth of the time; both leave
+the bits unchanged.  Its equality with :func:`try_move` applied to every disc is
+tested.
 
 Every function here trusts its arguments; the public wrappers check them.
 """
@@ -1087,6 +1091,20 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     updates, which dominated the time when each rule was its own function).  The
     equality with the rule applied to all discs is tested (``tests/test_avalanches``).
 
+    Two choices of the code, not of the rule, keep it fast.  The step's agenda is a
+    bucket queue: the keys' range at the start of the step cut into about as many
+    buckets as entries, each a linked list; the next disc is the least, by the strict
+    total order :func:`_precedes`, of the first non-empty bucket, so the order is the
+    order of the keys exactly, at O(1) a disc where a binary heap paid O(log n)
+    unpredictable comparisons.  (A disc entering in mid-step follows the disc being
+    examined, so it never lands in a bucket already passed.)  And a disc's gather keeps
+    only the discs within ``2R + 2 support_gap + delta + AGENDA_TOL`` of it, from the
+    cells that reach that far: the furthest a disc that can stop its move, support it
+    or feel its move can lie (a fall meets a disc within ``2R + delta``; a roll pulls
+    in by at most the support gap, then turns through an arc of delta; the contacts
+    after the move are within the agenda reach of the new centre).  Every rule filters
+    its candidates by a smaller distance, so the discs left out change nothing.
+
     ``mark`` (int64, N) and ``token`` (a counter larger than every value in
     ``mark``) de-duplicate the agendas without clearing arrays; ``moved_once``
     (int64, N) marks the discs moved in this avalanche; ``moved_list``
@@ -1113,9 +1131,11 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     # Separations of the gathered discs from the examined one (minimum image).
     near_dx = np.empty(MAX_GATHER, dtype=np.float64)
     near_dy = np.empty(MAX_GATHER, dtype=np.float64)
-    heap_keys = np.empty(n_grains, dtype=np.float64)
-    heap_seconds = np.empty(n_grains, dtype=np.float64)
-    heap_items = np.empty(n_grains, dtype=np.int64)
+    entry_keys = np.empty(n_grains, dtype=np.float64)
+    entry_seconds = np.empty(n_grains, dtype=np.float64)
+    entry_items = np.empty(n_grains, dtype=np.int64)
+    entry_next = np.empty(n_grains, dtype=np.int64)
+    bucket_head = np.empty(2 * n_grains + 2, dtype=np.int64)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
@@ -1128,6 +1148,9 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     # lies within support_gap + delta of the old one (2R + agenda_gap + support_gap
     # + delta): the 5 x 5 cells hold every disc within 2, the 7 x 7 every one within 3.
     half = 2 if agenda_reach + support_gap + delta < 2.0 else 3
+    # That reach, with room for rounding, bounds the discs gathered (see the docstring).
+    gather_reach = agenda_reach + support_gap + delta + 1e-9
+    gather_reach2 = gather_reach * gather_reach
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
                                following, 0, agenda_gap)
     size = 0
@@ -1140,80 +1163,105 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         examined = token + 3
         token += 3
         step_seed = next_u64(rng_state)
-        heap_size = 0
+        # The step's agenda as a bucket queue: entries in linked lists, one per bucket
+        # of the key's range, the buckets in key order; a pop takes the least entry of
+        # the first non-empty bucket (by _precedes), so the order is exactly the
+        # strict total order of _precedes.
+        low_key = np.inf
+        high_key = -np.inf
         for i in range(next_count):
             k = following[i]
             mark[k] = in_agenda
             k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
-            # Heap push (sift up); the order is the strict total order _precedes.
-            j = heap_size
-            heap_size += 1
-            while j > 0:
-                parent = (j - 1) >> 1
-                if not _precedes(k_key, k_second, k, heap_keys[parent], heap_seconds[parent],
-                                 heap_items[parent]):
-                    break
-                heap_keys[j] = heap_keys[parent]
-                heap_seconds[j] = heap_seconds[parent]
-                heap_items[j] = heap_items[parent]
-                j = parent
-            heap_keys[j] = k_key
-            heap_seconds[j] = k_second
-            heap_items[j] = k
+            entry_keys[i] = k_key
+            entry_seconds[i] = k_second
+            entry_items[i] = k
+            if k_key < low_key:
+                low_key = k_key
+            if k_key > high_key:
+                high_key = k_key
+        buckets = 1
+        while buckets < next_count:
+            buckets *= 2
+        bucket_scale = buckets / (high_key - low_key) if high_key > low_key else 0.0
+        last_bucket = buckets - 1
+        for b in range(buckets):
+            bucket_head[b] = -1
+        for i in range(next_count):
+            position = (entry_keys[i] - low_key) * bucket_scale
+            b = last_bucket if position >= last_bucket else int(position)
+            entry_next[i] = bucket_head[b]
+            bucket_head[b] = i
+        entries = next_count
+        queued = next_count
+        current_bucket = 0
         next_count = 0
         moved_this_step = False
-        while heap_size > 0:
-            # Heap pop: the root, then the last entry sifted down from the root.
-            key = heap_keys[0]
-            second = heap_seconds[0]
-            n = heap_items[0]
-            heap_size -= 1
-            last_key = heap_keys[heap_size]
-            last_second = heap_seconds[heap_size]
-            last_item = heap_items[heap_size]
-            j = 0
-            while True:
-                child = 2 * j + 1
-                if child >= heap_size:
-                    break
-                if child + 1 < heap_size and _precedes(
-                        heap_keys[child + 1], heap_seconds[child + 1], heap_items[child + 1],
-                        heap_keys[child], heap_seconds[child], heap_items[child]):
-                    child += 1
-                if not _precedes(heap_keys[child], heap_seconds[child], heap_items[child],
-                                 last_key, last_second, last_item):
-                    break
-                heap_keys[j] = heap_keys[child]
-                heap_seconds[j] = heap_seconds[child]
-                heap_items[j] = heap_items[child]
-                j = child
-            heap_keys[j] = last_key
-            heap_seconds[j] = last_second
-            heap_items[j] = last_item
+        while queued > 0:
+            while bucket_head[current_bucket] < 0:
+                current_bucket += 1
+            best_entry = bucket_head[current_bucket]
+            best_before = -1
+            before = best_entry
+            e = entry_next[best_entry]
+            while e >= 0:
+                if _precedes(entry_keys[e], entry_seconds[e], entry_items[e],
+                             entry_keys[best_entry], entry_seconds[best_entry],
+                             entry_items[best_entry]):
+                    best_entry = e
+                    best_before = before
+                before = e
+                e = entry_next[e]
+            if best_before < 0:
+                bucket_head[current_bucket] = entry_next[best_entry]
+            else:
+                entry_next[best_before] = entry_next[best_entry]
+            queued -= 1
+            key = entry_keys[best_entry]
+            second = entry_seconds[best_entry]
+            n = entry_items[best_entry]
 
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
-            # Gather the discs of the (2 half + 1)^2 cells around it, row by row from
-            # the bottom, left to right (the order ties are broken in), with their
-            # separations from it.
+            # Gather the discs within gather_reach of it from the (2 half + 1)^2 cells
+            # around it, row by row from the bottom, left to right (the order ties are
+            # broken in), with their separations from it.
             col = cell_column(x_old, width)
             row = int(math.floor(y_old))
+            # The block's rows and columns that come within gather_reach of the centre.
+            in_col = x_old - col
+            in_row = y_old - row
+            col_low = -half
+            while col_low < 0 and in_col - (col_low + 1) >= gather_reach:
+                col_low += 1
+            col_high = half
+            while col_high > 0 and col_high - in_col >= gather_reach:
+                col_high -= 1
+            row_low = -half
+            while row_low < 0 and in_row - (row_low + 1) >= gather_reach:
+                row_low += 1
+            row_high = half
+            while row_high > 0 and row_high - in_row >= gather_reach:
+                row_high -= 1
             count = 0
-            for drow in range(-half, half + 1):
+            for drow in range(row_low, row_high + 1):
                 r = row + drow
                 if r < 0 or r >= rows:
                     continue
-                for dcol in range(-half, half + 1):
+                for dcol in range(col_low, col_high + 1):
                     c = neighbour_column(col, dcol, width, periodic)
                     if c < 0:
                         continue
                     k = cell[r, c]
                     if k >= 0 and k != n:
-                        near[count] = k
-                        near_dx[count] = wrap_dx(x[k] - x_old, width, periodic)
-                        near_dy[count] = y[k] - y_old
-                        count += 1
+                        dx = wrap_dx(x[k] - x_old, width, periodic)
+                        dy = y[k] - y_old
+                        if dx * dx + dy * dy <= gather_reach2:
+                            near[count] = k
+                            near_dx[count] = dx
+                            near_dy[count] = dy
+                            count += 1
 
             # --- the rule of try_move_among, written out on the gathered discs ---
             x_new = x_old
@@ -1368,20 +1416,15 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                     k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
                     if _precedes(key, second, n, k_key, k_second, k):
                         mark[k] = in_agenda
-                        j = heap_size
-                        heap_size += 1
-                        while j > 0:
-                            parent = (j - 1) >> 1
-                            if not _precedes(k_key, k_second, k, heap_keys[parent],
-                                             heap_seconds[parent], heap_items[parent]):
-                                break
-                            heap_keys[j] = heap_keys[parent]
-                            heap_seconds[j] = heap_seconds[parent]
-                            heap_items[j] = heap_items[parent]
-                            j = parent
-                        heap_keys[j] = k_key
-                        heap_seconds[j] = k_second
-                        heap_items[j] = k
+                        position = (k_key - low_key) * bucket_scale
+                        b = last_bucket if position >= last_bucket else int(position)
+                        entry_keys[entries] = k_key
+                        entry_seconds[entries] = k_second
+                        entry_items[entries] = k
+                        entry_next[entries] = bucket_head[b]
+                        bucket_head[b] = entries
+                        entries += 1
+                        queued += 1
                         continue
                 mark[k] = in_next
                 following[next_count] = k
