@@ -27,8 +27,9 @@ its candidate discs in the grid (:func:`gather`) and applies the rule in its
 :func:`relax_readings` relaxes an avalanche under every reading of the rules the paper
 leaves open (the queue and synchronous orders, the support rule, the roll until
 contact) and sums the path length; it calls :func:`try_move_among` for each examined
-disc, and with the default rules gives the bits of :func:`relax`, which the engine uses
-for them.
+disc, and where :func:`relax` knows the reading (the random and sweep orders, the
+support nearest the vertical, either roll) gives its bits; the engine uses
+:func:`relax` there unless the path is recorded.
 :func:`relax` (an avalanche in time steps) is the hot path: it applies the same
 rule, with the same arithmetic, written out in its own body on the discs it
 gathered once per examined disc, with scalar helpers (:func:`_blocking_sweep`,
@@ -1059,12 +1060,14 @@ def _order_key_of(order, step_seed, n, xn, yn):
 
 @njit(cache=True)
 def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng_state,
-          mark, token, moved_once, moved_list, support_gap=CONTACT_TOL):
+          mark, token, moved_once, moved_list, support_gap=CONTACT_TOL, roll_mode=ROLL_THETA):
     """Relax the pile after the disc at ``(hole_x, hole_y)`` was taken away.
 
     Time proceeds in steps.  Within a step every disc is examined once, against
     the current configuration, in the order of the step, and moves at most once
-    by the rule of :func:`try_move`.  ``order`` is ``ORDER_RANDOM`` (a fresh
+    by the rule of :func:`try_move` (with its ``roll_mode``, the paper's roll by theta
+    or the roll until contact; the support rule nearest the vertical).  ``order`` is
+    ``ORDER_RANDOM`` (a fresh
     uniformly random order of all discs every step: random sequential update) or
     ``ORDER_SWEEP`` (bottom to top: increasing ``y``, equal ``y`` by increasing
     ``x``, equal both by increasing index; the keys are taken from the centres when
@@ -1103,7 +1106,9 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     or feel its move can lie (a fall meets a disc within ``2R + delta``; a roll pulls
     in by at most the support gap, then turns through an arc of delta; the contacts
     after the move are within the agenda reach of the new centre).  Every rule filters
-    its candidates by a smaller distance, so the discs left out change nothing.
+    its candidates by a smaller distance, so the discs left out change nothing.  Under
+    the roll until contact the roll's arc (up to pi R) takes the place of delta, so a
+    disc found to roll is gathered again with that reach (up to the 9 x 9 cells).
 
     ``mark`` (int64, N) and ``token`` (a counter larger than every value in
     ``mark``) de-duplicate the agendas without clearing arrays; ``moved_once``
@@ -1121,16 +1126,24 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     rows = cell.shape[0]
     diameter = 2.0 * radius
     four_r2 = diameter * diameter
-    theta = delta / diameter
-    cos_theta = math.cos(theta)
-    sin_theta = math.sin(theta)
+    if roll_mode == ROLL_UNTIL_CONTACT:
+        # The roll of try_move_among without an angle limit: a quarter turn, an arc of
+        # at most pi R.
+        cos_theta = 0.0
+        sin_theta = 1.0
+        roll_arc = math.pi * radius
+    else:
+        theta = delta / diameter
+        cos_theta = math.cos(theta)
+        sin_theta = math.sin(theta)
+        roll_arc = delta
     support_reach = diameter + support_gap
     support_reach2 = support_reach * support_reach
     following = np.empty(n_grains, dtype=np.int64)
-    near = np.empty(MAX_GATHER, dtype=np.int64)
+    near = np.empty(MAX_GATHER_WIDE, dtype=np.int64)
     # Separations of the gathered discs from the examined one (minimum image).
-    near_dx = np.empty(MAX_GATHER, dtype=np.float64)
-    near_dy = np.empty(MAX_GATHER, dtype=np.float64)
+    near_dx = np.empty(MAX_GATHER_WIDE, dtype=np.float64)
+    near_dy = np.empty(MAX_GATHER_WIDE, dtype=np.float64)
     entry_keys = np.empty(n_grains, dtype=np.float64)
     entry_seconds = np.empty(n_grains, dtype=np.float64)
     entry_items = np.empty(n_grains, dtype=np.int64)
@@ -1143,14 +1156,16 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     agenda_reach2 = agenda_reach * agenda_reach
     # One gather around a disc before its move must hold its supports (within
     # 2R + support_gap), the discs its move can meet (a fall by delta, or a roll that
-    # pulls the centre in by up to support_gap and then follows an arc of delta:
-    # within 2R + support_gap + delta) and its contacts after the move, whose centre
-    # lies within support_gap + delta of the old one (2R + agenda_gap + support_gap
-    # + delta): the 5 x 5 cells hold every disc within 2, the 7 x 7 every one within 3.
-    half = 2 if agenda_reach + support_gap + delta < 2.0 else 3
-    # That reach, with room for rounding, bounds the discs gathered (see the docstring).
-    gather_reach = agenda_reach + support_gap + delta + 1e-9
-    gather_reach2 = gather_reach * gather_reach
+    # pulls the centre in by up to support_gap and then follows an arc of roll_arc:
+    # within 2R + support_gap + roll_arc) and its contacts after the move, whose centre
+    # lies within support_gap + roll_arc of the old one (2R + agenda_gap + support_gap
+    # + roll_arc), with room for rounding: the (2 half + 1)^2 cells hold every disc
+    # within half (the roll until contact needs half = 4: 2R + 2 gap + pi R < 3.9).
+    # A fall or a roll by theta moves by at most delta; a roll until contact goes
+    # further, so a disc that rolls under it is gathered a second time, wider.
+    fall_gather_reach = agenda_reach + support_gap + delta + 1e-9
+    roll_gather_reach = agenda_reach + support_gap + roll_arc + 1e-9
+    regather_rolls = roll_gather_reach > fall_gather_reach
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
                                following, 0, agenda_gap)
     size = 0
@@ -1224,75 +1239,83 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
-            # Gather the discs within gather_reach of it from the (2 half + 1)^2 cells
-            # around it, row by row from the bottom, left to right (the order ties are
-            # broken in), with their separations from it.
-            col = cell_column(x_old, width)
-            row = int(math.floor(y_old))
-            # The block's rows and columns that come within gather_reach of the centre.
-            in_col = x_old - col
-            in_row = y_old - row
-            col_low = -half
-            while col_low < 0 and in_col - (col_low + 1) >= gather_reach:
-                col_low += 1
-            col_high = half
-            while col_high > 0 and col_high - in_col >= gather_reach:
-                col_high -= 1
-            row_low = -half
-            while row_low < 0 and in_row - (row_low + 1) >= gather_reach:
-                row_low += 1
-            row_high = half
-            while row_high > 0 and row_high - in_row >= gather_reach:
-                row_high -= 1
-            count = 0
-            for drow in range(row_low, row_high + 1):
-                r = row + drow
-                if r < 0 or r >= rows:
-                    continue
-                for dcol in range(col_low, col_high + 1):
-                    c = neighbour_column(col, dcol, width, periodic)
-                    if c < 0:
-                        continue
-                    k = cell[r, c]
-                    if k >= 0 and k != n:
-                        dx = wrap_dx(x[k] - x_old, width, periodic)
-                        dy = y[k] - y_old
-                        if dx * dx + dy * dy <= gather_reach2:
-                            near[count] = k
-                            near_dx[count] = dx
-                            near_dy[count] = dy
-                            count += 1
-
-            # --- the rule of try_move_among, written out on the gathered discs ---
             x_new = x_old
             y_new = y_old
             if y_old <= radius + CONTACT_TOL:
                 continue  # on the floor
-            left = NONE
-            right = NONE
-            left_offset = np.inf
-            right_offset = np.inf
-            for i in range(count):
-                dy = near_dy[i]
-                if dy >= 0.0:
-                    continue
-                dx = near_dx[i]
-                if dx * dx + dy * dy > support_reach2:
-                    continue
-                if dx <= 0.0:
-                    if -dx < left_offset:
-                        left_offset = -dx
-                        left = near[i]
-                elif dx < right_offset:
-                    right_offset = dx
-                    right = near[i]
-            if not periodic:
-                if left == NONE and x_old - radius <= CONTACT_TOL:
-                    left = WALL
-                if right == NONE and x_old + radius >= width - CONTACT_TOL:
-                    right = WALL
-            left_disc = left >= 0
-            right_disc = right >= 0
+            gather_reach = fall_gather_reach
+            for gather_pass in range(2):
+                gather_reach2 = gather_reach * gather_reach
+                half = 2 if gather_reach < 2.0 else (3 if gather_reach < 3.0 else 4)
+                # Gather the discs within gather_reach of it from the (2 half + 1)^2 cells
+                # around it, row by row from the bottom, left to right (the order ties are
+                # broken in), with their separations from it.
+                col = cell_column(x_old, width)
+                row = int(math.floor(y_old))
+                # The block's rows and columns that come within gather_reach of the centre.
+                in_col = x_old - col
+                in_row = y_old - row
+                col_low = -half
+                while col_low < 0 and in_col - (col_low + 1) >= gather_reach:
+                    col_low += 1
+                col_high = half
+                while col_high > 0 and col_high - in_col >= gather_reach:
+                    col_high -= 1
+                row_low = -half
+                while row_low < 0 and in_row - (row_low + 1) >= gather_reach:
+                    row_low += 1
+                row_high = half
+                while row_high > 0 and row_high - in_row >= gather_reach:
+                    row_high -= 1
+                count = 0
+                for drow in range(row_low, row_high + 1):
+                    r = row + drow
+                    if r < 0 or r >= rows:
+                        continue
+                    for dcol in range(col_low, col_high + 1):
+                        c = neighbour_column(col, dcol, width, periodic)
+                        if c < 0:
+                            continue
+                        k = cell[r, c]
+                        if k >= 0 and k != n:
+                            dx = wrap_dx(x[k] - x_old, width, periodic)
+                            dy = y[k] - y_old
+                            if dx * dx + dy * dy <= gather_reach2:
+                                near[count] = k
+                                near_dx[count] = dx
+                                near_dy[count] = dy
+                                count += 1
+
+                # --- the rule of try_move_among, written out on the gathered discs ---
+                left = NONE
+                right = NONE
+                left_offset = np.inf
+                right_offset = np.inf
+                for i in range(count):
+                    dy = near_dy[i]
+                    if dy >= 0.0:
+                        continue
+                    dx = near_dx[i]
+                    if dx * dx + dy * dy > support_reach2:
+                        continue
+                    if dx <= 0.0:
+                        if -dx < left_offset:
+                            left_offset = -dx
+                            left = near[i]
+                    elif dx < right_offset:
+                        right_offset = dx
+                        right = near[i]
+                if not periodic:
+                    if left == NONE and x_old - radius <= CONTACT_TOL:
+                        left = WALL
+                    if right == NONE and x_old + radius >= width - CONTACT_TOL:
+                        right = WALL
+                left_disc = left >= 0
+                right_disc = right >= 0
+                rolls = (left_disc or right_disc) and not (left != NONE and right != NONE)
+                if not (rolls and regather_rolls and gather_pass == 0):
+                    break
+                gather_reach = roll_gather_reach
             if left != NONE and right != NONE and (left_disc or right_disc):
                 continue  # two supports
             if not left_disc and not right_disc:
@@ -1333,7 +1356,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 rel_x = wrap_dx(x_old - px, width, periodic)
                 rel_y = y_old - py
                 pull = max(0.0, math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter)
-                roll_reach = diameter + pull + delta + CONTACT_TOL
+                roll_reach = diameter + pull + roll_arc + CONTACT_TOL
                 roll_reach2 = roll_reach * roll_reach
                 for attempt in range(2 if balanced else 1):
                     if attempt == 1:

@@ -234,10 +234,18 @@ class DiscParameters:
 
     @property
     def default_rules(self) -> bool:
-        """Whether :func:`pseudo._disc_kernels.relax` runs these parameters (the random or
-        sweep order, the default support and roll rules, no path recorded)."""
+        """Whether these are the default rules of the pseudo-dynamics (the random or sweep
+        order, the default support and roll rules, no path recorded): the rules of
+        :func:`pseudo._disc_kernels.relax` in every kernel version."""
         return (self.update_order in ("random", "sweep") and self.support_rule == "vertical"
                 and self.roll == "theta" and self.record_path == "no")
+
+    @property
+    def hot_path_rules(self) -> bool:
+        """Whether :func:`pseudo._disc_kernels.relax` runs these parameters: the default
+        rules, or the same with the roll until contact."""
+        return (self.update_order in ("random", "sweep") and self.support_rule == "vertical"
+                and self.record_path == "no")
 
 
 def _initial_rows(grains: int, width: int, radius: float) -> int:
@@ -603,9 +611,10 @@ class DiscPile:
         """Remove a random floor disc, relax the avalanche, re-deposit the disc on top.
 
         The removed disc is chosen uniformly among the discs touching the floor; the
-        avalanche runs :func:`pseudo._disc_kernels.relax` (the default rules) or
+        avalanche runs :func:`pseudo._disc_kernels.relax` (the random or sweep order, the
+        support nearest the vertical, either roll) or
         :func:`pseudo._disc_kernels.relax_readings` (any other reading, or the path
-        recorded: the same events under the default rules); the disc then falls from above
+        recorded: the same events where both apply); the disc then falls from above
         the pile at a uniformly random x (:func:`pseudo._disc_kernels.deposit_one`).
         """
         floor = self.floor_grains()
@@ -646,8 +655,9 @@ class DiscPile:
 
     def _relax_hole(self, hole_x: float, hole_y: float, x: np.ndarray, y: np.ndarray,
                     cell: np.ndarray, update_seed: int) -> tuple[int, int, int, int, float]:
-        """Relax the avalanche of a removed disc: :func:`pseudo._disc_kernels.relax` for
-        the default rules, :func:`pseudo._disc_kernels.relax_readings` for the others.
+        """Relax the avalanche of a removed disc: ``_relax`` (the avalanche kernel of this
+        kernel version) for the default rules, :func:`pseudo._disc_kernels.relax` for the
+        roll until contact, :func:`pseudo._disc_kernels.relax_readings` for the others.
 
         Returns ``(status, size, lifetime, distinct, path)``, ``path`` in cells (NaN from
         ``relax``, which does not sum it).
@@ -659,6 +669,13 @@ class DiscPile:
                 hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
                 new_state(update_seed), self._mark, self._token, self._moved_once,
                 self._moved_list, p.gap,
+            )
+            return status, size, lifetime, distinct, math.nan
+        if p.hot_path_rules:
+            status, size, lifetime, distinct, self._token = _disc_kernels.relax(
+                hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
+                new_state(update_seed), self._mark, self._token, self._moved_once,
+                self._moved_list, p.gap, ROLLS[p.roll],
             )
             return status, size, lifetime, distinct, math.nan
         status, size, lifetime, distinct, self._token, path = _disc_kernels.relax_readings(

@@ -1,7 +1,8 @@
 """The readings of the disc rules beside the default: orders, support rule, roll, path.
 
-:func:`pseudo._disc_kernels.relax_readings` runs every reading; the default one is
-:func:`pseudo._disc_kernels.relax` (untouched, its bytes pinned in ``test_kernel_hash``).
+:func:`pseudo._disc_kernels.relax_readings` runs every reading; the engine runs the default
+one and the roll until contact (in the random and sweep orders) by
+:func:`pseudo._disc_kernels.relax`, whose default bytes are pinned in ``test_kernel_hash``.
 The queue and synchronous orders are compared with plain-Python versions that share no
 code with the package (``slow_discs.relax_queue``, ``slow_discs.relax_synchronous``); the
 invariants after every event under every reading are in ``test_invariants``.
@@ -53,7 +54,7 @@ def _relax(pile: DiscPile, removed: int, seed: int, *, order: str | None = None,
                  np.zeros(p.grains, np.int64), 0, np.zeros(p.grains, np.int64),
                  np.empty(p.grains, np.int64), p.gap)
     if not readings:
-        return _disc_kernels.relax(*arguments)
+        return _disc_kernels.relax(*arguments, {"theta": 0, "until-contact": 1}[p.roll])
     return _disc_kernels.relax_readings(*arguments, SUPPORT_RULES[p.support_rule],
                                         {"theta": 0, "until-contact": 1}[p.roll])
 
@@ -69,13 +70,17 @@ def _steady(seed: int, **options) -> tuple[DiscPile, int]:
     return pile, int(holders[seed % len(holders)])
 
 
-# -- the default rules through relax_readings -------------------------------------------
+# -- the readings relax knows, through relax_readings ----------------------------------
 
 @pytest.mark.parametrize(("order", "options"), [
     ("random", {}), ("sweep", {}), ("random", {"boundary": "walls", "delta": 0.3}),
     ("sweep", {"support_gap": 0.05}), ("random", {"support_gap": 0.1, "delta": 0.5}),
+    ("random", {"roll": "until-contact"}),
+    ("sweep", {"roll": "until-contact", "boundary": "walls"}),
+    ("random", {"roll": "until-contact", "support_gap": 0.1, "delta": 0.5}),
+    ("sweep", {"roll": "until-contact", "support_gap": 0.05, "boundary": "walls"}),
 ])
-def test_relax_readings_with_the_default_rules_gives_relax_bit_for_bit(order, options):
+def test_relax_readings_gives_relax_bit_for_bit_where_relax_knows_the_reading(order, options):
     for seed in range(4):
         fast, removed = _steady(seed, update_order=order, **options)
         other = DiscPile.from_checkpoint(fast.checkpoint())
