@@ -174,7 +174,9 @@ def _build_parser() -> _Parser:
 
     readings = commands.add_parser(
         "readings", help="the readings map: every reading of grid sweeps against the paper")
-    readings.add_argument("paths", nargs="+", help="sweep folders (avalanches sweep --vary)")
+    readings.add_argument("paths", nargs="+",
+                          help="sweep folders (avalanches sweep --vary) and run folders "
+                               "(avalanches run)")
     readings.add_argument("--out", default="reports/readings",
                           help="folder for map.md, map.json and the figures "
                                "(default: %(default)s)")

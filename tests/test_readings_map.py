@@ -23,6 +23,9 @@ from engine_api import InputError
 from pseudo.discs import DiscPile
 
 EVENTS = 1200
+#: The geometries the hand-made sweeps are run at (the two larger piles of the map are
+#: given as single run folders, see ``test_runs_in_larger_piles_...``).
+SWEPT = ("fig1", "shallow", "tall")
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +33,7 @@ def snapshots():
     """A real deposit at each map geometry (the band and profile need a real pile)."""
     return {name: DiscPile.deposit(grains=grains, width=width,
                                    rng=np.random.default_rng(1)).snapshot()
-            for name, (width, grains) in GEOMETRIES.items()}
+            for name, (width, grains) in GEOMETRIES.items() if name in (*SWEPT, "L70")}
 
 
 def _write_run(directory, snapshot, *, plateau, moved, reached):
@@ -53,7 +56,8 @@ def _write_sweep(folder, snapshots, vary, values_of, *, extra_run=False):
     names = sorted(vary)
     for combination in values_of:
         name = ",".join(f"{k}={combination[k]}" for k in names)
-        for geometry, (width, grains) in GEOMETRIES.items():
+        for geometry in SWEPT:
+            width, grains = GEOMETRIES[geometry]
             for index in range(2):
                 path = f"{name}/L{width:03d}-{grains}/seed-{index:02d}"
                 plateau, moved, reached = combination["_truth"][geometry]
@@ -158,7 +162,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, capsys):
     out = tmp_path / "map"
     assert main(["readings", str(tmp_path / "missing"), "--out", str(out)]) == 2
     error = capsys.readouterr().err.strip().splitlines()
-    assert len(error) == 1 and "not a sweep folder" in error[0]
+    assert len(error) == 1 and "not a sweep or run folder" in error[0]
     assert not out.exists()
     with pytest.raises(InputError, match="at least one sweep"):
         readings_map([])
@@ -269,3 +273,54 @@ def test_too_few_bootstrap_resamples_are_refused_before_anything_is_written(tmp_
     assert main(["readings", str(tmp_path), "--bootstrap", "1", "--out", str(out)]) == 2
     assert "--bootstrap must be at least 2" in capsys.readouterr().err
     assert not out.exists()
+
+
+def _write_single_run(folder, snapshot, *, width, grains, plateau, options):
+    """A run folder as ``avalanches run`` leaves it, its run.json with the request."""
+    _write_run(folder, snapshot, plateau=plateau, moved=300, reached=np.ones(EVENTS, np.int64))
+    write_json(folder / "run.json", {
+        "status": "complete", "command": f"avalanches run --width {width} --out {folder.name}",
+        "request": {"engine": "pseudo", "width": width, "grains": grains, "events": EVENTS,
+                    "seed": 1, "options": options}})
+    return folder
+
+
+def test_runs_in_larger_piles_join_their_reading_and_get_the_size_table(two_sweeps, snapshots,
+                                                                        tmp_path):
+    width, grains = GEOMETRIES["L70"]
+    default_run = _write_single_run(tmp_path / "L70-default", snapshots["L70"], width=width,
+                                    grains=grains, plateau=0.78, options={})
+    gap_run = _write_single_run(tmp_path / "L70-gap", snapshots["L70"], width=width,
+                                grains=grains, plateau=0.76, options={"support_gap": 0.01})
+    # A run at no map geometry is left out, like a sweep's.
+    elsewhere = _write_single_run(tmp_path / "elsewhere", snapshots["tall"], width=50,
+                                  grains=400, plateau=0.7, options={})
+    out = write_map([*two_sweeps, default_run, gap_run, elsewhere], tmp_path / "map",
+                    bootstrap=10)
+    document = json.loads((out / "map.json").read_text())
+    by_label = {entry["label"]: entry for entry in document["readings"]}
+    default = by_label["default"]
+    assert default["cells"]["L70"]["seeds"] == 1
+    assert default["cells"]["L70"]["plateau"][0] == pytest.approx(0.78, abs=2e-5)
+    assert by_label["support_gap=0.01"]["cells"]["L70"]["plateau"][0] == pytest.approx(
+        0.76, abs=2e-5)
+    assert "L70" not in by_label["delta=0.2"]["cells"]
+    # The distance at L = 70: the plateau's z against 0.748 +- 0.005 (no exponent fits on
+    # these made-up sizes, the Fig. 1 share from L = 30).
+    z = default["distance"]["L70"]["z"]["plateau"]
+    error = default["cells"]["L70"]["plateau"][1] or 0.0
+    assert z == pytest.approx((0.78 - 0.748) / math.hypot(error, 0.005))
+    assert document["ignored_runs"] == 2  # the sweep's extra run and the one at L = 50
+    text = (out / "map.md").read_text()
+    assert "## Which agreements survive the size" in text
+    rows = [line for line in text.splitlines() if line.startswith(f"| {default['rank']} |")]
+    assert [row.split(" | ")[2] for row in rows if "survive" not in row][-2:] == [
+        "as tall as wide (L = 40, N = 835)", "as tall as wide, L = 70 (N = 2558)"]
+    assert "avalanches run --width 70 --out L70-default" in text
+
+
+def test_a_folder_that_is_neither_sweep_nor_run_is_refused(tmp_path):
+    (tmp_path / "run").mkdir()
+    write_json(tmp_path / "run" / "run.json", {"status": "complete"})
+    with pytest.raises(InputError, match="records no request"):
+        readings_map([tmp_path / "run"])

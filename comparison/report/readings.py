@@ -2,12 +2,14 @@
 
 A *reading* is one choice of every engine option the paper leaves open (the update
 order, delta, the support gap, ...).  The map gathers the runs of grid sweeps
-(``avalanches sweep --vary``) and measures every reading alike at three geometries
-(:data:`GEOMETRIES`): the paper's Fig. 1 system (L = 30, N = 340, a pile about 15
-diameters tall), the same height in a wider bin (L = 40, N = 453), and a pile as
-tall as wide (L = 40, N = 835).  The paper never says how tall its piles were; the
-loosening stays within the bottom ten or so diameters, so the band value depends on
-the height, and the map shows both.
+(``avalanches sweep --vary``), and single runs (``avalanches run``), and measures every
+reading alike at each geometry of :data:`GEOMETRIES` it was run at: the paper's Fig. 1
+system (L = 30, N = 340, a pile about 15 diameters tall), the same height in a wider
+bin (L = 40, N = 453), a pile as tall as wide (L = 40, N = 835), and two larger piles
+as tall as wide to see which agreements survive the size: L = 70 (N = 2558) and the
+paper's Fig. 2 system (N = 10000, L = 140).  The paper never says how tall its piles
+were; the loosening stays within the bottom ten or so diameters, so the band value
+depends on the height, and the map shows each.
 
 Measured per reading and geometry, the seeds pooled (:class:`Cell`):
 
@@ -84,11 +86,18 @@ GEOMETRIES: dict[str, tuple[int, int]] = {
     "fig1": (paper.FIG1_WIDTH, paper.FIG1_GRAINS),
     "shallow": (40, 453),
     "tall": (40, 835),
+    "L70": (70, 2558),
+    "paper": (140, paper.FIG2_GRAINS),
 }
 
 #: The heights the distance is computed at, with their captions.
 HEIGHTS: dict[str, str] = {"shallow": "Fig. 1 height (L = 40, N = 453)",
-                           "tall": "as tall as wide (L = 40, N = 835)"}
+                           "tall": "as tall as wide (L = 40, N = 835)",
+                           "L70": "as tall as wide, L = 70 (N = 2558)",
+                           "paper": "the paper's N = 10000 (L = 140, as tall as wide)"}
+
+#: The geometries of the table that asks whether an agreement survives the size.
+SIZE_GEOMETRIES = ("tall", "L70", "paper")
 
 #: Ranking height.
 RANK_HEIGHT = "shallow"
@@ -309,9 +318,27 @@ def _rank_key(entry: dict[str, Any]) -> tuple:
     return (-len(found["agree"]), found["D"] is None, found["D"] or 0.0, entry["label"])
 
 
+def _as_sweep(folder: Path) -> dict[str, Any]:
+    """The record of a sweep folder, or of a run folder as a sweep of that one run (its
+    ``command`` the run's own)."""
+    if (folder / "sweep.json").is_file():
+        return read_json(folder / "sweep.json")
+    if (folder / "run.json").is_file():
+        record = read_json(folder / "run.json")
+        request = record.get("request")
+        if not isinstance(request, Mapping) or "engine" not in request:
+            raise InputError(f"{folder}: run.json records no request (not a run folder)")
+        return {"request": {"engine": request["engine"],
+                            "options": dict(request.get("options", {}))},
+                "command": record.get("command"),
+                "runs": [{"width": request["width"], "grains": request["grains"],
+                          "path": "."}]}
+    raise InputError(f"{folder}: not a sweep or run folder (no sweep.json or run.json)")
+
+
 def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 100,
                  rng: Any = 0) -> ReadingsMap:
-    """Measure every reading of the given grid (or plain) sweep folders.
+    """Measure every reading of the given grid (or plain) sweep folders and run folders.
 
     Runs at a (width, grains) not in :data:`GEOMETRIES`, and runs not complete, are
     left out (counted in ``ignored_runs``).  Reading k draws its bootstraps from child k
@@ -320,16 +347,12 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
     Raises
     ------
     InputError
-        If a path is not a sweep folder or no run of any sweep is at a map geometry.
+        If a path is neither a sweep nor a run folder, or no run is at a map geometry.
     """
     if not sweeps:
-        raise InputError("give at least one sweep folder")
+        raise InputError("give at least one sweep or run folder")
     folders = [Path(path) for path in sweeps]
-    recorded = []
-    for folder in folders:
-        if not (folder / "sweep.json").is_file():
-            raise InputError(f"{folder}: not a sweep folder (no sweep.json)")
-        recorded.append(read_json(folder / "sweep.json"))
+    recorded = [_as_sweep(folder) for folder in folders]
     by_geometry = {size: name for name, size in GEOMETRIES.items()}
     found: dict[Reading, dict[str, list[tuple[str, _RunMeasure]]]] = {}
     sources: dict[Reading, set[str]] = {}
@@ -346,8 +369,8 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
                 continue
             reading = _reading(request["engine"],
                                {**request["options"], **item.get("combination", {})})
-            found.setdefault(reading, {}).setdefault(geometry, []).append(
-                (f"{folder.name}/{item['path']}", measure))
+            name = folder.name if item["path"] == "." else f"{folder.name}/{item['path']}"
+            found.setdefault(reading, {}).setdefault(geometry, []).append((name, measure))
             sources.setdefault(reading, set()).add(folder.name)
     if not found:
         raise InputError("no complete run of these sweeps is at a map geometry "
@@ -365,7 +388,8 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
     for rank, entry in enumerate(entries, start=1):
         entry["rank"] = rank
     sweep_records = tuple({"name": folder.name,
-                           "command": sweep_command(record["request"], folder.name)}
+                           "command": record.get("command")
+                           or sweep_command(record["request"], folder.name)}
                           for folder, record in zip(folders, recorded, strict=True))
     return ReadingsMap(sweeps=sweep_records, entries=tuple(entries), ignored_runs=ignored)
 
@@ -531,13 +555,42 @@ def _scatter(result: ReadingsMap, out: Path) -> list[str]:
             "point; error bars are one combined standard error.", ""]
 
 
+def _size_table(result: ReadingsMap) -> list[str]:
+    """Rows of the readings run in a larger pile: which agreements survive the size."""
+    larger = [entry for entry in result.entries
+              if any(name in entry["cells"] for name in SIZE_GEOMETRIES[1:])]
+    if not larger:
+        return []
+    lines = ["", "## Which agreements survive the size", "",
+             "The readings also run in piles as tall as wide at L = 70 and at the paper's "
+             "N = 10000 (its Fig. 2 system): per geometry the plateau, tau_s and tau_t by "
+             "the straight part (pooled steady events, seeds and steady events in brackets), "
+             "and D with the terms that agree (the Fig. 1 share is that of L = 30 at every "
+             "size).", "",
+             "| rank | reading | geometry | seeds, steady events | plateau | tau_s straight "
+             "(window) | tau_t straight | D (terms; agree) |", "|---|---|---|---|---|---|---|---|"]
+    for entry in larger:
+        for geometry in SIZE_GEOMETRIES:
+            cell = entry["cells"].get(geometry)
+            if cell is None:
+                continue
+            window = cell["tau_s_window"]
+            window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
+            lines.append(" | ".join([
+                f"| {entry['rank']}", f"`{entry['label']}`", HEIGHTS[geometry],
+                f"{cell['seeds']}, {cell['steady_events']}", _pair(cell["plateau"]),
+                _pair(cell["tau_s_straight"]) + window_text, _pair(cell["tau_t_straight"]),
+                _d(entry, geometry)]) + " |")
+    return lines
+
+
 def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) -> str:
     """``map.md``: the ranking table, the commands, the figures."""
     lines = ["# The readings map", "",
              "Which reading of the paper's unstated rules gives which of its numbers "
              "(module `comparison.report.readings` states every rule).  Made by", "",
              f"    {command}", "",
-             "from the sweep folders made by (run in one working folder):", ""]
+             "from the sweep and run folders made by (run in one working folder):", ""]
     for sweep in result.sweeps:
         lines += [f"    {sweep['command']}", ""]
     lines += [f"Runs left out (not complete, or at another geometry): {result.ignored_runs}.",
@@ -559,6 +612,7 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
             _field(entry, "shallow", "tau_s_ks"), _field(entry, "shallow", "tau_t_straight"),
             _field(entry, "shallow", "tau_t_ks"), _field(entry, "shallow", "surface"),
             _field(entry, "fig1", "share")]) + " |")
+    lines += _size_table(result)
     fig1_share = paper.FIG1_DISPLACED / paper.FIG1_GRAINS
     lines += ["", f"Paper: plateau {paper.STEADY_PACKING}, tau_s {paper.TAU_S}, "
               f"tau_t {paper.TAU_T} (+- {paper.PAPER_EXPONENT_ERROR} assumed on exponents), "
@@ -575,7 +629,7 @@ def write_map(sweeps: Sequence[str | os.PathLike[str]], out: str | os.PathLike[s
     result = readings_map(sweeps, bootstrap=bootstrap, rng=rng)
     folder = Path(out)
     folder.mkdir(parents=True, exist_ok=True)
-    requests = [read_json(Path(path) / "sweep.json")["request"] for path in sweeps]
+    requests = [_as_sweep(Path(path))["request"] for path in sweeps]
     figures = _scatter(result, folder)
     grid = _varied_grid(requests)
     if grid is not None:
@@ -610,9 +664,7 @@ def plateau_by_size(sweeps: Sequence[str | os.PathLike[str]]) -> list[dict[str, 
     rows: dict[tuple[Reading, int, int], list[tuple[_RunMeasure, float]]] = {}
     for path in sweeps:
         folder = Path(path)
-        if not (folder / "sweep.json").is_file():
-            raise InputError(f"{folder}: not a sweep folder (no sweep.json)")
-        record = read_json(folder / "sweep.json")
+        record = _as_sweep(folder)
         request = record["request"]
         for item in record["runs"]:
             run_dir = folder / item["path"]
