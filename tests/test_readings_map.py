@@ -324,3 +324,55 @@ def test_a_folder_that_is_neither_sweep_nor_run_is_refused(tmp_path):
     write_json(tmp_path / "run" / "run.json", {"status": "complete"})
     with pytest.raises(InputError, match="records no request"):
         readings_map([tmp_path / "run"])
+
+
+def test_lattice_readings_are_ranked_against_their_own_model_s_numbers(tmp_path):
+    from comparison.runs.engines import deposit
+
+    width, grains = GEOMETRIES["lattice"]
+    lattice = deposit("lattice-a", grains=grains, width=width, rng=1).snapshot()
+    folder = tmp_path / "lattice-a-orders"
+    runs = []
+    # The queue order lands on model A's 0.590, the random order 0.04 above it.
+    for order, plateau in (("random", 0.63), ("queue", 0.59)):
+        for index in range(2):
+            path = f"update_order={order}/L064-{grains}/seed-{index:02d}"
+            _write_run(folder / path, lattice, plateau=plateau, moved=500,
+                       reached=np.zeros(EVENTS, np.int64))
+            runs.append({"combination": {"update_order": order}, "width": width,
+                         "grains": grains, "path": path, "index": index})
+    write_json(folder / "sweep.json", {"format": 2, "runs": runs, "request": {
+        "engine": "lattice-a", "widths": [width], "seeds": 2, "events": EVENTS,
+        "grains": {f"update_order={order}": {str(width): grains} for order in ("random", "queue")},
+        "snapshot_every": None, "options": {},
+        "vary": {"update_order": ["random", "queue"]}, "root_seed": 5}})
+    out = write_map([folder], tmp_path / "map", bootstrap=10)
+    document = json.loads((out / "map.json").read_text())
+    assert document["rank_height"] == "lattice"
+    first, second = document["readings"]
+    assert (first["engine"], first["rank"], first["label"]) == ("lattice-a", 1,
+                                                                "update_order=queue")
+    assert second["rank"] == 2
+    assert first["cells"]["lattice"]["plateau"][0] == pytest.approx(0.59, abs=2e-5)
+    # Model A's density is the target, and the Fig. 1 share is no term for a lattice.
+    z = second["distance"]["lattice"]["z"]
+    assert "share" not in z
+    error = second["cells"]["lattice"]["plateau"][1] or 0.0
+    assert z["plateau"] == pytest.approx((0.63 - 0.590) / math.hypot(error, 0.005))
+    assert second["distance"]["lattice"]["agree"] == []
+    assert first["distance"]["lattice"]["agree"] == ["plateau"]
+    text = (out / "map.md").read_text()
+    assert "## lattice-a" in text and "| 1 | `update_order=queue` |" in text
+    # No disc reading, no disc table or (plateau, tau_s) plane.
+    assert "D, Fig. 1 height" not in text and not (out / "scatter.png").exists()
+
+
+def test_an_engine_without_paper_numbers_is_refused(tmp_path, capsys):
+    folder = tmp_path / "lammps-run"
+    folder.mkdir()
+    write_json(folder / "run.json", {"status": "complete", "request": {
+        "engine": "lammps", "width": 12, "grains": 80, "options": {}}})
+    assert main(["readings", str(folder), "--out", str(tmp_path / "map")]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "this is a lammps folder" in error[0]
+    assert not (tmp_path / "map").exists()

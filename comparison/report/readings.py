@@ -29,7 +29,7 @@ Measured per reading and geometry, the seeds pooled (:class:`Cell`):
   over the steady events, with a bootstrap error) and the spread of single
   avalanches' shares (interquartile range / 1.349, a robust standard deviation).
 
-Distance to the paper (:func:`distance`), at each of the two heights: the z-scores
+Distance to the paper (:func:`distance`), at each height: the z-scores
 ``z = (m - p) / sqrt(sigma_m^2 + sigma_p^2)`` of
 
 * the plateau against 0.748 +- 0.005,
@@ -39,7 +39,11 @@ Distance to the paper (:func:`distance`), at each of the two heights: the z-scor
 * the Fig. 1 share at L = 30, N = 340 against 97 / 340, whose sigma_p is the spread of
   single avalanches' shares: the paper shows one avalanche, one draw from that spread;
 
-combined as ``D = sqrt(mean z^2)`` over the terms measured.  A term *agrees* when
+combined as ``D = sqrt(mean z^2)`` over the terms measured.  A lattice automaton's
+readings are measured the same way at the lattice bin (L = 64, N = 3686) against that
+model's steady density (0.590 or 0.618 +- 0.005) and exponents (tau_s^A 1.48, tau_t^A
+1.99, tau_s^B 1.34, tau_t^B 1.50), without the Fig. 1 term (:data:`TARGETS`), and
+ranked among the readings of the same model.  A term *agrees* when
 ``|z| <= 2`` (the verdict rule of :mod:`comparison.paper`).  The readings are ranked at
 the Fig. 1 height by the number of the paper's numbers they reproduce (agreeing terms,
 most first), then by D.  A term not measured (a straight part that cannot be found: no
@@ -88,19 +92,48 @@ GEOMETRIES: dict[str, tuple[int, int]] = {
     "tall": (40, 835),
     "L70": (70, 2558),
     "paper": (140, paper.FIG2_GRAINS),
+    "lattice": (64, 3686),
 }
 
 #: The heights the distance is computed at, with their captions.
 HEIGHTS: dict[str, str] = {"shallow": "Fig. 1 height (L = 40, N = 453)",
                            "tall": "as tall as wide (L = 40, N = 835)",
                            "L70": "as tall as wide, L = 70 (N = 2558)",
-                           "paper": "the paper's N = 10000 (L = 140, as tall as wide)"}
+                           "paper": "the paper's N = 10000 (L = 140, as tall as wide)",
+                           "lattice": "the lattice bin of the report (L = 64, N = 3686)"}
 
 #: The geometries of the table that asks whether an agreement survives the size.
 SIZE_GEOMETRIES = ("tall", "L70", "paper")
 
-#: Ranking height.
+#: Ranking height of the disc readings.
 RANK_HEIGHT = "shallow"
+
+
+@dataclass(frozen=True)
+class Targets:
+    """The paper's numbers an engine's readings are measured against, and where.
+
+    ``share`` says whether the Fig. 1 share (discs only) is a term; ``heights`` are
+    the geometries a distance is computed at, the first the one readings rank by.
+    """
+
+    plateau: paper.PaperValue
+    tau_s: paper.PaperValue
+    tau_t: paper.PaperValue
+    share: bool
+    heights: tuple[str, ...]
+
+
+#: Engine -> its targets: the disc numbers (section "The model", Figs. 1 and 2) and those
+#: of the lattice automata A and B (the section on the lattice models).
+TARGETS: dict[str, Targets] = {
+    "pseudo": Targets(paper.STEADY_PACKING, paper.TAU_S, paper.TAU_T, True,
+                      ("shallow", "tall", "L70", "paper")),
+    "lattice-a": Targets(paper.STEADY_DENSITY_A, paper.TAU_S_A, paper.TAU_T_A, False,
+                         ("lattice",)),
+    "lattice-b": Targets(paper.STEADY_DENSITY_B, paper.TAU_S_B, paper.TAU_T_B, False,
+                         ("lattice",)),
+}
 
 #: Single avalanches' shares: interquartile range / this is a standard deviation for a
 #: normal distribution, and a robust one otherwise.
@@ -265,23 +298,26 @@ def _z(measured: tuple[float, float | None] | None, value: float, error: float) 
     return None if combined == 0.0 else (measured[0] - value) / combined
 
 
-def distance(cells: Mapping[str, Cell], height: str) -> dict[str, Any]:
-    """The distance of a reading to the paper at one height (module docstring).
+def distance(cells: Mapping[str, Cell], height: str, engine: str = "pseudo") -> dict[str, Any]:
+    """The distance of a reading of ``engine`` to the paper at one height (module
+    docstring).
 
     Returns ``{"D": float or None, "terms": int, "z": {quantity: z or None}}``.
     """
+    targets = TARGETS[engine]
     cell = cells.get(height)
     fig1 = cells.get("fig1")
-    z: dict[str, float | None] = {"plateau": None, "tau_s": None, "tau_t": None, "share": None}
+    z: dict[str, float | None] = {"plateau": None, "tau_s": None, "tau_t": None}
+    if targets.share:
+        z["share"] = None
     if cell is not None:
-        z["plateau"] = _z(cell.plateau, paper.STEADY_PACKING.value,
-                          paper.STEADY_PACKING.verdict_error)
-        z["tau_s"] = _z(cell.tau_s_straight, paper.TAU_S.value, paper.TAU_S.verdict_error)
-        z["tau_t"] = _z(cell.tau_t_straight, paper.TAU_T.value, paper.TAU_T.verdict_error)
+        z["plateau"] = _z(cell.plateau, targets.plateau.value, targets.plateau.verdict_error)
+        z["tau_s"] = _z(cell.tau_s_straight, targets.tau_s.value, targets.tau_s.verdict_error)
+        z["tau_t"] = _z(cell.tau_t_straight, targets.tau_t.value, targets.tau_t.verdict_error)
     if cell is None:
         # No distance at a height the reading was not run at, whatever fig1 says.
         return {"D": None, "terms": 0, "agree": [], "z": z}
-    if fig1 is not None:
+    if targets.share and fig1 is not None:
         z["share"] = _z(fig1.share, paper.FIG1_DISPLACED / paper.FIG1_GRAINS, fig1.share_spread)
     known = [value for value in z.values() if value is not None]
     d = float(math.sqrt(np.mean(np.square(known)))) if known else None
@@ -301,7 +337,10 @@ class ReadingsMap:
         return json_ready({
             "schema": "internal-avalanches/readings", "schema_version": 1,
             "geometries": {name: {"width": w, "grains": n} for name, (w, n) in GEOMETRIES.items()},
-            "heights": HEIGHTS, "rank_height": RANK_HEIGHT,
+            "heights": HEIGHTS,
+            "rank_height": (TARGETS[self.entries[0]["engine"]].heights[0] if self.entries
+                            else RANK_HEIGHT),
+            "rank_heights": {engine: t.heights[0] for engine, t in TARGETS.items()},
             "paper": {"plateau": [paper.STEADY_PACKING.value, paper.STEADY_PACKING.verdict_error],
                       "tau_s": [paper.TAU_S.value, paper.TAU_S.verdict_error],
                       "tau_t": [paper.TAU_T.value, paper.TAU_T.verdict_error],
@@ -314,8 +353,12 @@ class ReadingsMap:
 
 
 def _rank_key(entry: dict[str, Any]) -> tuple:
-    found = entry["distance"][RANK_HEIGHT]
-    return (-len(found["agree"]), found["D"] is None, found["D"] or 0.0, entry["label"])
+    """Readings of one engine together (in the order of :data:`TARGETS`), then by the
+    number of agreeing terms at its rank height, then by D."""
+    engine = entry.get("engine", "pseudo")
+    found = entry["distance"][TARGETS[engine].heights[0]]
+    return (list(TARGETS).index(engine), -len(found["agree"]), found["D"] is None,
+            found["D"] or 0.0, entry["label"])
 
 
 def _as_sweep(folder: Path) -> dict[str, Any]:
@@ -359,6 +402,9 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
     ignored = 0
     for folder, record in zip(folders, recorded, strict=True):
         request = record["request"]
+        if request["engine"] not in TARGETS:
+            raise InputError(f"{folder}: the readings map measures {', '.join(TARGETS)}; "
+                             f"this is a {request['engine']} folder")
         for item in record["runs"]:
             geometry = by_geometry.get((item["width"], item["grains"]))
             measure = None
@@ -383,10 +429,13 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
         entries.append({"label": reading.label, "engine": reading.engine,
                         "options": dict(reading.options), "sweeps": sorted(sources[reading]),
                         "cells": {name: cell.to_dict() for name, cell in cells.items()},
-                        "distance": {height: distance(cells, height) for height in HEIGHTS}})
+                        "distance": {height: distance(cells, height, reading.engine)
+                                     for height in TARGETS[reading.engine].heights}})
     entries.sort(key=_rank_key)
-    for rank, entry in enumerate(entries, start=1):
-        entry["rank"] = rank
+    ranks: dict[str, int] = {}
+    for entry in entries:
+        ranks[entry["engine"]] = ranks.get(entry["engine"], 0) + 1
+        entry["rank"] = ranks[entry["engine"]]
     sweep_records = tuple({"name": folder.name,
                            "command": record.get("command")
                            or sweep_command(record["request"], folder.name)}
@@ -451,22 +500,31 @@ def _value(entry: dict[str, Any] | None, geometry: str, name: str) -> float:
     return float(cell[name][0])
 
 
-#: The quantities of the heat maps: (cell name, geometry, caption).
-HEAT_QUANTITIES = (("plateau", "shallow", "plateau packing fraction (Fig. 1 height)"),
-                   ("tau_s_straight", "shallow", "tau_s, straight part (Fig. 1 height)"),
-                   ("share", "fig1", "median share of the pile moved (L = 30, N = 340)"))
+#: The quantities of the heat maps per engine: (cell name, geometry, caption); the
+#: first one picks the two options on the axes.
+_LATTICE_HEAT = (("plateau", "lattice", "steady density (L = 64)"),
+                 ("tau_s_straight", "lattice", "tau_s, straight part (L = 64)"),
+                 ("tau_t_straight", "lattice", "tau_t, straight part (L = 64)"))
+HEAT_QUANTITIES = {
+    "pseudo": (("plateau", "shallow", "plateau packing fraction (Fig. 1 height)"),
+               ("tau_s_straight", "shallow", "tau_s, straight part (Fig. 1 height)"),
+               ("share", "fig1", "median share of the pile moved (L = 30, N = 340)")),
+    "lattice-a": _LATTICE_HEAT,
+    "lattice-b": _LATTICE_HEAT,
+}
 
 
 def _strongest_pair(vary: Mapping[str, list[Any]], base: Mapping[str, Any],
-                    entries: list[dict[str, Any]], engine: str) -> tuple[str, str] | None:
-    """The two varied options whose values move the Fig. 1-height plateau most: for each,
-    the range of the plateau over its values, the others at ``base``."""
+                    entries: list[dict[str, Any]], engine: str, geometry: str = "shallow"
+                    ) -> tuple[str, str] | None:
+    """The two varied options whose values move the plateau at ``geometry`` most: for
+    each, the range of the plateau over its values, the others at ``base``."""
     varied = [name for name in sorted(vary) if len(vary[name]) > 1]
     if len(varied) < 2:
         return None
     effect = {}
     for name in varied:
-        values = [_value(_lookup(entries, engine, {**base, name: v}), "shallow", "plateau")
+        values = [_value(_lookup(entries, engine, {**base, name: v}), geometry, "plateau")
                   for v in vary[name]]
         finite = [v for v in values if math.isfinite(v)]
         effect[name] = max(finite) - min(finite) if len(finite) > 1 else 0.0
@@ -487,15 +545,16 @@ def _heat_maps(result: ReadingsMap, grid: dict[str, Any], out: Path) -> list[str
     base = {name: (defaults.get(name) if defaults.get(name) in values else values[0])
             for name, values in vary.items()}
     base.update(grid["options"])
-    pair = _strongest_pair(vary, base, entries, engine)
+    quantities = HEAT_QUANTITIES[engine]
+    pair = _strongest_pair(vary, base, entries, engine, quantities[0][1])
     if pair is None:
         return []
     rows_name, cols_name = pair
     fixed = {k: v for k, v in base.items() if k not in pair}
-    figure = Figure(figsize=(4.2 * len(HEAT_QUANTITIES), 3.8))
+    figure = Figure(figsize=(4.2 * len(quantities), 3.8))
     FigureCanvasAgg(figure)
-    for k, (name, geometry, caption) in enumerate(HEAT_QUANTITIES):
-        ax = figure.add_subplot(1, len(HEAT_QUANTITIES), k + 1)
+    for k, (name, geometry, caption) in enumerate(quantities):
+        ax = figure.add_subplot(1, len(quantities), k + 1)
         grid_values = np.array([[_value(_lookup(entries, engine,
                                                 {**fixed, rows_name: r, cols_name: c}),
                                         geometry, name)
@@ -512,19 +571,21 @@ def _heat_maps(result: ReadingsMap, grid: dict[str, Any], out: Path) -> list[str
         ax.set_title(caption, fontsize=9)
         figure.colorbar(image, ax=ax, shrink=0.8)
     figure.tight_layout()
-    path = out / "heatmaps.png"
+    path = out / ("heatmaps.png" if engine == "pseudo" else f"heatmaps-{engine}.png")
     figure.savefig(path, dpi=110)
     fixed_text = ", ".join(f"{k}={v}" for k, v in sorted(fixed.items())) or "none"
-    return [f"![heat maps]({path.name})", "",
-            f"Heat maps over `{rows_name}` and `{cols_name}` (the two options of the largest "
-            f"grid that move the Fig. 1-height plateau most), the other options at "
-            f"{fixed_text}; blank cells were not measured.", ""]
+    return [f"![heat maps, {engine}]({path.name})", "",
+            f"{engine}: heat maps over `{rows_name}` and `{cols_name}` (the two options of "
+            f"the largest grid that move the plateau at {HEIGHTS[quantities[0][1]]} most), "
+            f"the other options at {fixed_text}; blank cells were not measured.", ""]
 
 
 def _scatter(result: ReadingsMap, out: Path) -> list[str]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
+    if not any(entry["engine"] == "pseudo" for entry in result.entries):
+        return []  # the plane is the disc numbers'
     figure = Figure(figsize=(6.5, 5.0))
     FigureCanvasAgg(figure)
     ax = figure.add_subplot(1, 1, 1)
@@ -555,10 +616,38 @@ def _scatter(result: ReadingsMap, out: Path) -> list[str]:
             "point; error bars are one combined standard error.", ""]
 
 
+def _lattice_tables(result: ReadingsMap) -> list[str]:
+    """One ranking table per lattice automaton, at the lattice bin."""
+    lines: list[str] = []
+    for engine in ("lattice-a", "lattice-b"):
+        entries = [entry for entry in result.entries if entry["engine"] == engine]
+        if not entries:
+            continue
+        targets = TARGETS[engine]
+        lines += ["", f"## {engine}", "",
+                  f"Against the paper's steady density {targets.plateau}, tau_s "
+                  f"{targets.tau_s} and tau_t {targets.tau_t}, at "
+                  f"{HEIGHTS['lattice']}.", "",
+                  "| rank | reading | D (terms; agree) | seeds, steady events | plateau | "
+                  "bulk (profile) | tau_s straight (window) | tau_s KS | tau_t straight | "
+                  "tau_t KS | reach surface |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for entry in entries:
+            cell = entry["cells"]["lattice"]
+            window = cell["tau_s_window"]
+            window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
+            lines.append(" | ".join([
+                f"| {entry['rank']}", f"`{entry['label']}`", _d(entry, "lattice"),
+                f"{cell['seeds']}, {cell['steady_events']}", _pair(cell["plateau"]),
+                _pair(cell["bulk"]), _pair(cell["tau_s_straight"]) + window_text,
+                _pair(cell["tau_s_ks"]), _pair(cell["tau_t_straight"]),
+                _pair(cell["tau_t_ks"]), _pair(cell["surface"])]) + " |")
+    return lines
+
+
 def _size_table(result: ReadingsMap) -> list[str]:
     """Rows of the readings run in a larger pile: which agreements survive the size."""
-    larger = [entry for entry in result.entries
-              if any(name in entry["cells"] for name in SIZE_GEOMETRIES[1:])]
+    larger = [entry for entry in result.entries if entry["engine"] == "pseudo"
+              and any(name in entry["cells"] for name in SIZE_GEOMETRIES[1:])]
     if not larger:
         return []
     lines = ["", "## Which agreements survive the size", "",
@@ -596,15 +685,18 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
     lines += [f"Runs left out (not complete, or at another geometry): {result.ignored_runs}.",
               "",
               "D is the distance to the paper (root mean square of the z-scores of the plateau, "
-              "tau_s and tau_t by the straight part at that height, and the Fig. 1 share; "
-              "in brackets the number of terms measured, of 4 (a missing one is a fit that "
-              "found no straight part), and those that agree, |z| <= 2).  Ranked at the "
-              "Fig. 1 height by the number of agreeing terms, then by D.", "",
-              "| rank | reading | D, Fig. 1 height | D, tall | plateau, Fig. 1 height | "
-              "plateau, tall | bulk (profile), tall | tau_s straight | tau_s KS | "
-              "tau_t straight | tau_t KS | reach surface | Fig. 1 share |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for entry in result.entries:
+              "tau_s and tau_t by the straight part at that height, and, for the discs, the "
+              "Fig. 1 share; in brackets the number of terms measured (a missing one is a "
+              "fit that found no straight part), and those that agree, |z| <= 2).  Readings "
+              "of one engine are ranked at its first height by the number of agreeing "
+              "terms, then by D.", ""]
+    discs = [entry for entry in result.entries if entry["engine"] == "pseudo"]
+    if discs:
+        lines += ["| rank | reading | D, Fig. 1 height | D, tall | plateau, Fig. 1 height | "
+                  "plateau, tall | bulk (profile), tall | tau_s straight | tau_s KS | "
+                  "tau_t straight | tau_t KS | reach surface | Fig. 1 share |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for entry in discs:
         lines.append(" | ".join([
             f"| {entry['rank']}", f"`{entry['label']}`", _d(entry, "shallow"), _d(entry, "tall"),
             _field(entry, "shallow", "plateau"), _field(entry, "tall", "plateau"),
@@ -612,6 +704,7 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
             _field(entry, "shallow", "tau_s_ks"), _field(entry, "shallow", "tau_t_straight"),
             _field(entry, "shallow", "tau_t_ks"), _field(entry, "shallow", "surface"),
             _field(entry, "fig1", "share")]) + " |")
+    lines += _lattice_tables(result)
     lines += _size_table(result)
     fig1_share = paper.FIG1_DISPLACED / paper.FIG1_GRAINS
     lines += ["", f"Paper: plateau {paper.STEADY_PACKING}, tau_s {paper.TAU_S}, "
@@ -631,9 +724,10 @@ def write_map(sweeps: Sequence[str | os.PathLike[str]], out: str | os.PathLike[s
     folder.mkdir(parents=True, exist_ok=True)
     requests = [_as_sweep(Path(path))["request"] for path in sweeps]
     figures = _scatter(result, folder)
-    grid = _varied_grid(requests)
-    if grid is not None:
-        figures = _heat_maps(result, grid, folder) + figures
+    for engine in reversed(TARGETS):
+        grid = _varied_grid([r for r in requests if r["engine"] == engine])
+        if grid is not None:
+            figures = _heat_maps(result, grid, folder) + figures
     names = " ".join(Path(path).name for path in sweeps)
     command = f"avalanches readings {names} --bootstrap {bootstrap} --seed {rng} --out {folder.name}"
     (folder / "map.json").write_text(json.dumps({**result.to_dict(), "command": command},
