@@ -15,6 +15,7 @@ from comparison.runs.presets import PRESETS, Preset, apply_preset
 from engine_api import InputError
 
 MAP = Path(__file__).resolve().parent.parent / "reports" / "readings" / "map.json"
+LATTICE_MAP = MAP.parent / "lattice" / "map.json"
 
 
 @pytest.fixture
@@ -52,6 +53,19 @@ def test_the_paper_preset_is_the_readings_map_s_closest_reading():
     assert PRESETS["paper"].options["pseudo"] == changed
     distance = first["distance"][document["rank_height"]]["D"]
     assert f"D = {distance:.2f}" in PRESETS["paper"].source["pseudo"]
+
+
+@pytest.mark.parametrize("engine", ["lattice-a", "lattice-b"])
+def test_the_paper_preset_of_a_lattice_is_its_closest_reading_in_the_lattice_map(engine):
+    from comparison.runs.options import engine_defaults
+
+    document = json.loads(LATTICE_MAP.read_text())
+    first = next(e for e in document["readings"] if e["engine"] == engine and e["rank"] == 1)
+    defaults = engine_defaults(engine)
+    changed = {k: v for k, v in first["options"].items() if v != defaults.get(k)}
+    assert PRESETS["paper"].options[engine] == changed
+    distance = first["distance"]["lattice"]["D"]
+    assert f"D = {distance:.2f}" in PRESETS["paper"].source[engine]
 
 
 def test_run_with_the_paper_preset_records_its_options_and_says_so(tmp_path, capsys,

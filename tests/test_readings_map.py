@@ -346,7 +346,7 @@ def test_lattice_readings_are_ranked_against_their_own_model_s_numbers(tmp_path)
         "grains": {f"update_order={order}": {str(width): grains} for order in ("random", "queue")},
         "snapshot_every": None, "options": {},
         "vary": {"update_order": ["random", "queue"]}, "root_seed": 5}})
-    out = write_map([folder], tmp_path / "map", bootstrap=10)
+    out = write_map([folder], tmp_path / "readings" / "lattice", bootstrap=10)
     document = json.loads((out / "map.json").read_text())
     assert document["rank_height"] == "lattice"
     first, second = document["readings"]
@@ -365,6 +365,14 @@ def test_lattice_readings_are_ranked_against_their_own_model_s_numbers(tmp_path)
     assert "## lattice-a" in text and "| 1 | `update_order=queue` |" in text
     # No disc reading, no disc table or (plateau, tau_s) plane.
     assert "D, Fig. 1 height" not in text and not (out / "scatter.png").exists()
+    # The validation report beside it shows the lattice ranking.
+    from comparison.report.sections import ReportInputs, readings_section
+
+    (tmp_path / "validation").mkdir()
+    lines = readings_section(ReportInputs(out=tmp_path / "validation", plan=None, results={},
+                                          command=""))
+    rows = [line for line in lines if line.startswith("| lattice-a |")]
+    assert [row.split(" | ")[2] for row in rows] == ["`update_order=queue`", "`default`"]
 
 
 def test_an_engine_without_paper_numbers_is_refused(tmp_path, capsys):

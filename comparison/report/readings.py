@@ -707,11 +707,14 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
     lines += _lattice_tables(result)
     lines += _size_table(result)
     fig1_share = paper.FIG1_DISPLACED / paper.FIG1_GRAINS
-    lines += ["", f"Paper: plateau {paper.STEADY_PACKING}, tau_s {paper.TAU_S}, "
-              f"tau_t {paper.TAU_T} (+- {paper.PAPER_EXPONENT_ERROR} assumed on exponents), "
-              f"Fig. 1 share {paper.FIG1_DISPLACED}/{paper.FIG1_GRAINS} = {fig1_share:.3f}.",
-              "Exponents and the surface fraction are those at the Fig. 1 height; "
-              "map.json has every cell at every geometry.", ""]
+    if discs:
+        lines += ["", f"Paper (discs): plateau {paper.STEADY_PACKING}, tau_s {paper.TAU_S}, "
+                  f"tau_t {paper.TAU_T}, Fig. 1 share {paper.FIG1_DISPLACED}/"
+                  f"{paper.FIG1_GRAINS} = {fig1_share:.3f}.  In the first table the "
+                  "exponents and the surface fraction are those at the Fig. 1 height."]
+    lines += ["", f"Exponents quoted as approximate carry +- {paper.PAPER_EXPONENT_ERROR} "
+              "(half a unit of their last digit); map.json has every cell at every "
+              "geometry.", ""]
     lines += figures
     return "\n".join(lines) + "\n"
 

@@ -794,6 +794,10 @@ def dynamics_choices_section(inputs: ReportInputs) -> list[str]:
 #: Where the readings map lies, relative to the report's folder (``reports/validation``
 #: beside ``reports/readings``).
 READINGS_MAP = Path("..") / "readings" / "map.json"
+#: The lattice automata's readings map, beside it.
+LATTICE_READINGS_MAP = Path("..") / "readings" / "lattice" / "map.json"
+#: Readings shown per lattice automaton.
+LATTICE_READINGS_SHOWN = 3
 
 #: Readings of the map shown in the report (the rest are in map.md).
 READINGS_SHOWN = 6
@@ -809,7 +813,8 @@ def readings_section(inputs: ReportInputs) -> list[str]:
     lines = ["## The readings map (every reading of the paper's unstated rules)", ""]
     if not path.is_file():
         return [*lines, "Not made beside this report (no `../readings/map.json`); "
-                        "`docs/readings.md` says how to make it.", ""]
+                        "`docs/readings.md` says how to make it.", "",
+                *_lattice_readings_lines(inputs)]
     document = json.loads(path.read_text())
     height = document["rank_height"]
     lines += [f"From [`../readings/map.md`]({READINGS_MAP.with_suffix('.md').as_posix()}) "
@@ -831,6 +836,33 @@ def readings_section(inputs: ReportInputs) -> list[str]:
                      f"{_pair_text(cell.get('plateau'))} | "
                      f"{_pair_text(cell.get('tau_s_straight'))} | "
                      f"{_pair_text(fig1.get('share'))} |")
+    return [*lines, "", *_lattice_readings_lines(inputs)]
+
+
+def _lattice_readings_lines(inputs: ReportInputs) -> list[str]:
+    """The lattice readings map's first readings per model, when it is there."""
+    path = inputs.out / LATTICE_READINGS_MAP
+    if not path.is_file():
+        return []
+    document = json.loads(path.read_text())
+    lines = [f"The lattice automata's readings, from "
+             f"[`../readings/lattice/map.md`]({LATTICE_READINGS_MAP.with_suffix('.md').as_posix()})"
+             f" (made by `{document['command']}`), each model against its own density and "
+             "exponents:", "",
+             "| model | rank | reading | agree | D | density | tau_s straight | "
+             "tau_t straight |", "|---|---|---|---|---|---|---|---|"]
+    for entry in document["readings"]:
+        if entry["rank"] > LATTICE_READINGS_SHOWN or entry["engine"] == "pseudo":
+            continue
+        height = document["rank_heights"][entry["engine"]]
+        found = entry["distance"][height]
+        cell = entry["cells"].get(height, {})
+        distance = "-" if found["D"] is None else f"{found['D']:.2f}"
+        lines.append(f"| {entry['engine']} | {entry['rank']} | `{entry['label']}` | "
+                     f"{', '.join(found['agree']) or 'none'} | {distance} | "
+                     f"{_pair_text(cell.get('plateau'))} | "
+                     f"{_pair_text(cell.get('tau_s_straight'))} | "
+                     f"{_pair_text(cell.get('tau_t_straight'))} |")
     return [*lines, ""]
 
 

@@ -45,10 +45,20 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "paper": Preset(
         name="paper",
-        options={"pseudo": {"roll": "until-contact"}},
+        options={"pseudo": {"roll": "until-contact"},
+                 "lattice-a": {"removal": "column", "update_order": "queue"},
+                 "lattice-b": {"removal": "column", "update_order": "sweep-down"}},
         source={"pseudo": "rank 1 of reports/readings/map.md at the Fig. 1 height, "
                           "L = 40, N = 453: D = 0.27, the plateau, tau_s and the Fig. 1 "
-                          "share within two combined errors, no straight part of D(t)"},
+                          "share within two combined errors, no straight part of D(t)",
+                "lattice-a": "rank 1 of reports/readings/lattice/map.md at L = 64, "
+                             "N = 3686: D = 1.41, the density, tau_s and tau_t within two "
+                             "combined errors (rank 2, the queue order with floor removal, "
+                             "D = 1.43, is as close within the errors)",
+                "lattice-b": "rank 1 of reports/readings/lattice/map.md at L = 64, "
+                             "N = 3686: D = 1.28, the density, tau_s and tau_t within two "
+                             "combined errors (rank 2, the downward sweep with floor "
+                             "removal, D = 1.44, is as close within the errors)"},
     ),
 }
 
