@@ -384,3 +384,25 @@ def test_an_engine_without_paper_numbers_is_refused(tmp_path, capsys):
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "this is a lammps folder" in error[0]
     assert not (tmp_path / "map").exists()
+
+
+def test_a_run_still_going_is_measured_by_its_events_so_far_and_says_so(snapshots, tmp_path):
+    from comparison.runs.io import CHECKPOINT_ROW_PREFIX, read_events
+
+    width, grains = GEOMETRIES["L70"]
+    done = _write_single_run(tmp_path / "done", snapshots["L70"], width=width, grains=grains,
+                             plateau=0.78, options={})
+    going = _write_single_run(tmp_path / "going", snapshots["L70"], width=width, grains=grains,
+                              plateau=0.74, options={})
+    # The second run is still going: its rows so far are in checkpoint.npz only.
+    table = read_events(going / "avalanches.parquet")
+    (going / "avalanches.parquet").unlink()
+    np.savez(going / "checkpoint.npz", **{CHECKPOINT_ROW_PREFIX + name: table[name].to_numpy()
+                                          for name in table.columns})
+    write_json(going / "run.json", {**json.loads((going / "run.json").read_text()),
+                                    "status": "running"})
+    out = write_map([done, going], tmp_path / "map", bootstrap=10)
+    cell = json.loads((out / "map.json").read_text())["readings"][0]["cells"]["L70"]
+    assert (cell["seeds"], cell["complete_runs"]) == (2, 1)
+    assert cell["plateau"][0] == pytest.approx(0.76, abs=2e-5)
+    assert "| 2 (1 complete), " in (out / "map.md").read_text()

@@ -68,7 +68,7 @@ from comparison._common import format_value_error, json_ready
 from comparison.measure.fits import fit_power_law, straight_part
 from comparison.measure.packing import packing_fraction, profile_bulk
 from comparison.measure.plateau import MIN_EVENTS, steady_state
-from comparison.runs.io import read_events, read_json, read_snapshot
+from comparison.runs.io import read_json, read_run_events, read_snapshot
 from comparison.runs.options import ENGINE_OPTIONS, engine_defaults
 from comparison.runs.sweep import sweep_command
 from engine_api import InputError
@@ -171,12 +171,17 @@ class _RunMeasure:
     reached: bool
     bulk: float
     steady: dict[str, np.ndarray]
+    complete: bool = True
 
 
-def _measure_run(run_dir: Path, grains: int) -> _RunMeasure | None:
-    if not (run_dir / "avalanches.parquet").is_file():
+def _measure_run(run_dir: Path, grains: int, *, running: bool = False) -> _RunMeasure | None:
+    """A run's plateau, bulk and steady events; None for a run not complete, or with
+    ``running`` its events so far (a run given on its own may still be going: its last
+    checkpoint's events are measured, and the cell says so)."""
+    complete = (run_dir / "avalanches.parquet").is_file()
+    if not complete and not (running and (run_dir / "checkpoint.npz").is_file()):
         return None
-    events = read_events(run_dir / "avalanches.parquet")
+    events, complete = read_run_events(run_dir)
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
     if len(series) < MIN_EVENTS or not np.all(np.isfinite(series)):
         return None
@@ -188,7 +193,8 @@ def _measure_run(run_dir: Path, grains: int) -> _RunMeasure | None:
         plateau=state.mean, plateau_error=state.error, reached=state.reached,
         bulk=float(profile_bulk(read_snapshot(snapshots[-1]))),
         steady={name: kept[name].to_numpy(dtype=np.int64)
-                for name in ("size", "lifetime", "grains", "reached_surface")})
+                for name in ("size", "lifetime", "grains", "reached_surface")},
+        complete=complete)
 
 
 @dataclass(frozen=True)
@@ -215,6 +221,9 @@ class Cell:
     share: tuple[float, float]
     share_spread: float
     runs: tuple[str, ...] = field(repr=False)
+    #: Runs measured to their end; the others (given as run folders while still going)
+    #: by their events so far.
+    complete_runs: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return json_ready({name: getattr(self, name) for name in self.__dataclass_fields__})
@@ -287,7 +296,8 @@ def _cell(geometry: str, runs: list[tuple[str, _RunMeasure]], *, bootstrap: int,
         surface=surface_fraction,
         share=_median_with_error(shares, bootstrap, rng),
         share_spread=float((quartiles[1] - quartiles[0]) / _IQR_PER_SIGMA),
-        runs=tuple(path for path, _ in runs))
+        runs=tuple(path for path, _ in runs),
+        complete_runs=sum(m.complete for m in measures))
 
 
 def _z(measured: tuple[float, float | None] | None, value: float, error: float) -> float | None:
@@ -409,7 +419,8 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
             geometry = by_geometry.get((item["width"], item["grains"]))
             measure = None
             if geometry is not None:
-                measure = _measure_run(folder / item["path"], item["grains"])
+                measure = _measure_run(folder / item["path"], item["grains"],
+                                       running=item["path"] == ".")
             if measure is None:
                 ignored += 1
                 continue
@@ -644,6 +655,13 @@ def _lattice_tables(result: ReadingsMap) -> list[str]:
     return lines
 
 
+def _seeds_text(cell: dict[str, Any]) -> str:
+    complete = cell.get("complete_runs")
+    if complete is None or complete == cell["seeds"]:
+        return f"{cell['seeds']}, {cell['steady_events']}"
+    return f"{cell['seeds']} ({complete} complete), {cell['steady_events']}"
+
+
 def _size_table(result: ReadingsMap) -> list[str]:
     """Rows of the readings run in a larger pile: which agreements survive the size."""
     larger = [entry for entry in result.entries if entry["engine"] == "pseudo"
@@ -653,9 +671,10 @@ def _size_table(result: ReadingsMap) -> list[str]:
     lines = ["", "## Which agreements survive the size", "",
              "The readings also run in piles as tall as wide at L = 70 and at the paper's "
              "N = 10000 (its Fig. 2 system): per geometry the plateau, tau_s and tau_t by "
-             "the straight part (pooled steady events, seeds and steady events in brackets), "
-             "and D with the terms that agree (the Fig. 1 share is that of L = 30 at every "
-             "size).", "",
+             "the straight part (pooled steady events), and D with the terms that agree (the "
+             "Fig. 1 share is that of L = 30 at every size).  A run given on its own while "
+             "still going is measured by its events so far (seeds column: runs, of which "
+             "complete).", "",
              "| rank | reading | geometry | seeds, steady events | plateau | tau_s straight "
              "(window) | tau_t straight | D (terms; agree) |", "|---|---|---|---|---|---|---|---|"]
     for entry in larger:
@@ -667,7 +686,7 @@ def _size_table(result: ReadingsMap) -> list[str]:
             window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
             lines.append(" | ".join([
                 f"| {entry['rank']}", f"`{entry['label']}`", HEIGHTS[geometry],
-                f"{cell['seeds']}, {cell['steady_events']}", _pair(cell["plateau"]),
+                _seeds_text(cell), _pair(cell["plateau"]),
                 _pair(cell["tau_s_straight"]) + window_text, _pair(cell["tau_t_straight"]),
                 _d(entry, geometry)]) + " |")
     return lines
