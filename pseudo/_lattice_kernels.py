@@ -309,7 +309,7 @@ def _enlist_hole(grid, hole_x, hole_y, queued, stamp, queue):
 
 @njit(cache=True)
 def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y, state, work,
-          times, stamps, moved):
+          times, stamps, moved, marks):
     """Relax the lattice after site (hole_x, hole_y) was vacated; return the avalanche.
 
     Time steps: the candidates of a step are the grains next to a change
@@ -354,6 +354,9 @@ def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y,
     moved : int64 array, shape (N,)
         Receives the distinct grains that moved, in order of first move.
 
+    marks : int64 array, 3 per site of ``grid``
+        Scratch of the sequential orders (see ``_relax_sequential``).
+
     Returns
     -------
     size, grains, lifetime : int
@@ -361,6 +364,10 @@ def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y,
     """
     stamps[1] += 1
     stamps[0] += 1
+    if scope == SCOPE_NEIGHBOURS and order != ORDER_PARALLEL:
+        count = _enlist_hole_sites(grid, hole_x, hole_y, work[0])
+        return _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, state,
+                                 work, stamps, moved, marks)
     count = _enlist_hole(grid, hole_x, hole_y, work[2], stamps[0], work[0])
     if scope == SCOPE_ALL and order != ORDER_PARALLEL:
         return _relax_steps_all(grid, gx, gy, heights, row_count, model, order, count, state,
@@ -371,13 +378,18 @@ def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y,
 
 @njit(cache=True)
 def relax_from_all(grid, gx, gy, heights, row_count, model, order, scope, state, work, times,
-                   stamps, moved):
+                   stamps, moved, marks):
     """``relax`` with every grain a candidate in the first step (hand-built lattices)."""
     current = work[0]
     queued = work[2]
     stamps[1] += 1
     stamps[0] += 1
     count = 0
+    if scope == SCOPE_NEIGHBOURS and order != ORDER_PARALLEL:
+        for grain in range(gx.shape[0]):
+            current[grain] = gy[grain] * _ROW + gx[grain]
+        return _relax_sequential(grid, gx, gy, heights, row_count, model, order, gx.shape[0],
+                                 state, work, stamps, moved, marks)
     for grain in range(gx.shape[0]):
         queued[grain] = stamps[0]
         current[count] = grain
@@ -399,20 +411,77 @@ _VACATED_DX = (0, -1, 1, -1, 1, -1, 1)
 _VACATED_DY = (1, 1, 1, 0, 0, -1, -1)
 
 
-@njit(cache=True)
-def _relax_steps_random(grid, gx, gy, heights, row_count, model, count, state, work, stamps,
-                        moved):
-    """``_relax_steps`` for ``ORDER_RANDOM`` alone, the default and the most used.
+@njit(cache=True, inline="always")
+def _at(index):
+    """An array subscript known to be >= 0.
 
-    The same steps, draws and candidate lists, without the branches of the
-    other orders: a smaller loop that the compiler keeps in registers.
+    Numba adds the array length to a negative signed subscript (Python's
+    ``a[-1]``), a few instructions per access; an unsigned subscript has no
+    such code, and the sequential move loop indexes more than twenty times
+    per move.  Scalar only, so inlining it costs nothing.
+    """
+    return np.uint64(index)
+
+
+_ROW = 1 << 32  # a candidate key is (y << 32) | x: one row up is + _ROW
+_COLUMN_BITS = _ROW - 1
+
+
+@njit(cache=True, inline="always")
+def _mirrored_key(key, height):
+    """The key of the site in row ``height - 1 - y``, same column (an involution)."""
+    return (height - 1 - (key >> 32)) * _ROW + (key & _COLUMN_BITS)
+
+
+@njit(cache=True)
+def _enlist_hole_sites(grid, hole_x, hole_y, keys):
+    """``_enlist_hole`` for ``_relax_sequential``: the keys of the grains next to the
+    vacated site, in the same order; returns their number."""
+    height = grid.shape[0]
+    width = grid.shape[1]
+    count = 0
+    for m in range(7):
+        x = hole_x + _VACATED_DX[m]
+        x = x + width if x < 0 else (x - width if x >= width else x)
+        y = hole_y + _VACATED_DY[m]
+        if 0 <= y < height and grid[y, x] != VACANT:
+            keys[count] = y * _ROW + x
+            count += 1
+    return count
+
+
+@njit(cache=True)
+def _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, state, work,
+                      stamps, moved, marks):
+    """``_relax_steps`` for the sequential orders (random, queue, sweep, sweep down),
+    with candidates listed by site instead of by grain.
+
+    The same steps, random draws and candidate lists, in the same order, as
+    the per-grain loop of ``_relax_steps`` (the tests compare the two); what
+    differs is the bookkeeping, so that a move touches memory near its site
+    only:
+
+    * a candidate is the key ``(y << 32) | x`` of its grain's site, so its
+      neighbourhood is read without looking up the grain's coordinates;
+    * ``marks`` (int64, 3 per site of the flattened grid) holds, for the
+      grain on a site, the step stamp of the next step's list and its slot
+      in that list, and the avalanche stamp of the moved list.  A moving
+      grain carries them to its new site, and a listed grain that moves has
+      its entry rewritten to its new site (no grain moves between being
+      examined and the end of its step, so every entry names its grain's
+      site when the entry is read);
+    * the grid is read through one flat index with unsigned subscripts.
+
+    The first ``count`` entries of ``work[0]`` are the first step's
+    candidate keys.  Stale marks never equal a fresh stamp (stamps only
+    grow), so ``marks`` needs no clearing between avalanches.
     """
     height = grid.shape[0]
     width = grid.shape[1]
+    cells = grid.reshape(grid.size)
+    mark = marks.reshape(marks.size)
     current = work[0]
     upcoming = work[1]
-    queued = work[2]
-    in_avalanche = work[3]
     avalanche_stamp = stamps[1]
     step_stamp = stamps[0]
     seed = state[0]
@@ -425,74 +494,116 @@ def _relax_steps_random(grid, gx, gy, heights, row_count, model, count, state, w
         next_count = 0
         moves_this_step = 0
         examined += count
-        for i in range(count - 1, 0, -1):
-            seed, u = _uniform(seed)
-            j = int(u * (i + 1))
-            swap = current[i]
-            current[i] = current[j]
-            current[j] = swap
+        if order == ORDER_RANDOM:
+            for i in range(count - 1, 0, -1):
+                seed, u = _uniform(seed)
+                j = int(u * (i + 1))
+                swap = current[_at(i)]
+                current[_at(i)] = current[_at(j)]
+                current[_at(j)] = swap
+        elif order == ORDER_SWEEP:
+            current[:count].sort()  # keys in raster order: bottom row first
+        elif order == ORDER_SWEEP_DOWN:
+            # Top row first: sorted on the key of the site mirrored top to bottom.
+            for k in range(count):
+                current[k] = _mirrored_key(current[k], height)
+            current[:count].sort()
+            for k in range(count):
+                current[k] = _mirrored_key(current[k], height)
         for k in range(count):
-            grain = current[k]
-            oy = gy[grain]
+            key = current[_at(k)]
+            oy = key >> 32
             if oy == 0:
                 continue  # a floor grain never moves
-            ox = gx[grain]
-            left = ox - 1 if ox > 0 else width - 1
-            right = ox + 1 if ox < width - 1 else 0
-            ny = oy - 1
-            up = oy + 1
-            d = grid[ny, ox] != VACANT
-            arch = not d and model == MODEL_A and up < height
-            code = _rule(model, d, grid[ny, left] != VACANT, grid[oy, left] != VACANT,
-                         arch and grid[up, left] != VACANT, grid[ny, right] != VACANT,
-                         grid[oy, right] != VACANT, arch and grid[up, right] != VACANT)
+            ox = key & _COLUMN_BITS
+            site = oy * width + ox
+            # Flat offsets of the left and right columns (periodic in x).
+            dl = -1 if ox > 0 else width - 1
+            dr = 1 if ox < width - 1 else 1 - width
+            below = site - width
+            d = cells[_at(below)] != VACANT
+            lu = False
+            ru = False
+            if model == MODEL_A and not d and oy < height - 1:
+                lu = cells[_at(site + width + dl)] != VACANT
+                ru = cells[_at(site + width + dr)] != VACANT
+            code = _rule(model, d, cells[_at(below + dl)] != VACANT,
+                         cells[_at(site + dl)] != VACANT, lu, cells[_at(below + dr)] != VACANT,
+                         cells[_at(site + dr)] != VACANT, ru)
             if code == STAY:
                 continue
             if code == -1:
                 seed, u = _uniform(seed)
                 code = ROLL_LEFT if u < 0.5 else ROLL_RIGHT
-            nx = left if code == ROLL_LEFT else (right if code == ROLL_RIGHT else ox)
-            grid[oy, ox] = VACANT
-            grid[ny, nx] = grain
-            gx[grain] = nx
-            gy[grain] = ny
+            dx = dl if code == ROLL_LEFT else (dr if code == ROLL_RIGHT else 0)
+            target = below + dx
+            nx = ox + dx
+            ny = oy - 1
+            grain = cells[_at(site)]
+            cells[_at(site)] = VACANT
+            cells[_at(target)] = grain
+            gx[_at(grain)] = nx
+            gy[_at(grain)] = ny
             # Book the move (see _vacate and _occupy, written out here).
-            row_count[oy] -= 1
-            row_count[ny] += 1
-            if heights[ox] == up:
+            row_count[_at(oy)] -= 1
+            row_count[_at(ny)] += 1
+            if heights[_at(ox)] == oy + 1:
                 top = oy
-                while top > 0 and grid[top - 1, ox] == VACANT:
+                while top > 0 and cells[_at((top - 1) * width + ox)] == VACANT:
                     top -= 1
-                heights[ox] = top
-            if heights[nx] <= ny:
-                heights[nx] = oy
+                heights[_at(ox)] = top
+            if heights[_at(nx)] < oy:
+                heights[_at(nx)] = oy
             moves_this_step += 1
-            if in_avalanche[grain] != avalanche_stamp:
-                in_avalanche[grain] = avalanche_stamp
-                moved[distinct] = grain
+            if mark[_at(3 * site + 2)] != avalanche_stamp:
+                moved[_at(distinct)] = grain
                 distinct += 1
-            # Next step's candidates, in the order of _relax_steps: the moved grain,
-            # the grain above its new site, the grains around its old site.
-            if queued[grain] != step_stamp:
-                queued[grain] = step_stamp
-                upcoming[next_count] = grain
+            mark[_at(3 * target + 2)] = avalanche_stamp
+            # Next step's candidates: the moved grain (its entry rewritten if
+            # listed already), the grain above its new site (always vacant: its
+            # old site, or the L or R a roll needs vacant, so not looked at),
+            # the grains around its old site (_VACATED_DX/DY order).
+            if mark[_at(3 * site)] == step_stamp:
+                slot = mark[_at(3 * site + 1)]
+            else:
+                slot = next_count
                 next_count += 1
-            for m in range(1, 9):
-                if m == 1:
-                    px = nx
-                    py = oy
-                elif m <= 4:
-                    px = ox if m == 2 else (left if m == 3 else right)
-                    py = up
+            upcoming[_at(slot)] = key - _ROW + dx
+            mark[_at(3 * target)] = step_stamp
+            mark[_at(3 * target + 1)] = slot
+            for m in range(2, 9):
+                if m == 2:
+                    if oy == height - 1:
+                        continue  # no row above the top row (nor for m = 3, 4)
+                    offset = width
+                    key_offset = _ROW
+                elif m == 3:
+                    if oy == height - 1:
+                        continue
+                    offset = width + dl
+                    key_offset = _ROW + dl
+                elif m == 4:
+                    if oy == height - 1:
+                        continue
+                    offset = width + dr
+                    key_offset = _ROW + dr
+                elif m == 5:
+                    offset = dl
+                    key_offset = dl
+                elif m == 6:
+                    offset = dr
+                    key_offset = dr
+                elif m == 7:
+                    offset = dl - width
+                    key_offset = dl - _ROW
                 else:
-                    px = left if m % 2 == 1 else right
-                    py = oy if m <= 6 else ny
-                if py >= height:
-                    continue
-                other = grid[py, px]
-                if other != VACANT and queued[other] != step_stamp:
-                    queued[other] = step_stamp
-                    upcoming[next_count] = other
+                    offset = dr - width
+                    key_offset = dr - _ROW
+                other = site + offset
+                if cells[_at(other)] != VACANT and mark[_at(3 * other)] != step_stamp:
+                    mark[_at(3 * other)] = step_stamp
+                    mark[_at(3 * other + 1)] = next_count
+                    upcoming[_at(next_count)] = key + key_offset
                     next_count += 1
         if moves_this_step > 0:
             lifetime += 1
@@ -515,9 +626,6 @@ def _relax_steps(grid, gx, gy, heights, row_count, model, order, count, state, w
     entry down), then the coin of each symmetric roll as its grain is
     examined (in the parallel order, as its grain decides).
     """
-    if order == ORDER_RANDOM:
-        return _relax_steps_random(grid, gx, gy, heights, row_count, model, count, state, work,
-                                   stamps, moved)
     height = grid.shape[0]
     width = grid.shape[1]
     current = work[0]
@@ -890,7 +998,7 @@ def choose_removal(grid, rule, state):
 
 @njit(cache=True)
 def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, deposition,
-              deposition_model, state, work, times, stamps, moved, out):
+              deposition_model, state, work, times, stamps, moved, marks, out):
     """One perturbation: remove a bottom grain, relax, re-deposit it at a random column.
 
     ``out`` (int64, shape (8,)) receives: removed grain, hole x, hole y, size,
@@ -928,7 +1036,7 @@ def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, de
     _vacate(grid, heights, row_count, hole_x, hole_y)
     state[0] = seed
     size, distinct, lifetime = relax(grid, gx, gy, heights, row_count, model, order, scope,
-                                     hole_x, hole_y, state, work, times, stamps, moved)
+                                     hole_x, hole_y, state, work, times, stamps, moved, marks)
     column = uniform_index(state, width)
     if deposit_grain(grid, gx, gy, heights, row_count, grain, column, deposition_model,
                      deposition, state) < 0:
@@ -946,7 +1054,7 @@ def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, de
 
 @njit(cache=True)
 def avalanche_batch(grid, gx, gy, heights, row_count, model, order, scope, removal, deposition,
-                    deposition_model, seeds, work, times, stamps, moved, table):
+                    deposition_model, seeds, work, times, stamps, moved, marks, table):
     """``avalanche`` once per entry of ``seeds``, each on its own splitmix64 stream.
 
     Event ``k`` runs on the stream seeded by ``seeds[k]`` and writes the eight
@@ -960,7 +1068,7 @@ def avalanche_batch(grid, gx, gy, heights, row_count, model, order, scope, remov
         state[0] = np.uint64(seeds[k])
         if not avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal,
                          deposition, deposition_model, state, work, times, stamps, moved,
-                         table[k]):
+                         marks, table[k]):
             return k
     return seeds.shape[0]
 

@@ -411,6 +411,8 @@ class LatticePile:
         self._heights = np.zeros(self.width, dtype=np.int64)
         np.maximum.at(self._heights, self._gx, self._gy + 1)
         self._row_count = np.bincount(self._gy, minlength=height).astype(np.int64)
+        # Per-site scratch of the sequential move loop (kernels._relax_sequential).
+        self._marks = np.zeros((height, self.width, 3), dtype=np.int64)
 
     def _ensure_headroom(self, minimum_height: int = 0) -> None:
         """Grow the grid so that vacant rows remain above the highest grain.
@@ -515,6 +517,7 @@ class LatticePile:
                 self._times,
                 self._stamps,
                 self._moved,
+                self._marks,
             )
             return Event(
                 removed=-1,
@@ -544,6 +547,7 @@ class LatticePile:
             self._times,
             self._stamps,
             self._moved,
+            self._marks,
         )
         return Event(
             removed=-1, size=int(s), grains=int(d), lifetime=int(t), moved=self._moved[:d].copy()
@@ -572,6 +576,7 @@ class LatticePile:
             self._times,
             self._stamps,
             self._moved,
+            self._marks,
             self._out,
         )
         if not ok:  # pragma: no cover - headroom is ensured and row 0 is never empty
@@ -629,6 +634,7 @@ class LatticePile:
                 self._times,
                 self._stamps,
                 self._moved,
+                self._marks,
                 table[done : done + todo],
             )
             if finished != todo:  # pragma: no cover - headroom is ensured
