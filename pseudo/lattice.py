@@ -79,7 +79,26 @@ def _choice(value: Any, table: dict[str, int], name: str) -> str:
 
 def _seed_from(rng: np.random.Generator) -> np.ndarray:
     """A fresh splitmix64 state drawn from ``rng`` (one draw per kernel call)."""
-    return new_state(int(rng.integers(2**63)))
+    return new_state(_draw_seed(rng))
+
+
+#: Bit generators whose ``random_raw()`` is the 64-bit word ``Generator.integers`` consumes.
+_RAW_64_BIT = (np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64)
+
+
+def _draw_seed(rng: np.random.Generator) -> int:
+    """``int(rng.integers(2**63))``, the same number and the same Generator state after it.
+
+    For the range ``[0, 2**63)`` numpy's bounded draw (Lemire's method) takes one
+    64-bit word ``w`` and returns ``w >> 1`` with no rejection, so for a bit
+    generator that makes 64-bit words this is ``random_raw() >> 1``, at a fifth of
+    the cost (the tests compare the two); any other bit generator is asked through
+    ``integers``.
+    """
+    bit_generator = rng.bit_generator
+    if type(bit_generator) in _RAW_64_BIT:
+        return bit_generator.random_raw() >> 1
+    return int(rng.integers(2**63))
 
 
 def site_move(neighbourhood: Any, *, model: str, rng: Any = None) -> str:
@@ -563,7 +582,7 @@ class LatticePile:
         """Remove a bottom grain, relax in time steps, re-deposit it at a random column."""
         self._ensure_headroom()
         # The stream of this event, seeded as _seed_from does, in an array kept for it.
-        self._state[0] = self._rng.integers(2**63)
+        self._state[0] = _draw_seed(self._rng)
         ok = kernels.avalanche(
             self._grid,
             self._gx,
