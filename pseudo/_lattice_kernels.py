@@ -1084,6 +1084,19 @@ def count_unstable(grid, gx, gy, model):
 
 
 @njit(cache=True)
+def surface_grains(grid, heights, out):
+    """The highest grain of each non-empty column, left to right, into ``out``; returns
+    their number (one compiled pass over the L columns: the driver asks after every
+    event, and the NumPy expression of it cost more than a lattice avalanche)."""
+    count = 0
+    for x in range(heights.shape[0]):
+        if heights[x] > 0:
+            out[count] = grid[heights[x] - 1, x]
+            count += 1
+    return count
+
+
+@njit(cache=True)
 def supports(grid, gx, gy, out_left, out_right):
     """Supporting grains on each side (see :meth:`pseudo.lattice.LatticePile.snapshot`)."""
     width = grid.shape[1]

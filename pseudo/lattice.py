@@ -506,8 +506,8 @@ class LatticePile:
         The grains seen from above (:mod:`comparison.measure.surface`), read from the
         column heights the kernels keep instead of from all N sites.
         """
-        columns = np.flatnonzero(self._heights > 0)
-        return self._grid[self._heights[columns] - 1, columns].astype(np.int64)
+        top = np.empty(self.width, dtype=np.int64)
+        return top[: kernels.surface_grains(self._grid, self._heights, top)]
 
     def unstable_count(self) -> int:
         """How many grains the rules of the pile's model would move now (0 at rest)."""
