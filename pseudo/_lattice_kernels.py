@@ -341,7 +341,7 @@ def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y,
     heights, row_count : int64 arrays, shapes (L,) and (H,)
         Column heights and grains per row (see the module docstring), kept
         up to date.
-    work : int64 array, shape (9, N)
+    work : int64 array, shape (9, N + 1)
         Scratch: current and next candidate lists, per-grain step stamps
         (queued), per-grain avalanche stamp, move targets, sort keys,
         per-grain scheduling stamps and the heap of ``_relax_steps_all``.
@@ -354,7 +354,7 @@ def relax(grid, gx, gy, heights, row_count, model, order, scope, hole_x, hole_y,
     moved : int64 array, shape (N,)
         Receives the distinct grains that moved, in order of first move.
 
-    marks : int64 array, 3 per site of ``grid``
+    marks : int64 array, 3 per site of ``grid`` and a spare entry
         Scratch of the sequential orders (see ``_relax_sequential``).
 
     Returns
@@ -463,8 +463,8 @@ def _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, sta
 
     * a candidate is the key ``(y << 32) | x`` of its grain's site, so its
       neighbourhood is read without looking up the grain's coordinates;
-    * ``marks`` (int64, 3 per site of the flattened grid) holds, for the
-      grain on a site, the step stamp of the next step's list and its slot
+    * ``marks`` (int64, 3 per site of the flattened grid, and at least one
+      spare entry after them) holds, for the grain on a site, the step stamp of the next step's list and its slot
       in that list, and the avalanche stamp of the moved list.  A moving
       grain carries them to its new site, and a listed grain that moves has
       its entry rewritten to its new site (no grain moves between being
@@ -473,13 +473,15 @@ def _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, sta
     * the grid is read through one flat index with unsigned subscripts.
 
     The first ``count`` entries of ``work[0]`` are the first step's
-    candidate keys.  Stale marks never equal a fresh stamp (stamps only
+    candidate keys; ``work`` has N + 1 columns (a list entry is written one
+    past the N grains before it is known whether it counts).  Stale marks never equal a fresh stamp (stamps only
     grow), so ``marks`` needs no clearing between avalanches.
     """
     height = grid.shape[0]
     width = grid.shape[1]
     cells = grid.reshape(grid.size)
     mark = marks.reshape(marks.size)
+    spare = marks.size - 1  # written to instead of a slot that must be kept, never read
     current = work[0]
     upcoming = work[1]
     avalanche_stamp = stamps[1]
@@ -522,14 +524,16 @@ def _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, sta
             dr = 1 if ox < width - 1 else 1 - width
             below = site - width
             d = cells[_at(below)] != VACANT
+            ld = cells[_at(below + dl)] != VACANT
+            left = cells[_at(site + dl)] != VACANT
+            rd = cells[_at(below + dr)] != VACANT
+            right = cells[_at(site + dr)] != VACANT
             lu = False
             ru = False
             if model == MODEL_A and not d and oy < height - 1:
                 lu = cells[_at(site + width + dl)] != VACANT
                 ru = cells[_at(site + width + dr)] != VACANT
-            code = _rule(model, d, cells[_at(below + dl)] != VACANT,
-                         cells[_at(site + dl)] != VACANT, lu, cells[_at(below + dr)] != VACANT,
-                         cells[_at(site + dr)] != VACANT, ru)
+            code = _rule(model, d, ld, left, lu, rd, right, ru)
             if code == STAY:
                 continue
             if code == -1:
@@ -548,10 +552,9 @@ def _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, sta
             row_count[_at(oy)] -= 1
             row_count[_at(ny)] += 1
             if heights[_at(ox)] == oy + 1:
-                top = oy
-                while top > 0 and cells[_at((top - 1) * width + ox)] == VACANT:
-                    top -= 1
-                heights[_at(ox)] = top
+                # The grain was its column's top; D is occupied now (a roll needs it
+                # occupied, a fall fills it), so the column's top is D.
+                heights[_at(ox)] = oy
             if heights[_at(nx)] < oy:
                 heights[_at(nx)] = oy
             moves_this_step += 1
@@ -571,40 +574,53 @@ def _relax_sequential(grid, gx, gy, heights, row_count, model, order, count, sta
             upcoming[_at(slot)] = key - _ROW + dx
             mark[_at(3 * target)] = step_stamp
             mark[_at(3 * target + 1)] = slot
+            # The neighbours are listed without branches: whether a site is
+            # occupied and not yet listed is as likely as not, so branches on it
+            # are mispredicted about once per neighbour.  Every neighbour gets
+            # the step stamp and a list entry at ``next_count``, which only
+            # counts if it is occupied and was not listed (a vacant site's marks
+            # are rewritten by the next grain that moves there, and the entry is
+            # overwritten by the next one listed); a fresh site gets its slot,
+            # a listed one keeps it (the write goes to ``spare``).  L, R, LD, RD
+            # were read above; the mover now on LD or RD is listed already.
+            ld = ld and code != ROLL_LEFT
+            rd = rd and code != ROLL_RIGHT
+            up_row = oy < height - 1  # else nothing above: offset 0 and not occupied
             for m in range(2, 9):
                 if m == 2:
-                    if oy == height - 1:
-                        continue  # no row above the top row (nor for m = 3, 4)
-                    offset = width
+                    offset = width if up_row else 0
                     key_offset = _ROW
+                    occupied = up_row and cells[_at(site + offset)] != VACANT
                 elif m == 3:
-                    if oy == height - 1:
-                        continue
-                    offset = width + dl
+                    offset = width + dl if up_row else 0
                     key_offset = _ROW + dl
+                    occupied = up_row and cells[_at(site + offset)] != VACANT
                 elif m == 4:
-                    if oy == height - 1:
-                        continue
-                    offset = width + dr
+                    offset = width + dr if up_row else 0
                     key_offset = _ROW + dr
+                    occupied = up_row and cells[_at(site + offset)] != VACANT
                 elif m == 5:
                     offset = dl
                     key_offset = dl
+                    occupied = left
                 elif m == 6:
                     offset = dr
                     key_offset = dr
+                    occupied = right
                 elif m == 7:
                     offset = dl - width
                     key_offset = dl - _ROW
+                    occupied = ld
                 else:
                     offset = dr - width
                     key_offset = dr - _ROW
+                    occupied = rd
                 other = site + offset
-                if cells[_at(other)] != VACANT and mark[_at(3 * other)] != step_stamp:
-                    mark[_at(3 * other)] = step_stamp
-                    mark[_at(3 * other + 1)] = next_count
-                    upcoming[_at(next_count)] = key + key_offset
-                    next_count += 1
+                fresh = mark[_at(3 * other)] != step_stamp
+                mark[_at(3 * other + 1 if fresh else spare)] = next_count
+                mark[_at(3 * other)] = step_stamp
+                upcoming[_at(next_count)] = key + key_offset
+                next_count += occupied & fresh
         if moves_this_step > 0:
             lifetime += 1
             size += moves_this_step

@@ -263,7 +263,7 @@ class LatticePile:
         self._grid = np.full((0, width), kernels.VACANT, dtype=np.int32)
         self._top = int(self._gy.max(initial=0))
         self._ensure_headroom(minimum_height=3 * (n // width + 1) + 16)
-        self._work = np.zeros((9, max(n, 1)), dtype=np.int64)
+        self._work = np.zeros((9, n + 1), dtype=np.int64)  # see kernels.relax
         self._times = np.zeros((2, max(n, 1)), dtype=np.float64)
         self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
@@ -349,7 +349,7 @@ class LatticePile:
         )
         pile._gx = np.zeros(grains, dtype=np.int64)
         pile._gy = np.zeros(grains, dtype=np.int64)
-        pile._work = np.zeros((9, grains), dtype=np.int64)
+        pile._work = np.zeros((9, grains + 1), dtype=np.int64)
         pile._times = np.zeros((2, grains), dtype=np.float64)
         pile._moved = np.zeros(grains, dtype=np.int64)
         # Room for a column holding every grain: deposition cannot run out of rows.
@@ -430,8 +430,9 @@ class LatticePile:
         self._heights = np.zeros(self.width, dtype=np.int64)
         np.maximum.at(self._heights, self._gx, self._gy + 1)
         self._row_count = np.bincount(self._gy, minlength=height).astype(np.int64)
-        # Per-site scratch of the sequential move loop (kernels._relax_sequential).
-        self._marks = np.zeros((height, self.width, 3), dtype=np.int64)
+        # Per-site scratch of the sequential move loop (kernels._relax_sequential),
+        # with a spare row after the grid's.
+        self._marks = np.zeros((height + 1, self.width, 3), dtype=np.int64)
 
     def _ensure_headroom(self, minimum_height: int = 0) -> None:
         """Grow the grid so that vacant rows remain above the highest grain.
