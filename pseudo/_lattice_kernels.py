@@ -22,6 +22,11 @@ The move loop calls no compiled function that takes an array (each such call
 costs atomic reference-count updates of every array it is given, more than a
 move): the rules, the candidate lists and the random draws are inlined, and
 the splitmix64 state is held in a local integer for the whole avalanche.
+The sequential orders (random, queue, sweeps) run ``_relax_sequential``, which
+lists candidates by site and keeps its bookkeeping per site, so that a move
+touches memory near its site only, and lists neighbours without branches;
+``_relax_steps`` is the per-grain loop it replaced (the parallel order still
+runs it, and the tests compare the two).
 
 A grain at ``C = (i, j)`` sees the seven sites of the paper's Fig. 3::
 
