@@ -79,7 +79,26 @@ def _choice(value: Any, table: dict[str, int], name: str) -> str:
 
 def _seed_from(rng: np.random.Generator) -> np.ndarray:
     """A fresh splitmix64 state drawn from ``rng`` (one draw per kernel call)."""
-    return new_state(int(rng.integers(2**63)))
+    return new_state(_draw_seed(rng))
+
+
+#: Bit generators whose ``random_raw()`` is the 64-bit word ``Generator.integers`` consumes.
+_RAW_64_BIT = (np.random.PCG64, np.random.PCG64DXSM, np.random.Philox, np.random.SFC64)
+
+
+def _draw_seed(rng: np.random.Generator) -> int:
+    """``int(rng.integers(2**63))``, the same number and the same Generator state after it.
+
+    For the range ``[0, 2**63)`` numpy's bounded draw (Lemire's method) takes one
+    64-bit word ``w`` and returns ``w >> 1`` with no rejection, so for a bit
+    generator that makes 64-bit words this is ``random_raw() >> 1``, at a fifth of
+    the cost (the tests compare the two); any other bit generator is asked through
+    ``integers``.
+    """
+    bit_generator = rng.bit_generator
+    if type(bit_generator) in _RAW_64_BIT:
+        return bit_generator.random_raw() >> 1
+    return int(rng.integers(2**63))
 
 
 def site_move(neighbourhood: Any, *, model: str, rng: Any = None) -> str:
@@ -244,7 +263,7 @@ class LatticePile:
         self._grid = np.full((0, width), kernels.VACANT, dtype=np.int32)
         self._top = int(self._gy.max(initial=0))
         self._ensure_headroom(minimum_height=3 * (n // width + 1) + 16)
-        self._work = np.zeros((9, max(n, 1)), dtype=np.int64)
+        self._work = np.zeros((9, n + 1), dtype=np.int64)  # see kernels.relax
         self._times = np.zeros((2, max(n, 1)), dtype=np.float64)
         self._stamps = np.zeros(3, dtype=np.int64)
         self._moved = np.zeros(max(n, 1), dtype=np.int64)
@@ -330,7 +349,7 @@ class LatticePile:
         )
         pile._gx = np.zeros(grains, dtype=np.int64)
         pile._gy = np.zeros(grains, dtype=np.int64)
-        pile._work = np.zeros((9, grains), dtype=np.int64)
+        pile._work = np.zeros((9, grains + 1), dtype=np.int64)
         pile._times = np.zeros((2, grains), dtype=np.float64)
         pile._moved = np.zeros(grains, dtype=np.int64)
         # Room for a column holding every grain: deposition cannot run out of rows.
@@ -411,6 +430,9 @@ class LatticePile:
         self._heights = np.zeros(self.width, dtype=np.int64)
         np.maximum.at(self._heights, self._gx, self._gy + 1)
         self._row_count = np.bincount(self._gy, minlength=height).astype(np.int64)
+        # Per-site scratch of the sequential move loop (kernels._relax_sequential),
+        # with a spare row after the grid's.
+        self._marks = np.zeros((height + 1, self.width, 3), dtype=np.int64)
 
     def _ensure_headroom(self, minimum_height: int = 0) -> None:
         """Grow the grid so that vacant rows remain above the highest grain.
@@ -485,8 +507,8 @@ class LatticePile:
         The grains seen from above (:mod:`comparison.measure.surface`), read from the
         column heights the kernels keep instead of from all N sites.
         """
-        columns = np.flatnonzero(self._heights > 0)
-        return self._grid[self._heights[columns] - 1, columns].astype(np.int64)
+        top = np.empty(self.width, dtype=np.int64)
+        return top[: kernels.surface_grains(self._grid, self._heights, top)]
 
     def unstable_count(self) -> int:
         """How many grains the rules of the pile's model would move now (0 at rest)."""
@@ -515,6 +537,7 @@ class LatticePile:
                 self._times,
                 self._stamps,
                 self._moved,
+                self._marks,
             )
             return Event(
                 removed=-1,
@@ -544,6 +567,7 @@ class LatticePile:
             self._times,
             self._stamps,
             self._moved,
+            self._marks,
         )
         return Event(
             removed=-1, size=int(s), grains=int(d), lifetime=int(t), moved=self._moved[:d].copy()
@@ -559,7 +583,7 @@ class LatticePile:
         """Remove a bottom grain, relax in time steps, re-deposit it at a random column."""
         self._ensure_headroom()
         # The stream of this event, seeded as _seed_from does, in an array kept for it.
-        self._state[0] = self._rng.integers(2**63)
+        self._state[0] = _draw_seed(self._rng)
         ok = kernels.avalanche(
             self._grid,
             self._gx,
@@ -572,6 +596,7 @@ class LatticePile:
             self._times,
             self._stamps,
             self._moved,
+            self._marks,
             self._out,
         )
         if not ok:  # pragma: no cover - headroom is ensured and row 0 is never empty
@@ -629,6 +654,7 @@ class LatticePile:
                 self._times,
                 self._stamps,
                 self._moved,
+                self._marks,
                 table[done : done + todo],
             )
             if finished != todo:  # pragma: no cover - headroom is ensured
