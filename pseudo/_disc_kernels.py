@@ -1058,6 +1058,19 @@ def _order_key_of(order, step_seed, n, xn, yn):
     return yn, xn
 
 
+@njit(cache=True, inline="always")
+def _block_span(inside, half, reach):
+    """The offsets ``(low, high)`` of the rows (or columns) of a block of ``2 half + 1``
+    that come within ``reach`` of a centre at ``inside`` (in [0, 1)) of its own cell."""
+    low = -half
+    while low < 0 and inside - (low + 1) >= reach:
+        low += 1
+    high = half
+    while high > 0 and high - inside >= reach:
+        high -= 1
+    return low, high
+
+
 @njit(cache=True)
 def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng_state,
           mark, token, moved_once, moved_list, support_gap=CONTACT_TOL, roll_mode=ROLL_THETA):
@@ -1252,21 +1265,8 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 # broken in), with their separations from it.
                 col = cell_column(x_old, width)
                 row = int(math.floor(y_old))
-                # The block's rows and columns that come within gather_reach of the centre.
-                in_col = x_old - col
-                in_row = y_old - row
-                col_low = -half
-                while col_low < 0 and in_col - (col_low + 1) >= gather_reach:
-                    col_low += 1
-                col_high = half
-                while col_high > 0 and col_high - in_col >= gather_reach:
-                    col_high -= 1
-                row_low = -half
-                while row_low < 0 and in_row - (row_low + 1) >= gather_reach:
-                    row_low += 1
-                row_high = half
-                while row_high > 0 and row_high - in_row >= gather_reach:
-                    row_high -= 1
+                col_low, col_high = _block_span(x_old - col, half, gather_reach)
+                row_low, row_high = _block_span(y_old - row, half, gather_reach)
                 count = 0
                 for drow in range(row_low, row_high + 1):
                     r = row + drow
