@@ -402,7 +402,13 @@ def test_a_run_still_going_is_measured_by_its_events_so_far_and_says_so(snapshot
     write_json(going / "run.json", {**json.loads((going / "run.json").read_text()),
                                     "status": "running"})
     out = write_map([done, going], tmp_path / "map", bootstrap=10)
-    cell = json.loads((out / "map.json").read_text())["readings"][0]["cells"]["L70"]
+    entry = json.loads((out / "map.json").read_text())["readings"][0]
+    cell = entry["cells"]["L70"]
     assert (cell["seeds"], cell["complete_runs"]) == (2, 1)
     assert cell["plateau"][0] == pytest.approx(0.76, abs=2e-5)
-    assert "| 2 (1 complete), " in (out / "map.md").read_text()
+    text = (out / "map.md").read_text()
+    assert "| 2 (1 complete), " in text
+    # Not run at the rank height: no rank, and no figure of the Fig. 1 height.
+    assert entry["rank"] is None
+    assert "| - | `default` | as tall as wide, L = 70 (N = 2558) |" in text
+    assert not (out / "scatter.png").exists()

@@ -445,6 +445,10 @@ def readings_map(sweeps: Sequence[str | os.PathLike[str]], *, bootstrap: int = 1
     entries.sort(key=_rank_key)
     ranks: dict[str, int] = {}
     for entry in entries:
+        # A reading not run at its engine's rank height has no rank (None).
+        if TARGETS[entry["engine"]].heights[0] not in entry["cells"]:
+            entry["rank"] = None
+            continue
         ranks[entry["engine"]] = ranks.get(entry["engine"], 0) + 1
         entry["rank"] = ranks[entry["engine"]]
     sweep_records = tuple({"name": folder.name,
@@ -557,6 +561,9 @@ def _heat_maps(result: ReadingsMap, grid: dict[str, Any], out: Path) -> list[str
             for name, values in vary.items()}
     base.update(grid["options"])
     quantities = HEAT_QUANTITIES[engine]
+    if not any(entry["engine"] == engine and quantities[0][1] in entry["cells"]
+               for entry in entries):
+        return []  # the grid was not run where its heat maps look
     pair = _strongest_pair(vary, base, entries, engine, quantities[0][1])
     if pair is None:
         return []
@@ -595,8 +602,10 @@ def _scatter(result: ReadingsMap, out: Path) -> list[str]:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    if not any(entry["engine"] == "pseudo" for entry in result.entries):
-        return []  # the plane is the disc numbers'
+    if not any(entry["engine"] == "pseudo" and ("shallow" in entry["cells"]
+                                                 or "tall" in entry["cells"])
+               for entry in result.entries):
+        return []  # the plane is the disc numbers' at the map's two heights
     figure = Figure(figsize=(6.5, 5.0))
     FigureCanvasAgg(figure)
     ax = figure.add_subplot(1, 1, 1)
@@ -643,7 +652,9 @@ def _lattice_tables(result: ReadingsMap) -> list[str]:
                   "bulk (profile) | tau_s straight (window) | tau_s KS | tau_t straight | "
                   "tau_t KS | reach surface |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for entry in entries:
-            cell = entry["cells"]["lattice"]
+            cell = entry["cells"].get("lattice")
+            if cell is None:
+                continue
             window = cell["tau_s_window"]
             window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
             lines.append(" | ".join([
@@ -653,6 +664,10 @@ def _lattice_tables(result: ReadingsMap) -> list[str]:
                 _pair(cell["tau_s_ks"]), _pair(cell["tau_t_straight"]),
                 _pair(cell["tau_t_ks"]), _pair(cell["surface"])]) + " |")
     return lines
+
+
+def _rank_text(entry: dict[str, Any]) -> str:
+    return "-" if entry["rank"] is None else str(entry["rank"])
 
 
 def _seeds_text(cell: dict[str, Any]) -> str:
@@ -685,7 +700,7 @@ def _size_table(result: ReadingsMap) -> list[str]:
             window = cell["tau_s_window"]
             window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
             lines.append(" | ".join([
-                f"| {entry['rank']}", f"`{entry['label']}`", HEIGHTS[geometry],
+                f"| {_rank_text(entry)}", f"`{entry['label']}`", HEIGHTS[geometry],
                 _seeds_text(cell), _pair(cell["plateau"]),
                 _pair(cell["tau_s_straight"]) + window_text, _pair(cell["tau_t_straight"]),
                 _d(entry, geometry)]) + " |")
@@ -717,7 +732,8 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for entry in discs:
         lines.append(" | ".join([
-            f"| {entry['rank']}", f"`{entry['label']}`", _d(entry, "shallow"), _d(entry, "tall"),
+            f"| {_rank_text(entry)}", f"`{entry['label']}`", _d(entry, "shallow"),
+            _d(entry, "tall"),
             _field(entry, "shallow", "plateau"), _field(entry, "tall", "plateau"),
             _field(entry, "tall", "bulk"), _field(entry, "shallow", "tau_s_straight"),
             _field(entry, "shallow", "tau_s_ks"), _field(entry, "shallow", "tau_t_straight"),

@@ -825,7 +825,8 @@ def readings_section(inputs: ReportInputs) -> list[str]:
               "z-score).", "",
               "| rank | reading | agree | D | plateau | tau_s straight | Fig. 1 share |",
               "|---|---|---|---|---|---|---|"]
-    for entry in document["readings"][:READINGS_SHOWN]:
+    ranked = [entry for entry in document["readings"] if entry["rank"] is not None]
+    for entry in ranked[:READINGS_SHOWN]:
         found = entry["distance"][height]
         cell = entry["cells"].get(height, {})
         fig1 = entry["cells"].get("fig1", {})
@@ -852,7 +853,8 @@ def _lattice_readings_lines(inputs: ReportInputs) -> list[str]:
              "| model | rank | reading | agree | D | density | tau_s straight | "
              "tau_t straight |", "|---|---|---|---|---|---|---|---|"]
     for entry in document["readings"]:
-        if entry["rank"] > LATTICE_READINGS_SHOWN or entry["engine"] == "pseudo":
+        if entry["rank"] is None or entry["rank"] > LATTICE_READINGS_SHOWN \
+                or entry["engine"] == "pseudo":
             continue
         height = document["rank_heights"][entry["engine"]]
         found = entry["distance"][height]
