@@ -725,12 +725,16 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
               "of one engine are ranked at its first height by the number of agreeing "
               "terms, then by D.", ""]
     discs = [entry for entry in result.entries if entry["engine"] == "pseudo"]
-    if discs:
+    # The first table is of the map's own heights; readings run only in the larger piles
+    # are in the size table alone.
+    mapped = [entry for entry in discs
+              if any(name in entry["cells"] for name in ("fig1", "shallow", "tall"))]
+    if mapped:
         lines += ["| rank | reading | D, Fig. 1 height | D, tall | plateau, Fig. 1 height | "
                   "plateau, tall | bulk (profile), tall | tau_s straight | tau_s KS | "
                   "tau_t straight | tau_t KS | reach surface | Fig. 1 share |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for entry in discs:
+    for entry in mapped:
         lines.append(" | ".join([
             f"| {_rank_text(entry)}", f"`{entry['label']}`", _d(entry, "shallow"),
             _d(entry, "tall"),
@@ -745,8 +749,9 @@ def format_markdown(result: ReadingsMap, *, command: str, figures: list[str]) ->
     if discs:
         lines += ["", f"Paper (discs): plateau {paper.STEADY_PACKING}, tau_s {paper.TAU_S}, "
                   f"tau_t {paper.TAU_T}, Fig. 1 share {paper.FIG1_DISPLACED}/"
-                  f"{paper.FIG1_GRAINS} = {fig1_share:.3f}.  In the first table the "
-                  "exponents and the surface fraction are those at the Fig. 1 height."]
+                  f"{paper.FIG1_GRAINS} = {fig1_share:.3f}."
+                  + ("  In the first table the exponents and the surface fraction are those "
+                     "at the Fig. 1 height." if mapped else "")]
     lines += ["", f"Exponents quoted as approximate carry +- {paper.PAPER_EXPONENT_ERROR} "
               "(half a unit of their last digit); map.json has every cell at every "
               "geometry.", ""]
