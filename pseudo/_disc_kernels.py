@@ -1058,6 +1058,13 @@ def _order_key_of(order, step_seed, n, xn, yn):
     return yn, xn
 
 
+@njit(cache=True)
+def _gather_half_for(reach):
+    """Half-width of the block of cells holding every disc within ``reach`` (< 4) of a
+    centre: the 5 x 5 cells hold every disc within 2, the 7 x 7 within 3, the 9 x 9 within 4."""
+    return 2 if reach < 2.0 else (3 if reach < 3.0 else 4)
+
+
 @njit(cache=True, inline="always")
 def _block_span(inside, half, reach):
     """The offsets ``(low, high)`` of the rows (or columns) of a block of ``2 half + 1``
@@ -1179,6 +1186,8 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     fall_gather_reach = agenda_reach + support_gap + delta + 1e-9
     roll_gather_reach = agenda_reach + support_gap + roll_arc + 1e-9
     regather_rolls = roll_gather_reach > fall_gather_reach
+    fall_half = _gather_half_for(fall_gather_reach)
+    roll_half = _gather_half_for(roll_gather_reach)
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
                                following, 0, agenda_gap)
     size = 0
@@ -1257,9 +1266,9 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             if y_old <= radius + CONTACT_TOL:
                 continue  # on the floor
             gather_reach = fall_gather_reach
+            half = fall_half
             for gather_pass in range(2):
                 gather_reach2 = gather_reach * gather_reach
-                half = 2 if gather_reach < 2.0 else (3 if gather_reach < 3.0 else 4)
                 # Gather the discs within gather_reach of it from the (2 half + 1)^2 cells
                 # around it, row by row from the bottom, left to right (the order ties are
                 # broken in), with their separations from it.
@@ -1316,6 +1325,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 if not (rolls and regather_rolls and gather_pass == 0):
                     break
                 gather_reach = roll_gather_reach
+                half = roll_half
             if left != NONE and right != NONE and (left_disc or right_disc):
                 continue  # two supports
             if not left_disc and not right_disc:
