@@ -237,8 +237,7 @@ class DiscParameters:
         """Whether these are the default rules of the pseudo-dynamics (the random or sweep
         order, the default support and roll rules, no path recorded): the rules of
         :func:`pseudo._disc_kernels.relax` in every kernel version."""
-        return (self.update_order in ("random", "sweep") and self.support_rule == "vertical"
-                and self.roll == "theta" and self.record_path == "no")
+        return self.hot_path_rules and self.roll == "theta"
 
     @property
     def hot_path_rules(self) -> bool:
@@ -663,26 +662,19 @@ class DiscPile:
         ``relax``, which does not sum it).
         """
         p = self.params
-        order = UPDATE_ORDERS[p.update_order]
+        # The arguments every avalanche kernel starts with.
+        common = (hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta,
+                  UPDATE_ORDERS[p.update_order], new_state(update_seed), self._mark,
+                  self._token, self._moved_once, self._moved_list, p.gap)
         if p.default_rules:
-            status, size, lifetime, distinct, self._token = self._relax(
-                hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
-                new_state(update_seed), self._mark, self._token, self._moved_once,
-                self._moved_list, p.gap,
-            )
+            status, size, lifetime, distinct, self._token = self._relax(*common)
             return status, size, lifetime, distinct, math.nan
         if p.hot_path_rules:
             status, size, lifetime, distinct, self._token = _disc_kernels.relax(
-                hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
-                new_state(update_seed), self._mark, self._token, self._moved_once,
-                self._moved_list, p.gap, ROLLS[p.roll],
-            )
+                *common, ROLLS[p.roll])
             return status, size, lifetime, distinct, math.nan
         status, size, lifetime, distinct, self._token, path = _disc_kernels.relax_readings(
-            hole_x, hole_y, x, y, cell, p.radius, p.width, p.periodic, p.delta, order,
-            new_state(update_seed), self._mark, self._token, self._moved_once,
-            self._moved_list, p.gap, SUPPORT_RULES[p.support_rule], ROLLS[p.roll],
-        )
+            *common, SUPPORT_RULES[p.support_rule], ROLLS[p.roll])
         return status, size, lifetime, distinct, path
 
     def optional_columns(self) -> tuple[str, ...]:

@@ -105,10 +105,6 @@ HEIGHTS: dict[str, str] = {"shallow": "Fig. 1 height (L = 40, N = 453)",
 #: The geometries of the table that asks whether an agreement survives the size.
 SIZE_GEOMETRIES = ("tall", "L70", "paper")
 
-#: Ranking height of the disc readings.
-RANK_HEIGHT = "shallow"
-
-
 @dataclass(frozen=True)
 class Targets:
     """The paper's numbers an engine's readings are measured against, and where.
@@ -134,6 +130,9 @@ TARGETS: dict[str, Targets] = {
     "lattice-b": Targets(paper.STEADY_DENSITY_B, paper.TAU_S_B, paper.TAU_T_B, False,
                          ("lattice",)),
 }
+
+#: Ranking height of the disc readings.
+RANK_HEIGHT = TARGETS["pseudo"].heights[0]
 
 #: Single avalanches' shares: interquartile range / this is a standard deviation for a
 #: normal distribution, and a robust one otherwise.
@@ -178,8 +177,8 @@ def _measure_run(run_dir: Path, grains: int, *, running: bool = False) -> _RunMe
     """A run's plateau, bulk and steady events; None for a run not complete, or with
     ``running`` its events so far (a run given on its own may still be going: its last
     checkpoint's events are measured, and the cell says so)."""
-    complete = (run_dir / "avalanches.parquet").is_file()
-    if not complete and not (running and (run_dir / "checkpoint.npz").is_file()):
+    if not (run_dir / "avalanches.parquet").is_file() and not (
+            running and (run_dir / "checkpoint.npz").is_file()):
         return None
     events, complete = read_run_events(run_dir)
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
@@ -636,6 +635,12 @@ def _scatter(result: ReadingsMap, out: Path) -> list[str]:
             "point; error bars are one combined standard error.", ""]
 
 
+def _window_text(cell: dict[str, Any]) -> str:
+    """The sizes of the straight part of D(s), in brackets, or nothing."""
+    window = cell["tau_s_window"]
+    return "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
+
+
 def _lattice_tables(result: ReadingsMap) -> list[str]:
     """One ranking table per lattice automaton, at the lattice bin."""
     lines: list[str] = []
@@ -655,12 +660,10 @@ def _lattice_tables(result: ReadingsMap) -> list[str]:
             cell = entry["cells"].get("lattice")
             if cell is None:
                 continue
-            window = cell["tau_s_window"]
-            window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
             lines.append(" | ".join([
                 f"| {entry['rank']}", f"`{entry['label']}`", _d(entry, "lattice"),
                 f"{cell['seeds']}, {cell['steady_events']}", _pair(cell["plateau"]),
-                _pair(cell["bulk"]), _pair(cell["tau_s_straight"]) + window_text,
+                _pair(cell["bulk"]), _pair(cell["tau_s_straight"]) + _window_text(cell),
                 _pair(cell["tau_s_ks"]), _pair(cell["tau_t_straight"]),
                 _pair(cell["tau_t_ks"]), _pair(cell["surface"])]) + " |")
     return lines
@@ -697,12 +700,11 @@ def _size_table(result: ReadingsMap) -> list[str]:
             cell = entry["cells"].get(geometry)
             if cell is None:
                 continue
-            window = cell["tau_s_window"]
-            window_text = "" if window is None else f" (s {window[0]:.0f}-{window[1]:.0f})"
             lines.append(" | ".join([
                 f"| {_rank_text(entry)}", f"`{entry['label']}`", HEIGHTS[geometry],
                 _seeds_text(cell), _pair(cell["plateau"]),
-                _pair(cell["tau_s_straight"]) + window_text, _pair(cell["tau_t_straight"]),
+                _pair(cell["tau_s_straight"]) + _window_text(cell),
+                _pair(cell["tau_t_straight"]),
                 _d(entry, geometry)]) + " |")
     return lines
 
