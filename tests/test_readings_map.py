@@ -319,11 +319,15 @@ def test_runs_in_larger_piles_join_their_reading_and_get_the_size_table(two_swee
     assert "avalanches run --width 70 --out L70-default" in text
 
 
-def test_a_folder_that_is_neither_sweep_nor_run_is_refused(tmp_path):
+def test_a_folder_that_is_neither_sweep_nor_run_is_refused(tmp_path, capsys):
     (tmp_path / "run").mkdir()
     write_json(tmp_path / "run" / "run.json", {"status": "complete"})
     with pytest.raises(InputError, match="records no request"):
         readings_map([tmp_path / "run"])
+    assert main(["readings", str(tmp_path / "run"), "--out", str(tmp_path / "map")]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "run.json records no request" in error[0]
+    assert not (tmp_path / "map").exists()
 
 
 def test_lattice_readings_are_ranked_against_their_own_model_s_numbers(tmp_path):
