@@ -151,7 +151,9 @@ def _build_parser() -> _Parser:
     run.add_argument("--snapshot-every", type=int, default=None,
                      help="keep a snapshot every M events")
     run.add_argument("--out", required=True, help="run directory (must not exist)")
-    run.add_argument("--resume", action="store_true", help="continue the run in --out")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the run in --out (a larger --events extends it, "
+                          "complete or not)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--checkpoint-seconds", type=float, default=30.0,
                      help="wall time between checkpoints (output does not depend on it)")

@@ -6,6 +6,7 @@ A run is a directory (see ``shared/design.md``)::
     avalanches.parquet    one row per perturbation (written when the run completes)
     snapshots/event-0000000.npz ...   the initial configuration, every M events, the last
     checkpoint.npz        the engine's exact state and the rows so far (while running)
+    final-state.npz       the engine's exact state after the last event (once complete)
 
 Resumability: the driver writes ``checkpoint.npz`` (atomically) every
 ``checkpoint_seconds`` of wall time and on Ctrl-C.  Each engine restores from its
@@ -14,6 +15,10 @@ killed at any moment and resumed ends with the same rows and snapshots, byte for
 byte, as a run never interrupted: work since the last checkpoint is redone, never
 lost or duplicated.  A run killed before its first checkpoint restarts from its
 seed.
+
+Extension: a complete run keeps ``final-state.npz``, and ``--resume`` with a larger
+``--events`` carries it on (:func:`_extend`); the rows and snapshots are then those
+of a run asked for the larger number from the start.
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from comparison.runs.io import (
     EVENT_COLUMNS,
     OPTIONAL_EVENT_COLUMNS,
     checkpoint_rows,
+    read_events,
     read_json,
     read_npz,
     write_events,
@@ -55,6 +61,8 @@ from engine_api import InputError, check_count
 __all__ = ["RunRequest", "record_event", "run", "snapshot_name"]
 
 RUN_FORMAT = 1
+#: The engine's state after a complete run's last event (what extends the run).
+FINAL_STATE = "final-state.npz"
 
 
 def snapshot_name(events_done: int) -> str:
@@ -162,7 +170,8 @@ def run(*, engine: str, width: int | None = None, grains: int | None = None, eve
         ones are always kept).
     resume : bool
         Continue the run in ``out`` from its checkpoint; every parameter must match
-        ``run.json``.
+        ``run.json``, except ``events``, which may be raised (never lowered) to
+        extend the run, complete or not.
     progress : bool, optional
         Show a progress bar (default: when standard error is a terminal).
     checkpoint_seconds : float
@@ -217,15 +226,20 @@ def run(*, engine: str, width: int | None = None, grains: int | None = None, eve
                                    seed=int(seed), snapshot_every=snapshot_every,
                                    options=options, start_sha256=start_sha256)
         expected = json.loads(json.dumps(request))
-        if recorded["request"] != expected:
-            differing = sorted(
-                key for key in set(expected) | set(recorded["request"])
-                if expected.get(key) != recorded["request"].get(key)
-            )
+        differing = sorted(
+            key for key in set(expected) | set(recorded["request"])
+            if expected.get(key) != recorded["request"].get(key)
+        )
+        if differing and differing != ["events"]:
             raise InputError(
                 f"cannot resume {out}: parameters differ from its run.json ({', '.join(differing)})"
             )
-        if recorded.get("status") == "complete":
+        recorded_events = int(recorded["request"]["events"])
+        if events < recorded_events:
+            raise InputError(f"cannot resume {out} with --events {events}: it was asked for "
+                             f"{recorded_events} events, and a run can grow but not shrink")
+        complete = recorded.get("status") == "complete"
+        if complete and not differing:
             return out
         current_kernel = getattr(engines.engine_class(engine), "KERNEL_VERSION", None)
         # Runs recorded before kernel versions existed were made by version 1.
@@ -234,6 +248,8 @@ def run(*, engine: str, width: int | None = None, grains: int | None = None, eve
         if recorded_kernel != current_kernel:
             raise InputError(f"cannot resume {out}: it was made by kernel version "
                              f"{recorded_kernel}, this code runs version {current_kernel}")
+        if differing:
+            _extend(out, recorded, request, start_file, complete)
         return _continue(out, request, progress, checkpoint_seconds, on_event,
                          start=start_file)
 
@@ -327,6 +343,10 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         for name in rows:
             state.pop(CHECKPOINT_ROW_PREFIX + name, None)
         pile = engines.engine_class(request["engine"]).from_checkpoint(state)
+        # A table or final state left by a completion or an extension that was
+        # killed before it ended describes fewer events than the run will have.
+        (out / "avalanches.parquet").unlink(missing_ok=True)
+        (out / FINAL_STATE).unlink(missing_ok=True)
     elif pile is None:
         pile = _deposit(request, start)
         _check_same_parameters(out, pile)
@@ -375,12 +395,60 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
         finally:
             bar.close()
     write_events(out / "avalanches.parquet", columns)
+    # The engine's state after the last event, so that the run can be extended.
+    final_state = dict(pile.checkpoint())
+    final_state["driver_events_done"] = np.int64(done)
+    write_npz(out / FINAL_STATE, final_state)
     metadata = read_json(out / "run.json")
     metadata["status"] = "complete"
     metadata["finished"] = _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
     write_json(out / "run.json", metadata)
     checkpoint_path.unlink(missing_ok=True)
     return out
+
+
+def _extend(out: Path, recorded: dict[str, Any], request: RunRequest, start: _Start | None,
+            complete: bool) -> None:
+    """Raise the events of the run in ``out`` to ``request["events"]``.
+
+    A run still going only needs its new target in ``run.json``: its checkpoint holds
+    every row so far and the columns are sized from the request.  A complete run is
+    turned back into a run in progress at its last event: a checkpoint is made of its
+    final state (:data:`FINAL_STATE`) and the rows of its table, then ``run.json``
+    says "running" with the new target, then the table and the final state go.  Each
+    step leaves a folder that a ``--resume`` takes up again, and the events that
+    follow are those of an engine restored from a checkpoint, which are the events of
+    a run never interrupted (the module docstring): the extended run's table and
+    snapshots are the bytes of a run asked for the larger number from the start (its
+    folder also keeps the snapshot of the old last event).
+    """
+    if complete:
+        final_path = out / FINAL_STATE
+        if not final_path.is_file():
+            raise InputError(f"cannot extend {out}: it holds no {FINAL_STATE} (a run "
+                             "completed by an older version of this package)")
+        state = read_npz(final_path)
+        table = read_events(out / "avalanches.parquet")
+        done = int(state["driver_events_done"])
+        if len(table) != done:
+            raise InputError(f"cannot extend {out}: its table has {len(table)} rows, its "
+                             f"final state {done} events")
+        for name in table.columns:
+            state[CHECKPOINT_ROW_PREFIX + name] = table[name].to_numpy()
+        write_npz(out / "checkpoint.npz", state)
+    metadata = dict(recorded)
+    metadata["request"] = json.loads(json.dumps(request))
+    metadata["status"] = "running"
+    metadata.pop("finished", None)
+    metadata["command"] = _command_line(request, out, start)
+    metadata["extended"] = [*recorded.get("extended", []), {
+        "from_events": int(recorded["request"]["events"]), "to_events": request["events"],
+        "at": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "package_version": __version__}]
+    write_json(out / "run.json", metadata)
+    if complete:
+        (out / "avalanches.parquet").unlink(missing_ok=True)
+        (out / FINAL_STATE).unlink(missing_ok=True)
 
 
 def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any,
