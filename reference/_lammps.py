@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from engine_api import InputError
+from reference.landing import landing_position
 
 __all__ = ["LammpsUnavailableError", "Worker", "load_lammps", "top_contact_height"]
 
@@ -391,10 +392,26 @@ class Simulation:
         self._regroup()
         self._first_run = True
 
+    def _notch(self, index: int, x0: float, radius: float) -> tuple[float, float]:
+        """``drop_gap`` above where disc ``index`` falling at ``x0`` would roll to rest."""
+        state = self.state()
+        present = state["type"] != TYPE_ABSENT
+        present[index] = False
+        x_rest, y_rest = landing_position(
+            state["x"][present], state["y"][present], state["radius"][present], x0, radius,
+            width=self.p["width"], periodic=self.p["boundary"] == "periodic")
+        y_new = y_rest + self.p["drop_gap"] * 2.0 * self.p["radius_max"]
+        if y_new + radius > self.p["box_top"]:
+            raise RuntimeError(f"the pile reached the top of the LAMMPS box ({self.p['box_top']})")
+        return x_rest, y_new
+
     def drop(self, index: int, x0: float) -> None:
-        """Release the absent disc ``index`` at rest above the pile at ``x0``."""
+        """Put the absent disc ``index`` back on the pile from ``x0``, at rest
+        (``redeposit``: above its notch, or above the first disc below ``x0``)."""
         radius = float(self.state()["radius"][index])
-        x_new, y_new = self._place(index, x0, radius)
+        # Parameters sent by a version without the option mean a release.
+        place = self._notch if self.p.get("redeposit", "release") == "notch" else self._place
+        x_new, y_new = place(index, x0, radius)
         atom = index + 1
         self._commands(f"""
             set atom {atom} x {x_new!r} y {y_new!r}

@@ -98,8 +98,18 @@ Pouring, undermining, supports
 * One :meth:`LammpsPile.avalanche`: a disc chosen uniformly among the frozen
   floor discs is taken out, the bin relaxed to rest (the avalanche: size =
   grains = discs whose centre moved more than ``move_threshold * d``,
-  lifetime in time steps), then the same disc is released at a uniform ``x``
-  above the pile as in the pour and the bin relaxed to rest again.
+  lifetime in time steps), then the same disc is re-deposited at a uniform ``x``
+  and the bin relaxed to rest again.  ``redeposit="notch"`` (default): the disc is
+  released ``drop_gap * d`` above the notch that falling and rolling over hard discs
+  leads to from that ``x`` (:mod:`reference.landing`, the restructuring of the
+  paper's ballistic deposition), so it settles where the pseudo-dynamics' grain
+  would; ``redeposit="release"``: released above the first contact below ``x`` as
+  in the pour, left to roll.  Frictional discs without rolling resistance roll and
+  rock over the surface for several tau after such a release (0.3 to 0.7 d per
+  tau, back and forth across a notch, at N = 1000): on a fresh pile at N = 1000,
+  L = 52, eight re-depositions took 93 773 steps released and 20 777 in the notch
+  (4.5x), the avalanche relaxations about the same, so a cycle costs about 1.7x
+  less.  Runs and checkpoints made before the option existed re-deposit by release.
 * Supports come from the contact network at rest: a contact is a pair whose
   centres are closer than the sum of the radii (exactly where LAMMPS applies a
   force).  For each mobile disc, the candidates on the left are the contacts
@@ -155,10 +165,11 @@ from reference.dispersity import (
     radius_range,
 )
 
-__all__ = ["CONTACTS", "DEFAULT_RADIUS", "DISPERSITIES", "POURS", "LammpsParameters",
-           "LammpsPile", "Relaxation"]
+__all__ = ["CONTACTS", "DEFAULT_RADIUS", "DISPERSITIES", "POURS", "REDEPOSITS",
+           "LammpsParameters", "LammpsPile", "Relaxation"]
 
 POURS = ("sequential", "rain")
+REDEPOSITS = ("notch", "release")
 CONTACTS = ("hooke", "hertz")
 
 #: Largest time step as a fraction of the contact time (module docstring).
@@ -230,6 +241,9 @@ class LammpsParameters:
         one loaded core).
     rain_batch : int
         Discs per rain batch; 0 means ``max(1, int(L / (4R)))`` (half a row).
+    redeposit : {"notch", "release"}
+        How the undermined disc is put back on the pile (module docstring; default
+        notch: the paper's restructuring, 1.7x faster than letting it roll).
     radius : float
         Disc radius R (cells); the mean radius with size dispersity.
     dispersity : {"none", "bidisperse", "uniform"}
@@ -270,6 +284,7 @@ class LammpsParameters:
     boundary: str = "periodic"
     pour: str = "rain"
     rain_batch: int = 0
+    redeposit: str = "notch"
     radius: float = DEFAULT_RADIUS
     dispersity: str = "none"
     time_step: float = 0.0
@@ -307,6 +322,8 @@ class LammpsParameters:
             raise InputError(f"boundary must be one of {BOUNDARIES}, got {self.boundary!r}")
         if self.pour not in POURS:
             raise InputError(f"pour must be one of {POURS}, got {self.pour!r}")
+        if self.redeposit not in REDEPOSITS:
+            raise InputError(f"redeposit must be one of {REDEPOSITS}, got {self.redeposit!r}")
         if self.contact not in CONTACTS:
             raise InputError(f"contact must be one of {CONTACTS}, got {self.contact!r}")
         check_dispersity(self.dispersity)
@@ -425,6 +442,7 @@ class LammpsParameters:
             "time_step": dt,
             "skin": self.skin,
             "drop_gap": self.drop_gap,
+            "redeposit": self.redeposit,
             "box_top": box_top,
             "check_steps": check_steps,
             "rest_steps": rest_steps,
@@ -946,7 +964,10 @@ class LammpsPile:
         missing = [key for key in cls._CHECKPOINT_KEYS if key not in state]
         if missing:
             raise InputError(f"lammps checkpoint lacks {', '.join(missing)}")
-        params = cls._parameters(**json.loads(str(np.asarray(state["parameters"])[()])))
+        recorded = json.loads(str(np.asarray(state["parameters"])[()]))
+        # A checkpoint from before the option re-deposited by release.
+        recorded.setdefault("redeposit", "release")
+        params = cls._parameters(**recorded)
         restart = np.asarray(state["restart"], dtype=np.uint8).tobytes()
         worker = Worker()
         try:
