@@ -164,12 +164,12 @@ from reference.dispersity import (
     infer_dispersity,
     radius_range,
 )
+from reference.landing import REDEPOSITS
 
 __all__ = ["CONTACTS", "DEFAULT_RADIUS", "DISPERSITIES", "POURS", "REDEPOSITS",
            "LammpsParameters", "LammpsPile", "Relaxation"]
 
 POURS = ("sequential", "rain")
-REDEPOSITS = ("notch", "release")
 CONTACTS = ("hooke", "hertz")
 
 #: Largest time step as a fraction of the contact time (module docstring).

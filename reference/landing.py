@@ -23,7 +23,11 @@ import math
 
 import numpy as np
 
-__all__ = ["landing_position"]
+__all__ = ["REDEPOSITS", "landing_position"]
+
+#: How the references put an undermined disc back: just above the notch this module
+#: finds, or released above the first contact below and left to roll.
+REDEPOSITS = ("notch", "release")
 
 #: Rolls examined before giving up (a disc rolls over a few discs at most on a pile).
 MAX_ROLLS = 10_000

@@ -46,6 +46,7 @@ from reference.dispersity import (
     infer_dispersity,
     radius_range,
 )
+from reference.landing import REDEPOSITS, landing_position
 
 __all__ = ["DEFAULT_RADIUS", "POURS", "Relaxation", "RigidParameters", "RigidPile"]
 
@@ -89,6 +90,13 @@ class RigidParameters:
     drop_gap : float
         Release height above the first contact below, as a fraction of the
         diameter.
+    redeposit : {"notch", "release"}
+        Where the undermined disc is released: ``drop_gap`` above the notch that
+        falling and rolling over hard discs leads to from the drawn ``x``
+        (:mod:`reference.landing`, default), or above the first contact below it,
+        left to roll (as the pour; what checkpoints from before the option mean).
+        The same choice, and the same default, as the LAMMPS reference
+        (:mod:`reference.lammps`), so that the two references undermine alike.
     max_settle_time : float
         Longest relaxation (units of tau) before giving up on rest.
     boundary : str
@@ -114,6 +122,7 @@ class RigidParameters:
     max_settle_time: float = 500.0
     boundary: str = "walls"
     dispersity: str = "none"
+    redeposit: str = "notch"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -147,6 +156,8 @@ class RigidParameters:
                 f"boundary): boundary must be 'walls', got {self.boundary!r}"
             )
         check_dispersity(self.dispersity)
+        if self.redeposit not in REDEPOSITS:
+            raise InputError(f"redeposit must be one of {REDEPOSITS}, got {self.redeposit!r}")
         largest = radius_range(self.dispersity, self.radius)[1]
         if not self.width > 2.0 * largest:
             raise InputError(
@@ -297,6 +308,7 @@ class RigidPile:
         max_settle_time: float = 500.0,
         max_height: float | None = None,
         dispersity: str = "none",
+        redeposit: str = "notch",
         **unknown: Any,
     ) -> RigidPile:
         """Pour ``grains`` discs into a bin of width ``width`` and let them settle.
@@ -310,7 +322,8 @@ class RigidPile:
         rng : None, int, SeedSequence or Generator
             Source of randomness (``np.random.default_rng(rng)``).
         friction, boundary, pour, radius, rain_batch, time_step, substeps, iterations, \
-slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time, dispersity
+slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time, dispersity, \
+redeposit
             See :class:`RigidParameters`.
         max_height : float, optional
             Height of the bin (cell units): ``ValueError`` if N discs cannot fit
@@ -348,6 +361,7 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time, dispersi
             max_settle_time=max_settle_time,
             boundary=boundary,
             dispersity=dispersity,
+            redeposit=redeposit,
         )
         if max_height is not None:
             max_height = check_number(max_height, "max_height", positive=True)
@@ -726,7 +740,13 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time, dispersi
 
         present = np.ones(p.grains, dtype=bool)
         present[removed] = False
-        y0 = self._drop_height(present, x0, removed)
+        if p.redeposit == "notch":
+            radius = self._disc_radius(removed)
+            radii = np.full(p.grains, p.radius) if self._radii is None else self._radii
+            x0, y0 = landing_position(self._x[present], self._y[present], radii[present], x0,
+                                      radius, width=p.width, periodic=False)
+        else:
+            y0 = self._drop_height(present, x0, removed)
         self._add_disc(space_bin, removed, x0, y0 + p.drop_gap * 2.0 * p.radius, False)
         redeposit = self._relax(space_bin)
         self._read_positions(space_bin)
@@ -813,6 +833,8 @@ slop, rest_speed, rest_time, move_threshold, drop_gap, max_settle_time, dispersi
         if missing:
             raise InputError(f"reference checkpoint lacks {', '.join(missing)}")
         params_dict = json.loads(str(np.asarray(state["parameters"])[()]))
+        # A checkpoint from before the option re-deposited by release.
+        params_dict.setdefault("redeposit", "release")
         names = {f.name for f in fields(RigidParameters)}
         unknown = sorted(set(params_dict) - names)
         if unknown:

@@ -104,10 +104,10 @@ ENGINE_OPTIONS: tuple[EngineOption, ...] = (
     EngineOption("pour", REFERENCES, "initial packing: one disc at a time, or rain "
                  "in batches", choices=(("reference.pile", "POURS", ("pymunk", "reference")),
                           ("reference.lammps", "POURS", ("lammps",)))),
-    EngineOption("redeposit", ("lammps",), "how the undermined disc goes back: released "
+    EngineOption("redeposit", REFERENCES, "how the undermined disc goes back: released "
                  "just above the notch it would fall and roll into, or above the first "
-                 "disc below and left to roll", choices=(("reference.lammps", "REDEPOSITS",
-                                                          ("lammps",)),)),
+                 "disc below and left to roll", choices=(("reference.landing", "REDEPOSITS",
+                                                          REFERENCES),)),
     EngineOption("dispersity", REFERENCES, "size dispersity: none, a 50:50 mixture of radii "
                  "in ratio 1.2, or radii uniform in [0.9 R, 1.1 R] (R the mean radius)",
                  choices=(("reference.dispersity", "DISPERSITIES", REFERENCES),)),
@@ -130,9 +130,10 @@ GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("disc pseudo-dynamics (pseudo)", ("delta", "support_gap", "support_gap_per_delta",
                                        "support_rule", "roll", "record_path")),
     ("lattice automata (lattice-a, lattice-b)", ("examine", "deposition", "removal")),
-    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "dispersity", "time_step")),
+    ("rigid-body references (pymunk, lammps)", ("friction", "pour", "redeposit", "dispersity",
+                                                "time_step")),
     ("LAMMPS DEM reference (lammps)", ("contact", "restitution", "stiffness",
-                                       "rolling_friction", "redeposit")),
+                                       "rolling_friction")),
 )
 
 _BY_NAME = {option.name: option for option in ENGINE_OPTIONS}
