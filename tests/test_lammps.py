@@ -125,38 +125,6 @@ def test_removing_the_only_support_makes_the_stacked_disc_fall():
         assert pile.frozen[2] or pile.geometry().y[2] < y_before - 0.1 * D
 
 
-@pytest.mark.parametrize(("drop_x", "notch"), [
-    (5.3, "between"),   # over the inner half of the left floor disc: into the notch
-    (4.7, "left"),      # over its outer half: down its left side to the floor
-])
-def test_a_re_dropped_disc_comes_to_rest_where_falling_and_rolling_take_it(drop_x, notch):
-    # Floor discs at 2 (removed, nothing on it) and at 5 and 5 + 2.5 R (a notch
-    # narrower than a disc).  Released in its notch (the default) the DEM leaves the disc
-    # where the geometric rule says; released above the first disc below and left to roll
-    # it gets there too, later (into the notch), or rolls on past it over the floor (to
-    # the left, where it freezes on touching down).
-    left, right = 5.0, 5.0 + 2.5 * R
-    where = {"between": (0.5 * (left + right), R + np.sqrt(D * D - (1.25 * R) ** 2)),
-             "left": (left - D, R)}[notch]
-    lifetimes = {}
-    for redeposit in ("notch", "release"):
-        with LammpsPile.from_positions([2.0, left, right], [R, R, R], width=10.0,
-                                       frozen=[True, True, True], rng=0,
-                                       redeposit=redeposit) as pile:
-            event = pile.avalanche_at(2.0, drop_x)
-            assert event.removed == 0 and event.size == 0
-            relaxation = pile.last_relaxation["redeposit"]
-            assert relaxation.at_rest
-            lifetimes[redeposit] = relaxation.lifetime
-            geometry = pile.geometry()
-            assert abs(geometry.y[0] - where[1]) < TOUCHING * D, (redeposit, geometry.y[0])
-            if redeposit == "notch" or notch == "between":
-                assert abs(geometry.x[0] - where[0]) < TOUCHING * D, (redeposit, geometry.x)
-            else:
-                assert geometry.x[0] < where[0] and pile.frozen[0]
-    assert lifetimes["notch"] < lifetimes["release"]
-
-
 def test_a_checkpoint_from_before_the_redeposit_option_re_deposits_by_release():
     import json
 

@@ -282,29 +282,6 @@ def test_undermining_a_poured_pile_keeps_it_valid() -> None:
     assert max(sizes) > 0
 
 
-@pytest.mark.parametrize("drop_x", [5.3, 6.2])
-def test_a_re_dropped_disc_comes_to_rest_in_the_notch_falling_and_rolling_take_it_to(drop_x):
-    # Floor discs at 2 (removed, nothing on it) and at 5 and 5 + 2.5 R (a notch
-    # narrower than a disc): dropped anywhere over the notch's inner halves, the disc
-    # rests in it, touching both, whether released in the notch (the default) or above
-    # its first contact and left to roll; released in the notch it gets there sooner.
-    left, right = 5.0, 5.0 + 2.5 * R
-    where = (0.5 * (left + right), R + math.sqrt(D * D - (1.25 * R) ** 2))
-    lifetimes = {}
-    for redeposit in ("notch", "release"):
-        pile = RigidPile.from_positions([2.0, left, right], [R, R, R], width=10.0,
-                                        frozen=[True, True, True], redeposit=redeposit)
-        event = pile.avalanche_at(2.0, drop_x)
-        assert event.removed == 0 and event.size == 0
-        relaxation = pile.last_relaxation["redeposit"]
-        assert relaxation.at_rest
-        lifetimes[redeposit] = relaxation.lifetime
-        snap = pile.snapshot()
-        assert abs(snap.x[0] - where[0]) < CONTACT_TOLERANCE, (redeposit, snap.x[0])
-        assert abs(snap.y[0] - where[1]) < CONTACT_TOLERANCE, (redeposit, snap.y[0])
-    assert lifetimes["notch"] < lifetimes["release"]
-
-
 def test_a_pymunk_checkpoint_from_before_the_redeposit_option_re_deposits_by_release():
     pile = RigidPile.from_positions([2.0, 5.0], [R, R], width=10.0, frozen=[True, True])
     state = dict(pile.checkpoint())

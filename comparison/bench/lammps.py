@@ -11,7 +11,10 @@ same way, and the ratios of avalanches per second are reported: on a shared
 machine only ratios measured in one run mean something.  The same avalanches are
 also timed from the same checkpoint with one LAMMPS ``run`` per rest check
 (``reference.lammps.HALT_BETWEEN_CHECKS`` off, the code before the halt between
-checks; the events are bit for bit the same), for the speed-up that gives.
+checks; the events are bit for bit the same), for the speed-up that gives, and
+with the undermined disc released above its first contact and left to roll
+(``redeposit="release"``) instead of in its notch: other events, as many, from
+the same poured pile, for the speed-up of the notch re-deposition.
 
 Widths follow ``L = 1.65 sqrt(N)`` cells (L = 52 at N = 1000): the pile is
 about as tall as it is wide, as in the paper's pictures.
@@ -52,6 +55,15 @@ def _time_avalanches(pile: Any, events: int) -> tuple[float, int]:
     return time.perf_counter() - start, getattr(pile, "steps_total", 0) - steps_before
 
 
+def _with_redeposit(state: dict[str, Any], redeposit: str) -> dict[str, Any]:
+    """A LAMMPS checkpoint whose pile re-deposits by ``redeposit`` from then on."""
+    import numpy as np
+
+    parameters = json.loads(str(np.asarray(state["parameters"])[()]))
+    parameters["redeposit"] = redeposit
+    return {**state, "parameters": np.array(json.dumps(parameters, sort_keys=True))}
+
+
 def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any]]:
     import reference.lammps
     from pseudo.discs import DiscPile
@@ -73,6 +85,8 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
             per_check_seconds, _ = _time_avalanches(pile, events)
     finally:
         reference.lammps.HALT_BETWEEN_CHECKS = True
+    with LammpsPile.from_checkpoint(_with_redeposit(poured, "release")) as pile:
+        release_seconds, release_steps = _time_avalanches(pile, events)
     details = {"grains": grains, "width": width, "events": events, "seed": _SEED,
                "pour": "rain", "rain_batch": batch}
     results = [
@@ -82,6 +96,10 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
         {"name": f"lammps speed-up of running between checks inside LAMMPS, N={grains}",
          "value": per_check_seconds / seconds, "unit": "ratio", "engine": "lammps",
          "seconds": seconds, "per_check_seconds": per_check_seconds, **details},
+        {"name": f"lammps speed-up of the notch re-deposition over release, N={grains}",
+         "value": release_seconds / seconds, "unit": "ratio", "engine": "lammps",
+         "seconds": seconds, "release_seconds": release_seconds, "steps": steps,
+         "release_steps": release_steps, **details},
         {"name": f"lammps microseconds per disc-step, N={grains}",
          "value": 1e6 * seconds / (steps * grains), "unit": "us", "engine": "lammps",
          "seconds": seconds, "steps": steps, **details},
