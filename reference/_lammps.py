@@ -113,8 +113,11 @@ class Worker:
         env["PYTHONPATH"] = os.pathsep.join(
             [package_root, *filter(None, [env.get("PYTHONPATH")])]
         )
-        # One thread: the machine's cores belong to the runs, not to one run.
+        # One thread: the machine's cores belong to the runs, not to one run.  The
+        # worker does no linear algebra; a single BLAS thread also makes its numpy
+        # import a third cheaper (a worker starts for every avalanche).
         env["OMP_NUM_THREADS"] = "1"
+        env["OPENBLAS_NUM_THREADS"] = "1"
         self._process = subprocess.Popen(
             [sys.executable, "-m", "reference._lammps"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,

@@ -2,7 +2,8 @@
 
 Each size pours a periodic LAMMPS pile with ``pour="rain"`` in about 15
 batches (the pour is set-up, not what is timed), then times ``events``
-avalanches: undermining, relaxation to rest, re-deposition and its
+avalanches in CPU seconds (this process and the LAMMPS worker processes; the
+machine is shared, so wall time would measure the other jobs): undermining, relaxation to rest, re-deposition and its
 relaxation, all included, with the default physics (Hookean, k_n = 3e4 mg/d,
 mu = 0.5, ``time_step = t_c / 25``, rest speed 0.01).  In the same invocation the disc
 pseudo-dynamics (periodic, same N and L) and, up to ``_PYMUNK_MAX_GRAINS``,
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import resource
 import sys
 import time
 from typing import Any
@@ -47,12 +49,42 @@ def _rain_batch(grains: int) -> int:
     return max(1, grains // 15)
 
 
+def _cpu_seconds() -> float:
+    """CPU time of this process and of its ended children (the LAMMPS workers)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def _time_avalanches(pile: Any, events: int) -> tuple[float, int]:
     steps_before = getattr(pile, "steps_total", 0)
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(events):
         pile.avalanche()
-    return time.perf_counter() - start, getattr(pile, "steps_total", 0) - steps_before
+    return time.process_time() - start, getattr(pile, "steps_total", 0) - steps_before
+
+
+def _time_lammps(state: dict[str, Any], events: int) -> tuple[float, int]:
+    """CPU seconds and steps of ``events`` LAMMPS avalanches from checkpoint ``state``.
+
+    The workers run in processes of their own, one per avalanche (the pile goes
+    through a restart after each), so their CPU time is counted as they end: from
+    before the pile is restored to after it is closed.  That includes reading the
+    restart in the first worker and starting each spare worker, real costs of the
+    reference; not the wall time, which on a shared machine measures the others.
+    """
+    from reference.lammps import LammpsPile
+
+    start = _cpu_seconds()
+    pile = LammpsPile.from_checkpoint(state)
+    try:
+        steps_before = pile.steps_total
+        for _ in range(events):
+            pile.avalanche()
+        steps = pile.steps_total - steps_before
+    finally:
+        pile.close()
+    return _cpu_seconds() - start, steps
 
 
 def _with_redeposit(state: dict[str, Any], redeposit: str) -> dict[str, Any]:
@@ -72,25 +104,23 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
 
     width = _width(grains)
     batch = _rain_batch(grains)
-    start = time.perf_counter()
+    start = _cpu_seconds()
     with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
                             rain_batch=batch) as pile:
-        deposit_seconds = time.perf_counter() - start
         poured = pile.checkpoint()
-        seconds, steps = _time_avalanches(pile, events)
+    deposit_seconds = _cpu_seconds() - start
+    seconds, steps = _time_lammps(poured, events)
     lammps_rate = events / seconds
     reference.lammps.HALT_BETWEEN_CHECKS = False
     try:
-        with LammpsPile.from_checkpoint(poured) as pile:
-            per_check_seconds, _ = _time_avalanches(pile, events)
+        per_check_seconds, _ = _time_lammps(poured, events)
     finally:
         reference.lammps.HALT_BETWEEN_CHECKS = True
-    with LammpsPile.from_checkpoint(_with_redeposit(poured, "release")) as pile:
-        release_seconds, release_steps = _time_avalanches(pile, events)
+    release_seconds, release_steps = _time_lammps(_with_redeposit(poured, "release"), events)
     details = {"grains": grains, "width": width, "events": events, "seed": _SEED,
-               "pour": "rain", "rain_batch": batch}
+               "pour": "rain", "rain_batch": batch, "time": "CPU seconds"}
     results = [
-        {"name": f"lammps avalanches per second, N={grains}", "value": lammps_rate,
+        {"name": f"lammps avalanches per CPU-second, N={grains}", "value": lammps_rate,
          "unit": "avalanches/s", "engine": "lammps", "seconds": seconds, "steps": steps,
          "deposit_seconds": deposit_seconds, **details},
         {"name": f"lammps speed-up of running between checks inside LAMMPS, N={grains}",
