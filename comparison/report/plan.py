@@ -206,10 +206,10 @@ def _plan(label: str, disc: tuple[int, int, int], lattice: tuple[int, int],
 
 #: ``quick`` finishes in a few minutes on 2 cores; ``full`` is the larger study the
 #: checked-in report comes from (see its header for the exact command).  The DEM runs
-#: cost most: LAMMPS makes 2 to 4 avalanches per second at N = 300 and about 1.3 at
-#: N = 1000 on one idle core, so full's 300 events take about 5 minutes with the pour
-#: (quick's 40 at N = 300 took 81 s with the pour on a core shared with other
-#: simulations).  The DEM
+#: cost most: LAMMPS at its default physics makes about 1.2 avalanches per CPU-second
+#: at N = 300 and 0.4 at N = 1000 (``avalanches bench``, the undermined disc
+#: re-deposited in its notch), so full's 300 events at N = 1000 take about 13
+#: CPU-minutes with the pour.  The DEM
 #: widths hold no whole number of diameters d = 2R (22 cells = 15.56 d, 52 = 36.77 d),
 #: so that hexagonal rows cannot close up around the periodic bin exactly.
 PLANS: dict[str, Callable[[], Plan]] = {
