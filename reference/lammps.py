@@ -936,6 +936,10 @@ class LammpsPile:
             depths += [r - self._x, self._x - (p.width - r)]
         return max(0.0, float(np.max(np.concatenate(depths)))) / p.diameter
 
+    #: What a parameter added later meant before it existed (checkpoints and
+    #: ``run.json`` files that lack it): the undermined disc was released.
+    LEGACY_DEFAULTS: ClassVar[dict[str, Any]] = {"redeposit": "release"}
+
     _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (
         "restart", "rng_state", "parameters", "events", "steps_total",
     )
@@ -965,9 +969,7 @@ class LammpsPile:
         if missing:
             raise InputError(f"lammps checkpoint lacks {', '.join(missing)}")
         recorded = json.loads(str(np.asarray(state["parameters"])[()]))
-        # A checkpoint from before the option re-deposited by release.
-        recorded.setdefault("redeposit", "release")
-        params = cls._parameters(**recorded)
+        params = cls._parameters(**{**cls.LEGACY_DEFAULTS, **recorded})
         restart = np.asarray(state["restart"], dtype=np.uint8).tobytes()
         worker = Worker()
         try:

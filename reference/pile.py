@@ -793,6 +793,10 @@ redeposit
         y[removed] = np.nan
         return x, y
 
+    #: What a parameter added later meant before it existed (checkpoints and
+    #: ``run.json`` files that lack it): the undermined disc was released.
+    LEGACY_DEFAULTS: ClassVar[dict[str, Any]] = {"redeposit": "release"}
+
     _CHECKPOINT_KEYS: ClassVar[tuple[str, ...]] = (
         "x",
         "y",
@@ -832,9 +836,8 @@ redeposit
         missing = [key for key in cls._CHECKPOINT_KEYS if key not in state]
         if missing:
             raise InputError(f"reference checkpoint lacks {', '.join(missing)}")
-        params_dict = json.loads(str(np.asarray(state["parameters"])[()]))
-        # A checkpoint from before the option re-deposited by release.
-        params_dict.setdefault("redeposit", "release")
+        params_dict = {**cls.LEGACY_DEFAULTS,
+                       **json.loads(str(np.asarray(state["parameters"])[()]))}
         names = {f.name for f in fields(RigidParameters)}
         unknown = sorted(set(params_dict) - names)
         if unknown:

@@ -433,6 +433,29 @@ def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refus
     assert after == before
 
 
+def test_a_run_from_before_the_redeposit_option_killed_before_its_first_checkpoint_is_refused(
+        tmp_path):
+    # Its run.json has no redeposit: it re-deposited by release, and pouring it again
+    # under today's notch default would be another run than the one it describes.
+    from comparison.runs.driver import run
+    from comparison.runs.io import write_json
+
+    out = run(engine="lammps", width=9, grains=20, events=1, seed=3, out=tmp_path / "run",
+              progress=False)
+    metadata = read_json(out / "run.json")
+    metadata["status"] = "running"
+    del metadata["parameters"]["redeposit"]
+    write_json(out / "run.json", metadata)
+    (out / "avalanches.parquet").unlink()
+    (out / "final-state.npz").unlink()
+    before = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
+    with pytest.raises(ValueError, match=r"redeposit 'release' there, 'notch' here"):
+        run(engine="lammps", width=9, grains=20, events=1, seed=3, out=out, resume=True,
+            progress=False)
+    after = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
+    assert after == before
+
+
 def test_running_between_checks_inside_lammps_changes_no_bit(monkeypatch):
     import reference.lammps
 

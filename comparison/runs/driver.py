@@ -500,11 +500,15 @@ def _check_same_parameters(out: Path, pile) -> None:
     its first one is poured again from its request, and an engine default that
     changed since (say the LAMMPS stiffness) would silently give another run
     than the one ``run.json`` describes.  Keys ``run.json`` lacks (parameters
-    added later) are not compared.
+    added later) are compared at the engine's ``LEGACY_DEFAULTS`` if it has one,
+    and not at all otherwise.
     """
     recorded = read_json(out / "run.json").get("parameters")
     if not isinstance(recorded, dict):
         return
+    # A parameter added later has, in a run that predates it, the value the engine
+    # had before (an engine's LEGACY_DEFAULTS), not its new default.
+    recorded = {**getattr(pile, "LEGACY_DEFAULTS", {}), **recorded}
     current = json.loads(json.dumps(pile.parameters()))
     differing = sorted(key for key in recorded if current.get(key) != recorded[key])
     if differing:
