@@ -338,22 +338,33 @@ class Simulation:
             group floor type 2
         """)
 
-    def _place(self, index: int, x0: float, radius: float) -> tuple[float, float]:
-        """Put disc ``index`` (absent or new) at rest above the first disc below ``x0``."""
+    def _place(self, index: int, x0: float, radius: float | None = None,
+               notch: bool = False) -> tuple[float, float]:
+        """Where disc ``index`` (absent or new) is released from ``x0``, at rest:
+        ``drop_gap`` above the first disc below ``x0``, or with ``notch`` above where
+        falling and rolling over hard discs takes it (:mod:`reference.landing`).
+        ``radius`` defaults to the disc's own (an absent disc keeps its radius)."""
         state = self.state()
         present = state["type"] != TYPE_ABSENT
         if index < present.size:
             present[index] = False
+            if radius is None:
+                radius = float(state["radius"][index])
+        gap = self.p["drop_gap"] * 2.0 * self.p["radius_max"]
         period = self.p["width"] if self.p["boundary"] == "periodic" else None
-        if self.p.get("dispersed"):
+        if notch:
+            x0, y0 = landing_position(
+                state["x"][present], state["y"][present], state["radius"][present], x0,
+                radius, width=self.p["width"], periodic=period is not None)
+            y0 += gap
+        elif self.p.get("dispersed"):
             # Contact at the sum of the radii; the gap a fraction of the largest diameter.
             y0 = top_contact_height(state["x"][present], state["y"][present], x0, radius,
-                                    period, radii=state["radius"][present])
-            y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"]
+                                    period, radii=state["radius"][present]) + gap
         else:
             reach = 0.5 * (radius + self.p["radius_max"])
             y0 = top_contact_height(state["x"][present], state["y"][present], x0, reach, period)
-            y0 += self.p["drop_gap"] * 2.0 * self.p["radius_max"] + radius - reach
+            y0 += gap + radius - reach
         if y0 + radius > self.p["box_top"]:
             raise RuntimeError(f"the pile reached the top of the LAMMPS box ({self.p['box_top']})")
         return x0, y0
@@ -395,26 +406,10 @@ class Simulation:
         self._regroup()
         self._first_run = True
 
-    def _notch(self, index: int, x0: float, radius: float) -> tuple[float, float]:
-        """``drop_gap`` above where disc ``index`` falling at ``x0`` would roll to rest."""
-        state = self.state()
-        present = state["type"] != TYPE_ABSENT
-        present[index] = False
-        x_rest, y_rest = landing_position(
-            state["x"][present], state["y"][present], state["radius"][present], x0, radius,
-            width=self.p["width"], periodic=self.p["boundary"] == "periodic")
-        y_new = y_rest + self.p["drop_gap"] * 2.0 * self.p["radius_max"]
-        if y_new + radius > self.p["box_top"]:
-            raise RuntimeError(f"the pile reached the top of the LAMMPS box ({self.p['box_top']})")
-        return x_rest, y_new
-
     def drop(self, index: int, x0: float) -> None:
         """Put the absent disc ``index`` back on the pile from ``x0``, at rest
         (``redeposit``: above its notch, or above the first disc below ``x0``)."""
-        radius = float(self.state()["radius"][index])
-        # Parameters sent by a version without the option mean a release.
-        place = self._notch if self.p.get("redeposit", "release") == "notch" else self._place
-        x_new, y_new = place(index, x0, radius)
+        x_new, y_new = self._place(index, x0, notch=self.p["redeposit"] == "notch")
         atom = index + 1
         self._commands(f"""
             set atom {atom} x {x_new!r} y {y_new!r}

@@ -3,8 +3,9 @@
 Each size pours a periodic LAMMPS pile with ``pour="rain"`` in about 15
 batches (the pour is set-up, not what is timed), then times ``events``
 avalanches in CPU seconds (this process and the LAMMPS worker processes; the
-machine is shared, so wall time would measure the other jobs): undermining, relaxation to rest, re-deposition and its
-relaxation, all included, with the default physics (Hookean, k_n = 3e4 mg/d,
+machine is shared, so wall time would measure the other jobs): undermining,
+relaxation to rest, re-deposition and its relaxation, all included, with the
+default physics (Hookean, k_n = 3e4 mg/d,
 mu = 0.5, ``time_step = t_c / 25``, rest speed 0.01).  In the same invocation the disc
 pseudo-dynamics (periodic, same N and L) and, up to ``_PYMUNK_MAX_GRAINS``,
 the pymunk reference (walls, its only boundary, same N and L) are timed the
