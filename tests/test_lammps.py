@@ -410,9 +410,24 @@ def test_a_missing_lammps_library_is_one_line(tmp_path, monkeypatch, capsys):
     assert not out.exists()
 
 
-def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refused(tmp_path):
-    # A run made when the default stiffness was 1e4 and killed before its first
-    # checkpoint: pouring it again with today's default would be another run.
+def _softer_then(parameters):
+    parameters["stiffness"] = 1.0e4
+
+
+def _before_redeposit(parameters):
+    del parameters["redeposit"]
+
+
+@pytest.mark.parametrize(("made_then", "message"), [
+    # Made when the default stiffness was 1e4: pouring it again with today's default
+    # would be another run.
+    (_softer_then, r"stiffness 10000\.0 there, 30000\.0 here"),
+    # Made before the redeposit option, when the disc was released: today's notch
+    # default would be another run than the one its run.json describes.
+    (_before_redeposit, r"redeposit 'release' there, 'notch' here"),
+])
+def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refused(
+        tmp_path, made_then, message):
     from comparison.runs.driver import run
     from comparison.runs.io import write_json
 
@@ -420,36 +435,14 @@ def test_a_run_killed_before_its_first_checkpoint_with_an_older_default_is_refus
               progress=False)
     metadata = read_json(out / "run.json")
     metadata["status"] = "running"
-    metadata["parameters"]["stiffness"] = 1.0e4
-    write_json(out / "run.json", metadata)
-    (out / "avalanches.parquet").unlink()
-    for snapshot in (out / "snapshots").glob("event-*.npz"):
-        snapshot.unlink()
-    before = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
-    with pytest.raises(ValueError, match=r"stiffness 10000\.0 there, 30000\.0 here"):
-        run(engine="lammps", width=9, grains=20, events=1, seed=3, out=out, resume=True,
-            progress=False)
-    after = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
-    assert after == before
-
-
-def test_a_run_from_before_the_redeposit_option_killed_before_its_first_checkpoint_is_refused(
-        tmp_path):
-    # Its run.json has no redeposit: it re-deposited by release, and pouring it again
-    # under today's notch default would be another run than the one it describes.
-    from comparison.runs.driver import run
-    from comparison.runs.io import write_json
-
-    out = run(engine="lammps", width=9, grains=20, events=1, seed=3, out=tmp_path / "run",
-              progress=False)
-    metadata = read_json(out / "run.json")
-    metadata["status"] = "running"
-    del metadata["parameters"]["redeposit"]
+    made_then(metadata["parameters"])
     write_json(out / "run.json", metadata)
     (out / "avalanches.parquet").unlink()
     (out / "final-state.npz").unlink()
+    for snapshot in (out / "snapshots").glob("event-*.npz"):
+        snapshot.unlink()
     before = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
-    with pytest.raises(ValueError, match=r"redeposit 'release' there, 'notch' here"):
+    with pytest.raises(ValueError, match=message):
         run(engine="lammps", width=9, grains=20, events=1, seed=3, out=out, resume=True,
             progress=False)
     after = sorted((path.name, path.read_bytes()) for path in out.rglob("*") if path.is_file())
