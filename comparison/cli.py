@@ -174,6 +174,14 @@ def _build_parser() -> _Parser:
     distributions.add_argument("paths", nargs="+", help="run directories (complete or running)")
     distributions.add_argument("--out", required=True, help="folder for distributions.md/json/png")
 
+    side = commands.add_parser(
+        "side-by-side", help="groups of runs (an engine and its options, several seeds) "
+                             "measured alike, one column each")
+    side.add_argument("groups", nargs="+", metavar="NAME=RUN[,RUN...]",
+                      help="a group: its name and run directories of one model (complete "
+                           "or running)")
+    side.add_argument("--out", required=True, help="folder for side-by-side.md/json/png")
+    side.add_argument("--title", help="the report's title")
     readings = commands.add_parser(
         "readings", help="the readings map: every reading of grid sweeps against the paper")
     readings.add_argument("paths", nargs="+",
@@ -380,6 +388,18 @@ def _distributions(args: argparse.Namespace) -> int:
     return 0
 
 
+def _side_by_side(args: argparse.Namespace) -> int:
+    import shlex
+
+    from comparison.report.side_by_side import write_side_by_side
+
+    command = shlex.join(["avalanches", "side-by-side", *args.groups, "--out", args.out,
+                          *(["--title", args.title] if args.title else [])])
+    out = write_side_by_side(args.groups, args.out, command=command, title=args.title)
+    print((out / "side-by-side.md").read_text())
+    return 0
+
+
 def _readings(args: argparse.Namespace) -> int:
     from comparison.report.readings import write_map
 
@@ -575,7 +595,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 _COMMANDS = {"deposit": _deposit, "run": _run, "analyze": _analyze,
-             "distributions": _distributions, "readings": _readings, "validate": _validate, "sweep": _sweep,
+             "distributions": _distributions, "side-by-side": _side_by_side, "readings": _readings, "validate": _validate, "sweep": _sweep,
              "export": _export, "compare": _compare, "bench": _bench}
 
 

@@ -48,7 +48,7 @@ from comparison.measure.scaling import moment_analysis
 from comparison.runs.io import read_json, read_run_events, read_snapshot, recorded
 from engine_api import InputError
 
-__all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text"]
+__all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text", "snapshot_measures"]
 
 SCHEMA = "internal-avalanches/analyze"
 SCHEMA_VERSION = 1
@@ -127,6 +127,22 @@ def _order(path: Path) -> dict[str, Any] | None:
         return None  # a pile too low for a bulk band, or a band without a disc centre
 
 
+def snapshot_measures(directory: Path, series: np.ndarray) -> dict[str, Any]:
+    """What the first and the last snapshot of a run say: the initial packing fraction
+    (``series[0]``, the first event's, where the first snapshot has no bulk band), the
+    profile's bulk, the arches and the bond order of each (None where there is no snapshot,
+    or for the order, no disc band)."""
+    snapshots = _snapshot_paths(directory)
+    first, last = (snapshots[0], snapshots[-1]) if snapshots else (None, None)
+    initial, initial_from = _initial_packing(first, series)
+    return {"initial": initial, "initial_from": initial_from,
+            "profile": {"initial": _profile_bulk(first), "last": _profile_bulk(last)},
+            "arches_initial": _arches(first) if first else None,
+            "arches_final": _arches(last) if last else None,
+            "order_initial": _order(first) if first else None,
+            "order_final": _order(last) if last else None}
+
+
 def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any = 0,
                 plateau_start: int | None = None) -> dict[str, Any]:
     """The *run* object of the JSON schema (module docstring) for one run directory.
@@ -159,8 +175,8 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     grains = recorded(meta, "grains")
     width = recorded(meta, "width")
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
-    snapshots = _snapshot_paths(directory)
-    initial, initial_from = _initial_packing(snapshots[0] if snapshots else None, series)
+    measured = snapshot_measures(directory, series)
+    initial = measured["initial"]
 
     steady = None
     start = 0
@@ -184,10 +200,8 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
         "seed": recorded(meta, "seed"),
         "events": len(events),
         "complete": complete,
-        "packing": {"initial": initial, "initial_from": initial_from, "steady": steady,
-                    "profile": {"initial": _profile_bulk(snapshots[0] if snapshots else None),
-                                "last": _profile_bulk(snapshots[-1] if snapshots else None)},
-                    "note": note},
+        "packing": {"initial": initial, "initial_from": measured["initial_from"],
+                    "steady": steady, "profile": measured["profile"], "note": note},
         "fit_events": len(kept),
         "tau_s": _fit(kept["size"].to_numpy(), bootstrap=bootstrap, rng=generator),
         "tau_t": _fit(kept["lifetime"].to_numpy(), bootstrap=bootstrap, rng=generator),
@@ -197,10 +211,8 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
                        if "grains" in kept.columns else None),
         "tau_path": (_fit(kept["path"].to_numpy(), bootstrap=bootstrap, rng=generator,
                           discrete=False) if "path" in kept.columns else None),
-        "arches_initial": _arches(snapshots[0]) if snapshots else None,
-        "arches_final": _arches(snapshots[-1]) if snapshots else None,
-        "order_initial": _order(snapshots[0]) if snapshots else None,
-        "order_final": _order(snapshots[-1]) if snapshots else None,
+        **{key: measured[key] for key in ("arches_initial", "arches_final", "order_initial",
+                                          "order_final")},
         "_model": _model_key(meta),
     })
 
