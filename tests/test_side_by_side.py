@@ -130,3 +130,40 @@ def test_an_existing_file_as_the_output_folder_is_refused_untouched(tmp_path):
     with pytest.raises(InputError, match="is not a folder"):
         write_side_by_side([f"x={run}"], target, command="c")
     assert target.read_text() == "keep"
+
+
+def _deposit(tmp_path, capsys, seed, **options):
+    """A pseudo-dynamics deposit file and the packing fraction ``avalanches deposit`` printed."""
+    path = tmp_path / f"deposit-{seed}-{len(options)}.npz"
+    extra = [item for key, value in options.items() for item in (f"--{key}", str(value))]
+    assert main(["deposit", "--engine", "pseudo", "--width", "20", "--grains", "200",
+                 "--seed", str(seed), *extra, "--out", str(path)]) == 0
+    printed = capsys.readouterr().out
+    return path, float(printed.split("packing fraction ")[1].split()[0])
+
+
+def test_a_group_of_deposits_gives_their_poured_packing_and_nothing_of_undermining(
+        tmp_path, capsys):
+    first, first_value = _deposit(tmp_path, capsys, seed=1)
+    second, second_value = _deposit(tmp_path, capsys, seed=2)
+    result = measure_group(Group("poured", (str(first), str(second))))
+    assert result["deposits"] is True
+    assert [run["seed"] for run in result["runs"]] == ["1", "2"]
+    # The deposit command prints four decimals of the same band rule.
+    assert result["initial"] == pytest.approx((first_value + second_value) / 2, abs=1e-4)
+    assert result["initial_error"] == pytest.approx(abs(first_value - second_value) / 2,
+                                                    abs=1e-4)
+    assert result["steady"] is None and result["fits"] is None
+    assert result["order"]["initial"]["mean_abs_psi6"] is not None
+
+
+def test_deposits_of_different_models_or_mixed_with_runs_are_refused(tmp_path, capsys):
+    first, _ = _deposit(tmp_path, capsys, seed=1)
+    other, _ = _deposit(tmp_path, capsys, seed=2, delta=0.2)
+    run = make_run(tmp_path / "run", seed=0, events=1500)
+    out = tmp_path / "report"
+    for group, message in ((f"x={first},{other}", "not a deposit of the same model"),
+                           (f"x={first},{run}", "mixes deposit files and run directories")):
+        assert main(["side-by-side", group, "--out", str(out)]) == 2
+        assert message in error_line(capsys.readouterr().err)
+        assert not out.exists()

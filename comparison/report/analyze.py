@@ -48,7 +48,8 @@ from comparison.measure.scaling import moment_analysis
 from comparison.runs.io import read_json, read_run_events, read_snapshot, recorded
 from engine_api import InputError
 
-__all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text", "snapshot_measures"]
+__all__ = ["SCHEMA", "SCHEMA_VERSION", "analyze", "analyze_run", "format_text", "snapshot_measures",
+           "snapshot_paths"]
 
 SCHEMA = "internal-avalanches/analyze"
 SCHEMA_VERSION = 1
@@ -59,7 +60,8 @@ _NOT_MODEL_KEYS = {"width", "grains", "events", "seed", "snapshot_every", "start
                    "version", "package_version", "out", "resume", "elapsed", "finished"}
 
 
-def _snapshot_paths(directory: Path) -> list[Path]:
+def snapshot_paths(directory: Path) -> list[Path]:
+    """The run's snapshots in event order."""
     folder = directory / "snapshots"
     if not folder.is_dir():
         return []
@@ -127,13 +129,12 @@ def _order(path: Path) -> dict[str, Any] | None:
         return None  # a pile too low for a bulk band, or a band without a disc centre
 
 
-def snapshot_measures(directory: Path, series: np.ndarray) -> dict[str, Any]:
+def snapshot_measures(first: Path | None, last: Path | None,
+                      series: np.ndarray) -> dict[str, Any]:
     """What the first and the last snapshot of a run say: the initial packing fraction
     (``series[0]``, the first event's, where the first snapshot has no bulk band), the
     profile's bulk, the arches and the bond order of each (None where there is no snapshot,
     or for the order, no disc band)."""
-    snapshots = _snapshot_paths(directory)
-    first, last = (snapshots[0], snapshots[-1]) if snapshots else (None, None)
     initial, initial_from = _initial_packing(first, series)
     return {"initial": initial, "initial_from": initial_from,
             "profile": {"initial": _profile_bulk(first), "last": _profile_bulk(last)},
@@ -175,7 +176,9 @@ def analyze_run(path: str | os.PathLike[str], *, bootstrap: int = 200, rng: Any 
     grains = recorded(meta, "grains")
     width = recorded(meta, "width")
     series = events["packing_fraction"].to_numpy(dtype=np.float64)
-    measured = snapshot_measures(directory, series)
+    snapshots = snapshot_paths(directory)
+    measured = snapshot_measures(snapshots[0] if snapshots else None,
+                                 snapshots[-1] if snapshots else None, series)
     initial = measured["initial"]
 
     steady = None

@@ -1,6 +1,7 @@
 """``avalanches side-by-side``: groups of runs measured alike, one column each.
 
-A *group* is a name and the run directories of one model (one engine, one set of
+A *group* is a name and the run directories (or the deposit files of ``avalanches
+deposit``, for poured packings alone) of one model (one engine, one set of
 parameters, one L and N) that differ only in their seed, for example the LAMMPS DEM
 at L = 52, N = 1000 over two seeds, and the disc pseudo-dynamics at the same L and N.
 Every group is measured the same way, so that engines and options can be read across
@@ -35,6 +36,7 @@ into a folder, after every input has been checked.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -45,7 +47,7 @@ import numpy as np
 from comparison._common import format_value_error, json_ready
 from comparison.measure.plateau import block_standard_errors
 from comparison.paper import INITIAL_PACKING, STEADY_PACKING, TAU_S, TAU_T
-from comparison.report.analyze import snapshot_measures
+from comparison.report.analyze import snapshot_measures, snapshot_paths
 from comparison.report.distributions import PooledDistributions, pool_runs
 from comparison.runs.io import atomic_write_bytes, read_run_events, write_json
 from engine_api import InputError
@@ -106,9 +108,61 @@ def _fit_dict(fit) -> dict[str, Any] | None:
     return None if fit is None else fit.to_dict()
 
 
+def _spread_error(values: list[float]) -> float | None:
+    """Standard error of the mean of independent values (runs, deposits), None for one."""
+    return float(np.std(values, ddof=1) / math.sqrt(len(values))) if len(values) >= 2 else None
+
+
 def _average(values: list[float | None]) -> float | None:
     known = [value for value in values if value is not None]
     return float(np.mean(known)) if known else None
+
+
+def _is_deposit_group(group: Group) -> bool:
+    """True for a group of deposit files (``avalanches deposit``), False for run directories."""
+    files = [Path(path).suffix == ".npz" and Path(path).is_file() for path in group.paths]
+    if any(files) and not all(files):
+        raise InputError(f"group {group.name!r} mixes deposit files and run directories")
+    return all(files)
+
+
+def _measure_deposits(group: Group) -> dict[str, Any]:
+    """The snapshot measurements of a group of deposit files (no undermining, so no plateau,
+    sizes or exponents: those entries are None)."""
+    from comparison.runs.io import read_npz, read_snapshot
+
+    runs, model = [], None
+    for path in group.paths:
+        data = read_npz(path)
+        if "seed" not in data or "parameters" not in data:
+            raise InputError(f"{path}: not a deposit file of avalanches deposit (no seed or "
+                             "parameters)")
+        snapshot = read_snapshot(path)
+        this = (snapshot.source, json.loads(str(data["parameters"])), snapshot.width, snapshot.n)
+        if model is None:
+            model = this
+        elif this != model:
+            raise InputError(f"{path} is not a deposit of the same model and size as "
+                             f"{group.paths[0]}; a group differs only in its seed")
+        measured = snapshot_measures(Path(path), None, np.array([np.nan]))
+        runs.append({"path": str(path), "seed": str(data["seed"]), "deposit": True, **measured})
+    engine, parameters, width, grains = model
+    return json_ready({
+        "name": group.name, "engine": engine, "width": width, "grains": grains,
+        "options": {}, "parameters": parameters, "runs": runs, "deposits": True,
+        "steady_events": None,
+        "initial": _average([run["initial"] for run in runs]),
+        "initial_error": _spread_error([run["initial"] for run in runs]),
+        "steady": None, "profile_last": None, "mean_grains": None, "empty_fraction": None,
+        "mean_lifetime": None, "fits": None,
+        "arches": {"initial": {key: _average([run["arches_initial"][key] for run in runs])
+                               for key in ("fraction_in_arches", "mean_size")},
+                   "final": None},
+        "order": {"initial": {key: _average([None if run["order_initial"] is None
+                                             else run["order_initial"][key] for run in runs])
+                              for key in ("mean_abs_psi6", "six_neighbour_fraction")},
+                  "final": None},
+    })
 
 
 def measure_group(group: Group, *, bootstrap: int = 100) -> dict[str, Any]:
@@ -120,6 +174,8 @@ def measure_group(group: Group, *, bootstrap: int = 100) -> dict[str, Any]:
         A path that is not a run, runs of different models or sizes, or a run too
         short for its plateau (:func:`comparison.report.distributions.pool_runs`).
     """
+    if _is_deposit_group(group):
+        return _measure_deposits(group)
     return _measure(group, pool_runs(list(group.paths), bootstrap=bootstrap))
 
 
@@ -134,8 +190,10 @@ def _measure(group: Group, pool: PooledDistributions) -> dict[str, Any]:
         grains_parts.append(events["grains"].to_numpy(dtype=np.float64)[share.plateau_start:])
         lifetime_parts.append(events["lifetime"].to_numpy(dtype=np.float64)
                               [share.plateau_start:] * time_step)
-        snapshots = snapshot_measures(directory, series)
-        runs.append({**share.__dict__, **snapshots})
+        snapshots = snapshot_paths(directory)
+        measured = snapshot_measures(snapshots[0] if snapshots else None,
+                                     snapshots[-1] if snapshots else None, series)
+        runs.append({**share.__dict__, "deposit": False, **measured})
     steady_mean, steady_error = pool.steady_packing()
     mean_grains, mean_grains_error = _mean_with_error(grains_parts)
     mean_lifetime, mean_lifetime_error = _mean_with_error(lifetime_parts)
@@ -155,8 +213,10 @@ def _measure(group: Group, pool: PooledDistributions) -> dict[str, Any]:
         "options": pool.options,
         "parameters": pool.parameters,
         "runs": runs,
+        "deposits": False,
         "steady_events": pool.n_events,
         "initial": _average([run["initial"] for run in runs]),
+        "initial_error": _spread_error([run["initial"] for run in runs]),
         "steady": {"mean": steady_mean, "error": steady_error},
         "profile_last": _average([run["profile"]["last"] for run in runs]),
         "mean_grains": {"mean": mean_grains, "error": mean_grains_error},
@@ -185,36 +245,66 @@ def _first_last(first: float | None, last: float | None, digits: int = 3) -> str
     def text(value):
         return "n/a" if value is None else f"{value:.{digits}f}"
 
-    return f"{text(first)} -> {text(last)}"
+    return f"{text(first)} (poured)" if last is None else f"{text(first)} -> {text(last)}"
 
 
 def _runs_cell(measured: dict[str, Any]) -> str:
     runs = measured["runs"]
+    seeds = ", ".join(str(run["seed"]) for run in runs)
+    if measured["deposits"]:
+        return f"{len(runs)} deposit(s) (seeds {seeds})"
     events = ", ".join(str(run["events"]) + ("" if run["complete"] else " (running)")
                        for run in runs)
-    seeds = ", ".join(str(run["seed"]) for run in runs)
     return f"{len(runs)} (seeds {seeds}; events {events})"
 
 
-def _rows(measured: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
-    """(quantity, paper, one cell per group) for the table."""
+def _model_cell(measured: dict[str, Any], differing: list[str]) -> str:
+    """The engine and what sets the group apart: its options, or for deposits the
+    parameters in which deposits of the same engine differ."""
+    shown = measured["options"] or {key: measured["parameters"].get(key) for key in differing}
+    return f"`{measured['engine']}`" + (
+        " " + ", ".join(f"{key} {value:.4g}" if isinstance(value, float) else f"{key} {value}"
+                        for key, value in sorted(shown.items()))
+        if shown else "")
 
-    def each(function):
-        return [function(group) for group in measured]
+
+def _differing(measured: list[dict[str, Any]], group: dict[str, Any]) -> list[str]:
+    """Parameters of ``group`` that another group of its engine sets otherwise."""
+    keys = set()
+    for other in measured:
+        if other is not group and other["engine"] == group["engine"]:
+            keys |= {key for key in set(other["parameters"]) | set(group["parameters"])
+                     if other["parameters"].get(key) != group["parameters"].get(key)}
+    return sorted(keys - {"grains", "width"})
+
+
+def _rows(measured: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
+    """(quantity, paper, one cell per group) for the table; "-" where a group of deposits
+    has no such measurement."""
+
+    def each(function, *, deposits: bool = False):
+        return [function(group) if deposits or not group["deposits"] else "-"
+                for group in measured]
 
     def per_run_plateaus(group):
         return ", ".join(f"{run['steady_mean']:.4f}" for run in group["runs"])
 
+    def first_last(kind, key, digits=3):
+        def cell(group):
+            final = group[kind]["final"]
+            return _first_last(group[kind]["initial"][key], None if final is None else final[key],
+                               digits)
+        return each(cell, deposits=True)
+
     return [
-        ("engine", "", each(lambda g: f"`{g['engine']}`" + (
-            " " + ", ".join(f"{k} {v}" for k, v in sorted(g["options"].items()))
-            if g["options"] else ""))),
-        ("L, N", "", each(lambda g: f"{g['width']}, {g['grains']}")),
-        ("runs", "", each(_runs_cell)),
+        ("engine", "", [_model_cell(group, _differing(measured, group)) for group in measured]),
+        ("L, N", "", each(lambda g: f"{g['width']:g}, {g['grains']}", deposits=True)),
+        ("runs", "", each(_runs_cell, deposits=True)),
         ("steady avalanches pooled", "70000", each(lambda g: str(g["steady_events"]))),
         ("deposit / poured packing fraction", f"{INITIAL_PACKING.value} +- "
-         f"{INITIAL_PACKING.error}", each(lambda g: format_value_error(g["initial"], None,
-                                                                        digits=4))),
+         f"{INITIAL_PACKING.error}",
+         each(lambda g: format_value_error(g["initial"], g["initial_error"], digits=4),
+              deposits=True)),
         ("plateau under undermining (MSER-5, pooled)", f"{STEADY_PACKING.value} +- "
          f"{STEADY_PACKING.error}", each(lambda g: format_value_error(
              g["steady"]["mean"], g["steady"]["error"]) + f" ({per_run_plateaus(g)})")),
@@ -233,29 +323,24 @@ def _rows(measured: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
          f"{TAU_S.value}", each(lambda g: _fit_cell(g["fits"]["size"]["straight"]))),
         ("size s: KS power law", f"{TAU_S.value}",
          each(lambda g: _fit_cell(g["fits"]["size"]["ks"]))),
-        ("lifetime t: straight part", f"{TAU_T.value}",
+        ("lifetime t (the engine's steps): straight part", f"{TAU_T.value}",
          each(lambda g: _fit_cell(g["fits"]["lifetime"]["straight"]))),
-        ("lifetime t: KS power law", f"{TAU_T.value}",
+        ("lifetime t (the engine's steps): KS power law", f"{TAU_T.value}",
          each(lambda g: _fit_cell(g["fits"]["lifetime"]["ks"]))),
         ("share of grains in arches, first -> last snapshot", "",
-         each(lambda g: _first_last(g["arches"]["initial"]["fraction_in_arches"],
-                                    g["arches"]["final"]["fraction_in_arches"]))),
-        ("mean arch size, first -> last snapshot", "",
-         each(lambda g: _first_last(g["arches"]["initial"]["mean_size"],
-                                    g["arches"]["final"]["mean_size"], digits=2))),
+         first_last("arches", "fraction_in_arches")),
+        ("mean arch size, first -> last snapshot", "", first_last("arches", "mean_size", 2)),
         ("mean modulus of psi_6 (bulk band), first -> last snapshot", "",
-         each(lambda g: _first_last(g["order"]["initial"]["mean_abs_psi6"],
-                                    g["order"]["final"]["mean_abs_psi6"]))),
+         first_last("order", "mean_abs_psi6")),
         ("share of discs with six neighbours, first -> last snapshot", "",
-         each(lambda g: _first_last(g["order"]["initial"]["six_neighbour_fraction"],
-                                    g["order"]["final"]["six_neighbour_fraction"]))),
+         first_last("order", "six_neighbour_fraction")),
     ]
 
 
 def plot_side_by_side(groups: list[Group], measured: list[dict[str, Any]], path: Path,
-                      pools: list[PooledDistributions]) -> None:
-    """Packing fraction against avalanches per grain (every run), D(n) and D(t / <t>)
-    (per group), to ``path``."""
+                      pools: list[PooledDistributions | None]) -> None:
+    """Packing fraction against avalanches per grain (every run; a group of deposits as its
+    poured values at 0), D(n) and D(t / <t>) (per group of runs), to ``path``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -266,6 +351,11 @@ def plot_side_by_side(groups: list[Group], measured: list[dict[str, Any]], path:
     series_ax, grains_ax, lifetime_ax = (figure.add_subplot(1, 3, k) for k in (1, 2, 3))
     for index, (group, result, pool) in enumerate(zip(groups, measured, pools, strict=True)):
         colour = f"C{index % 10}"
+        if pool is None:
+            poured = [run["initial"] for run in result["runs"]]
+            series_ax.plot(np.zeros(len(poured)), poured, "D", ms=5, color=colour,
+                           label=f"{group.name} (poured)")
+            continue
         for number, run in enumerate(result["runs"]):
             events, _ = read_run_events(Path(run["path"]))
             series = events["packing_fraction"].to_numpy(dtype=np.float64)
@@ -303,8 +393,11 @@ def write_side_by_side(specs: list[str], out: str | Path, *, command: str,
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out} exists and is not a folder")
-    pools = [pool_runs(list(group.paths), bootstrap=bootstrap) for group in groups]
-    measured = [_measure(group, pool) for group, pool in zip(groups, pools, strict=True)]
+    pools = [None if _is_deposit_group(group) else pool_runs(list(group.paths),
+                                                              bootstrap=bootstrap)
+             for group in groups]
+    measured = [_measure_deposits(group) if pool is None else _measure(group, pool)
+                for group, pool in zip(groups, pools, strict=True)]
     out.mkdir(parents=True, exist_ok=True)
     plot_side_by_side(groups, measured, out / "side-by-side.png", pools)
     write_json(out / "side-by-side.json", {"command": command, "groups": measured})
@@ -325,9 +418,12 @@ def write_side_by_side(specs: list[str], out: str | Path, *, command: str,
               "standard error for means; the plateau error is the larger of the runs' "
               "propagated errors and their spread.  Lifetimes of the references are their "
               "integration steps times the time step, in tau = sqrt(2R/g).", "",
-              "The runs (a run still going continues with its command and `--resume`):", ""]
+              "The runs (a run still going continues with its command and `--resume`) and "
+              "deposits:", ""]
     for result in measured:
         for run in result["runs"]:
-            lines.append(f"- {result['name']}: `{run['command']}`")
+            made = (f"deposit file `{run['path']}`, seed {run['seed']}" if run["deposit"]
+                    else f"`{run['command']}`")
+            lines.append(f"- {result['name']}: {made}")
     atomic_write_bytes(out / "side-by-side.md", ("\n".join(lines) + "\n").encode())
     return out
