@@ -167,3 +167,27 @@ def test_deposits_of_different_models_or_mixed_with_runs_are_refused(tmp_path, c
         assert main(["side-by-side", group, "--out", str(out)]) == 2
         assert message in error_line(capsys.readouterr().err)
         assert not out.exists()
+
+
+def test_the_validation_report_shows_the_chains_beside_it_and_nothing_without_them(tmp_path):
+    from comparison.report.sections import dem_chains_lines
+
+    report = tmp_path / "reports" / "validation"
+    report.mkdir(parents=True)
+    assert dem_chains_lines(report) == []
+    first = make_run(tmp_path / "a", seed=0, events=1500)
+    second = make_run(tmp_path / "b", seed=1, events=1500)
+    write_side_by_side([f"hand={first},{second}"], tmp_path / "reports" / "dem" / "periodic",
+                       command="avalanches side-by-side hand=a,b --out dem/periodic")
+    lines = dem_chains_lines(report)
+    document = json.loads((tmp_path / "reports" / "dem" / "periodic" / "side-by-side.json")
+                          .read_text())
+    (group,) = document["groups"]
+    (row,) = [line for line in lines if line.startswith("| hand |")]
+    assert row.startswith(f"| hand | 2 (1500, 1500 events) | {group['steady_events']} |")
+    # Set down by hand, not by format_value_error: the pooled plateau of make_run's runs.
+    assert 0.7495 < group["steady"]["mean"] < 0.7505 and 1e-5 < group["steady"]["error"] < 1e-3
+    mean, error = group["steady"]["mean"], group["steady"]["error"]
+    digits = 1 - int(np.floor(np.log10(error)))
+    assert f"| {mean:.{digits}f} +- {error:.{digits}f} |" in row
+    assert "avalanches side-by-side hand=a,b --out dem/periodic" in lines[0]

@@ -18,6 +18,11 @@ with the undermined disc released above its first contact and left to roll
 (``redeposit="release"``) instead of in its notch: other events, as many, from
 the same poured pile, for the speed-up of the notch re-deposition.
 
+The same number of avalanches is also timed at the physics the reference's speed aim was
+set at (``AIM_PHYSICS``: k_n = 1e4 mg/d, rest speed 0.05), from a pile poured at that
+physics, so that the code is measured against the aim on the aim's terms beside the
+defaults (which cost more steps for a smaller overlap at mu = 0.1 and a stricter rest).
+
 Widths follow ``L = 1.65 sqrt(N)`` cells (L = 52 at N = 1000): the pile is
 about as tall as it is wide, as in the paper's pictures.
 """
@@ -38,6 +43,9 @@ _QUICK_SIZES = (100, 300)
 _SEED = 20261215
 #: pymunk's pour at N = 3000 takes many minutes; beyond this N it is skipped.
 _PYMUNK_MAX_GRAINS = 1000
+#: The physics of the speed aim of the LAMMPS reference (1.3 avalanches per second at
+#: N = 1000): its softer contacts and looser rest test than the defaults.
+AIM_PHYSICS = {"stiffness": 1.0e4, "rest_speed": 0.05}
 #: Pseudo-dynamics avalanches timed per size (they take milliseconds).
 _DISC_EVENTS = 200
 
@@ -118,6 +126,10 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
     finally:
         reference.lammps.HALT_BETWEEN_CHECKS = True
     release_seconds, release_steps = _time_lammps(_with_redeposit(poured, "release"), events)
+    with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
+                            rain_batch=batch, **AIM_PHYSICS) as pile:
+        aim_poured = pile.checkpoint()
+    aim_seconds, aim_steps = _time_lammps(aim_poured, events)
     details = {"grains": grains, "width": width, "events": events, "seed": _SEED,
                "pour": "rain", "rain_batch": batch, "time": "CPU seconds"}
     results = [
@@ -131,6 +143,11 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
          "value": release_seconds / seconds, "unit": "ratio", "engine": "lammps",
          "seconds": seconds, "release_seconds": release_seconds, "steps": steps,
          "release_steps": release_steps, **details},
+        {"name": f"lammps avalanches per CPU-second at the aim's physics "
+                 f"(k_n 1e4, rest speed 0.05), N={grains}",
+         "value": events / aim_seconds, "unit": "avalanches/s", "engine": "lammps",
+         "seconds": aim_seconds, "steps": aim_steps, "physics": AIM_PHYSICS,
+         "over_default": seconds / aim_seconds, **details},
         {"name": f"lammps microseconds per disc-step, N={grains}",
          "value": 1e6 * seconds / (steps * grains), "unit": "us", "engine": "lammps",
          "seconds": seconds, "steps": steps, **details},

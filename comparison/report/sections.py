@@ -549,6 +549,7 @@ def dem_section(inputs: ReportInputs) -> list[str]:
         ]
     else:
         lines += ["This plan has no periodic DEM run.", ""]
+    lines += dem_chains_lines(inputs.out)
     lines += [
         "#### Bond-orientational order of the disc runs",
         "",
@@ -789,6 +790,44 @@ def dynamics_choices_section(inputs: ReportInputs) -> list[str]:
         f"![dynamics choices]({name})",
         "",
     ]
+
+
+#: The long DEM chains beside the pseudo-dynamics (``avalanches side-by-side``), relative
+#: to the report's folder (``reports/validation`` beside ``reports/dem``).
+DEM_CHAINS = Path("..") / "dem" / "periodic" / "side-by-side.json"
+
+
+def dem_chains_lines(out: Path) -> list[str]:
+    """The long DEM chains' table, read from ``../dem/periodic/side-by-side.json`` when it
+    is there (made beforehand: the chains take CPU-hours)."""
+    path = Path(out) / DEM_CHAINS
+    if not path.is_file():
+        return []
+    document = json.loads(path.read_text())
+    lines = [f"The long chains, from [`../dem/periodic/side-by-side.md`]"
+             f"({DEM_CHAINS.with_suffix('.md').as_posix()}) (made by `{document['command']}`; "
+             "the runs' commands are there):", "",
+             "| group | runs | steady avalanches | poured | plateau | mean grains displaced | "
+             "psi_6, first -> last | six neighbours, first -> last |",
+             "|---|---|---|---|---|---|---|---|"]
+    for group in document["groups"]:
+        if group["deposits"]:
+            continue
+        events = ", ".join(str(run["events"]) + ("" if run["complete"] else " (running)")
+                           for run in group["runs"])
+        order = group["order"]
+
+        def first_last(key, order=order):
+            return " -> ".join("n/a" if order[when] is None or order[when][key] is None
+                               else f"{order[when][key]:.2f}" for when in ("initial", "final"))
+
+        lines.append(
+            f"| {group['name']} | {len(group['runs'])} ({events} events) | "
+            f"{group['steady_events']} | {format_value_error(group['initial'], group['initial_error'])} | "
+            f"{format_value_error(group['steady']['mean'], group['steady']['error'])} | "
+            f"{format_value_error(group['mean_grains']['mean'], group['mean_grains']['error'])} | "
+            f"{first_last('mean_abs_psi6')} | {first_last('six_neighbour_fraction')} |")
+    return [*lines, ""]
 
 
 #: Where the readings map lies, relative to the report's folder (``reports/validation``
