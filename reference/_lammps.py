@@ -10,6 +10,18 @@ a pile restored by ``from_checkpoint`` each start a new worker, so every run and
 every resume has a process of its own, also inside a Dask worker that runs many
 runs one after another.
 
+Workers are forked from a *fork server*: one process per parent process
+(``python -m reference._lammps --fork-server``) that has imported numpy and loaded the
+LAMMPS library, but never made a LAMMPS instance (so MPI is not initialised
+before the fork), and forks a worker for each request.  A fresh interpreter
+spent about 0.2 CPU-seconds on those imports before its first command, and a worker
+starts for every avalanche; the fork takes milliseconds.  The forked worker makes
+its LAMMPS instance itself, as a fresh process would, so the numbers are the same
+(tested against workers started as fresh interpreters, :data:`FORK_SERVER` off).
+The server ends when the parent does (its socket closes); a worker ends when its
+request pipe closes.  The server waits for its workers, so their CPU time is
+available to the parent (:func:`worker_cpu_seconds`, for the benchmarks).
+
 Protocol: the parent writes pickled ``(method, keywords)`` requests on the
 worker's standard input; the worker answers each with a pickled
 ``("ok", result)`` or ``("error", kind, message)`` on a private copy of its
@@ -23,13 +35,19 @@ The physics (contact laws, rest criterion, sticky floor) is documented in
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
+import math
 import os
 import pickle
+import signal
+import socket
 import subprocess
 import sys
 import tempfile
+import threading
+import time
 import traceback
 from pathlib import Path
 from typing import Any
@@ -39,7 +57,12 @@ import numpy as np
 from engine_api import InputError
 from reference.landing import landing_position
 
-__all__ = ["LammpsUnavailableError", "Worker", "load_lammps", "top_contact_height"]
+__all__ = ["FORK_SERVER", "LammpsUnavailableError", "Worker", "load_lammps", "top_contact_height",
+           "worker_cpu_seconds"]
+
+#: Fork workers from the fork server (module text); False starts each one as a
+#: fresh interpreter (``python -m reference._lammps``), the slower way kept for tests.
+FORK_SERVER = True
 
 #: Atom types: mobile discs, discs frozen on the floor, a disc taken out
 #: (excluded from every interaction and from integration until it is re-dropped).
@@ -103,34 +126,168 @@ def top_contact_height(x: np.ndarray, y: np.ndarray, x0: float, radius: float,
 # -- the parent's side ------------------------------------------------------------------
 
 
+def _worker_environment() -> dict[str, str]:
+    """The environment of a worker (and of the fork server its workers come from)."""
+    env = dict(os.environ)
+    # The worker must import this package from where the parent found it.
+    package_root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = os.pathsep.join([package_root, *filter(None, [env.get("PYTHONPATH")])])
+    # One thread: the machine's cores belong to the runs, not to one run.  The
+    # worker does no linear algebra; a single BLAS thread also makes its numpy
+    # import a third cheaper.
+    env["OMP_NUM_THREADS"] = "1"
+    env["OPENBLAS_NUM_THREADS"] = "1"
+    return env
+
+
+def _receive_exactly(channel: socket.socket, size: int) -> bytes:
+    data = b""
+    while len(data) < size:
+        chunk = channel.recv(size - len(data))
+        if not chunk:
+            raise ConnectionError("the LAMMPS fork server has exited")
+        data += chunk
+    return data
+
+
+class _ForkServer:
+    """The parent's handle on its fork server (module text)."""
+
+    def __init__(self) -> None:
+        own_end, server_end = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
+        self._lock = threading.Lock()
+        try:
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "reference._lammps", "--fork-server",
+                 str(server_end.fileno())],
+                pass_fds=(server_end.fileno(),), stdin=subprocess.DEVNULL,
+                env=_worker_environment())
+        finally:
+            server_end.close()
+        self._socket = own_end
+
+    def alive(self) -> bool:
+        return self._process.poll() is None
+
+    def fork(self, request_fd: int, reply_fd: int) -> int:
+        """A new worker reading requests from ``request_fd`` and replying on ``reply_fd``;
+        its process id."""
+        with self._lock:
+            socket.send_fds(self._socket, [b"f"], [request_fd, reply_fd])
+            return int.from_bytes(_receive_exactly(self._socket, 8), "little")
+
+    def cpu_seconds(self) -> float:
+        """CPU time of the server and of every worker it has seen end."""
+        with self._lock:
+            self._socket.sendall(b"u")
+            return float(np.frombuffer(_receive_exactly(self._socket, 8), dtype="<f8")[0])
+
+    def close(self) -> None:
+        self._socket.close()
+        try:
+            self._process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self._process.kill()
+            self._process.wait()
+
+
+#: The fork servers by (process, worker environment): a forked copy of the parent starts
+#: its own (the socket of its parent's is shared), and so does a parent whose environment
+#: changed (``PYTHONPATH``, say), for the workers inherit the server's.
+_servers: dict[tuple[int, tuple[tuple[str, str], ...]], _ForkServer] = {}
+_server_lock = threading.Lock()
+
+
+@atexit.register
+def _close_servers() -> None:
+    """End this process's fork servers (they would end anyway when its sockets close)."""
+    for key, server in list(_servers.items()):
+        if key[0] == os.getpid():
+            with contextlib.suppress(Exception):
+                server.close()
+
+
+def _server_key() -> tuple[int, tuple[tuple[str, str], ...]]:
+    return os.getpid(), tuple(sorted(_worker_environment().items()))
+
+
+def _fork_server() -> _ForkServer:
+    """The fork server for this process and environment, started (or started again,
+    after it died) when needed."""
+    key = _server_key()
+    with _server_lock:
+        server = _servers.get(key)
+        if server is None or not server.alive():
+            if server is not None:
+                server.close()
+            server = _servers[key] = _ForkServer()
+        return server
+
+
+def worker_cpu_seconds() -> float:
+    """CPU seconds of this process's fork servers and the workers that have ended in
+    them (0 without a server)."""
+    pid = os.getpid()
+    with _server_lock:
+        servers = [server for key, server in _servers.items() if key[0] == pid]
+    return sum(server.cpu_seconds() for server in servers if server.alive())
+
+
+def _process_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 class Worker:
     """A worker process holding one LAMMPS instance; :meth:`call` runs a method in it."""
 
     def __init__(self) -> None:
-        env = dict(os.environ)
-        # The worker must import this package from where the parent found it.
-        package_root = str(Path(__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join(
-            [package_root, *filter(None, [env.get("PYTHONPATH")])]
-        )
-        # One thread: the machine's cores belong to the runs, not to one run.  The
-        # worker does no linear algebra; a single BLAS thread also makes its numpy
-        # import a third cheaper (a worker starts for every avalanche).
-        env["OMP_NUM_THREADS"] = "1"
-        env["OPENBLAS_NUM_THREADS"] = "1"
-        self._process = subprocess.Popen(
-            [sys.executable, "-m", "reference._lammps"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env,
-        )
+        self._process: subprocess.Popen | None = None
+        self._pid: int | None = None
+        if not FORK_SERVER:
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "reference._lammps"],
+                stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=_worker_environment(),
+            )
+            self._requests, self._replies = self._process.stdin, self._process.stdout
+            return
+        request_read, request_write = os.pipe()
+        reply_read, reply_write = os.pipe()
+        try:
+            try:
+                self._pid = _fork_server().fork(request_read, reply_write)
+            except OSError:
+                # A server that died since it was last used: start it again, once.
+                self._pid = _fork_server().fork(request_read, reply_write)
+        except BaseException:
+            os.close(request_write)
+            os.close(reply_read)
+            raise
+        finally:
+            os.close(request_read)
+            os.close(reply_write)
+        self._requests = os.fdopen(request_write, "wb")
+        self._replies = os.fdopen(reply_read, "rb")
+
+    def _exit_status(self) -> str | None:
+        """None while the worker runs, else what is known of how it ended."""
+        if self._process is not None:
+            code = self._process.poll()
+            return None if code is None else f"status {code}"
+        return None if _process_exists(self._pid) else "ended"
 
     def call(self, method: str, **keywords: Any) -> Any:
         """Run ``method`` of the worker's simulation; errors come back as exceptions."""
-        if self._process.poll() is not None:
-            raise RuntimeError(f"the LAMMPS worker has exited (status {self._process.returncode})")
+        status = self._exit_status()
+        if status is not None:
+            raise RuntimeError(f"the LAMMPS worker has exited ({status})")
         try:
-            pickle.dump((method, keywords), self._process.stdin, protocol=pickle.HIGHEST_PROTOCOL)
-            self._process.stdin.flush()
-            reply = pickle.load(self._process.stdout)
+            pickle.dump((method, keywords), self._requests, protocol=pickle.HIGHEST_PROTOCOL)
+            self._requests.flush()
+            reply = pickle.load(self._replies)
         except (BrokenPipeError, EOFError) as error:
             raise RuntimeError(f"the LAMMPS worker died during {method}: {error!r}") from None
         if reply[0] == "ok":
@@ -145,18 +302,27 @@ class Worker:
         raise RuntimeError(f"LAMMPS worker failed in {method}: {message}")
 
     def close(self) -> None:
-        """End the worker (closing its input ends its loop)."""
-        process = self._process
-        if process.poll() is None:
+        """End the worker (closing its input ends its loop) and wait for it to go."""
+        with contextlib.suppress(OSError):
+            self._requests.close()
+        if self._process is not None:
             try:
-                process.stdin.close()
-                process.wait(timeout=10)
-            except (OSError, subprocess.TimeoutExpired):
-                process.kill()
-                process.wait()
-        for stream in (process.stdin, process.stdout):
-            if stream is not None and not stream.closed:
-                stream.close()
+                self._process.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self._process.kill()
+                self._process.wait()
+        elif self._pid is not None:
+            # The fork server waits for its workers; a worker gone from the process
+            # table has been waited for, so its CPU time is counted.
+            deadline = time.monotonic() + 10.0
+            while _process_exists(self._pid):
+                if time.monotonic() > deadline:
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(self._pid, signal.SIGKILL)
+                    deadline = math.inf
+                time.sleep(0.001)
+        if not self._replies.closed:
+            self._replies.close()
 
     def __del__(self) -> None:
         # At interpreter shutdown there is nothing left to report an error to.
@@ -537,11 +703,8 @@ class Simulation:
                 "after_redeposit": self.state()}
 
 
-def _serve() -> None:
-    """The worker's loop: requests on stdin, replies on a private copy of stdout."""
-    channel = os.fdopen(os.dup(1), "wb")
-    os.dup2(2, 1)  # anything printed by LAMMPS or Python goes to standard error
-    requests = sys.stdin.buffer
+def _serve(requests, channel) -> None:
+    """The worker's loop: pickled requests from ``requests``, replies on ``channel``."""
     simulation = Simulation()
     while True:
         try:
@@ -561,5 +724,65 @@ def _serve() -> None:
         channel.flush()
 
 
+def _reap(signum, frame) -> None:
+    """Wait for every ended worker, so that its CPU time counts as the server's children's."""
+    del signum, frame
+    while True:
+        try:
+            pid, _ = os.waitpid(-1, os.WNOHANG)
+        except ChildProcessError:
+            return
+        if pid == 0:
+            return
+
+
+def _run_forked_worker(server: socket.socket, request_fd: int, reply_fd: int) -> None:
+    """The forked child: serve one pile, then leave without the server's clean-up."""
+    status = 1
+    try:
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        server.close()
+        with os.fdopen(request_fd, "rb") as requests, os.fdopen(reply_fd, "wb") as channel:
+            _serve(requests, channel)
+        status = 0
+    except BaseException:  # noqa: BLE001 - the child must never return into the server
+        traceback.print_exc()
+    finally:
+        sys.stderr.flush()
+        os._exit(status)
+
+
+def _fork_server_loop(fd: int) -> None:
+    """The fork server (module text): a fork per request, until the parent goes."""
+    server = socket.socket(fileno=fd)
+    os.dup2(2, 1)  # nothing printed may reach a channel
+    with contextlib.suppress(LammpsUnavailableError):
+        load_lammps()  # a worker that cannot load it says so when asked to start
+    signal.signal(signal.SIGCHLD, _reap)
+    while True:
+        try:
+            message, fds, _, _ = socket.recv_fds(server, 1, 2)
+        except ConnectionError:
+            return
+        if not message:
+            return  # the parent closed its end
+        if message == b"u":
+            own = os.times()
+            server.sendall(np.array([own.user + own.system + own.children_user
+                                     + own.children_system], dtype="<f8").tobytes())
+            continue
+        pid = os.fork()
+        if pid == 0:
+            _run_forked_worker(server, *fds)
+        for descriptor in fds:
+            os.close(descriptor)
+        server.sendall(pid.to_bytes(8, "little"))
+
+
 if __name__ == "__main__":
-    _serve()
+    if sys.argv[1:2] == ["--fork-server"]:
+        _fork_server_loop(int(sys.argv[2]))
+    else:
+        reply_channel = os.fdopen(os.dup(1), "wb")
+        os.dup2(2, 1)  # anything printed by LAMMPS or Python goes to standard error
+        _serve(sys.stdin.buffer, reply_channel)

@@ -2,8 +2,8 @@
 
 Each size pours a periodic LAMMPS pile with ``pour="rain"`` in about 15
 batches (the pour is set-up, not what is timed), then times ``events``
-avalanches in CPU seconds (this process and the LAMMPS worker processes; the
-machine is shared, so wall time would measure the other jobs): undermining,
+avalanches in CPU seconds (this process, the LAMMPS fork server and the worker processes
+forked from it; the machine is shared, so wall time would measure the other jobs): undermining,
 relaxation to rest, re-deposition and its relaxation, all included, with the
 default physics (Hookean, k_n = 3e4 mg/d,
 mu = 0.5, ``time_step = t_c / 25``, rest speed 0.01).  In the same invocation the disc
@@ -16,7 +16,9 @@ also timed from the same checkpoint with one LAMMPS ``run`` per rest check
 checks; the events are bit for bit the same), for the speed-up that gives, and
 with the undermined disc released above its first contact and left to roll
 (``redeposit="release"``) instead of in its notch: other events, as many, from
-the same poured pile, for the speed-up of the notch re-deposition.
+the same poured pile, for the speed-up of the notch re-deposition; and with every
+worker started as a fresh interpreter instead of forked from the fork server
+(``reference._lammps.FORK_SERVER`` off; the same events), for the speed-up of the fork.
 
 The same number of avalanches is also timed at the physics the reference's speed aim was
 set at (``AIM_PHYSICS``: k_n = 1e4 mg/d, rest speed 0.05), from a pile poured at that
@@ -59,10 +61,14 @@ def _rain_batch(grains: int) -> int:
 
 
 def _cpu_seconds() -> float:
-    """CPU time of this process and of its ended children (the LAMMPS workers)."""
+    """CPU time of this process, of its ended children, and of the LAMMPS fork server
+    with the workers that ended in it (:func:`reference._lammps.worker_cpu_seconds`)."""
+    from reference._lammps import worker_cpu_seconds
+
     own = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+    return (own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+            + worker_cpu_seconds())
 
 
 def _time_avalanches(pile: Any, events: int) -> tuple[float, int]:
@@ -106,6 +112,7 @@ def _with_redeposit(state: dict[str, Any], redeposit: str) -> dict[str, Any]:
 
 
 def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any]]:
+    import reference._lammps
     import reference.lammps
     from pseudo.discs import DiscPile
     from reference.lammps import LammpsPile
@@ -126,6 +133,11 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
     finally:
         reference.lammps.HALT_BETWEEN_CHECKS = True
     release_seconds, release_steps = _time_lammps(_with_redeposit(poured, "release"), events)
+    reference._lammps.FORK_SERVER = False
+    try:
+        fresh_seconds, _ = _time_lammps(poured, events)
+    finally:
+        reference._lammps.FORK_SERVER = True
     with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
                             rain_batch=batch, **AIM_PHYSICS) as pile:
         aim_poured = pile.checkpoint()
@@ -143,6 +155,9 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
          "value": release_seconds / seconds, "unit": "ratio", "engine": "lammps",
          "seconds": seconds, "release_seconds": release_seconds, "steps": steps,
          "release_steps": release_steps, **details},
+        {"name": f"lammps speed-up of forking the workers from a server, N={grains}",
+         "value": fresh_seconds / seconds, "unit": "ratio", "engine": "lammps",
+         "seconds": seconds, "fresh_interpreter_seconds": fresh_seconds, **details},
         {"name": f"lammps avalanches per CPU-second at the aim's physics "
                  f"(k_n 1e4, rest speed 0.05), N={grains}",
          "value": events / aim_seconds, "unit": "avalanches/s", "engine": "lammps",
