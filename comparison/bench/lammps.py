@@ -11,7 +11,8 @@ pseudo-dynamics (periodic, same N and L) and, up to ``_PYMUNK_MAX_GRAINS``,
 the pymunk reference (walls, its only boundary, same N and L) are timed the
 same way, and the ratios of avalanches per second are reported: on a shared
 machine only ratios measured in one run mean something.  The same avalanches are
-also timed from the same checkpoint with one LAMMPS ``run`` per rest check
+also timed from the same checkpoint, in rounds that take every variant in turn
+(:func:`_interleaved`), with one LAMMPS ``run`` per rest check
 (``reference.lammps.HALT_BETWEEN_CHECKS`` off, the code before the halt between
 checks; the events are bit for bit the same), for the speed-up that gives, and
 with the undermined disc released above its first contact and left to roll
@@ -48,6 +49,8 @@ _PYMUNK_MAX_GRAINS = 1000
 #: The physics of the speed aim of the LAMMPS reference (1.3 avalanches per second at
 #: N = 1000): its softer contacts and looser rest test than the defaults.
 AIM_PHYSICS = {"stiffness": 1.0e4, "rest_speed": 0.05}
+#: Rounds of the interleaved LAMMPS timings (:func:`_interleaved`).
+_ROUNDS = 4
 #: Pseudo-dynamics avalanches timed per size (they take milliseconds).
 _DISC_EVENTS = 200
 
@@ -102,6 +105,28 @@ def _time_lammps(state: dict[str, Any], events: int) -> tuple[float, int]:
     return _cpu_seconds() - start, steps
 
 
+def _interleaved(variants: dict[str, tuple[Any, dict[str, Any]]],
+                 events: int) -> dict[str, tuple[float, int]]:
+    """CPU seconds and steps of each variant's ``events`` avalanches, taken in rounds.
+
+    ``variants`` maps a name to ``(timer, checkpoint)``, ``timer(checkpoint, count)``
+    returning ``(seconds, steps)`` of ``count`` avalanches from it.  Each round times
+    every variant one after the other on the first avalanches of its checkpoint (the
+    same avalanches every round), so that a change of the machine's load during the
+    bench falls on every variant alike: timed one after the other in whole, the
+    ratios moved by 2x between runs on this shared machine.
+    """
+    rounds = max(1, min(_ROUNDS, events))
+    totals = {name: [0.0, 0] for name in variants}
+    for round_index in range(rounds):
+        count = events // rounds + (1 if round_index < events % rounds else 0)
+        for name, (timer, state) in variants.items():
+            seconds, steps = timer(state, count)
+            totals[name][0] += seconds
+            totals[name][1] += steps
+    return {name: (seconds, steps) for name, (seconds, steps) in totals.items()}
+
+
 def _with_redeposit(state: dict[str, Any], redeposit: str) -> dict[str, Any]:
     """A LAMMPS checkpoint whose pile re-deposits by ``redeposit`` from then on."""
     import numpy as np
@@ -125,23 +150,37 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
                             rain_batch=batch) as pile:
         poured = pile.checkpoint()
     deposit_seconds = _cpu_seconds() - start
-    seconds, steps = _time_lammps(poured, events)
-    lammps_rate = events / seconds
-    reference.lammps.HALT_BETWEEN_CHECKS = False
-    try:
-        per_check_seconds, _ = _time_lammps(poured, events)
-    finally:
-        reference.lammps.HALT_BETWEEN_CHECKS = True
-    release_seconds, release_steps = _time_lammps(_with_redeposit(poured, "release"), events)
-    reference._lammps.FORK_SERVER = False
-    try:
-        fresh_seconds, _ = _time_lammps(poured, events)
-    finally:
-        reference._lammps.FORK_SERVER = True
     with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
                             rain_batch=batch, **AIM_PHYSICS) as pile:
         aim_poured = pile.checkpoint()
-    aim_seconds, aim_steps = _time_lammps(aim_poured, events)
+
+    def per_check(state, count):
+        reference.lammps.HALT_BETWEEN_CHECKS = False
+        try:
+            return _time_lammps(state, count)
+        finally:
+            reference.lammps.HALT_BETWEEN_CHECKS = True
+
+    def fresh_interpreters(state, count):
+        reference._lammps.FORK_SERVER = False
+        try:
+            return _time_lammps(state, count)
+        finally:
+            reference._lammps.FORK_SERVER = True
+
+    timed = _interleaved({
+        "default": (_time_lammps, poured),
+        "per_check": (per_check, poured),
+        "release": (_time_lammps, _with_redeposit(poured, "release")),
+        "fresh": (fresh_interpreters, poured),
+        "aim": (_time_lammps, aim_poured),
+    }, events)
+    seconds, steps = timed["default"]
+    lammps_rate = events / seconds
+    per_check_seconds, _ = timed["per_check"]
+    release_seconds, release_steps = timed["release"]
+    fresh_seconds, _ = timed["fresh"]
+    aim_seconds, aim_steps = timed["aim"]
     details = {"grains": grains, "width": width, "events": events, "seed": _SEED,
                "pour": "rain", "rain_batch": batch, "time": "CPU seconds"}
     results = [

@@ -1,0 +1,30 @@
+"""The LAMMPS bench's interleaved timing: every variant in every round, the events split."""
+
+from __future__ import annotations
+
+from comparison.bench.lammps import _interleaved
+
+
+def test_rounds_take_every_variant_in_turn_and_split_the_events():
+    calls = []
+
+    def timer(state, count):
+        calls.append((state, count))
+        return 0.5 * count, 100 * count
+
+    totals = _interleaved({"a": (timer, "A"), "b": (timer, "B")}, 10)
+    # Four rounds of 3, 3, 2 and 2 avalanches, a then b in each.
+    assert calls == [("A", 3), ("B", 3), ("A", 3), ("B", 3),
+                     ("A", 2), ("B", 2), ("A", 2), ("B", 2)]
+    assert totals == {"a": (5.0, 1000), "b": (5.0, 1000)}
+
+
+def test_fewer_events_than_rounds_time_one_avalanche_a_round():
+    calls = []
+
+    def timer(state, count):
+        calls.append(count)
+        return 1.0, 1
+
+    assert _interleaved({"a": (timer, None)}, 2) == {"a": (2.0, 2)}
+    assert calls == [1, 1]
