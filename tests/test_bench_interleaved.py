@@ -1,4 +1,5 @@
-"""The LAMMPS bench's interleaved timing: every variant in every round, the events split."""
+"""The LAMMPS bench's interleaved timing: every variant in every round, each going on from
+where its last round left it."""
 
 from __future__ import annotations
 
@@ -10,12 +11,13 @@ def test_rounds_take_every_variant_in_turn_and_split_the_events():
 
     def timer(state, count):
         calls.append((state, count))
-        return 0.5 * count, 100 * count
+        return 0.5 * count, 100 * count, state + str(count)
 
     totals = _interleaved({"a": (timer, "A"), "b": (timer, "B")}, 10)
-    # Four rounds of 3, 3, 2 and 2 avalanches, a then b in each.
-    assert calls == [("A", 3), ("B", 3), ("A", 3), ("B", 3),
-                     ("A", 2), ("B", 2), ("A", 2), ("B", 2)]
+    # Four rounds of 3, 3, 2 and 2 avalanches, a then b in each, each from where its
+    # variant's last round ended.
+    assert calls == [("A", 3), ("B", 3), ("A3", 3), ("B3", 3),
+                     ("A33", 2), ("B33", 2), ("A332", 2), ("B332", 2)]
     assert totals == {"a": (5.0, 1000), "b": (5.0, 1000)}
 
 
@@ -24,7 +26,7 @@ def test_fewer_events_than_rounds_time_one_avalanche_a_round():
 
     def timer(state, count):
         calls.append(count)
-        return 1.0, 1
+        return 1.0, 1, state
 
     assert _interleaved({"a": (timer, None)}, 2) == {"a": (2.0, 2)}
     assert calls == [1, 1]

@@ -11,8 +11,8 @@ pseudo-dynamics (periodic, same N and L) and, up to ``_PYMUNK_MAX_GRAINS``,
 the pymunk reference (walls, its only boundary, same N and L) are timed the
 same way, and the ratios of avalanches per second are reported: on a shared
 machine only ratios measured in one run mean something.  The same avalanches are
-also timed from the same checkpoint, in rounds that take every variant in turn
-(:func:`_interleaved`), with one LAMMPS ``run`` per rest check
+also timed from the same checkpoint, in rounds that take every variant in turn on its
+next avalanches (:func:`_interleaved`), with one LAMMPS ``run`` per rest check
 (``reference.lammps.HALT_BETWEEN_CHECKS`` off, the code before the halt between
 checks; the events are bit for bit the same), for the speed-up that gives, and
 with the undermined disc released above its first contact and left to roll
@@ -82,8 +82,9 @@ def _time_avalanches(pile: Any, events: int) -> tuple[float, int]:
     return time.process_time() - start, getattr(pile, "steps_total", 0) - steps_before
 
 
-def _time_lammps(state: dict[str, Any], events: int) -> tuple[float, int]:
-    """CPU seconds and steps of ``events`` LAMMPS avalanches from checkpoint ``state``.
+def _time_lammps(state: dict[str, Any], events: int) -> tuple[float, int, dict[str, Any]]:
+    """CPU seconds and steps of ``events`` LAMMPS avalanches from checkpoint ``state``,
+    and the checkpoint after them.
 
     The workers run in processes of their own, one per avalanche (the pile goes
     through a restart after each), so their CPU time is counted as they end: from
@@ -100,9 +101,10 @@ def _time_lammps(state: dict[str, Any], events: int) -> tuple[float, int]:
         for _ in range(events):
             pile.avalanche()
         steps = pile.steps_total - steps_before
+        after = pile.checkpoint()  # the restart of the last cycle: nothing is computed
     finally:
         pile.close()
-    return _cpu_seconds() - start, steps
+    return _cpu_seconds() - start, steps, after
 
 
 def _interleaved(variants: dict[str, tuple[Any, dict[str, Any]]],
@@ -110,18 +112,19 @@ def _interleaved(variants: dict[str, tuple[Any, dict[str, Any]]],
     """CPU seconds and steps of each variant's ``events`` avalanches, taken in rounds.
 
     ``variants`` maps a name to ``(timer, checkpoint)``, ``timer(checkpoint, count)``
-    returning ``(seconds, steps)`` of ``count`` avalanches from it.  Each round times
-    every variant one after the other on the first avalanches of its checkpoint (the
-    same avalanches every round), so that a change of the machine's load during the
-    bench falls on every variant alike: timed one after the other in whole, the
-    ratios moved by 2x between runs on this shared machine.
+    returning ``(seconds, steps, checkpoint after)`` of ``count`` avalanches.  Each round
+    times every variant in turn on its next avalanches (from where its last round left
+    it), so that a change of the machine's load during the bench falls on every variant
+    alike: timed one after the other in whole, the ratios moved by 2x between runs on
+    this shared machine.
     """
     rounds = max(1, min(_ROUNDS, events))
     totals = {name: [0.0, 0] for name in variants}
+    states = {name: state for name, (_, state) in variants.items()}
     for round_index in range(rounds):
         count = events // rounds + (1 if round_index < events % rounds else 0)
-        for name, (timer, state) in variants.items():
-            seconds, steps = timer(state, count)
+        for name, (timer, _) in variants.items():
+            seconds, steps, states[name] = timer(states[name], count)
             totals[name][0] += seconds
             totals[name][1] += steps
     return {name: (seconds, steps) for name, (seconds, steps) in totals.items()}
