@@ -179,7 +179,7 @@ def _build_parser() -> _Parser:
                              "measured alike, one column each")
     side.add_argument("groups", nargs="+", metavar="NAME=RUN[,RUN...]",
                       help="a group: its name and run directories of one model (complete "
-                           "or running)")
+                           "or running), or deposit files of avalanches deposit")
     side.add_argument("--out", required=True, help="folder for side-by-side.md/json/png")
     side.add_argument("--title", help="the report's title")
     readings = commands.add_parser(
