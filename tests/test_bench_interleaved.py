@@ -3,6 +3,8 @@ where its last round left it."""
 
 from __future__ import annotations
 
+import pytest
+
 from comparison.bench.lammps import _interleaved
 
 
@@ -30,3 +32,26 @@ def test_fewer_events_than_rounds_time_one_avalanche_a_round():
 
     assert _interleaved({"a": (timer, None)}, 2) == {"a": (2.0, 2)}
     assert calls == [1, 1]
+
+
+def test_a_variant_s_setting_holds_while_it_is_timed_and_is_restored_after(monkeypatch):
+    import types
+
+    import comparison.bench.lammps as bench
+
+    module = types.SimpleNamespace(FLAG=True)
+    seen = []
+
+    def fake(state, count):
+        seen.append((module.FLAG, count))
+        if state == "fail":
+            raise RuntimeError("a bench that fails")
+        return 1.0, 1, state
+
+    monkeypatch.setattr(bench, "_time_lammps", fake)
+    timer = bench._timed_with(module, "FLAG", False)
+    assert timer("s", 1) == (1.0, 1, "s")
+    with pytest.raises(RuntimeError, match="a bench that fails"):
+        timer("fail", 2)
+    assert seen == [(False, 1), (False, 2)]
+    assert module.FLAG is True

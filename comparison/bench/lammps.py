@@ -130,6 +130,20 @@ def _interleaved(variants: dict[str, tuple[Any, dict[str, Any]]],
     return {name: (seconds, steps) for name, (seconds, steps) in totals.items()}
 
 
+def _timed_with(module: Any, attribute: str, value: Any):
+    """:func:`_time_lammps` with ``module.attribute`` set to ``value`` while it runs."""
+
+    def timer(state: dict[str, Any], count: int):
+        saved = getattr(module, attribute)
+        setattr(module, attribute, value)
+        try:
+            return _time_lammps(state, count)
+        finally:
+            setattr(module, attribute, saved)
+
+    return timer
+
+
 def _with_redeposit(state: dict[str, Any], redeposit: str) -> dict[str, Any]:
     """A LAMMPS checkpoint whose pile re-deposits by ``redeposit`` from then on."""
     import numpy as np
@@ -156,26 +170,11 @@ def _measure(grains: int, events: int, pymunk_events: int) -> list[dict[str, Any
     with LammpsPile.deposit(grains=grains, width=width, rng=_SEED, pour="rain",
                             rain_batch=batch, **AIM_PHYSICS) as pile:
         aim_poured = pile.checkpoint()
-
-    def per_check(state, count):
-        reference.lammps.HALT_BETWEEN_CHECKS = False
-        try:
-            return _time_lammps(state, count)
-        finally:
-            reference.lammps.HALT_BETWEEN_CHECKS = True
-
-    def fresh_interpreters(state, count):
-        reference._lammps.FORK_SERVER = False
-        try:
-            return _time_lammps(state, count)
-        finally:
-            reference._lammps.FORK_SERVER = True
-
     timed = _interleaved({
         "default": (_time_lammps, poured),
-        "per_check": (per_check, poured),
+        "per_check": (_timed_with(reference.lammps, "HALT_BETWEEN_CHECKS", False), poured),
         "release": (_time_lammps, _with_redeposit(poured, "release")),
-        "fresh": (fresh_interpreters, poured),
+        "fresh": (_timed_with(reference._lammps, "FORK_SERVER", False), poured),
         "aim": (_time_lammps, aim_poured),
     }, events)
     seconds, steps = timed["default"]
