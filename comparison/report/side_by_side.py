@@ -176,10 +176,14 @@ def measure_group(group: Group, *, bootstrap: int = 100) -> dict[str, Any]:
     """
     if _is_deposit_group(group):
         return _measure_deposits(group)
-    return _measure(group, pool_runs(list(group.paths), bootstrap=bootstrap))
+    return _measure(group, pool_runs(list(group.paths), bootstrap=bootstrap), {})
 
 
-def _measure(group: Group, pool: PooledDistributions) -> dict[str, Any]:
+def _measure(group: Group, pool: PooledDistributions,
+             series_by_run: dict[str, np.ndarray]) -> dict[str, Any]:
+    """:func:`measure_group` of a group of runs pooled in ``pool``; each run's packing
+    fraction series goes into ``series_by_run`` (by path) for the figure, so that its
+    table is read once here."""
     timed = pool.engine in _TIMED_ENGINES and "time_step" in pool.parameters
     time_step = float(pool.parameters["time_step"]) if timed else 1.0
     grains_parts, lifetime_parts, runs = [], [], []
@@ -187,6 +191,7 @@ def _measure(group: Group, pool: PooledDistributions) -> dict[str, Any]:
         directory = Path(share.path)
         events, _ = read_run_events(directory)
         series = events["packing_fraction"].to_numpy(dtype=np.float64)
+        series_by_run[share.path] = series
         grains_parts.append(events["grains"].to_numpy(dtype=np.float64)[share.plateau_start:])
         lifetime_parts.append(events["lifetime"].to_numpy(dtype=np.float64)
                               [share.plateau_start:] * time_step)
@@ -338,9 +343,11 @@ def _rows(measured: list[dict[str, Any]]) -> list[tuple[str, str, list[str]]]:
 
 
 def plot_side_by_side(groups: list[Group], measured: list[dict[str, Any]], path: Path,
-                      pools: list[PooledDistributions | None]) -> None:
-    """Packing fraction against avalanches per grain (every run; a group of deposits as its
-    poured values at 0), D(n) and D(t / <t>) (per group of runs), to ``path``."""
+                      pools: list[PooledDistributions | None],
+                      series_by_run: dict[str, np.ndarray]) -> None:
+    """Packing fraction against avalanches per grain (every run, its series from
+    ``series_by_run``; a group of deposits as its poured values at 0), D(n) and D(t / <t>)
+    (per group of runs), to ``path``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -357,8 +364,7 @@ def plot_side_by_side(groups: list[Group], measured: list[dict[str, Any]], path:
                            label=f"{group.name} (poured)")
             continue
         for number, run in enumerate(result["runs"]):
-            events, _ = read_run_events(Path(run["path"]))
-            series = events["packing_fraction"].to_numpy(dtype=np.float64)
+            series = series_by_run[run["path"]]
             series_ax.plot(np.arange(series.size) / result["grains"], series, lw=0.4,
                            color=colour, label=group.name if number == 0 else None)
         series_ax.axhline(result["steady"]["mean"], color=colour, lw=1.0, ls="--")
@@ -396,10 +402,12 @@ def write_side_by_side(specs: list[str], out: str | Path, *, command: str,
     pools = [None if _is_deposit_group(group) else pool_runs(list(group.paths),
                                                               bootstrap=bootstrap)
              for group in groups]
-    measured = [_measure_deposits(group) if pool is None else _measure(group, pool)
+    series_by_run: dict[str, np.ndarray] = {}
+    measured = [_measure_deposits(group) if pool is None
+                else _measure(group, pool, series_by_run)
                 for group, pool in zip(groups, pools, strict=True)]
     out.mkdir(parents=True, exist_ok=True)
-    plot_side_by_side(groups, measured, out / "side-by-side.png", pools)
+    plot_side_by_side(groups, measured, out / "side-by-side.png", pools, series_by_run)
     write_json(out / "side-by-side.json", {"command": command, "groups": measured})
     names = [group.name for group in groups]
     lines = [f"# {title or 'Runs side by side'}", "", f"Reproduce: `{command}`", "",
