@@ -51,19 +51,45 @@ def error_line(err: str) -> str:
     return body[0]
 
 
-#: The event-table columns an engine decides, in the order the change detectors hash them.
-KERNEL_COLUMNS = ("event", "removed", "size", "grains", "lifetime", "packing_fraction")
+#: The event-table columns an engine decides, all integers, in the order the change
+#: detectors hash them.
+ENGINE_COLUMNS = ("event", "removed", "size", "grains", "lifetime")
+#: Those and the packing fraction, which the driver measures from the engine's state.
+KERNEL_COLUMNS = (*ENGINE_COLUMNS, "packing_fraction")
 
 
-def kernel_columns_digest(table, extra: tuple[str, ...] = ()) -> str:
+def kernel_columns_digest(table, extra: tuple[str, ...] = (), packing: bool = True) -> str:
     """sha256 of the engine-decided columns of an event table (little-endian int64, float64
     for the packing fraction): what a byte change detector pins, so that the table file
     can gain columns the driver measures (``reached_surface``) without the kernel changing.
-    ``extra`` names optional engine columns hashed after them (``path``, float64)."""
+    ``extra`` names optional engine columns hashed after them (``path``, float64).
+
+    ``packing=False`` leaves the packing fraction out: for discs it is measured with
+    numpy's vectorised arcsin and sum, whose last bits depend on the SIMD code numpy picks
+    for the CPU (a 2000-event disc run gave the same final snapshot bytes on two machines
+    and packing fractions that differed in their last bits), so the disc detectors pin it
+    by :func:`packing_fraction_total` to a tolerance instead.  The lattice's is exact
+    arithmetic on counts and stays in its hash.
+    """
     import hashlib
 
     digest = hashlib.sha256()
-    for name in (*KERNEL_COLUMNS, *extra):
+    columns = KERNEL_COLUMNS if packing else ENGINE_COLUMNS
+    for name in (*columns, *extra):
         dtype = "<f8" if name in ("packing_fraction", "path") else "<i8"
         digest.update(np.ascontiguousarray(table[name].to_numpy(), dtype=dtype).tobytes())
     return digest.hexdigest()
+
+
+#: Tolerance of :func:`packing_fraction_total` in the change detectors: a last-bit
+#: difference in each of 2000 fractions near 0.8 moves the sum by at most 2000 x 1.1e-16
+#: = 2.2e-13; any change of the dynamics changes the integer columns or the snapshot,
+#: and a single band fraction by far more than this.
+PACKING_TOTAL_TOLERANCE = 1e-10
+
+
+def packing_fraction_total(table) -> float:
+    """The exactly rounded sum (``math.fsum``) of an event table's packing fractions."""
+    import math
+
+    return math.fsum(table["packing_fraction"].to_numpy().tolist())

@@ -17,7 +17,12 @@ import signal
 import numpy as np
 import pandas as pd
 import pytest
-from conftest import error_line, kernel_columns_digest
+from conftest import (
+    PACKING_TOTAL_TOLERANCE,
+    error_line,
+    kernel_columns_digest,
+    packing_fraction_total,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from slow_discs import relax_all_discs, relax_queue, relax_synchronous
@@ -377,28 +382,40 @@ def test_the_gap_per_delta_is_the_gap_in_effect_and_recorded(tmp_path):
 
 # -- change detectors -----------------------------------------------------------------
 
-#: sha256 of the engine's event columns and the path (``conftest.kernel_columns_digest``)
-#: of a 300-event run (L = 15, N = 200, seed 1, the path recorded) under each reading.
-#: Taken from the kernels' own output: a change detector, not an independent truth.  They
-#: were hashed from the same runs whose table files were pinned first (queue 0012c197...,
-#: synchronous 366f5d25..., until-contact 4678111f..., gap per delta ae777a02...).  A change of these bytes is a change of the reading's
+#: sha256 of the engine's integer event columns and the path
+#: (``conftest.kernel_columns_digest`` without the packing fraction), and the sum of the
+#: packing fractions, of a 300-event run (L = 15, N = 200, seed 1, the path recorded) under
+#: each reading.  Taken from the kernels' own output: a change detector, not an
+#: independent truth.  The packing fraction left the hash because its last bits depend on
+#: the CPU (see ``test_kernel_hash``): with it, gap per delta hashed to 8170dc90... on a
+#: machine without AVX-512 against f78ecbe0... where it was pinned first; these values
+#: were taken on the second machine.  Earlier pins of the same runs: the table files
+#: (queue 0012c197..., synchronous 366f5d25..., until-contact 4678111f..., gap per delta
+#: ae777a02...) and the columns with the packing fraction (82aab98a..., b2959039...,
+#: 95c0257b..., f78ecbe0...).  A change of these bytes is a change of the reading's
 #: dynamics (or of the path's arithmetic) and needs a statistical comparison.
 READING_HASHES = {
     "queue": ({"update_order": "queue"},
-              "82aab98ac327d02d23a577ab0a7637f7702acdd94c851d4edeae4049c2d8d5f2"),
+              "83e55ea13be2a428daa69ee04e47ebafee99d26e1fd5602a09805b8ab9ae5407",
+              226.813616712715),
     "synchronous": ({"update_order": "synchronous"},
-                    "b29590395a3e9e32eae1ac24ca945429b4bfb9231c035796fb0b49e1447495bc"),
+                    "3bff3f233f334f3c4b4d8131ad43f5d2410cba12f2da5b1c1543136e4b0869a0",
+                    228.95017815414775),
     "until-contact": ({"roll": "until-contact"},
-                      "95c0257b4aa62b06242bc64d8917acaa016623a222ede3f405921c17da6ce575"),
+                      "b6ebf4541bdda0e6028353d9357ebf9b6613207317a4360a88f0de85d13795db",
+                      230.46599613503437),
     "gap-per-delta": ({"support_gap_per_delta": 0.1},
-                      "f78ecbe05aae1eaaa3743c9b751ef3894dde076659da0248710633ffd9d2cabc"),
+                      "4a11245af86cd4788f800554fb7baa066f3f1aee570f137d40c8852ee57d3b85",
+                      226.25860696271826),
 }
 
 
 @pytest.mark.parametrize("reading", sorted(READING_HASHES))
 def test_a_300_event_run_under_a_reading_keeps_its_bytes(tmp_path, reading):
-    options, digest = READING_HASHES[reading]
+    options, digest, packing_total = READING_HASHES[reading]
     out = run(engine="pseudo", width=15, grains=200, events=300, seed=1, out=tmp_path / "r",
               progress=False, record_path="yes", **options)
     table = read_events(out / "avalanches.parquet")
-    assert kernel_columns_digest(table, extra=("path",)) == digest
+    assert kernel_columns_digest(table, extra=("path",), packing=False) == digest
+    assert packing_fraction_total(table) == pytest.approx(packing_total, rel=0,
+                                                          abs=PACKING_TOTAL_TOLERANCE)
