@@ -246,6 +246,13 @@ class DiscParameters:
         return (self.update_order in ("random", "sweep") and self.support_rule == "vertical"
                 and self.record_path == "no")
 
+    @property
+    def synchronous_hot_path(self) -> bool:
+        """Whether :func:`pseudo._disc_kernels.relax_synchronous` runs these parameters:
+        the synchronous order with the support nearest the vertical, either roll, no path."""
+        return (self.update_order == "synchronous" and self.support_rule == "vertical"
+                and self.record_path == "no")
+
 
 def _initial_rows(grains: int, width: int, radius: float) -> int:
     """Grid rows for a pile of ``grains`` discs: room for a packing fraction down to 0.4."""
@@ -611,9 +618,11 @@ class DiscPile:
 
         The removed disc is chosen uniformly among the discs touching the floor; the
         avalanche runs :func:`pseudo._disc_kernels.relax` (the random or sweep order, the
-        support nearest the vertical, either roll) or
-        :func:`pseudo._disc_kernels.relax_readings` (any other reading, or the path
-        recorded: the same events where both apply); the disc then falls from above
+        support nearest the vertical, either roll),
+        :func:`pseudo._disc_kernels.relax_synchronous` (the synchronous order, the same
+        support rule) or :func:`pseudo._disc_kernels.relax_readings` (any other reading,
+        or the path recorded: the same events where more than one applies); the disc then
+        falls from above
         the pile at a uniformly random x (:func:`pseudo._disc_kernels.deposit_one`).
         """
         floor = self.floor_grains()
@@ -656,7 +665,10 @@ class DiscPile:
                     cell: np.ndarray, update_seed: int) -> tuple[int, int, int, int, float]:
         """Relax the avalanche of a removed disc: ``_relax`` (the avalanche kernel of this
         kernel version) for the default rules, :func:`pseudo._disc_kernels.relax` for the
-        roll until contact, :func:`pseudo._disc_kernels.relax_readings` for the others.
+        roll until contact, :func:`pseudo._disc_kernels.relax_synchronous` for the
+        synchronous order (with the support nearest the vertical, no path),
+        :func:`pseudo._disc_kernels.relax_readings` for the others (the same bits where
+        more than one applies).
 
         Returns ``(status, size, lifetime, distinct, path)``, ``path`` in cells (NaN from
         ``relax``, which does not sum it).
@@ -672,6 +684,10 @@ class DiscPile:
         if p.hot_path_rules:
             status, size, lifetime, distinct, self._token = _disc_kernels.relax(
                 *common, ROLLS[p.roll])
+            return status, size, lifetime, distinct, math.nan
+        if p.synchronous_hot_path:
+            status, size, lifetime, distinct, self._token = _disc_kernels.relax_synchronous(
+                *common[:9], *common[10:], ROLLS[p.roll])
             return status, size, lifetime, distinct, math.nan
         status, size, lifetime, distinct, self._token, path = _disc_kernels.relax_readings(
             *common, SUPPORT_RULES[p.support_rule], ROLLS[p.roll])

@@ -50,7 +50,8 @@ ANGLE_ROUNDING = 1e-12
 
 def _relax(pile: DiscPile, removed: int, seed: int, *, order: str | None = None,
            readings: bool = True):
-    """Lift ``removed`` and relax, by relax_readings (or relax); the kernel's returns."""
+    """Lift ``removed`` and relax, by relax_readings (or, ``readings=False``, by the fast
+    kernel of the order: relax, or relax_synchronous); the kernel's returns."""
     p = pile.params
     hole = (float(pile._x[removed]), float(pile._y[removed]))
     _disc_kernels.lift(removed, pile._x, pile._y, pile._cell)
@@ -59,7 +60,10 @@ def _relax(pile: DiscPile, removed: int, seed: int, *, order: str | None = None,
                  np.zeros(p.grains, np.int64), 0, np.zeros(p.grains, np.int64),
                  np.empty(p.grains, np.int64), p.gap)
     if not readings:
-        return _disc_kernels.relax(*arguments, {"theta": 0, "until-contact": 1}[p.roll])
+        roll = {"theta": 0, "until-contact": 1}[p.roll]
+        if (order or p.update_order) == "synchronous":
+            return _disc_kernels.relax_synchronous(*arguments[:9], *arguments[10:], roll)
+        return _disc_kernels.relax(*arguments, roll)
     return _disc_kernels.relax_readings(*arguments, SUPPORT_RULES[p.support_rule],
                                         {"theta": 0, "until-contact": 1}[p.roll])
 
@@ -84,6 +88,10 @@ def _steady(seed: int, **options) -> tuple[DiscPile, int]:
     ("sweep", {"roll": "until-contact", "boundary": "walls"}),
     ("random", {"roll": "until-contact", "support_gap": 0.1, "delta": 0.5}),
     ("sweep", {"roll": "until-contact", "support_gap": 0.05, "boundary": "walls"}),
+    ("synchronous", {}), ("synchronous", {"boundary": "walls", "delta": 0.3}),
+    ("synchronous", {"support_gap": 0.1, "delta": 0.5}),
+    ("synchronous", {"roll": "until-contact"}),
+    ("synchronous", {"roll": "until-contact", "support_gap": 0.05, "boundary": "walls"}),
 ])
 def test_relax_readings_gives_relax_bit_for_bit_where_relax_knows_the_reading(order, options):
     for seed in range(4):
@@ -408,6 +416,23 @@ READING_HASHES = {
                       "4a11245af86cd4788f800554fb7baa066f3f1aee570f137d40c8852ee57d3b85",
                       226.25860696271826),
 }
+
+
+def test_a_synchronous_run_without_the_path_has_the_events_of_one_with_it(tmp_path):
+    """Without the path the engine runs relax_synchronous, with it relax_readings."""
+    tables, snapshots = [], []
+    for record_path in ("yes", "no"):
+        out = run(engine="pseudo", width=15, grains=200, events=300, seed=1,
+                  out=tmp_path / record_path, progress=False, record_path=record_path,
+                  update_order="synchronous")
+        tables.append(read_events(out / "avalanches.parquet"))
+        with np.load(out / "snapshots" / "event-0000300.npz") as snapshot:
+            snapshots.append((snapshot["x"], snapshot["y"]))
+    assert kernel_columns_digest(tables[1], packing=False) == kernel_columns_digest(
+        tables[0], packing=False)
+    np.testing.assert_array_equal(tables[1]["packing_fraction"], tables[0]["packing_fraction"])
+    np.testing.assert_array_equal(snapshots[1][0], snapshots[0][0])
+    np.testing.assert_array_equal(snapshots[1][1], snapshots[0][1])
 
 
 @pytest.mark.parametrize("reading", sorted(READING_HASHES))
