@@ -2,11 +2,12 @@
 
 Avalanches are timed on steady-state piles (a fresh deposit is denser and its
 avalanches differ), made here by running avalanches first.  Each steady pile is
-then relaxed three times from the same state, by the avalanche kernel in use, by the
-previous one (:mod:`pseudo._disc_kernels_v1`, kept for this comparison) and by the
+then relaxed from the same state by the avalanche kernel in use, by the
+previous one (:mod:`pseudo._disc_kernels_v1`, kept for this comparison), by the
 kernel of every reading (:func:`pseudo._disc_kernels.relax_readings`, with the default
-rules and the path recorded), so that the ratios of their speeds are measured in one run
-on the same events.  Times are
+rules and the path recorded), and under the synchronous order by its fast kernel
+(:func:`pseudo._disc_kernels.relax_synchronous`) and by the readings kernel, so that the
+ratios of their speeds are measured in one run on the same events.  Times are
 given as wall time and as this process's CPU time: on a shared machine the CPU
 time is the steadier of the two.
 """
@@ -33,6 +34,16 @@ def _readings_pile(state: dict) -> DiscPile:
     path recorded; the same events as the default kernel, bit for bit)."""
     pile = DiscPile.from_checkpoint(state)
     pile.params = dataclasses.replace(pile.params, record_path="yes")
+    return pile
+
+
+def _synchronous_pile(state: dict, record_path: str) -> DiscPile:
+    """A pile from ``state`` under the synchronous order: relaxed by
+    :func:`pseudo._disc_kernels.relax_synchronous` (``record_path="no"``) or by
+    :func:`pseudo._disc_kernels.relax_readings` (``"yes"``), the same events bit for bit."""
+    pile = DiscPile.from_checkpoint(state)
+    pile.params = dataclasses.replace(pile.params, update_order="synchronous",
+                                      record_path=record_path)
     return pile
 
 
@@ -63,8 +74,15 @@ def _time_avalanches(pile: DiscPile, events: int) -> dict:
 
 def _compile() -> None:
     state = DiscPile.deposit(grains=50, width=10, rng=0).checkpoint()
-    for build in (DiscPile.from_checkpoint, _FixedKernelPile.from_checkpoint, _readings_pile):
+    for build in (DiscPile.from_checkpoint, _FixedKernelPile.from_checkpoint, _readings_pile,
+                  lambda state: _synchronous_pile(state, "no"),
+                  lambda state: _synchronous_pile(state, "yes")):
         build(state).avalanche()
+
+
+def _speed_ratio(faster: dict, slower: dict, clock: str) -> float:
+    """Moves per second of ``faster`` over those of ``slower`` by ``clock`` (cpu or wall)."""
+    return (faster["moves"] / faster[clock]) / (slower["moves"] / slower[clock])
 
 
 def benchmarks(quick: bool = False) -> list[dict]:
@@ -91,7 +109,10 @@ def benchmarks(quick: bool = False) -> list[dict]:
         timings = {}
         for label, build in (("fixed kernel", _FixedKernelPile.from_checkpoint),
                              ("kernel", DiscPile.from_checkpoint),
-                             ("readings kernel", _readings_pile)):
+                             ("readings kernel", _readings_pile),
+                             ("synchronous kernel", lambda state: _synchronous_pile(state, "no")),
+                             ("synchronous readings kernel",
+                              lambda state: _synchronous_pile(state, "yes"))):
             timings[label] = _time_avalanches(build(steady), events)
         for label, timing in timings.items():
             results.append({
@@ -116,6 +137,15 @@ def benchmarks(quick: bool = False) -> list[dict]:
             "unit": "x (cpu)",
             "wall_ratio": (timings["kernel"]["wall"] / timings["readings kernel"]["wall"]
                            * timings["readings kernel"]["moves"] / timings["kernel"]["moves"]),
+        })
+        results.append({
+            "name": f"disc avalanches N={grains} synchronous kernel over the readings kernel "
+                    "(synchronous order, path recorded)",
+            "value": _speed_ratio(timings["synchronous kernel"],
+                                  timings["synchronous readings kernel"], "cpu"),
+            "unit": "x (cpu)",
+            "wall_ratio": _speed_ratio(timings["synchronous kernel"],
+                                       timings["synchronous readings kernel"], "wall"),
         })
         if grains == 10_000:
             timing = _time_avalanches(DiscPile.from_checkpoint(steady), 1_000)
