@@ -1521,6 +1521,57 @@ def _append_contacts(xc, yc, skip, x, y, cell, reach2, width, periodic, mark, in
     return next_count
 
 
+@njit(cache=True, inline="always")
+def _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, cell, width, periodic,
+                           moved_step, step_index, closest2, reach2, mark, in_next,
+                           candidates):
+    """One scan of the cells around both ends of a decided move of disc ``n`` when they
+    lie in neighbouring cells (or one): whether a disc moved in this step (``moved_step``)
+    lies closer than ``sqrt(closest2)`` to the end (then ``-2``: not free), else the
+    number of discs within ``sqrt(reach2)`` of either end not marked ``in_next``, written
+    to ``candidates`` (a disc may appear twice in a narrow periodic bin).  ``-1`` when
+    the ends lie further apart; the caller then scans around each end.  The discs and
+    distances are those of the 5 x 5 scans around each end, in one pass."""
+    rows = cell.shape[0]
+    row_old = int(math.floor(y_old))
+    row_new = int(math.floor(y_new))
+    col_old = cell_column(x_old, width)
+    col_shift = cell_column(x_new, width) - col_old
+    if periodic:
+        if col_shift > width // 2:
+            col_shift -= width
+        elif col_shift < -(width // 2):
+            col_shift += width
+    if abs(row_new - row_old) > 1 or abs(col_shift) > 1:
+        return -1
+    count = 0
+    for r in range(min(row_old, row_new) - 2, max(row_old, row_new) + 3):
+        if r < 0 or r >= rows:
+            continue
+        for offset in range(min(0, col_shift) - 2, max(0, col_shift) + 3):
+            c = neighbour_column(col_old, offset, width, periodic)
+            if c < 0:
+                continue
+            k = cell[r, c]
+            if k < 0 or k == n:
+                continue
+            dx = wrap_dx(x[k] - x_new, width, periodic)
+            dy = y[k] - y_new
+            distance2 = dx * dx + dy * dy
+            if distance2 < closest2 and moved_step[k] == step_index:
+                return -2
+            if mark[k] == in_next:
+                continue
+            if distance2 > reach2:
+                dx = wrap_dx(x[k] - x_old, width, periodic)
+                dy = y[k] - y_old
+                if dx * dx + dy * dy > reach2:
+                    continue
+            candidates[count] = k
+            count += 1
+    return count
+
+
 @njit(cache=True)
 def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, rng_state,
                       mark, token, moved_once, moved_list, support_gap=CONTACT_TOL,
@@ -1551,6 +1602,8 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
     decided_y = np.empty(n_grains, dtype=np.float64)
     decided_keys = np.empty(n_grains, dtype=np.float64)
     moved_step = np.full(n_grains, -1, dtype=np.int64)
+    # The discs of one scan around both ends of a move (6 x 6 cells at most).
+    candidates = np.empty(36, dtype=np.int64)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
@@ -1600,35 +1653,40 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
             n = decided[j]
             x_new = decided_x[j]
             y_new = decided_y[j]
+            x_old = x[n]
+            y_old = y[n]
             # Free unless a disc moved in this step lies closer than 2R - CONTACT_TOL to
-            # the end (all such discs are in the 5 x 5 cells around it).
-            free = True
-            col = cell_column(x_new, width)
-            row = int(math.floor(y_new))
-            for drow in range(-2, 3):
-                r = row + drow
-                if r < 0 or r >= rows or not free:
-                    continue
-                for dcol in range(-2, 3):
-                    c = neighbour_column(col, dcol, width, periodic)
-                    if c < 0:
+            # the end (all such discs are in the 5 x 5 cells around it); the contacts of
+            # both ends found in the same pass where the ends are neighbours.
+            found = _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, cell, width,
+                                           periodic, moved_step, step_index, closest2,
+                                           agenda_reach2, mark, in_next, candidates)
+            free = found != -2
+            if found == -1:
+                col = cell_column(x_new, width)
+                row = int(math.floor(y_new))
+                for drow in range(-2, 3):
+                    r = row + drow
+                    if r < 0 or r >= rows or not free:
                         continue
-                    k = cell[r, c]
-                    if k < 0 or k == n or moved_step[k] != step_index:
-                        continue
-                    dx = wrap_dx(x[k] - x_new, width, periodic)
-                    dy = y[k] - y_new
-                    if dx * dx + dy * dy < closest2:
-                        free = False
-                        break
+                    for dcol in range(-2, 3):
+                        c = neighbour_column(col, dcol, width, periodic)
+                        if c < 0:
+                            continue
+                        k = cell[r, c]
+                        if k < 0 or k == n or moved_step[k] != step_index:
+                            continue
+                        dx = wrap_dx(x[k] - x_new, width, periodic)
+                        dy = y[k] - y_new
+                        if dx * dx + dy * dy < closest2:
+                            free = False
+                            break
             if not free:
                 if mark[n] != in_next:
                     mark[n] = in_next
                     following[next_count] = n
                     next_count += 1
                 continue
-            x_old = x[n]
-            y_old = y[n]
             if not _move_in_grid(n, x_old, y_old, x_new, y_new, x, y, cell, width):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
             moved_step[n] = step_index
@@ -1642,10 +1700,20 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
                 mark[n] = in_next
                 following[next_count] = n
                 next_count += 1
-            next_count = _append_contacts(x_old, y_old, n, x, y, cell, agenda_reach2, width,
-                                          periodic, mark, in_next, following, next_count)
-            next_count = _append_contacts(x_new, y_new, n, x, y, cell, agenda_reach2, width,
-                                          periodic, mark, in_next, following, next_count)
+            if found >= 0:
+                for i in range(found):
+                    k = candidates[i]
+                    if mark[k] != in_next:
+                        mark[k] = in_next
+                        following[next_count] = k
+                        next_count += 1
+            else:
+                next_count = _append_contacts(x_old, y_old, n, x, y, cell, agenda_reach2,
+                                              width, periodic, mark, in_next, following,
+                                              next_count)
+                next_count = _append_contacts(x_new, y_new, n, x, y, cell, agenda_reach2,
+                                              width, periodic, mark, in_next, following,
+                                              next_count)
         if moved_this_step:
             lifetime += 1
     return OK, size, lifetime, distinct, token
