@@ -31,13 +31,15 @@ disc, and where :func:`relax` knows the reading (the random and sweep orders, th
 support nearest the vertical, either roll) gives its bits; the engine uses
 :func:`relax` there unless the path is recorded.
 :func:`relax` (an avalanche in time steps) is the hot path: it applies the same
-rule, with the same arithmetic, written out in :func:`_decide_move` (inlined into it)
-on the discs gathered once per examined disc, with scalar helpers
-(:func:`_blocking_sweep`, :func:`_wall_sweep`) shared with :func:`roll_among`; its agenda
-(a bucket queue) is written out in its body.  :func:`relax_synchronous` is the same hot
-path for the synchronous order.  No array is passed to a compiled function that is not
-inlined inside their loops: each such call costs atomic reference-count updates, which
-took a sixth of the time.
+rule, with the same arithmetic, written out in its own body on the discs it
+gathered once per examined disc, with scalar helpers (:func:`_blocking_sweep`,
+:func:`_wall_sweep`) shared with :func:`roll_among`; its agenda (a bucket queue) is
+written out there too.  No array is passed to a compiled function inside its loop:
+each such call costs atomic reference-count updates, which took a sixth of the time.
+:func:`relax_synchronous`, the hot path of the synchronous order, takes the rule from
+:func:`_decide_move`, the same lines as a function inlined into it (inlined into
+:func:`relax` it added reference counting that cost 8 % of the speed, so relax keeps
+its own copy; their equality is tested through :func:`relax_readings`).
 It gathers only the discs within reach of a move (the cells and discs further away
 cannot take part in any rule), and keeps the step's agenda in buckets of the order
 key instead of a binary heap, whose sift-down was a fifth of the time; both leave
@@ -1109,7 +1111,7 @@ def _move_reaches(radius, delta, support_gap, roll_mode):
         sin_theta = math.sin(theta)
         roll_arc = delta
     support_reach = diameter + support_gap
-    agenda_reach = diameter + AGENDA_TOL + support_gap
+    agenda_reach = diameter + (AGENDA_TOL + support_gap)
     fall_gather_reach = agenda_reach + support_gap + delta + 1e-9
     roll_gather_reach = agenda_reach + support_gap + roll_arc + 1e-9
     return (support_reach * support_reach, cos_theta, sin_theta, roll_arc,
@@ -1122,8 +1124,9 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, cell, near, near_dx, near_dy,
                  width, periodic, delta, rule):
     """The move of disc ``n`` at ``(x_old, y_old)`` by the rule of :func:`try_move_among`
     (the support nearest the vertical; the roll by ``cos_theta``, ``sin_theta`` over an
-    arc of at most ``roll_arc``), written out on the discs it gathers (the hot path of
-    :func:`relax` and :func:`relax_synchronous`).  ``rule`` is :func:`_move_reaches`.
+    arc of at most ``roll_arc``), written out on the discs it gathers, for
+    :func:`relax_synchronous`: the lines of the rule in :func:`relax`, with a return for
+    each ``continue`` there.  ``rule`` is :func:`_move_reaches`.
 
     Fills ``near[:count]`` with the discs within the gather reach and ``near_dx``,
     ``near_dy`` with their separations from the disc (minimum image).  Returns
@@ -1316,13 +1319,12 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     in this step, the others (and ``n`` itself) in the next.  The first step's
     agenda is the contacts of the removed disc.
 
-    The body is :func:`try_move_among` (the rule, written out in :func:`_decide_move`)
-    and the agenda in one compiled function (``_decide_move`` and ``_move_in_grid`` are
-    inlined), with the same arithmetic in the same order, so that both give the same
-    bits: only scalars go down to the helpers that are not inlined (passing an array to
-    a compiled function costs two atomic reference-count updates, which dominated the
-    time when each rule was its own function).  The equality with the rule applied to
-    all discs is tested (``tests/test_avalanches``).
+    The body is :func:`try_move_among` (the rule) and the agenda written out in one
+    function, with the same arithmetic in the same order, so that both give the same
+    bits: every array is touched here and only scalars go down to the helpers
+    (passing an array to a compiled function costs two atomic reference-count
+    updates, which dominated the time when each rule was its own function).  The
+    equality with the rule applied to all discs is tested (``tests/test_avalanches``).
 
     Two choices of the code, not of the rule, keep it fast.  The step's agenda is a
     bucket queue: the keys' range at the start of the step cut into about as many
@@ -1353,7 +1355,12 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         ``moved_list``).
     """
     n_grains = x.shape[0]
-    rule = _move_reaches(radius, delta, support_gap, roll_mode)
+    rows = cell.shape[0]
+    diameter = 2.0 * radius
+    four_r2 = diameter * diameter
+    (support_reach2, cos_theta, sin_theta, roll_arc, fall_gather_reach, fall_half,
+     roll_gather_reach, roll_half, regather_rolls) = _move_reaches(radius, delta, support_gap,
+                                                                   roll_mode)
     following = np.empty(n_grains, dtype=np.int64)
     near = np.empty(MAX_GATHER_WIDE, dtype=np.int64)
     # Separations of the gathered discs from the examined one (minimum image).
@@ -1367,7 +1374,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
-    agenda_reach = 2.0 * radius + agenda_gap
+    agenda_reach = diameter + agenda_gap
     agenda_reach2 = agenda_reach * agenda_reach
     next_count = list_contacts(hole_x, hole_y, x, y, cell, radius, width, periodic,
                                following, 0, agenda_gap)
@@ -1442,13 +1449,170 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             mark[n] = examined
             x_old = x[n]
             y_old = y[n]
-            count, x_new, y_new = _decide_move(
-                n, x_old, y_old, step_seed, x, y, cell, near, near_dx, near_dy, radius, width,
-                periodic, delta, rule)
-            if x_new == x_old and y_new == y_old:
-                continue
-            if not _move_in_grid(n, x_old, y_old, x_new, y_new, x, y, cell, width):
+            x_new = x_old
+            y_new = y_old
+            if y_old <= radius + CONTACT_TOL:
+                continue  # on the floor
+            gather_reach = fall_gather_reach
+            half = fall_half
+            for gather_pass in range(2):
+                gather_reach2 = gather_reach * gather_reach
+                # Gather the discs within gather_reach of it from the (2 half + 1)^2 cells
+                # around it, row by row from the bottom, left to right (the order ties are
+                # broken in), with their separations from it.
+                col = cell_column(x_old, width)
+                row = int(math.floor(y_old))
+                col_low, col_high = _block_span(x_old - col, half, gather_reach)
+                row_low, row_high = _block_span(y_old - row, half, gather_reach)
+                count = 0
+                for drow in range(row_low, row_high + 1):
+                    r = row + drow
+                    if r < 0 or r >= rows:
+                        continue
+                    for dcol in range(col_low, col_high + 1):
+                        c = neighbour_column(col, dcol, width, periodic)
+                        if c < 0:
+                            continue
+                        k = cell[r, c]
+                        if k >= 0 and k != n:
+                            dx = wrap_dx(x[k] - x_old, width, periodic)
+                            dy = y[k] - y_old
+                            if dx * dx + dy * dy <= gather_reach2:
+                                near[count] = k
+                                near_dx[count] = dx
+                                near_dy[count] = dy
+                                count += 1
+
+                # --- the rule of try_move_among, written out on the gathered discs ---
+                left = NONE
+                right = NONE
+                left_offset = np.inf
+                right_offset = np.inf
+                for i in range(count):
+                    dy = near_dy[i]
+                    if dy >= 0.0:
+                        continue
+                    dx = near_dx[i]
+                    if dx * dx + dy * dy > support_reach2:
+                        continue
+                    if dx <= 0.0:
+                        if -dx < left_offset:
+                            left_offset = -dx
+                            left = near[i]
+                    elif dx < right_offset:
+                        right_offset = dx
+                        right = near[i]
+                if not periodic:
+                    if left == NONE and x_old - radius <= CONTACT_TOL:
+                        left = WALL
+                    if right == NONE and x_old + radius >= width - CONTACT_TOL:
+                        right = WALL
+                left_disc = left >= 0
+                right_disc = right >= 0
+                rolls = (left_disc or right_disc) and not (left != NONE and right != NONE)
+                if not (rolls and regather_rolls and gather_pass == 0):
+                    break
+                gather_reach = roll_gather_reach
+                half = roll_half
+            if left != NONE and right != NONE and (left_disc or right_disc):
+                continue  # two supports
+            if not left_disc and not right_disc:
+                # (i) no disc support: fall by at most delta.
+                best = y_old - delta
+                if best <= radius:
+                    best = radius
+                for i in range(count):
+                    if near_dy[i] >= 0.0:
+                        continue
+                    gap2 = four_r2 - near_dx[i] * near_dx[i]
+                    if gap2 <= 0.0:
+                        continue
+                    contact = y[near[i]] + math.sqrt(gap2)
+                    if contact > best:
+                        best = contact
+                if best > y_old:
+                    best = y_old
+                y_new = best
+                if y_new <= radius + CONTACT_TOL:
+                    y_new = radius
+                if not y_new < y_old:
+                    continue
+            else:
+                # (ii), (iii) one disc support: roll over it by at most theta, away from
+                # it; balanced exactly on it, to the side of the coin, then the other.
+                if left_disc:
+                    pivot = left
+                    direction = 1
+                    if x[left] == x_old and not balanced_rolls_right(step_seed, n):
+                        direction = -1
+                else:
+                    pivot = right
+                    direction = -1
+                px = x[pivot]
+                py = y[pivot]
+                balanced = px == x_old
+                rel_x = wrap_dx(x_old - px, width, periodic)
+                rel_y = y_old - py
+                pull = max(0.0, math.sqrt(rel_x * rel_x + rel_y * rel_y) - diameter)
+                roll_reach = diameter + pull + roll_arc + CONTACT_TOL
+                roll_reach2 = roll_reach * roll_reach
+                for attempt in range(2 if balanced else 1):
+                    if attempt == 1:
+                        direction = -direction
+                    # roll_by_theta_among, written out.
+                    ux, uy, ex, ey, level = _arc_ends(rel_x, rel_y, direction, cos_theta,
+                                                      sin_theta, diameter)
+                    best = _progress(ex, ey, ux, uy, direction)
+                    stop_x = ex
+                    stop_y = ey
+                    stopped = False
+                    for i in range(count):
+                        t = near[i]
+                        if t == pivot:
+                            continue
+                        if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > roll_reach2:
+                            continue
+                        progress, cx, cy = _disc_stop(ux, uy,
+                                                      wrap_dx(x[t] - px, width, periodic),
+                                                      y[t] - py, direction, diameter)
+                        if progress < best:
+                            best = progress
+                            stop_x = cx
+                            stop_y = cy
+                            stopped = True
+                    if not periodic:
+                        progress, cx, cy = _wall_stop(ux, uy, px, direction, radius, width,
+                                                      diameter)
+                        if progress < best:
+                            best = progress
+                            stop_x = cx
+                            stop_y = cy
+                            stopped = True
+                    if stopped and best == 0.0:
+                        x_new = x_old  # blocked at once
+                        y_new = y_old
+                    else:
+                        x_new = wrap_x(px + stop_x, width, periodic)
+                        y_new = py if (level and not stopped) else py + stop_y
+                    if x_new != x_old or y_new != y_old:
+                        break
+                if y_new <= radius + CONTACT_TOL:
+                    y_new = radius
+                if x_new == x_old and y_new == y_old:
+                    continue
+            # --- the move ---
+            old_col = cell_column(x_old, width)
+            old_row = int(math.floor(y_old))
+            if cell[old_row, old_col] == n:
+                cell[old_row, old_col] = -1
+            new_row = int(math.floor(y_new))
+            new_col = cell_column(x_new, width)
+            if new_row >= rows or (cell[new_row, new_col] >= 0
+                                   and cell[new_row, new_col] != n):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
+            cell[new_row, new_col] = n
+            x[n] = x_new
+            y[n] = y_new
             size += 1
             moved_this_step = True
             if moved_once[n] != avalanche_token:
