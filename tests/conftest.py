@@ -64,11 +64,14 @@ def kernel_columns_digest(table, extra: tuple[str, ...] = (), packing: bool = Tr
     can gain columns the driver measures (``reached_surface``) without the kernel changing.
     ``extra`` names optional engine columns hashed after them (``path``, float64).
 
-    ``packing=False`` leaves the packing fraction out: for discs it is measured with
+    ``packing=False`` leaves the packing fraction out: for discs it was measured with
     numpy's vectorised arcsin and sum, whose last bits depend on the SIMD code numpy picks
     for the CPU (a 2000-event disc run gave the same final snapshot bytes on two machines
     and packing fractions that differed in their last bits), so the disc detectors pin it
-    by :func:`packing_fraction_total` to a tolerance instead.  The lattice's is exact
+    by :func:`packing_fraction_total` to a tolerance instead.  It is now measured in IEEE
+    arithmetic alone (``comparison.measure._portable``), which moved it by a few units in
+    its last place and makes it the same on every machine; the tolerance stays, as the
+    integer columns and the snapshot already pin the dynamics.  The lattice's is exact
     arithmetic on counts and stays in its hash.
     """
     import hashlib
@@ -81,10 +84,12 @@ def kernel_columns_digest(table, extra: tuple[str, ...] = (), packing: bool = Tr
     return digest.hexdigest()
 
 
-#: Tolerance of :func:`packing_fraction_total` in the change detectors: a last-bit
-#: difference in each of 2000 fractions near 0.8 moves the sum by at most 2000 x 1.1e-16
-#: = 2.2e-13; any change of the dynamics changes the integer columns or the snapshot,
-#: and a single band fraction by far more than this.
+#: Tolerance of :func:`packing_fraction_total` in the change detectors.  The sums were
+#: pinned from numpy's measurement; the portable one (another order of summation over
+#: the discs) moved them by 1.4e-11 in the 2000-event runs and 4e-13 in the 300-event
+#: ones, and a last-bit difference in each of 2000 fractions near 0.8 moves a sum by at
+#: most 2.2e-13.  Any change of the dynamics changes the integer columns or the
+#: snapshot, and a single band fraction by far more than this.
 PACKING_TOTAL_TOLERANCE = 1e-10
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from comparison.measure._portable import band_area_sum
 from engine_api import Geometry, InputError, Snapshot
 
 __all__ = [
@@ -73,11 +74,13 @@ def _area_below(offset: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
 def band_area(y: np.ndarray, radius: float | np.ndarray, band: Band) -> float:
     """Total area inside ``band`` of discs centred at heights ``y``.
 
-    ``radius`` is one radius for every disc or an array of one per disc.
+    ``radius`` is one radius for every disc or an array of one per disc.  Summed in
+    IEEE arithmetic alone, in index order (:mod:`comparison.measure._portable`), so that
+    a packing fraction has the same bits on every machine.
     """
-    y = np.asarray(y, dtype=np.float64)
-    inside = _area_below(band.top - y, radius) - _area_below(band.bottom - y, radius)
-    return float(inside.sum())
+    y = np.ascontiguousarray(y, dtype=np.float64)
+    radii = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=np.float64), y.shape))
+    return float(band_area_sum(y, radii, float(band.bottom), float(band.top)))
 
 
 def top_surface(snapshot: Snapshot | Geometry) -> np.ndarray:
