@@ -686,6 +686,7 @@ class DiscPile:
                 *common, ROLLS[p.roll])
             return status, size, lifetime, distinct, math.nan
         if p.synchronous_hot_path:
+            # The arguments of relax but the order (common[9]): the kernel is the order.
             status, size, lifetime, distinct, self._token = _disc_kernels.relax_synchronous(
                 *common[:9], *common[10:], ROLLS[p.roll])
             return status, size, lifetime, distinct, math.nan
