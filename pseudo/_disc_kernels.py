@@ -173,6 +173,59 @@ def gather(xc, yc, half, skip, cell, width, periodic, out):
     return count
 
 
+#: Columns repeated on each side of the grid of :func:`ghosted_grid`: the widest block of
+#: cells a kernel gathers from is 9 x 9 (:func:`gather_half`), four columns each side.
+GHOST_COLUMNS = 4
+
+
+@njit(cache=True)
+def ghosted_grid(cell, width, periodic):
+    """The cell grid with ``GHOST_COLUMNS`` columns added on each side, as int32.
+
+    Column ``c + GHOST_COLUMNS`` of the result is column ``c`` of ``cell``; the ghost
+    columns beyond each side hold the columns they stand for (``c mod width``) in a
+    periodic bin and are empty (-1) beside walls.  The block of cells around any
+    column is then a contiguous run of each row, with no wrap to decide per cell, and
+    gives the cells :func:`neighbour_column` gives in the same order (the bin is at
+    least 7 wide and a block reaches 4 columns out, so one wrap suffices there too).
+    int32 halves the grid's share of the cache.  :func:`mirror_cell` keeps it equal
+    to ``cell`` as discs move.
+
+    The avalanche kernels gather from it without a branch on a cell's content: every
+    cell's entry is written to the list and the count advanced by whether it holds a
+    disc, then every such disc's separation is written and the count advanced by
+    whether it lies within reach.  About half the cells are empty, at random to the
+    branch predictor, and its misses cost more than the stores: 1.3x the moves per
+    second of :func:`relax` at N = 3000 and 10^4 (the gather was 45 % of its time).
+    (Written out in each kernel: as an inlined function taking the arrays, the gather
+    cost 15 % in reference counting.)
+    """
+    rows = cell.shape[0]
+    ghosted = np.empty((rows, width + 2 * GHOST_COLUMNS), dtype=np.int32)
+    for r in range(rows):
+        for j in range(width + 2 * GHOST_COLUMNS):
+            c = j - GHOST_COLUMNS
+            if c < 0 or c >= width:
+                if not periodic:
+                    ghosted[r, j] = -1
+                    continue
+                c = c % width
+            ghosted[r, j] = cell[r, c]
+    return ghosted
+
+
+@njit(cache=True, inline="always")
+def mirror_cell(cell, ghosted, r, c, width, periodic):
+    """Copy cell ``(r, c)`` of ``cell`` to ``ghosted`` (:func:`ghosted_grid`), ghosts too."""
+    value = cell[r, c]
+    ghosted[r, c + GHOST_COLUMNS] = value
+    if periodic:
+        if c < GHOST_COLUMNS:
+            ghosted[r, c + width + GHOST_COLUMNS] = value
+        if c >= width - GHOST_COLUMNS:
+            ghosted[r, c - width + GHOST_COLUMNS] = value
+
+
 #: Support rules (see :func:`supports_among`).
 SUPPORT_VERTICAL = 0
 SUPPORT_LOWEST = 1
@@ -1120,7 +1173,7 @@ def _move_reaches(radius, delta, support_gap, roll_mode):
 
 
 @njit(cache=True, inline="always")
-def _decide_move(n, x_old, y_old, step_seed, x, y, cell, near, near_dx, near_dy, radius,
+def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_dy, radius,
                  width, periodic, delta, rule):
     """The move of disc ``n`` at ``(x_old, y_old)`` by the rule of :func:`try_move_among`
     (the support nearest the vertical; the roll by ``cos_theta``, ``sin_theta`` over an
@@ -1131,11 +1184,12 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, cell, near, near_dx, near_dy,
     Fills ``near[:count]`` with the discs within the gather reach and ``near_dx``,
     ``near_dy`` with their separations from the disc (minimum image).  Returns
     ``(count, x_new, y_new)``; the disc stays when ``(x_new, y_new)`` is its old centre.
-    Only the arrays are read; the grid is not touched.
+    The discs are gathered from ``ghosted`` (:func:`ghosted_grid`).  Only the arrays are
+    read; the grids are not touched.
     """
     (support_reach2, cos_theta, sin_theta, roll_arc, fall_gather_reach, fall_half,
      roll_gather_reach, roll_half, regather_rolls) = rule
-    rows = cell.shape[0]
+    rows = ghosted.shape[0]
     diameter = 2.0 * radius
     four_r2 = diameter * diameter
     x_new = x_old
@@ -1153,24 +1207,26 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, cell, near, near_dx, near_dy,
         row = int(math.floor(y_old))
         col_low, col_high = _block_span(x_old - col, half, gather_reach)
         row_low, row_high = _block_span(y_old - row, half, gather_reach)
-        count = 0
+        # Without a branch on a cell's content (why: ghosted_grid).
+        occupied = 0
+        ghosted_col = col + GHOST_COLUMNS
         for drow in range(row_low, row_high + 1):
             r = row + drow
             if r < 0 or r >= rows:
                 continue
             for dcol in range(col_low, col_high + 1):
-                c = neighbour_column(col, dcol, width, periodic)
-                if c < 0:
-                    continue
-                k = cell[r, c]
-                if k >= 0 and k != n:
-                    dx = wrap_dx(x[k] - x_old, width, periodic)
-                    dy = y[k] - y_old
-                    if dx * dx + dy * dy <= gather_reach2:
-                        near[count] = k
-                        near_dx[count] = dx
-                        near_dy[count] = dy
-                        count += 1
+                k = ghosted[r, ghosted_col + dcol]
+                near[occupied] = k
+                occupied += (k >= 0) & (k != n)
+        count = 0
+        for i in range(occupied):
+            k = near[i]
+            dx = wrap_dx(x[k] - x_old, width, periodic)
+            dy = y[k] - y_old
+            near[count] = k
+            near_dx[count] = dx
+            near_dy[count] = dy
+            count += dx * dx + dy * dy <= gather_reach2
 
         # --- the rule of try_move_among, written out on the gathered discs ---
         left = NONE
@@ -1371,6 +1427,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     entry_items = np.empty(n_grains, dtype=np.int64)
     entry_next = np.empty(n_grains, dtype=np.int64)
     bucket_head = np.empty(2 * n_grains + 2, dtype=np.int64)
+    ghosted = ghosted_grid(cell, width, periodic)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
@@ -1464,24 +1521,28 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 row = int(math.floor(y_old))
                 col_low, col_high = _block_span(x_old - col, half, gather_reach)
                 row_low, row_high = _block_span(y_old - row, half, gather_reach)
-                count = 0
+                # Without a branch on a cell's content (why: ghosted_grid): first
+                # every cell's entry, the count advanced if it holds a disc other than n,
+                # then every such disc's separation, the count advanced if within reach.
+                occupied = 0
+                ghosted_col = col + GHOST_COLUMNS
                 for drow in range(row_low, row_high + 1):
                     r = row + drow
                     if r < 0 or r >= rows:
                         continue
                     for dcol in range(col_low, col_high + 1):
-                        c = neighbour_column(col, dcol, width, periodic)
-                        if c < 0:
-                            continue
-                        k = cell[r, c]
-                        if k >= 0 and k != n:
-                            dx = wrap_dx(x[k] - x_old, width, periodic)
-                            dy = y[k] - y_old
-                            if dx * dx + dy * dy <= gather_reach2:
-                                near[count] = k
-                                near_dx[count] = dx
-                                near_dy[count] = dy
-                                count += 1
+                        k = ghosted[r, ghosted_col + dcol]
+                        near[occupied] = k
+                        occupied += (k >= 0) & (k != n)
+                count = 0
+                for i in range(occupied):
+                    k = near[i]
+                    dx = wrap_dx(x[k] - x_old, width, periodic)
+                    dy = y[k] - y_old
+                    near[count] = k
+                    near_dx[count] = dx
+                    near_dy[count] = dy
+                    count += dx * dx + dy * dy <= gather_reach2
 
                 # --- the rule of try_move_among, written out on the gathered discs ---
                 left = NONE
@@ -1605,12 +1666,14 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             old_row = int(math.floor(y_old))
             if cell[old_row, old_col] == n:
                 cell[old_row, old_col] = -1
+                mirror_cell(cell, ghosted, old_row, old_col, width, periodic)
             new_row = int(math.floor(y_new))
             new_col = cell_column(x_new, width)
             if new_row >= rows or (cell[new_row, new_col] >= 0
                                    and cell[new_row, new_col] != n):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
             cell[new_row, new_col] = n
+            mirror_cell(cell, ghosted, new_row, new_col, width, periodic)
             x[n] = x_new
             y[n] = y_new
             size += 1
@@ -1768,6 +1831,7 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
     moved_step = np.full(n_grains, -1, dtype=np.int64)
     # The discs of one scan around both ends of a move (6 x 6 cells at most).
     candidates = np.empty(36, dtype=np.int64)
+    ghosted = ghosted_grid(cell, width, periodic)
     token += 1
     avalanche_token = token
     agenda_gap = AGENDA_TOL + support_gap
@@ -1800,8 +1864,8 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
             x_old = x[n]
             y_old = y[n]
             _, x_new, y_new = _decide_move(
-                n, x_old, y_old, step_seed, x, y, cell, near, near_dx, near_dy, radius, width,
-                periodic, delta, rule)
+                n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_dy, radius,
+                width, periodic, delta, rule)
             if x_new == x_old and y_new == y_old:
                 continue
             decided[n_decided] = n
@@ -1853,6 +1917,10 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
                 continue
             if not _move_in_grid(n, x_old, y_old, x_new, y_new, x, y, cell, width):
                 return ERROR_CELL_OCCUPIED, size, lifetime, distinct, token
+            mirror_cell(cell, ghosted, int(math.floor(y_old)), cell_column(x_old, width), width,
+                        periodic)
+            mirror_cell(cell, ghosted, int(math.floor(y_new)), cell_column(x_new, width), width,
+                        periodic)
             moved_step[n] = step_index
             size += 1
             moved_this_step = True

@@ -294,3 +294,41 @@ def test_the_rotation_roll_ends_where_the_angle_roll_ends():
         stopped += by_angle[2] >= 0
     # Enough of the rolls were stopped by a disc for the comparison to test the stops.
     assert stopped > compared // 10
+
+
+# -- the grid with ghost columns of the avalanche kernels ---------------------------------
+
+def _numbered_grid(rows: int, width: int) -> np.ndarray:
+    cell = np.arange(rows * width, dtype=np.int64).reshape(rows, width)
+    cell[0, 2] = -1  # an empty cell among them
+    return cell
+
+
+@pytest.mark.parametrize("width", [7, 11])
+def test_the_ghost_columns_of_a_periodic_bin_repeat_the_columns_across_the_seam(width):
+    cell = _numbered_grid(3, width)
+    ghosted = _disc_kernels.ghosted_grid(cell, width, True)
+    ghosts = _disc_kernels.GHOST_COLUMNS
+    assert ghosted.dtype == np.int32 and ghosted.shape == (3, width + 2 * ghosts)
+    for j in range(width + 2 * ghosts):
+        np.testing.assert_array_equal(ghosted[:, j], cell[:, (j - ghosts) % width])
+
+
+def test_the_ghost_columns_beside_walls_are_empty():
+    cell = _numbered_grid(3, 9)
+    ghosted = _disc_kernels.ghosted_grid(cell, 9, False)
+    ghosts = _disc_kernels.GHOST_COLUMNS
+    assert np.all(ghosted[:, :ghosts] == -1) and np.all(ghosted[:, -ghosts:] == -1)
+    np.testing.assert_array_equal(ghosted[:, ghosts:-ghosts], cell)
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_mirror_cell_copies_a_changed_cell_to_its_ghosts(periodic):
+    width = 7
+    for column in range(width):
+        cell = _numbered_grid(2, width)
+        ghosted = _disc_kernels.ghosted_grid(cell, width, periodic)
+        cell[1, column] = -1
+        _disc_kernels.mirror_cell(cell, ghosted, 1, column, width, periodic)
+        np.testing.assert_array_equal(ghosted,
+                                      _disc_kernels.ghosted_grid(cell, width, periodic))

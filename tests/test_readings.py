@@ -104,6 +104,26 @@ def test_relax_readings_gives_relax_bit_for_bit_where_relax_knows_the_reading(or
         np.testing.assert_array_equal(other._y, fast._y)
 
 
+@pytest.mark.parametrize("order", ["random", "synchronous"])
+@pytest.mark.parametrize("roll", ["theta", "until-contact"])
+def test_the_fast_kernels_give_relax_readings_bits_in_the_narrowest_periodic_bin(order, roll):
+    # Width 7, the least the engine takes: the 9 x 9 block of the roll until contact wraps
+    # onto itself, so the ghost columns of the fast kernels' grid must stand for the same
+    # columns as relax_readings' wrap, duplicates included.
+    for seed in range(3):
+        fast = DiscPile.deposit(grains=35, width=7, rng=seed, update_order=order, roll=roll)
+        for _ in range(3):
+            fast.avalanche()
+        removed = int(fast.floor_grains()[seed])
+        other = DiscPile.from_checkpoint(fast.checkpoint())
+        expected = _relax(fast, removed, seed + 3, readings=False)
+        got = _relax(other, removed, seed + 3)
+        assert got[0] == _disc_kernels.OK
+        assert got[:4] == expected[:4]
+        np.testing.assert_array_equal(other._x, fast._x)
+        np.testing.assert_array_equal(other._y, fast._y)
+
+
 # -- queue and synchronous against plain Python ----------------------------------------
 
 def _pyramid() -> DiscPile:
