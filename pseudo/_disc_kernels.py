@@ -39,7 +39,9 @@ each such call costs atomic reference-count updates, which took a sixth of the t
 :func:`relax_synchronous`, the hot path of the synchronous order, takes the rule from
 :func:`_decide_move`, the same lines as a function inlined into it (inlined into
 :func:`relax` it added reference counting that cost 8 % of the speed, so relax keeps
-its own copy; their equality is tested through :func:`relax_readings`).
+its own copy; their equality is tested through :func:`relax_readings`).  Both gather
+from a copy of the cell grid with ghost columns (:func:`ghosted_grid`), without a branch
+on a cell's content, which the branch predictor cannot guess.
 It gathers only the discs within reach of a move (the cells and discs further away
 cannot take part in any rule), and keeps the step's agenda in buckets of the order
 key instead of a binary heap, whose sift-down was a fifth of the time; both leave
@@ -58,6 +60,7 @@ from numba import njit
 
 from engine_api import SUPPORT_FLOOR, SUPPORT_NONE, SUPPORT_WALL
 from pseudo._random import counter_uniform01, next_u64
+from pseudo._subscript import at as _at
 
 # The support codes of engine_api, under the short names the kernels use (numba reads
 # them as compile-time constants).
@@ -1215,17 +1218,17 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_
             if r < 0 or r >= rows:
                 continue
             for dcol in range(col_low, col_high + 1):
-                k = ghosted[r, ghosted_col + dcol]
-                near[occupied] = k
+                k = ghosted[_at(r), _at(ghosted_col + dcol)]
+                near[_at(occupied)] = k
                 occupied += (k >= 0) & (k != n)
         count = 0
         for i in range(occupied):
             k = near[i]
-            dx = wrap_dx(x[k] - x_old, width, periodic)
-            dy = y[k] - y_old
-            near[count] = k
-            near_dx[count] = dx
-            near_dy[count] = dy
+            dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
+            dy = y[_at(k)] - y_old
+            near[_at(count)] = k
+            near_dx[_at(count)] = dx
+            near_dy[_at(count)] = dy
             count += dx * dx + dy * dy <= gather_reach2
 
         # --- the rule of try_move_among, written out on the gathered discs ---
@@ -1480,32 +1483,32 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         next_count = 0
         moved_this_step = False
         while queued > 0:
-            while bucket_head[current_bucket] < 0:
+            while bucket_head[_at(current_bucket)] < 0:
                 current_bucket += 1
-            best_entry = bucket_head[current_bucket]
+            best_entry = bucket_head[_at(current_bucket)]
             best_before = -1
             before = best_entry
-            e = entry_next[best_entry]
+            e = entry_next[_at(best_entry)]
             while e >= 0:
-                if _precedes(entry_keys[e], entry_seconds[e], entry_items[e],
-                             entry_keys[best_entry], entry_seconds[best_entry],
-                             entry_items[best_entry]):
+                if _precedes(entry_keys[_at(e)], entry_seconds[_at(e)], entry_items[_at(e)],
+                             entry_keys[_at(best_entry)], entry_seconds[_at(best_entry)],
+                             entry_items[_at(best_entry)]):
                     best_entry = e
                     best_before = before
                 before = e
-                e = entry_next[e]
+                e = entry_next[_at(e)]
             if best_before < 0:
-                bucket_head[current_bucket] = entry_next[best_entry]
+                bucket_head[_at(current_bucket)] = entry_next[_at(best_entry)]
             else:
-                entry_next[best_before] = entry_next[best_entry]
+                entry_next[_at(best_before)] = entry_next[_at(best_entry)]
             queued -= 1
-            key = entry_keys[best_entry]
-            second = entry_seconds[best_entry]
-            n = entry_items[best_entry]
+            key = entry_keys[_at(best_entry)]
+            second = entry_seconds[_at(best_entry)]
+            n = entry_items[_at(best_entry)]
 
-            mark[n] = examined
-            x_old = x[n]
-            y_old = y[n]
+            mark[_at(n)] = examined
+            x_old = x[_at(n)]
+            y_old = y[_at(n)]
             x_new = x_old
             y_new = y_old
             if y_old <= radius + CONTACT_TOL:
@@ -1531,17 +1534,17 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                     if r < 0 or r >= rows:
                         continue
                     for dcol in range(col_low, col_high + 1):
-                        k = ghosted[r, ghosted_col + dcol]
-                        near[occupied] = k
+                        k = ghosted[_at(r), _at(ghosted_col + dcol)]
+                        near[_at(occupied)] = k
                         occupied += (k >= 0) & (k != n)
                 count = 0
                 for i in range(occupied):
                     k = near[i]
-                    dx = wrap_dx(x[k] - x_old, width, periodic)
-                    dy = y[k] - y_old
-                    near[count] = k
-                    near_dx[count] = dx
-                    near_dy[count] = dy
+                    dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
+                    dy = y[_at(k)] - y_old
+                    near[_at(count)] = k
+                    near_dx[_at(count)] = dx
+                    near_dy[_at(count)] = dy
                     count += dx * dx + dy * dy <= gather_reach2
 
                 # --- the rule of try_move_among, written out on the gathered discs ---
@@ -1588,7 +1591,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                     gap2 = four_r2 - near_dx[i] * near_dx[i]
                     if gap2 <= 0.0:
                         continue
-                    contact = y[near[i]] + math.sqrt(gap2)
+                    contact = y[_at(near[i])] + math.sqrt(gap2)
                     if contact > best:
                         best = contact
                 if best > y_old:
@@ -1687,31 +1690,31 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
             next_count += 1
             for i in range(count):
                 k = near[i]
-                if mark[k] == in_agenda or mark[k] == in_next:
+                if mark[_at(k)] == in_agenda or mark[_at(k)] == in_next:
                     continue
                 if near_dx[i] * near_dx[i] + near_dy[i] * near_dy[i] > agenda_reach2:
-                    dx = wrap_dx(x[k] - x_new, width, periodic)
-                    dy = y[k] - y_new
+                    dx = wrap_dx(x[_at(k)] - x_new, width, periodic)
+                    dy = y[_at(k)] - y_new
                     if dx * dx + dy * dy > agenda_reach2:
                         continue
                 # A disc not yet examined whose turn is still to come is examined in
                 # this step; one already examined, or whose turn has passed, in the next.
-                if mark[k] != examined:
-                    k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
+                if mark[_at(k)] != examined:
+                    k_key, k_second = _order_key_of(order, step_seed, k, x[_at(k)], y[_at(k)])
                     if _precedes(key, second, n, k_key, k_second, k):
-                        mark[k] = in_agenda
+                        mark[_at(k)] = in_agenda
                         position = (k_key - low_key) * bucket_scale
                         b = last_bucket if position >= last_bucket else int(position)
-                        entry_keys[entries] = k_key
-                        entry_seconds[entries] = k_second
-                        entry_items[entries] = k
-                        entry_next[entries] = bucket_head[b]
-                        bucket_head[b] = entries
+                        entry_keys[_at(entries)] = k_key
+                        entry_seconds[_at(entries)] = k_second
+                        entry_items[_at(entries)] = k
+                        entry_next[_at(entries)] = bucket_head[_at(b)]
+                        bucket_head[_at(b)] = entries
                         entries += 1
                         queued += 1
                         continue
-                mark[k] = in_next
-                following[next_count] = k
+                mark[_at(k)] = in_next
+                following[_at(next_count)] = k
                 next_count += 1
         if moved_this_step:
             lifetime += 1
@@ -1749,7 +1752,7 @@ def _append_contacts(xc, yc, skip, x, y, cell, reach2, width, periodic, mark, in
 
 
 @njit(cache=True, inline="always")
-def _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, cell, width, periodic,
+def _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, ghosted, width, periodic,
                            moved_step, step_index, closest2, reach2, mark, in_next,
                            candidates):
     """One scan of the cells around both ends of a decided move of disc ``n`` when they
@@ -1758,8 +1761,10 @@ def _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, cell, width, per
     number of discs within ``sqrt(reach2)`` of either end not marked ``in_next``, written
     to ``candidates`` (a disc may appear twice in a narrow periodic bin).  ``-1`` when
     the ends lie further apart; the caller then scans around each end.  The discs and
-    distances are those of the 5 x 5 scans around each end, in one pass."""
-    rows = cell.shape[0]
+    distances are those of the 5 x 5 scans around each end, in one pass.  The cells are
+    read from ``ghosted`` (:func:`ghosted_grid`), the discs in them listed first without
+    a branch on a cell's content, in ``candidates``, which the scan then overwrites."""
+    rows = ghosted.shape[0]
     row_old = int(math.floor(y_old))
     row_new = int(math.floor(y_new))
     col_old = cell_column(x_old, width)
@@ -1771,32 +1776,71 @@ def _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, cell, width, per
             col_shift += width
     if abs(row_new - row_old) > 1 or abs(col_shift) > 1:
         return -1
-    count = 0
+    occupied = 0
+    ghosted_col = col_old + GHOST_COLUMNS
     for r in range(min(row_old, row_new) - 2, max(row_old, row_new) + 3):
         if r < 0 or r >= rows:
             continue
         for offset in range(min(0, col_shift) - 2, max(0, col_shift) + 3):
-            c = neighbour_column(col_old, offset, width, periodic)
-            if c < 0:
+            k = ghosted[_at(r), _at(ghosted_col + offset)]
+            candidates[_at(occupied)] = k
+            occupied += (k >= 0) & (k != n)
+    count = 0
+    for i in range(occupied):
+        k = candidates[i]
+        dx = wrap_dx(x[_at(k)] - x_new, width, periodic)
+        dy = y[_at(k)] - y_new
+        distance2 = dx * dx + dy * dy
+        if distance2 < closest2 and moved_step[_at(k)] == step_index:
+            return -2
+        if mark[_at(k)] == in_next:
+            continue
+        if distance2 > reach2:
+            dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
+            dy = y[_at(k)] - y_old
+            if dx * dx + dy * dy > reach2:
                 continue
-            k = cell[r, c]
-            if k < 0 or k == n:
-                continue
-            dx = wrap_dx(x[k] - x_new, width, periodic)
-            dy = y[k] - y_new
-            distance2 = dx * dx + dy * dy
-            if distance2 < closest2 and moved_step[k] == step_index:
-                return -2
-            if mark[k] == in_next:
-                continue
-            if distance2 > reach2:
-                dx = wrap_dx(x[k] - x_old, width, periodic)
-                dy = y[k] - y_old
-                if dx * dx + dy * dy > reach2:
-                    continue
-            candidates[count] = k
-            count += 1
+        candidates[_at(count)] = k
+        count += 1
     return count
+
+
+@njit(cache=True)
+def sort_by_key_then_item(keys, items, count, spare_keys, spare_items):
+    """Sort ``keys[:count]`` and ``items[:count]`` together by key, equal keys by item.
+
+    A bottom-up merge sort through ``spare_keys``, ``spare_items`` (as long): the order
+    of ``np.argsort(keys, kind="mergesort")`` after a sort by item, without the arrays
+    those calls allocate at every step of :func:`relax_synchronous`.
+    """
+    source_keys, source_items = keys, items
+    target_keys, target_items = spare_keys, spare_items
+    run = 1
+    while run < count:
+        for start in range(0, count, 2 * run):
+            middle = min(start + run, count)
+            end = min(start + 2 * run, count)
+            a = start
+            b = middle
+            for t in range(start, end):
+                take_b = b < end and (a >= middle or source_keys[b] < source_keys[a]
+                                      or (source_keys[b] == source_keys[a]
+                                          and source_items[b] < source_items[a]))
+                if take_b:
+                    target_keys[t] = source_keys[b]
+                    target_items[t] = source_items[b]
+                    b += 1
+                else:
+                    target_keys[t] = source_keys[a]
+                    target_items[t] = source_items[a]
+                    a += 1
+        source_keys, target_keys = target_keys, source_keys
+        source_items, target_items = target_items, source_items
+        run *= 2
+    if source_keys is not keys:
+        for t in range(count):
+            keys[t] = source_keys[t]
+            items[t] = source_items[t]
 
 
 @njit(cache=True)
@@ -1825,9 +1869,12 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
     current = np.empty(n_grains, dtype=np.int64)
     following = np.empty(n_grains, dtype=np.int64)
     decided = np.empty(n_grains, dtype=np.int64)
-    decided_x = np.empty(n_grains, dtype=np.float64)
-    decided_y = np.empty(n_grains, dtype=np.float64)
     decided_keys = np.empty(n_grains, dtype=np.float64)
+    spare_items = np.empty(n_grains, dtype=np.int64)
+    spare_keys = np.empty(n_grains, dtype=np.float64)
+    # The decided end of each disc's move, by disc.
+    target_x = np.empty(n_grains, dtype=np.float64)
+    target_y = np.empty(n_grains, dtype=np.float64)
     moved_step = np.full(n_grains, -1, dtype=np.int64)
     # The discs of one scan around both ends of a move (6 x 6 cells at most).
     candidates = np.empty(36, dtype=np.int64)
@@ -1869,25 +1916,23 @@ def relax_synchronous(hole_x, hole_y, x, y, cell, radius, width, periodic, delta
             if x_new == x_old and y_new == y_old:
                 continue
             decided[n_decided] = n
-            decided_x[n_decided] = x_new
-            decided_y[n_decided] = y_new
+            decided_keys[n_decided] = _random_key(step_seed, n)
+            target_x[n] = x_new
+            target_y[n] = y_new
             n_decided += 1
         # The order of application: random keys of the step, ties by index.
-        by_index = np.argsort(decided[:n_decided], kind="mergesort")
+        sort_by_key_then_item(decided_keys, decided, n_decided, spare_keys, spare_items)
         for j in range(n_decided):
-            decided_keys[j] = _random_key(step_seed, decided[by_index[j]])
-        sequence = by_index[np.argsort(decided_keys[:n_decided], kind="mergesort")]
-        for j in sequence:
             n = decided[j]
-            x_new = decided_x[j]
-            y_new = decided_y[j]
+            x_new = target_x[n]
+            y_new = target_y[n]
             x_old = x[n]
             y_old = y[n]
             # Free unless a disc moved in this step lies closer than 2R - CONTACT_TOL to
             # the end (all such discs are in the 5 x 5 cells around it); the contacts of
             # both ends found in the same pass where the ends are neighbours.
-            found = _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, cell, width,
-                                           periodic, moved_step, step_index, closest2,
+            found = _scan_synchronous_move(n, x_old, y_old, x_new, y_new, x, y, ghosted,
+                                           width, periodic, moved_step, step_index, closest2,
                                            agenda_reach2, mark, in_next, candidates)
             free = found != -2
             if found == -1:

@@ -59,6 +59,7 @@ import numpy as np
 from numba import njit
 
 from pseudo._random import _GOLDEN, _S11, _TWO_POW_M53, mix64, uniform01, uniform_index
+from pseudo._subscript import at as _at
 
 VACANT = -1
 
@@ -414,18 +415,6 @@ def relax_from_all(grid, gx, gy, heights, row_count, model, order, scope, state,
 # move loops, which list the candidates in this order.)
 _VACATED_DX = (0, -1, 1, -1, 1, -1, 1)
 _VACATED_DY = (1, 1, 1, 0, 0, -1, -1)
-
-
-@njit(cache=True, inline="always")
-def _at(index):
-    """An array subscript known to be >= 0.
-
-    Numba adds the array length to a negative signed subscript (Python's
-    ``a[-1]``), a few instructions per access; an unsigned subscript has no
-    such code, and the sequential move loop indexes more than twenty times
-    per move.  Scalar only, so inlining it costs nothing.
-    """
-    return np.uint64(index)
 
 
 _ROW = 1 << 32  # a candidate key is (y << 32) | x: one row up is + _ROW

@@ -332,3 +332,20 @@ def test_mirror_cell_copies_a_changed_cell_to_its_ghosts(periodic):
         _disc_kernels.mirror_cell(cell, ghosted, 1, column, width, periodic)
         np.testing.assert_array_equal(ghosted,
                                       _disc_kernels.ghosted_grid(cell, width, periodic))
+
+
+@pytest.mark.parametrize("count", [0, 1, 2, 7, 64, 1000])
+def test_the_synchronous_order_sort_is_by_key_then_item(count):
+    rng = np.random.default_rng(count)
+    # Few distinct keys, so that many are equal and the items decide.
+    keys = rng.integers(0, max(count // 4, 1), size=count + 3).astype(np.float64) / 7.0
+    items = rng.permutation(count + 3).astype(np.int64)
+    order = np.lexsort((items[:count], keys[:count]))
+    expected_keys, expected_items = keys[:count][order], items[:count][order]
+    beyond = keys[count:].copy(), items[count:].copy()
+    _disc_kernels.sort_by_key_then_item(keys, items, count, np.empty_like(keys),
+                                        np.empty_like(items))
+    np.testing.assert_array_equal(keys[:count], expected_keys)
+    np.testing.assert_array_equal(items[:count], expected_items)
+    np.testing.assert_array_equal(keys[count:], beyond[0])  # the rest left alone
+    np.testing.assert_array_equal(items[count:], beyond[1])
