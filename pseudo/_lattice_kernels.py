@@ -1107,6 +1107,29 @@ def surface_grains(grid, heights, out):
 
 
 @njit(cache=True)
+def mark_surface(grid, heights, mask):
+    """Set ``mask[g]`` for the highest grain ``g`` of each non-empty column (the grains
+    :func:`surface_grains` lists), in one pass over the L columns."""
+    for x in range(heights.shape[0]):
+        if heights[x] > 0:
+            mask[grid[heights[x] - 1, x]] = True
+
+
+@njit(cache=True)
+def band_counts(row_count, heights):
+    """``(h_min, grains)``: the lowest column height and the grains in rows
+    ``1 .. h_min - 2``, the two numbers the bulk band of the packing fraction reads
+    (:func:`comparison.measure.packing.lattice_packing_fraction`), in O(L + h_min)."""
+    lowest = heights[0]
+    for x in range(1, heights.shape[0]):
+        lowest = min(lowest, heights[x])
+    grains = 0
+    for y in range(1, lowest - 1):
+        grains += row_count[y]
+    return lowest, grains
+
+
+@njit(cache=True)
 def supports(grid, gx, gy, out_left, out_right):
     """Supporting grains on each side (see :meth:`pseudo.lattice.LatticePile.snapshot`)."""
     width = grid.shape[1]

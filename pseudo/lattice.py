@@ -501,6 +501,20 @@ class LatticePile:
         """
         return self._row_count[: self._top + 2].copy(), self._heights.copy()
 
+    def band_counts(self) -> tuple[int, int]:
+        """``(h_min, grains)``: the lowest column height and the grains in rows
+        ``1 .. h_min - 2``, what :func:`comparison.measure.packing.lattice_band_fraction`
+        turns into the bulk packing fraction; one compiled pass, without the copies of
+        :meth:`site_counts` (the driver asks after every event)."""
+        lowest, grains = kernels.band_counts(self._row_count, self._heights)
+        return int(lowest), int(grains)
+
+    def surface_mask(self) -> np.ndarray:
+        """Which grains are seen from above (bool, N): those of :meth:`surface_grains`."""
+        mask = np.zeros(self._gx.shape[0], dtype=bool)
+        kernels.mark_surface(self._grid, self._heights, mask)
+        return mask
+
     def surface_grains(self) -> np.ndarray:
         """Indices of the highest grain of every non-empty column (int64), in O(L).
 

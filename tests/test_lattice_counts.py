@@ -6,7 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from comparison.measure.packing import lattice_packing_fraction, packing_fraction
+from comparison.measure.packing import (
+    lattice_band_fraction,
+    lattice_packing_fraction,
+    packing_fraction,
+)
 from engine_api import InputError
 from pseudo.lattice import LatticePile
 
@@ -40,6 +44,16 @@ def band_fraction_from_counts(pile: LatticePile) -> float | None:
         return None
 
 
+def surface_from_sites(pile: LatticePile) -> np.ndarray:
+    """The top grain of every non-empty column, as a mask, from the sites (O(N))."""
+    x, y = pile.sites()
+    mask = np.zeros(x.shape[0], dtype=bool)
+    for column in np.unique(x):
+        in_column = np.flatnonzero(x == column)
+        mask[in_column[np.argmax(y[in_column])]] = True
+    return mask
+
+
 def assert_counts_match(pile: LatticePile) -> None:
     rows, heights = pile.site_counts()
     expected_rows, expected_heights = counts_from_sites(pile)
@@ -47,6 +61,9 @@ def assert_counts_match(pile: LatticePile) -> None:
     assert np.array_equal(rows[: expected_rows.shape[0]], expected_rows)
     assert not rows[expected_rows.shape[0]:].any()
     assert band_fraction_from_counts(pile) == band_fraction_from_sites(pile)
+    lowest = int(expected_heights.min())
+    assert pile.band_counts() == (lowest, int(expected_rows[1:max(lowest - 1, 1)].sum()))
+    np.testing.assert_array_equal(pile.surface_mask(), surface_from_sites(pile))
 
 
 def test_hand_placed_pile_counts_and_band():
@@ -67,6 +84,11 @@ def test_hand_placed_pile_counts_and_band():
     assert rows[:6].tolist() == [4, 3, 3, 4, 1, 0]
     assert lattice_packing_fraction(rows, heights) == 6 / 8
     assert packing_fraction(pile.geometry()) == 6 / 8
+    assert pile.band_counts() == (4, 6)
+    assert lattice_band_fraction(*pile.band_counts(), 4) == 6 / 8
+    # Seen from above: the grain in row 4 of column 0 (the last placed, 14) and those in
+    # row 3 of columns 1-3 (11, 12, 13).
+    assert np.flatnonzero(pile.surface_mask()).tolist() == [11, 12, 13, 14]
 
 
 def test_a_pile_too_low_for_a_band_is_refused_by_both():
@@ -76,6 +98,8 @@ def test_a_pile_too_low_for_a_band_is_refused_by_both():
         lattice_packing_fraction(*pile.site_counts())
     with pytest.raises(InputError, match="too low"):
         packing_fraction(pile.geometry())
+    with pytest.raises(InputError, match="too low"):
+        lattice_band_fraction(*pile.band_counts(), 3)
 
 
 def test_counts_follow_a_hand_placed_fall_and_roll():

@@ -33,6 +33,7 @@ __all__ = [
     "column_heights",
     "default_band",
     "density_profile",
+    "lattice_band_fraction",
     "lattice_packing_fraction",
     "packing_fraction",
     "profile_bulk",
@@ -270,13 +271,27 @@ def lattice_packing_fraction(row_counts: np.ndarray, column_heights: np.ndarray)
         If the pile is too low for the band to hold a row (as :func:`default_band`).
     """
     lowest = int(column_heights.min())
+    occupied = int(row_counts[1:lowest - 1].sum())
+    return lattice_band_fraction(lowest, occupied, column_heights.shape[0])
+
+
+def lattice_band_fraction(lowest_height: int, grains: int, width: int) -> float:
+    """:func:`lattice_packing_fraction` from its two counts: the lowest column height
+    ``h_min`` and the ``grains`` in rows ``1 .. h_min - 2`` of a bin ``width`` wide
+    (an engine that keeps them, :meth:`pseudo.lattice.LatticePile.band_counts`, gives
+    them without the arrays).
+
+    Raises
+    ------
+    InputError
+        If the pile is too low for the band to hold a row (as :func:`default_band`).
+    """
     # default_band with radius 1/2: from the floor row's top, 1/2, to one site
     # below the lowest surface point h_min - 1/2.
-    bottom, top = 0.5, (lowest - 0.5) - 1.0
+    bottom, top = 0.5, (lowest_height - 0.5) - 1.0
     if not top > bottom:
         Band(bottom, top)  # raises the band's InputError
-    occupied = int(row_counts[1:lowest - 1].sum())
-    return occupied / (column_heights.shape[0] * (top - bottom))
+    return grains / (width * (top - bottom))
 
 
 @dataclass(frozen=True)

@@ -40,7 +40,11 @@ import numpy as np
 
 from comparison._common import fresh_seed
 from comparison._version import __version__
-from comparison.measure.packing import lattice_packing_fraction, packing_fraction
+from comparison.measure.packing import (
+    lattice_band_fraction,
+    lattice_packing_fraction,
+    packing_fraction,
+)
 from comparison.measure.surface import exposed_grains, reaches_surface
 from comparison.runs import engines
 from comparison.runs.io import (
@@ -481,9 +485,13 @@ def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any
 def surface_mask(pile: Any) -> np.ndarray:
     """Which grains are seen from above now (:func:`comparison.measure.surface.exposed_grains`).
 
-    An engine that knows its top grains (``surface_grains``, the lattice: the highest
-    site of each column) answers in O(L); any other is measured from its geometry.
+    An engine that knows its top grains answers in O(L): by its own ``surface_mask``
+    (the lattice, compiled), or from ``surface_grains``; any other is measured from
+    its geometry.
     """
+    own_mask = getattr(pile, "surface_mask", None)
+    if own_mask is not None:
+        return own_mask()
     surface_grains = getattr(pile, "surface_grains", None)
     if surface_grains is None:
         return exposed_grains(pile.geometry())
@@ -548,17 +556,21 @@ class _deferred_interrupt:
 def _safe_packing_fraction(pile) -> float:
     """The bulk packing fraction, or NaN when the pile is too low for a bulk band.
 
-    An engine that keeps its grains per row and column heights (``site_counts``,
-    the lattice) is read from them in O(height); any other from its geometry in
-    O(N).  The two give the same value (``lattice_packing_fraction``).
+    An engine that keeps its grains per row and column heights (the lattice) is read
+    from them in O(height): from its ``band_counts`` where it has them, else from
+    ``site_counts``; any other from its geometry in O(N).  All give the same value
+    (``lattice_packing_fraction``).
     """
+    band_counts = getattr(pile, "band_counts", None)
     site_counts = getattr(pile, "site_counts", None)
-    if site_counts is None:
-        return _safe_geometry_fraction(pile.geometry())
     try:
-        return lattice_packing_fraction(*site_counts())
+        if band_counts is not None:
+            return lattice_band_fraction(*band_counts(), pile.width)
+        if site_counts is not None:
+            return lattice_packing_fraction(*site_counts())
     except ValueError:
         return math.nan
+    return _safe_geometry_fraction(pile.geometry())
 
 
 def _safe_geometry_fraction(geometry) -> float:
