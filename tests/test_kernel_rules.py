@@ -349,3 +349,24 @@ def test_the_synchronous_order_sort_is_by_key_then_item(count):
     np.testing.assert_array_equal(items[:count], expected_items)
     np.testing.assert_array_equal(keys[count:], beyond[0])  # the rest left alone
     np.testing.assert_array_equal(items[count:], beyond[1])
+
+
+def _cell_distance(inside: float, offset: int) -> float:
+    """How far the cell ``offset`` cells along lies from a centre at ``inside`` of its own."""
+    return inside - (offset + 1) if offset < 0 else (offset - inside if offset > 0 else 0.0)
+
+
+def test_the_block_span_holds_every_cell_within_reach_and_at_most_a_grazing_one_more():
+    rng = np.random.default_rng(4)
+    trials = [(rng.random(), int(rng.integers(2, 5)), rng.uniform(0.3, 4.0))
+              for _ in range(20_000)]
+    # Edges exactly at the reach, and a hair inside or outside it: dyadic insides and
+    # reaches, give or take 1e-13.
+    trials += [(i / 8, half, r / 8 + hair) for i in range(8) for half in (2, 4)
+               for r in range(3, 32) for hair in (-1e-13, 0.0, 1e-13)]
+    for inside, half, reach in trials:
+        low, high = _disc_kernels._block_span(inside, half, reach)
+        within = [j for j in range(-half, half + 1) if _cell_distance(inside, j) < reach]
+        assert low <= min(within) and high >= max(within)
+        for extra in [*range(low, min(within)), *range(max(within) + 1, high + 1)]:
+            assert _cell_distance(inside, extra) < reach + 1e-9
