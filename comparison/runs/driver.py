@@ -40,11 +40,7 @@ import numpy as np
 
 from comparison._common import fresh_seed
 from comparison._version import __version__
-from comparison.measure.packing import (
-    lattice_band_fraction,
-    lattice_packing_fraction,
-    packing_fraction,
-)
+from comparison.measure.packing import lattice_band_fraction, packing_fraction
 from comparison.measure.surface import exposed_grains, reaches_surface
 from comparison.runs import engines
 from comparison.runs.io import (
@@ -473,10 +469,11 @@ def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any
         if name in columns:
             columns[name][row] = getattr(event, name)
     # Supports are only needed for the snapshots kept, not for the packing
-    # fraction of every event.
-    if getattr(pile, "site_counts", None) is not None:
+    # fraction of every event.  An engine that keeps its band's counts and its top
+    # grains (the lattice) answers both in O(height + L).
+    if getattr(pile, "band_counts", None) is not None:
         columns["packing_fraction"][row] = _safe_packing_fraction(pile)
-        return surface_mask(pile)
+        return pile.surface_mask()
     geometry = pile.geometry()
     columns["packing_fraction"][row] = _safe_geometry_fraction(geometry)
     return exposed_grains(geometry)
@@ -485,20 +482,13 @@ def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any
 def surface_mask(pile: Any) -> np.ndarray:
     """Which grains are seen from above now (:func:`comparison.measure.surface.exposed_grains`).
 
-    An engine that knows its top grains answers in O(L): by its own ``surface_mask``
-    (the lattice, compiled), or from ``surface_grains``; any other is measured from
-    its geometry.
+    An engine that knows its top grains (the lattice) answers by its own
+    ``surface_mask`` in O(L); any other is measured from its geometry.
     """
     own_mask = getattr(pile, "surface_mask", None)
-    if own_mask is not None:
-        return own_mask()
-    surface_grains = getattr(pile, "surface_grains", None)
-    if surface_grains is None:
+    if own_mask is None:
         return exposed_grains(pile.geometry())
-    indices = surface_grains()
-    mask = np.zeros(pile.n, dtype=bool)
-    mask[indices] = True
-    return mask
+    return own_mask()
 
 
 def _check_same_parameters(out: Path, pile) -> None:
@@ -554,23 +544,15 @@ class _deferred_interrupt:
 
 
 def _safe_packing_fraction(pile) -> float:
-    """The bulk packing fraction, or NaN when the pile is too low for a bulk band.
-
-    An engine that keeps its grains per row and column heights (the lattice) is read
-    from them in O(height): from its ``band_counts`` where it has them, else from
-    ``site_counts``; any other from its geometry in O(N).  All give the same value
+    """The bulk packing fraction of an engine that keeps its band's counts (the
+    lattice's ``band_counts``, O(height)), or NaN when the pile is too low for a bulk
+    band.  The same value as the O(N) measurement from its geometry
     (``lattice_packing_fraction``).
     """
-    band_counts = getattr(pile, "band_counts", None)
-    site_counts = getattr(pile, "site_counts", None)
     try:
-        if band_counts is not None:
-            return lattice_band_fraction(*band_counts(), pile.width)
-        if site_counts is not None:
-            return lattice_packing_fraction(*site_counts())
+        return lattice_band_fraction(*pile.band_counts(), pile.width)
     except ValueError:
         return math.nan
-    return _safe_geometry_fraction(pile.geometry())
 
 
 def _safe_geometry_fraction(geometry) -> float:
