@@ -46,11 +46,11 @@ GRAINS_PER_SITE = 0.9
 class _PreviousKernelPile(LatticePile):
     """A pile relaxed by the previous kernels, its packing fraction measured from the sites.
 
-    ``avalanche`` and ``avalanches`` are the previous ones; without ``site_counts``
+    ``avalanche`` and ``avalanches`` are the previous ones; without ``band_counts``
     the driver measures the packing fraction from the geometry (O(N)).
     """
 
-    site_counts = None  # type: ignore[assignment]
+    band_counts = None  # type: ignore[assignment]
 
     def avalanche(self) -> Event:
         self._ensure_headroom()
@@ -171,13 +171,27 @@ def _compare(model: str, grains: int, events: int, seed: int, repeats: int) -> l
              "microseconds_per_event": 1e6 * batch / events,
              "loop": "one LatticePile.avalanches(events) call"},
         ]
+    return results + _ratio_rows(label, seconds, detail)
+
+
+def _ratio_rows(label: str, seconds: dict[tuple[str, str], float],
+                detail: dict[str, Any]) -> list[dict]:
+    """The previous kernel's seconds over the kernel's, per part of the loop.
+
+    The per-event overhead is the difference of two loops' times, clipped at zero: once
+    it is below their noise it is not resolved, and its reduction is left out rather
+    than divided by zero.
+    """
+    rows = []
     for part, name in (("avalanche", "avalanche loop speed-up"),
                        ("overhead", "per-event overhead reduction"),
                        ("batch", "batch speed-up")):
-        results.append({"name": f"{label}, {name}", "unit": "x (cpu)",
-                        "value": seconds["previous kernel", part] / seconds["kernel", part],
-                        **detail, "seconds": seconds["kernel", part]})
-    return results
+        if seconds["kernel", part] <= 0.0:
+            continue
+        rows.append({"name": f"{label}, {name}", "unit": "x (cpu)",
+                     "value": seconds["previous kernel", part] / seconds["kernel", part],
+                     **detail, "seconds": seconds["kernel", part]})
+    return rows
 
 
 def _free_fall(width: int, rows: int) -> dict:
