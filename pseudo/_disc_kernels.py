@@ -1216,21 +1216,44 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_
         row = int(math.floor(y_old))
         col_low, col_high = _block_span(x_old - col, half, gather_reach)
         row_low, row_high = _block_span(y_old - row, half, gather_reach)
-        # Without a branch on a cell's content (why: ghosted_grid).
+        # Without a branch on a cell's content (why: ghosted_grid; as in relax).
         occupied = 0
         ghosted_col = col + GHOST_COLUMNS
+        own = ghosted[_at(row), _at(ghosted_col)]
+        ghosted[_at(row), _at(ghosted_col)] = -1 if own == n else own
+        first_col = ghosted_col + col_low
+        block_width = col_high - col_low + 1
         for drow in range(row_low, row_high + 1):
             r = row + drow
             if r < 0 or r >= rows:
                 continue
-            for dcol in range(col_low, col_high + 1):
-                k = ghosted[_at(r), _at(ghosted_col + dcol)]
-                near[_at(occupied)] = k
-                occupied += (k >= 0) & (k != n)
+            if block_width == 4:
+                k0 = ghosted[_at(r), _at(first_col)]
+                k1 = ghosted[_at(r), _at(first_col + 1)]
+                k2 = ghosted[_at(r), _at(first_col + 2)]
+                k3 = ghosted[_at(r), _at(first_col + 3)]
+                near[_at(occupied)] = k0
+                occupied += k0 >= 0
+                near[_at(occupied)] = k1
+                occupied += k1 >= 0
+                near[_at(occupied)] = k2
+                occupied += k2 >= 0
+                near[_at(occupied)] = k3
+                occupied += k3 >= 0
+            else:
+                for dcol in range(block_width):
+                    k = ghosted[_at(r), _at(first_col + dcol)]
+                    near[_at(occupied)] = k
+                    occupied += k >= 0
+        ghosted[_at(row), _at(ghosted_col)] = own
+        half_width = 0.5 * width
         count = 0
         for i in range(occupied):
             k = near[i]
-            dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
+            dx = x[_at(k)] - x_old
+            if periodic:  # wrap_dx, as selects
+                dx = dx - width if dx > half_width else dx
+                dx = dx + width if dx < -half_width else dx
             dy = y[_at(k)] - y_old
             near[_at(count)] = k
             near_dx[_at(count)] = dx
@@ -1427,6 +1450,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
      roll_gather_reach, roll_half, regather_rolls) = _move_reaches(radius, delta, support_gap,
                                                                    roll_mode)
     following = np.empty(n_grains, dtype=np.int64)
+    half_width = 0.5 * width
     near = np.empty(MAX_GATHER_WIDE, dtype=np.int64)
     # Separations of the gathered discs from the examined one (minimum image).
     near_dx = np.empty(MAX_GATHER_WIDE, dtype=np.float64)
@@ -1531,22 +1555,46 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 col_low, col_high = _block_span(x_old - col, half, gather_reach)
                 row_low, row_high = _block_span(y_old - row, half, gather_reach)
                 # Without a branch on a cell's content (why: ghosted_grid): first
-                # every cell's entry, the count advanced if it holds a disc other than n,
-                # then every such disc's separation, the count advanced if within reach.
+                # every cell's entry, the count advanced if it holds a disc (n's own
+                # cell emptied meanwhile), then every such disc's separation, the count
+                # advanced if within reach.  Rows of 4 columns, the common width at
+                # the default radius and delta, are unrolled.
                 occupied = 0
                 ghosted_col = col + GHOST_COLUMNS
+                own = ghosted[_at(row), _at(ghosted_col)]
+                ghosted[_at(row), _at(ghosted_col)] = -1 if own == n else own
+                first_col = ghosted_col + col_low
+                block_width = col_high - col_low + 1
                 for drow in range(row_low, row_high + 1):
                     r = row + drow
                     if r < 0 or r >= rows:
                         continue
-                    for dcol in range(col_low, col_high + 1):
-                        k = ghosted[_at(r), _at(ghosted_col + dcol)]
-                        near[_at(occupied)] = k
-                        occupied += (k >= 0) & (k != n)
+                    if block_width == 4:
+                        k0 = ghosted[_at(r), _at(first_col)]
+                        k1 = ghosted[_at(r), _at(first_col + 1)]
+                        k2 = ghosted[_at(r), _at(first_col + 2)]
+                        k3 = ghosted[_at(r), _at(first_col + 3)]
+                        near[_at(occupied)] = k0
+                        occupied += k0 >= 0
+                        near[_at(occupied)] = k1
+                        occupied += k1 >= 0
+                        near[_at(occupied)] = k2
+                        occupied += k2 >= 0
+                        near[_at(occupied)] = k3
+                        occupied += k3 >= 0
+                    else:
+                        for dcol in range(block_width):
+                            k = ghosted[_at(r), _at(first_col + dcol)]
+                            near[_at(occupied)] = k
+                            occupied += k >= 0
+                ghosted[_at(row), _at(ghosted_col)] = own
                 count = 0
                 for i in range(occupied):
                     k = near[i]
-                    dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
+                    dx = x[_at(k)] - x_old
+                    if periodic:  # wrap_dx, as selects
+                        dx = dx - width if dx > half_width else dx
+                        dx = dx + width if dx < -half_width else dx
                     dy = y[_at(k)] - y_old
                     near[_at(count)] = k
                     near_dx[_at(count)] = dx
