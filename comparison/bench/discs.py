@@ -47,12 +47,14 @@ def _synchronous_pile(state: dict, record_path: str) -> DiscPile:
     return pile
 
 
-def _best_of(repeats: int, work) -> float:
-    best = np.inf
+def _best_of(repeats: int, work) -> dict:
+    """The least CPU time of ``repeats`` calls of ``work``, and the least wall time."""
+    best = {"cpu": np.inf, "wall": np.inf}
     for _ in range(repeats):
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         work()
-        best = min(best, time.perf_counter() - start)
+        best["cpu"] = min(best["cpu"], time.process_time() - cpu)
+        best["wall"] = min(best["wall"], time.perf_counter() - wall)
     return best
 
 
@@ -98,10 +100,12 @@ def benchmarks(quick: bool = False) -> list[dict]:
     sizes = (2_000, 10_000) if quick else (10_000, 100_000)
     for grains in sizes:
         width = int(round(np.sqrt(grains * 2.0)))
-        seconds = _best_of(2 if quick else 3,
-                           lambda g=grains, w=width: DiscPile.deposit(grains=g, width=w, rng=1))
+        best = _best_of(2 if quick else 3,
+                        lambda g=grains, w=width: DiscPile.deposit(grains=g, width=w, rng=1))
         results.append({"name": f"disc deposition N={grains} L={width}",
-                        "value": grains / seconds, "unit": "discs/s", "seconds": seconds})
+                        "value": grains / best["cpu"], "unit": "discs/s (cpu)",
+                        "discs_per_wall_second": grains / best["wall"],
+                        "seconds": best["cpu"]})
     cases = ([(600, 30, 600, 200), (3_000, 70, 500, 30)] if quick else
              [(600, 30, 1_500, 400), (3_000, 70, 2_000, 60), (10_000, 140, 2_000, 15)])
     for grains, width, warm_up, events in cases:
