@@ -1246,14 +1246,10 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_
                     near[_at(occupied)] = k
                     occupied += k >= 0
         ghosted[_at(row), _at(ghosted_col)] = own
-        half_width = 0.5 * width
         count = 0
         for i in range(occupied):
             k = near[i]
-            dx = x[_at(k)] - x_old
-            if periodic:  # wrap_dx, as selects
-                dx = dx - width if dx > half_width else dx
-                dx = dx + width if dx < -half_width else dx
+            dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
             dy = y[_at(k)] - y_old
             near[_at(count)] = k
             near_dx[_at(count)] = dx
@@ -1450,7 +1446,6 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
      roll_gather_reach, roll_half, regather_rolls) = _move_reaches(radius, delta, support_gap,
                                                                    roll_mode)
     following = np.empty(n_grains, dtype=np.int64)
-    half_width = 0.5 * width
     near = np.empty(MAX_GATHER_WIDE, dtype=np.int64)
     # Separations of the gathered discs from the examined one (minimum image).
     near_dx = np.empty(MAX_GATHER_WIDE, dtype=np.float64)
@@ -1591,10 +1586,7 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 count = 0
                 for i in range(occupied):
                     k = near[i]
-                    dx = x[_at(k)] - x_old
-                    if periodic:  # wrap_dx, as selects
-                        dx = dx - width if dx > half_width else dx
-                        dx = dx + width if dx < -half_width else dx
+                    dx = wrap_dx(x[_at(k)] - x_old, width, periodic)
                     dy = y[_at(k)] - y_old
                     near[_at(count)] = k
                     near_dx[_at(count)] = dx
