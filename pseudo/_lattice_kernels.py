@@ -1064,22 +1064,49 @@ def avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal, de
 
 @njit(cache=True)
 def avalanche_batch(grid, gx, gy, heights, row_count, model, order, scope, removal, deposition,
-                    deposition_model, seeds, work, times, stamps, moved, marks, table):
+                    deposition_model, seeds, work, times, stamps, moved, marks, table,
+                    record_surface_and_band, surface_mask, tops):
     """``avalanche`` once per entry of ``seeds``, each on its own splitmix64 stream.
 
     Event ``k`` runs on the stream seeded by ``seeds[k]`` and writes the eight
-    numbers of ``avalanche``'s ``out`` to ``table[k]``; the results are the
+    numbers of ``avalanche``'s ``out`` to ``table[k, :8]``; the results are the
     same as ``len(seeds)`` calls of ``avalanche``.  The caller leaves at least
     ``len(seeds) + 2`` vacant rows above the highest grain (each event can
     raise the top by one row).  Returns the number of events done.
+
+    With ``record_surface_and_band`` it also writes what the run driver records of
+    each event (``table`` then has 11 columns): ``table[k, 8]`` is 1 if a grain seen
+    from above before the event (the highest of its column, :func:`mark_surface`) is
+    among the grains it moved, else 0; ``table[k, 9:11]`` are :func:`band_counts`
+    after it.  ``surface_mask`` (bool, N) must be all False and is left so;
+    ``tops`` (int64, L) is scratch.
     """
     state = np.zeros(1, dtype=np.uint64)
     for k in range(seeds.shape[0]):
         state[0] = np.uint64(seeds[k])
+        exposed = 0
+        if record_surface_and_band:
+            exposed = surface_grains(grid, heights, tops)
+            for i in range(exposed):
+                surface_mask[tops[i]] = True
         if not avalanche(grid, gx, gy, heights, row_count, model, order, scope, removal,
                          deposition, deposition_model, state, work, times, stamps, moved,
                          marks, table[k]):
+            for i in range(exposed):
+                surface_mask[tops[i]] = False
             return k
+        if record_surface_and_band:
+            reached = 0
+            for i in range(table[k, 4]):
+                if surface_mask[moved[i]]:
+                    reached = 1
+                    break
+            for i in range(exposed):
+                surface_mask[tops[i]] = False
+            lowest, grains = band_counts(row_count, heights)
+            table[k, 8] = reached
+            table[k, 9] = lowest
+            table[k, 10] = grains
     return seeds.shape[0]
 
 

@@ -630,7 +630,7 @@ class LatticePile:
             replaced_xy=(float(x), float(y)),
         )
 
-    def avalanches(self, count: int) -> dict[str, np.ndarray]:
+    def avalanches(self, count: int, *, surface_and_band: bool = False) -> dict[str, np.ndarray]:
         """``count`` avalanches in one kernel call: the same events as ``count`` calls of
         :meth:`avalanche`, without the per-event Python cost.
 
@@ -639,15 +639,37 @@ class LatticePile:
         the events, the final pile and the Generator state are bit-identical
         to a loop over :meth:`avalanche` (the tests check it).
 
+        Parameters
+        ----------
+        count : int
+        surface_and_band : bool
+            Also return, per event, what the run driver records besides the event:
+            ``reached_surface`` (1 if one of the grains seen from above before the
+            event, :meth:`surface_mask`, moved in it) and ``band_lowest``,
+            ``band_grains`` (:meth:`band_counts` after it).
+
         Returns
         -------
         dict of int64 arrays, shape (count,)
             ``removed``, ``size``, ``grains``, ``lifetime``, and the sites
             ``removed_x``, ``removed_y``, ``replaced_x``, ``replaced_y``.
             The moved grains of each event are not kept.
+
+        Examples
+        --------
+        >>> pile = LatticePile.deposit(grains=400, width=20, model="A", rng=1)
+        >>> events = pile.avalanches(5, surface_and_band=True)
+        >>> events["size"].shape, pile.events
+        ((5,), 5)
         """
         count = check_count(count, "count", 0)
-        table = np.zeros((count, 8), dtype=np.int64)
+        names = ["removed", "removed_x", "removed_y", "size", "grains", "lifetime",
+                 "replaced_x", "replaced_y"]
+        if surface_and_band:
+            names += ["reached_surface", "band_lowest", "band_grains"]
+        table = np.zeros((count, len(names)), dtype=np.int64)
+        surface_mask = np.zeros(self._gx.shape[0], dtype=bool)
+        tops = np.empty(self.width, dtype=np.int64)
         # Chunks bound the rows the grid must hold above the pile: each event
         # raises the top by one row at most.
         chunk = 256
@@ -670,6 +692,9 @@ class LatticePile:
                 self._moved,
                 self._marks,
                 table[done : done + todo],
+                surface_and_band,
+                surface_mask,
+                tops,
             )
             if finished != todo:  # pragma: no cover - headroom is ensured
                 msg = "no grain could be removed or re-deposited"
@@ -677,16 +702,6 @@ class LatticePile:
             self._top = max(self._top, int(table[done : done + todo, 7].max()))
             self.events += todo
             done += todo
-        names = (
-            "removed",
-            "removed_x",
-            "removed_y",
-            "size",
-            "grains",
-            "lifetime",
-            "replaced_x",
-            "replaced_y",
-        )
         return {name: table[:, column].copy() for column, name in enumerate(names)}
 
     def parameters(self) -> dict[str, Any]:

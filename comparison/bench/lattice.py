@@ -16,7 +16,12 @@ Three loops are timed per kernel, each from the same steady state:
   fraction measured); the per-event overhead is its time minus the avalanche
   loop's;
 * the same events in one compiled call (``LatticePile.avalanches``), without any
-  Python per event.
+  Python per event;
+* for the kernels in use only, the driver's loop as it runs the lattice: the events in
+  one compiled call that also measures what the table records
+  (``avalanches(events, surface_and_band=True)``), then
+  :func:`comparison.runs.driver.record_events`; its per-event overhead is its time
+  minus the batch's.
 
 Times are this process's CPU time (``time.process_time``), best of a few repeats:
 on a shared machine it is steadier than the wall time, which counts the time the
@@ -31,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from comparison.runs.driver import record_event, surface_mask
+from comparison.runs.driver import record_event, record_events, surface_mask
 from comparison.runs.io import EVENT_COLUMNS
 from engine_api import Event
 from pseudo import _lattice_kernels_v1
@@ -114,6 +119,15 @@ def _driver_loop(pile: LatticePile, events: int) -> dict[str, Any]:
             "packing_fraction": columns["packing_fraction"]}
 
 
+def _driver_batch_loop(pile: LatticePile, events: int) -> dict[str, Any]:
+    """The driver's loop for the lattice: one batch, then its rows written."""
+    columns = {name: np.zeros(events, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
+    cpu = time.process_time()
+    record_events(columns, 0, pile.avalanches(events, surface_and_band=True), pile.width)
+    return {"seconds": time.process_time() - cpu, "sizes": columns["size"],
+            "packing_fraction": columns["packing_fraction"]}
+
+
 def _batch_loop(pile: LatticePile, events: int) -> dict[str, Any]:
     """The events in one compiled call."""
     cpu = time.process_time()
@@ -129,12 +143,14 @@ def _compare(model: str, grains: int, events: int, seed: int, repeats: int) -> l
               "seed": seed, "warm_up_events": 2 * grains, "repeats": repeats,
               "clock": "process CPU time, best of the repeats"}
     kernels = {"previous kernel": _PreviousKernelPile, "kernel": LatticePile}
+    loops = {"avalanche": _avalanche_loop, "driver": _driver_loop, "batch": _batch_loop}
     best: dict[tuple[str, str], dict[str, Any]] = {}
     # Alternate the kernels and the loops so that a change of load hits all of them.
     for _ in range(repeats):
         for kernel, cls in kernels.items():
-            for loop_name, loop in (("avalanche", _avalanche_loop), ("driver", _driver_loop),
-                                    ("batch", _batch_loop)):
+            kernel_loops = {**loops, "driver batch": _driver_batch_loop} \
+                if kernel == "kernel" else loops
+            for loop_name, loop in kernel_loops.items():
                 timing = loop(cls.from_checkpoint(steady), events)
                 key = (kernel, loop_name)
                 if key not in best or timing["seconds"] < best[key]["seconds"]:
@@ -147,6 +163,11 @@ def _compare(model: str, grains: int, events: int, seed: int, repeats: int) -> l
     if not np.array_equal(best["previous kernel", "driver"]["packing_fraction"],
                           best["kernel", "driver"]["packing_fraction"], equal_nan=True):
         raise RuntimeError(f"{label}: the two packing fraction measurements differ")
+    driver_batch = best["kernel", "driver batch"]
+    if not (np.array_equal(driver_batch["sizes"], best["kernel", "batch"]["sizes"])
+            and np.array_equal(driver_batch["packing_fraction"],
+                               best["kernel", "driver"]["packing_fraction"], equal_nan=True)):
+        raise RuntimeError(f"{label}: the driver's batch made other rows than its event loop")
     moves = int(best["kernel", "avalanche"]["sizes"].sum())
     results = []
     seconds: dict[tuple[str, str], float] = {}
@@ -171,6 +192,17 @@ def _compare(model: str, grains: int, events: int, seed: int, repeats: int) -> l
              "microseconds_per_event": 1e6 * batch / events,
              "loop": "one LatticePile.avalanches(events) call"},
         ]
+    batch = best["kernel", "batch"]["seconds"]
+    in_batches = driver_batch["seconds"]
+    results.append(
+        {"name": f"{label}, driver loop in batches, kernel", "value": moves / in_batches,
+         "unit": "moves/s", **detail, "moves": moves, "seconds": in_batches,
+         "microseconds_per_event": 1e6 * in_batches / events,
+         # A difference of two loops' times: within their noise it can come out below 0.
+         "overhead_microseconds_per_event": 1e6 * (in_batches - batch) / events,
+         "overhead_over_avalanche": (in_batches - batch) / batch,
+         "loop": "the driver's loop for the lattice: LatticePile.avalanches(events, "
+                 "surface_and_band=True) and comparison.runs.driver.record_events"})
     return results + _ratio_rows(label, seconds, detail)
 
 
@@ -224,6 +256,7 @@ def _compile() -> None:
     for cls in (_PreviousKernelPile, LatticePile):
         for loop in (_avalanche_loop, _driver_loop, _batch_loop):
             loop(cls.from_checkpoint(steady), 2)
+    _driver_batch_loop(LatticePile.from_checkpoint(steady), 2)
 
 
 def benchmarks(quick: bool = False) -> list[dict]:

@@ -34,6 +34,7 @@ __all__ = [
     "default_band",
     "density_profile",
     "lattice_band_fraction",
+    "lattice_band_fractions",
     "lattice_packing_fraction",
     "packing_fraction",
     "profile_bulk",
@@ -292,6 +293,26 @@ def lattice_band_fraction(lowest_height: int, grains: int, width: int) -> float:
     if not top > bottom:
         Band(bottom, top)  # raises the band's InputError
     return grains / (width * (top - bottom))
+
+
+def lattice_band_fractions(lowest_height: np.ndarray, grains: np.ndarray,
+                           width: int) -> np.ndarray:
+    """:func:`lattice_band_fraction` of many pairs of counts at once (float64), NaN where
+    the pile is too low for the band to hold a row (where the scalar function raises);
+    the same arithmetic in the same order, so the same bits.
+
+    Examples
+    --------
+    >>> lattice_band_fractions(np.array([2, 12]), np.array([0, 90]), 10)
+    array([nan, 0.9])
+    """
+    bottom = 0.5
+    top = (np.asarray(lowest_height, dtype=np.int64) - 0.5) - 1.0
+    fractions = np.full(top.shape, np.nan)
+    holds_a_row = top > bottom
+    fractions[holds_a_row] = (np.asarray(grains, dtype=np.int64)[holds_a_row]
+                              / (width * (top[holds_a_row] - bottom)))
+    return fractions
 
 
 @dataclass(frozen=True)

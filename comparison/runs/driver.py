@@ -40,7 +40,11 @@ import numpy as np
 
 from comparison._common import fresh_seed
 from comparison._version import __version__
-from comparison.measure.packing import lattice_band_fraction, packing_fraction
+from comparison.measure.packing import (
+    lattice_band_fraction,
+    lattice_band_fractions,
+    packing_fraction,
+)
 from comparison.measure.surface import exposed_grains, reaches_surface
 from comparison.runs import engines
 from comparison.runs.io import (
@@ -58,7 +62,7 @@ from comparison.runs.io import (
 )
 from engine_api import InputError, check_count
 
-__all__ = ["RunRequest", "record_event", "run", "snapshot_name"]
+__all__ = ["RunRequest", "next_batch", "record_event", "record_events", "run", "snapshot_name"]
 
 RUN_FORMAT = 1
 #: The engine's state after a complete run's last event (what extends the run).
@@ -178,7 +182,8 @@ def run(*, engine: str, width: int | None = None, grains: int | None = None, eve
         Wall time between checkpoints.  Output does not depend on it.
     on_event : callable, optional
         Called with the number of events done after each event (tests use it to
-        interrupt a run at a chosen moment).
+        interrupt a run at a chosen moment); an engine that the driver otherwise runs
+        in batches of events (the lattice) then runs one event at a time.
     start : path, optional
         A snapshot file (``.npz``) of any disc engine to start the chain from instead
         of depositing: the engine settles it under its own rules (``from_snapshot``)
@@ -373,17 +378,29 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     last_checkpoint = time.monotonic()
     bar = _progress_bar(total, done, f"{request['engine']} L={request['width']} "
                         f"N={request['grains']}", progress)
+    batched = _advances_in_batches(pile, optional, on_event)
     # The grains seen from above before each event, to tell whether its avalanche
-    # reached the surface (comparison.measure.surface).
-    exposed = surface_mask(pile)
+    # reached the surface (comparison.measure.surface); a batch tells it itself.
+    exposed = None if batched else surface_mask(pile)
+    batch = 1
     with _deferred_interrupt() as interrupted:
         try:
             while done < total:
-                exposed = record_event(columns, done, pile.avalanche(), pile, exposed)
-                done += 1
+                if batched:
+                    todo = min(batch, total - done)
+                    if every is not None:
+                        todo = min(todo, every - done % every)
+                    started = time.monotonic()
+                    record_events(columns, done,
+                                  pile.avalanches(todo, surface_and_band=True), pile.width)
+                    batch = next_batch(todo, time.monotonic() - started)
+                else:
+                    todo = 1
+                    exposed = record_event(columns, done, pile.avalanche(), pile, exposed)
+                done += todo
                 if (every is not None and done % every == 0) or done == total:
                     write_snapshot(snapshots / snapshot_name(done), pile.snapshot())
-                bar.update(1)
+                bar.update(todo)
                 if interrupted():
                     save_checkpoint()
                     raise KeyboardInterrupt
@@ -477,6 +494,50 @@ def record_event(columns: dict[str, np.ndarray], row: int, event: Any, pile: Any
     geometry = pile.geometry()
     columns["packing_fraction"][row] = _safe_geometry_fraction(geometry)
     return exposed_grains(geometry)
+
+
+#: Wall time a batch of events aims at (:func:`next_batch`): short enough that a
+#: Ctrl-C, a checkpoint and the progress bar wait no longer, long enough that the
+#: Python cost of a batch is nothing beside it.
+BATCH_SECONDS = 0.2
+#: The most events of one batch (a batch's table is 11 int64 columns).
+MAX_BATCH = 1 << 16
+
+
+def _advances_in_batches(pile: Any, optional: dict[str, str],
+                         on_event: Callable[[int], None] | None) -> bool:
+    """Whether the driver runs ``pile`` many events per call: an engine whose
+    ``avalanches(count, surface_and_band=True)`` gives every column of the table (the
+    lattice, whose Python cost per event was larger than its avalanche), unless it
+    fills optional columns or ``on_event`` is to be called after each event.
+    """
+    return (on_event is None and not optional and callable(getattr(pile, "avalanches", None))
+            and getattr(pile, "band_counts", None) is not None)
+
+
+def next_batch(done: int, seconds: float) -> int:
+    """The events of the next batch after ``done`` events took ``seconds``: about
+    :data:`BATCH_SECONDS` of work at that rate, at most 8 times the last batch, at
+    least 1, at most :data:`MAX_BATCH`.  Which events form a batch changes no result.
+
+    >>> next_batch(100, 0.4), next_batch(100, 0.0), next_batch(1, 10.0)
+    (50, 800, 1)
+    """
+    wanted = done * BATCH_SECONDS / seconds if seconds > 0.0 else math.inf
+    return int(max(1, min(wanted, 8 * done, MAX_BATCH)))
+
+
+def record_events(columns: dict[str, np.ndarray], first_row: int,
+                  events: dict[str, np.ndarray], width: int) -> None:
+    """Write the rows from ``first_row`` on of the event table from one batch of events,
+    ``pile.avalanches(count, surface_and_band=True)`` of a lattice pile ``width`` wide:
+    the values :func:`record_event` writes one event at a time."""
+    rows = slice(first_row, first_row + events["size"].shape[0])
+    columns["event"][rows] = np.arange(rows.start, rows.stop)
+    for name in ("removed", "size", "grains", "lifetime", "reached_surface"):
+        columns[name][rows] = events[name]
+    columns["packing_fraction"][rows] = lattice_band_fractions(
+        events["band_lowest"], events["band_grains"], width)
 
 
 def surface_mask(pile: Any) -> np.ndarray:
