@@ -500,7 +500,7 @@ class DiscPile:
             status = _disc_kernels.deposit_one(
                 int(n), float(x_release[n]), top, pile._x, pile._y, pile._cell,
                 pile._support_left, pile._support_right, params.radius, params.width,
-                params.periodic,
+                params.periodic, _disc_kernels.MAX_DEPOSITION_STEPS,
             )
             _raise_for_status(status, "settling a snapshot")
             top = max(top, float(pile._y[n]))
@@ -735,9 +735,14 @@ class DiscPile:
         p = self.params
         top = float(self._y.max())
         self._ensure_rows(top)
+        # Every argument given: a call that leaves out a default can miss Numba's
+        # compiled dispatch and retype and reload the kernel from its disk cache on
+        # every call (measured: 170 us a call against 7 us;
+        # tests/test_dispatch.py).
         status = _disc_kernels.deposit_one(n, x_release, top, self._x, self._y, self._cell,
-                                      self._support_left, self._support_right, p.radius,
-                                      p.width, p.periodic)
+                                           self._support_left, self._support_right, p.radius,
+                                           p.width, p.periodic,
+                                           _disc_kernels.MAX_DEPOSITION_STEPS)
         _raise_for_status(status, "re-deposition")
 
     # -- checkpoints --------------------------------------------------------------

@@ -38,7 +38,7 @@ def _run(out: Path, engine: str = "lattice-a", **options) -> Path:
 
 def _one_at_a_time(monkeypatch, out: Path, engine: str = "lattice-a", **options) -> Path:
     with monkeypatch.context() as patched:
-        patched.setattr(driver, "_advances_in_batches", lambda *args: False)
+        patched.setattr(driver, "_advances_in_batches", lambda *_: False)
         return _run(out, engine, **options)
 
 
@@ -52,7 +52,7 @@ class _Lengths:
         self.at = at
         self.act = act
 
-    def __call__(self, done: int, seconds: float) -> int:
+    def __call__(self, _done: int, _seconds: float) -> int:
         self.calls += 1
         if self.calls == self.at:
             self.act()
