@@ -82,11 +82,30 @@ def portable_asin(x):
 def band_area_sum(y, radius, bottom, top):
     """Total area of discs of radii ``radius`` centred at heights ``y`` between the
     heights ``bottom`` and ``top``: the sum, in index order, of each disc's area below
-    ``top`` less its area below ``bottom`` (see :func:`segment_area_below`)."""
+    ``top`` less its area below ``bottom`` (see :func:`segment_area_below`).
+
+    A disc wholly inside the band, or wholly above or below it, has both offsets clipped
+    to ``+-r``, so its term depends on its radius alone: it is computed once per run of
+    equal radii (the whole disc), or is exactly zero, instead of by two arcsines per
+    disc; the same terms in the same order, so the same bits.
+    """
     total = 0.0
+    last_radius = math.nan
+    whole = 0.0
     for k in range(y.shape[0]):
-        total += (segment_area_below(top - y[k], radius[k])
-                  - segment_area_below(bottom - y[k], radius[k]))
+        r = radius[k]
+        above_top = top - y[k]
+        above_bottom = bottom - y[k]
+        if above_top >= r and above_bottom <= -r:
+            if r != last_radius:
+                whole = segment_area_below(r, r) - segment_area_below(-r, r)
+                last_radius = r
+            total += whole
+        elif above_top <= -r or above_bottom >= r:
+            total += 0.0
+        else:
+            total += (segment_area_below(above_top, r)
+                      - segment_area_below(above_bottom, r))
     return total
 
 

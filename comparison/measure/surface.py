@@ -96,7 +96,10 @@ def _exposed_sites(columns, y, width, exposed):
 def _exposed_discs(x, y, radii, width, periodic, samples_per_cell, exposed):
     """Mark in ``exposed`` the discs highest over at least one sample (a compiled loop:
     it runs after every event, and at N = 10^4 the array version cost a fifth of an
-    avalanche)."""
+    avalanche).  A disc whose ``y + r`` does not exceed the outline found so far at a
+    sample cannot be highest there (rounded, ``sqrt(r^2 - dx^2) <= sqrt(r^2) = r``), so
+    its square root is skipped: the same discs marked.  That leaves about one disc in
+    ten of a steady pile's square roots."""
     spacing = 1.0 / samples_per_cell
     samples = int(math.ceil(width * samples_per_cell))
     envelope = np.full(samples, -np.inf)
@@ -113,8 +116,15 @@ def _exposed_discs(x, y, radii, width, periodic, samples_per_cell, exposed):
             if abs(dx) >= radius:
                 continue
             if periodic:
-                sample %= samples
+                # The wrap of a sample at most one width out of range, without
+                # the integer division of a modulo (most of the loop's time).
+                if sample < 0:
+                    sample += samples
+                elif sample >= samples:
+                    sample -= samples
             elif sample < 0 or sample >= samples:
+                continue
+            if y[grain] + radius <= envelope[sample]:
                 continue
             top = y[grain] + math.sqrt(radius * radius - dx * dx)
             if top > envelope[sample]:
