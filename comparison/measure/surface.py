@@ -98,8 +98,8 @@ def _exposed_discs(x, y, radii, width, periodic, samples_per_cell, exposed):
     it runs after every event, and at N = 10^4 the array version cost a fifth of an
     avalanche).  A disc whose ``y + r`` does not exceed the outline found so far at a
     sample cannot be highest there (rounded, ``sqrt(r^2 - dx^2) <= sqrt(r^2) = r``), so
-    its square root is skipped: the same discs marked.  That leaves about one disc in
-    ten of a steady pile's square roots."""
+    its square root is skipped: the same discs marked (in steady piles at N = 3000 and
+    10^4, 17 % of the covered samples still take one)."""
     spacing = 1.0 / samples_per_cell
     samples = int(math.ceil(width * samples_per_cell))
     envelope = np.full(samples, -np.inf)
