@@ -10,6 +10,13 @@ rules and the path recorded), and under the synchronous order by its fast kernel
 ratios of their speeds are measured in one run on the same events.  Times are
 given as wall time and as this process's CPU time: on a shared machine the CPU
 time is the steadier of the two.
+
+The events of a small steady pile (the readings map's Fig. 1 height, L = 40, N = 453)
+are also timed through the run driver's per-event work
+(:func:`comparison.runs.driver.record_event`: the row, the packing fraction, the grains
+seen from above), alternated with the bare avalanche loop, for the driver's overhead per
+event beside the avalanche's own time: at that size the avalanches are short and the
+measurements are a large part of a run.
 """
 
 from __future__ import annotations
@@ -19,6 +26,8 @@ import time
 
 import numpy as np
 
+from comparison.runs.driver import record_event, surface_mask
+from comparison.runs.io import EVENT_COLUMNS
 from pseudo import _disc_kernels_v1
 from pseudo.discs import DiscPile
 
@@ -74,12 +83,49 @@ def _time_avalanches(pile: DiscPile, events: int) -> dict:
     return {"moves": moves, "wall": wall, "cpu": cpu}
 
 
+def _driver_events(pile: DiscPile, events: int) -> dict:
+    """``events`` avalanches with the driver's per-event work after each."""
+    columns = {name: np.zeros(events, dtype=dtype) for name, dtype in EVENT_COLUMNS.items()}
+    wall, cpu = time.perf_counter(), time.process_time()
+    exposed = surface_mask(pile)
+    for row in range(events):
+        exposed = record_event(columns, row, pile.avalanche(), pile, exposed)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    return {"moves": int(columns["size"].sum()), "wall": wall, "cpu": cpu}
+
+
+def _driver_overhead(grains: int, width: int, warm_up: int, events: int,
+                     repeats: int) -> dict:
+    """The events of a steady pile per CPU second through the driver's per-event work,
+    and that work's CPU time per event (the driver's loop less the bare avalanche loop,
+    best of ``repeats`` alternated rounds of each from the same state)."""
+    steady = _steady_pile(grains, width, warm_up).checkpoint()
+    best = {"avalanche": np.inf, "driver": np.inf}
+    moves = {}
+    for _ in range(repeats):
+        for loop, timed in (("avalanche", _time_avalanches), ("driver", _driver_events)):
+            timing = timed(DiscPile.from_checkpoint(steady), events)
+            best[loop] = min(best[loop], timing["cpu"])
+            moves[loop] = timing["moves"]
+    if moves["avalanche"] != moves["driver"]:
+        raise RuntimeError("the driver's loop made other events than the avalanche loop")
+    return {"name": f"disc events through the driver N={grains} L={width} steady",
+            "value": events / best["driver"], "unit": "events/s (cpu)",
+            "events": events, "warm_up": warm_up, "mean_size": moves["driver"] / events,
+            "avalanche_microseconds_per_event": 1e6 * best["avalanche"] / events,
+            # A difference of two loops' times: within their noise it can come out below 0.
+            "driver_overhead_microseconds_per_event":
+                1e6 * (best["driver"] - best["avalanche"]) / events,
+            "seconds": best["driver"]}
+
+
 def _compile() -> None:
     state = DiscPile.deposit(grains=50, width=10, rng=0).checkpoint()
     for build in (DiscPile.from_checkpoint, _FixedKernelPile.from_checkpoint, _readings_pile,
                   lambda state: _synchronous_pile(state, "no"),
                   lambda state: _synchronous_pile(state, "yes")):
         build(state).avalanche()
+    _driver_events(DiscPile.from_checkpoint(state), 2)
 
 
 def _speed_ratio(faster: dict, slower: dict, clock: str) -> float:
@@ -156,4 +202,6 @@ def benchmarks(quick: bool = False) -> list[dict]:
             results.append({"name": "disc 1000-avalanche steady run N=10000 L=140, kernel",
                             "value": timing["wall"], "unit": "s (wall)",
                             "cpu_seconds": timing["cpu"], "moves": timing["moves"]})
+    results.append(_driver_overhead(453, 40, 200 if quick else 400, 100 if quick else 400,
+                                    1 if quick else 3))
     return results
