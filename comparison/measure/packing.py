@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from comparison.measure._outline import upper_outline
 from comparison.measure._portable import band_area_sum
 from engine_api import Geometry, InputError, Snapshot
 
@@ -94,55 +94,15 @@ def top_surface(snapshot: Snapshot | Geometry) -> np.ndarray:
     ndarray of float64, shape (ceil(width),)
     """
     columns = int(np.ceil(snapshot.width))
-    heights = np.zeros(columns)
     if snapshot.n == 0:
-        return heights
-    _top_surface(np.ascontiguousarray(snapshot.x, dtype=np.float64),
-                 np.ascontiguousarray(snapshot.y, dtype=np.float64),
-                 np.ascontiguousarray(snapshot.grain_radii(), dtype=np.float64),
-                 snapshot.periodic, heights)
-    return heights
-
-
-@njit(cache=True)
-def _top_surface(x, y, radius, periodic, heights):
-    """Raise ``heights[c]`` to the top ``y + sqrt(r^2 - dx^2)`` of every disc over the
-    centre of column ``c`` (``dx`` = the centre's offset from the disc's, ``|dx| < r``).
-
-    A compiled loop: the driver measures the surface after every event, and the array
-    version cost 0.75 ms at N = 10^4.  A disc whose ``y + r`` does not exceed the
-    height found so far cannot raise it (rounded, ``sqrt(r^2 - dx^2) <= sqrt(r^2) = r``),
-    so its square root is skipped: the same heights, bit for bit.
-    """
-    columns = heights.shape[0]
-    # Each disc covers the column centres within its radius r of its own
-    # centre: at most ceil(2r) + 1 of them.
-    largest = 0.0
-    for k in range(radius.shape[0]):
-        largest = max(largest, radius[k])
-    span = int(np.ceil(2.0 * largest)) + 1
-    for k in range(x.shape[0]):
-        r = radius[k]
-        base = int(np.floor(x[k] - r))
-        for shift in range(span + 1):
-            column = base + shift
-            dx = column + 0.5 - x[k]
-            if not abs(dx) < r:
-                continue
-            if periodic:
-                # The wrap of a column at most one width out of range, without
-                # the integer division of a modulo (most of the loop's time).
-                if column < 0:
-                    column += columns
-                elif column >= columns:
-                    column -= columns
-            elif column < 0 or column >= columns:
-                continue
-            if y[k] + r <= heights[column]:
-                continue
-            top = y[k] + np.sqrt(r * r - dx * dx)
-            if top > heights[column]:
-                heights[column] = top
+        return np.zeros(columns)
+    heights = np.empty(columns)
+    upper_outline(np.ascontiguousarray(snapshot.x, dtype=np.float64),
+                  np.ascontiguousarray(snapshot.y, dtype=np.float64),
+                  np.ascontiguousarray(snapshot.grain_radii(), dtype=np.float64),
+                  snapshot.periodic, 1, heights, np.empty(columns, dtype=np.int64))
+    # A column no disc lies over has height 0 (every top is above the floor).
+    return np.maximum(heights, 0.0)
 
 
 def surface_heights(snapshot: Snapshot | Geometry) -> np.ndarray:

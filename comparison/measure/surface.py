@@ -37,6 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
+from comparison.measure._outline import upper_outline
 from engine_api import Geometry, InputError, Snapshot
 
 __all__ = ["DEFAULT_SAMPLES_PER_CELL", "exposed_grains", "reaches_surface"]
@@ -72,9 +73,13 @@ def exposed_grains(geometry: Geometry | Snapshot, *,
     if geometry.lattice:
         _exposed_sites(np.round(x).astype(np.int64), y, int(round(geometry.width)), exposed)
         return exposed
-    radii = np.asarray(geometry.grain_radii(), dtype=np.float64)
-    _exposed_discs(x, y, radii, float(geometry.width), geometry.periodic, samples_per_cell,
-                   exposed)
+    samples = int(math.ceil(float(geometry.width) * samples_per_cell))
+    envelope = np.empty(samples)
+    owner = np.empty(samples, dtype=np.int64)
+    upper_outline(np.ascontiguousarray(x), np.ascontiguousarray(y),
+                  np.ascontiguousarray(geometry.grain_radii(), dtype=np.float64),
+                  geometry.periodic, samples_per_cell, envelope, owner)
+    exposed[owner[owner >= 0]] = True
     return exposed
 
 
@@ -90,49 +95,6 @@ def _exposed_sites(columns, y, width, exposed):
     for column in range(width):
         if top[column] >= 0:
             exposed[top[column]] = True
-
-
-@njit(cache=True)
-def _exposed_discs(x, y, radii, width, periodic, samples_per_cell, exposed):
-    """Mark in ``exposed`` the discs highest over at least one sample (a compiled loop:
-    it runs after every event, and at N = 10^4 the array version cost a fifth of an
-    avalanche).  A disc whose ``y + r`` does not exceed the outline found so far at a
-    sample cannot be highest there (rounded, ``sqrt(r^2 - dx^2) <= sqrt(r^2) = r``), so
-    its square root is skipped: the same discs marked (in steady piles at N = 3000 and
-    10^4, 17 % of the covered samples still take one)."""
-    spacing = 1.0 / samples_per_cell
-    samples = int(math.ceil(width * samples_per_cell))
-    envelope = np.full(samples, -np.inf)
-    owner = np.full(samples, -1, dtype=np.int64)
-    for grain in range(x.shape[0]):
-        radius = radii[grain]
-        # A disc covers the samples within its radius r of its centre: at most
-        # 2r / spacing + 1 of them.
-        span = int(math.ceil(2.0 * radius / spacing)) + 1
-        base = int(math.floor((x[grain] - radius) / spacing))
-        for shift in range(span + 1):
-            sample = base + shift
-            dx = (sample + 0.5) * spacing - x[grain]
-            if abs(dx) >= radius:
-                continue
-            if periodic:
-                # The wrap of a sample at most one width out of range, without
-                # the integer division of a modulo (most of the loop's time).
-                if sample < 0:
-                    sample += samples
-                elif sample >= samples:
-                    sample -= samples
-            elif sample < 0 or sample >= samples:
-                continue
-            if y[grain] + radius <= envelope[sample]:
-                continue
-            top = y[grain] + math.sqrt(radius * radius - dx * dx)
-            if top > envelope[sample]:
-                envelope[sample] = top
-                owner[sample] = grain
-    for sample in range(samples):
-        if owner[sample] >= 0:
-            exposed[owner[sample]] = True
 
 
 def reaches_surface(exposed_before: np.ndarray, moved: np.ndarray) -> bool:
