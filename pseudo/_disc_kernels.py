@@ -1070,8 +1070,9 @@ def list_contacts(xc, yc, x, y, cell, radius, width, periodic, out, count,
 
 ORDER_RANDOM = 0
 ORDER_SWEEP = 1
-#: The orders only :func:`relax_readings` knows.
+#: The list order of :func:`relax_readings`, which :func:`relax` also runs.
 ORDER_QUEUE = 2
+#: The order only :func:`relax_readings` and :func:`relax_synchronous` know.
 ORDER_SYNCHRONOUS = 3
 
 _KEY_MIX = np.uint64(0x9E3779B97F4A7C15)
@@ -1389,6 +1390,8 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
     ``x``, equal both by increasing index; the keys are taken from the centres when
     a disc enters the step's agenda, see :func:`_order_key`).  A disc's turn in the
     step is still to come when its key follows the key of the disc being examined.
+    ``ORDER_QUEUE`` is the list order of :func:`relax_readings` (first found, first
+    examined; every disc a move finds waits for the next step), with its bits.
 
     Each step starts by drawing its seed ``step_seed = next_u64(rng_state)`` (one
     draw per step, whatever the order); the random order keys
@@ -1473,62 +1476,79 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
         examined = token + 3
         token += 3
         step_seed = next_u64(rng_state)
-        # The step's agenda as a bucket queue: entries in linked lists, one per bucket
-        # of the key's range, the buckets in key order; a pop takes the least entry of
-        # the first non-empty bucket (by _precedes), so the order is exactly the
-        # strict total order of _precedes.
-        low_key = np.inf
-        high_key = -np.inf
-        for i in range(next_count):
-            k = following[i]
-            mark[k] = in_agenda
-            k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
-            entry_keys[i] = k_key
-            entry_seconds[i] = k_second
-            entry_items[i] = k
-            if k_key < low_key:
-                low_key = k_key
-            if k_key > high_key:
-                high_key = k_key
-        buckets = 1
-        while buckets < next_count:
-            buckets *= 2
-        bucket_scale = buckets / (high_key - low_key) if high_key > low_key else 0.0
-        last_bucket = buckets - 1
-        for b in range(buckets):
-            bucket_head[b] = -1
-        for i in range(next_count):
-            position = (entry_keys[i] - low_key) * bucket_scale
-            b = last_bucket if position >= last_bucket else int(position)
-            entry_next[i] = bucket_head[b]
-            bucket_head[b] = i
+        if order == ORDER_QUEUE:
+            # The step's list in the order its discs were found; none joins it in
+            # mid-step, so the entries are popped in turn (the bucket queue's names
+            # are set only to be defined).
+            for i in range(next_count):
+                k = following[i]
+                mark[k] = in_agenda
+                entry_items[i] = k
+            low_key = 0.0
+            bucket_scale = 0.0
+            last_bucket = 0
+        else:
+            # The step's agenda as a bucket queue: entries in linked lists, one per bucket
+            # of the key's range, the buckets in key order; a pop takes the least entry of
+            # the first non-empty bucket (by _precedes), so the order is exactly the
+            # strict total order of _precedes.
+            low_key = np.inf
+            high_key = -np.inf
+            for i in range(next_count):
+                k = following[i]
+                mark[k] = in_agenda
+                k_key, k_second = _order_key_of(order, step_seed, k, x[k], y[k])
+                entry_keys[i] = k_key
+                entry_seconds[i] = k_second
+                entry_items[i] = k
+                if k_key < low_key:
+                    low_key = k_key
+                if k_key > high_key:
+                    high_key = k_key
+            buckets = 1
+            while buckets < next_count:
+                buckets *= 2
+            bucket_scale = buckets / (high_key - low_key) if high_key > low_key else 0.0
+            last_bucket = buckets - 1
+            for b in range(buckets):
+                bucket_head[b] = -1
+            for i in range(next_count):
+                position = (entry_keys[i] - low_key) * bucket_scale
+                b = last_bucket if position >= last_bucket else int(position)
+                entry_next[i] = bucket_head[b]
+                bucket_head[b] = i
         entries = next_count
         queued = next_count
         current_bucket = 0
         next_count = 0
         moved_this_step = False
         while queued > 0:
-            while bucket_head[_at(current_bucket)] < 0:
-                current_bucket += 1
-            best_entry = bucket_head[_at(current_bucket)]
-            best_before = -1
-            before = best_entry
-            e = entry_next[_at(best_entry)]
-            while e >= 0:
-                if _precedes(entry_keys[_at(e)], entry_seconds[_at(e)], entry_items[_at(e)],
-                             entry_keys[_at(best_entry)], entry_seconds[_at(best_entry)],
-                             entry_items[_at(best_entry)]):
-                    best_entry = e
-                    best_before = before
-                before = e
-                e = entry_next[_at(e)]
-            if best_before < 0:
-                bucket_head[_at(current_bucket)] = entry_next[_at(best_entry)]
+            if order == ORDER_QUEUE:
+                best_entry = entries - queued
+                key = 0.0
+                second = 0.0
             else:
-                entry_next[_at(best_before)] = entry_next[_at(best_entry)]
+                while bucket_head[_at(current_bucket)] < 0:
+                    current_bucket += 1
+                best_entry = bucket_head[_at(current_bucket)]
+                best_before = -1
+                before = best_entry
+                e = entry_next[_at(best_entry)]
+                while e >= 0:
+                    if _precedes(entry_keys[_at(e)], entry_seconds[_at(e)],
+                                 entry_items[_at(e)], entry_keys[_at(best_entry)],
+                                 entry_seconds[_at(best_entry)], entry_items[_at(best_entry)]):
+                        best_entry = e
+                        best_before = before
+                    before = e
+                    e = entry_next[_at(e)]
+                if best_before < 0:
+                    bucket_head[_at(current_bucket)] = entry_next[_at(best_entry)]
+                else:
+                    entry_next[_at(best_before)] = entry_next[_at(best_entry)]
+                key = entry_keys[_at(best_entry)]
+                second = entry_seconds[_at(best_entry)]
             queued -= 1
-            key = entry_keys[_at(best_entry)]
-            second = entry_seconds[_at(best_entry)]
             n = entry_items[_at(best_entry)]
 
             mark[_at(n)] = examined
@@ -1744,8 +1764,9 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                     if dx * dx + dy * dy > agenda_reach2:
                         continue
                 # A disc not yet examined whose turn is still to come is examined in
-                # this step; one already examined, or whose turn has passed, in the next.
-                if mark[_at(k)] != examined:
+                # this step; one already examined, or whose turn has passed, in the next
+                # (and in the queue order every disc found).
+                if order != ORDER_QUEUE and mark[_at(k)] != examined:
                     k_key, k_second = _order_key_of(order, step_seed, k, x[_at(k)], y[_at(k)])
                     if _precedes(key, second, n, k_key, k_second, k):
                         mark[_at(k)] = in_agenda

@@ -237,14 +237,15 @@ class DiscParameters:
         """Whether these are the default rules of the pseudo-dynamics (the random or sweep
         order, the default support and roll rules, no path recorded): the rules of
         :func:`pseudo._disc_kernels.relax` in every kernel version."""
-        return self.hot_path_rules and self.roll == "theta"
+        return (self.hot_path_rules and self.roll == "theta"
+                and self.update_order in ("random", "sweep"))
 
     @property
     def hot_path_rules(self) -> bool:
-        """Whether :func:`pseudo._disc_kernels.relax` runs these parameters: the default
-        rules, or the same with the roll until contact."""
-        return (self.update_order in ("random", "sweep") and self.support_rule == "vertical"
-                and self.record_path == "no")
+        """Whether :func:`pseudo._disc_kernels.relax` runs these parameters: the random,
+        sweep or queue order with the support nearest the vertical, either roll, no path."""
+        return (self.update_order in ("random", "sweep", "queue")
+                and self.support_rule == "vertical" and self.record_path == "no")
 
     @property
     def synchronous_hot_path(self) -> bool:
@@ -617,8 +618,8 @@ class DiscPile:
         """Remove a random floor disc, relax the avalanche, re-deposit the disc on top.
 
         The removed disc is chosen uniformly among the discs touching the floor; the
-        avalanche runs :func:`pseudo._disc_kernels.relax` (the random or sweep order, the
-        support nearest the vertical, either roll),
+        avalanche runs :func:`pseudo._disc_kernels.relax` (the random, sweep or queue
+        order, the support nearest the vertical, either roll),
         :func:`pseudo._disc_kernels.relax_synchronous` (the synchronous order, the same
         support rule) or :func:`pseudo._disc_kernels.relax_readings` (any other reading,
         or the path recorded: the same events where more than one applies); the disc then

@@ -92,6 +92,9 @@ def _steady(seed: int, **options) -> tuple[DiscPile, int]:
     ("synchronous", {"support_gap": 0.1, "delta": 0.5}),
     ("synchronous", {"roll": "until-contact"}),
     ("synchronous", {"roll": "until-contact", "support_gap": 0.05, "boundary": "walls"}),
+    ("queue", {}), ("queue", {"boundary": "walls", "delta": 0.3}),
+    ("queue", {"support_gap": 0.1, "delta": 0.5}), ("queue", {"roll": "until-contact"}),
+    ("queue", {"roll": "until-contact", "support_gap": 0.05, "boundary": "walls"}),
 ])
 def test_relax_readings_gives_relax_bit_for_bit_where_relax_knows_the_reading(order, options):
     for seed in range(4):
@@ -104,7 +107,7 @@ def test_relax_readings_gives_relax_bit_for_bit_where_relax_knows_the_reading(or
         np.testing.assert_array_equal(other._y, fast._y)
 
 
-@pytest.mark.parametrize("order", ["random", "synchronous"])
+@pytest.mark.parametrize("order", ["random", "queue", "synchronous"])
 @pytest.mark.parametrize("roll", ["theta", "until-contact"])
 def test_the_fast_kernels_give_relax_readings_bits_in_the_narrowest_periodic_bin(order, roll):
     # Width 7, the least the engine takes: the 9 x 9 block of the roll until contact wraps
@@ -438,13 +441,15 @@ READING_HASHES = {
 }
 
 
-def test_a_synchronous_run_without_the_path_has_the_events_of_one_with_it(tmp_path):
-    """Without the path the engine runs relax_synchronous, with it relax_readings."""
+@pytest.mark.parametrize("order", ["queue", "synchronous"])
+def test_a_run_without_the_path_has_the_events_of_one_with_it(tmp_path, order):
+    """Without the path the engine runs relax (queue) or relax_synchronous, with it
+    relax_readings."""
     tables, snapshots = [], []
     for record_path in ("yes", "no"):
         out = run(engine="pseudo", width=15, grains=200, events=300, seed=1,
                   out=tmp_path / record_path, progress=False, record_path=record_path,
-                  update_order="synchronous")
+                  update_order=order)
         tables.append(read_events(out / "avalanches.parquet"))
         with np.load(out / "snapshots" / "event-0000300.npz") as snapshot:
             snapshots.append((snapshot["x"], snapshot["y"]))
