@@ -16,6 +16,10 @@ byte, as a run never interrupted: work since the last checkpoint is redone, neve
 lost or duplicated.  A run killed before its first checkpoint restarts from its
 seed.
 
+Batches: an engine that gives every column of the table from one compiled call (the
+lattice, ``avalanches(count, surface_and_band=True)``) is run many events per call
+(:func:`next_batch`), which changes no byte of the run.
+
 Extension: a complete run keeps ``final-state.npz``, and ``--resume`` with a larger
 ``--events`` carries it on (:func:`_extend`); the rows and snapshots are then those
 of a run asked for the larger number from the start.
@@ -581,11 +585,12 @@ def _check_same_parameters(out: Path, pile) -> None:
 
 
 class _deferred_interrupt:
-    """Hold Ctrl-C until the event in progress is complete.
+    """Hold Ctrl-C until the event (or the batch of events, at most about
+    :data:`BATCH_SECONDS`) in progress is complete.
 
     An interrupt in the middle of an event would leave the pile half-updated (a
-    grain lifted, not yet re-deposited); the driver checks the flag between events,
-    saves a checkpoint of a whole state, and only then stops.
+    grain lifted, not yet re-deposited); the driver checks the flag between events
+    and batches, saves a checkpoint of a whole state, and only then stops.
     """
 
     def __enter__(self):
