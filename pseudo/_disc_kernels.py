@@ -200,8 +200,10 @@ def ghosted_grid(cell, width, periodic):
     whether it lies within reach.  About half the cells are empty, at random to the
     branch predictor, and its misses cost more than the stores: 1.3x the moves per
     second of :func:`relax` at N = 3000 and 10^4 (the gather was 45 % of its time).
-    (Written out in each kernel: as an inlined function taking the arrays, the gather
-    cost 15 % in reference counting.)
+    (:func:`_block_occupants`, inlined into both kernels.  An earlier inlined gather
+    taking the arrays, before the own cell was emptied and the rows unrolled, cost 15 %
+    in reference counting; this one measured as fast as its lines written out in each
+    kernel, 1.003-1.011x ``relax`` at N = 3000 and 10^4.)
     """
     rows = cell.shape[0]
     ghosted = np.empty((rows, width + 2 * GHOST_COLUMNS), dtype=np.int32)
@@ -1183,6 +1185,51 @@ def _move_reaches(radius, delta, support_gap, roll_mode):
 
 
 @njit(cache=True, inline="always")
+def _block_occupants(ghosted, n, row, ghosted_col, col_low, col_high, row_low, row_high,
+                     near):
+    """The discs of the block of cells ``row + row_low .. row + row_high`` by
+    ``ghosted_col + col_low .. ghosted_col + col_high`` of ``ghosted`` (:func:`ghosted_grid`)
+    other than ``n`` (in the cell ``(row, ghosted_col)``), row by row from the bottom and
+    left to right (the order ties are broken in), into ``near``; returns their number.
+
+    Without a branch on a cell's content (why: :func:`ghosted_grid`): every cell's entry
+    is written and the count advanced if it holds a disc, ``n``'s own cell emptied
+    meanwhile and put back after.  Rows of 4 columns, the common width at the default
+    radius and delta, are unrolled.
+    """
+    rows = ghosted.shape[0]
+    occupied = 0
+    own = ghosted[_at(row), _at(ghosted_col)]
+    ghosted[_at(row), _at(ghosted_col)] = -1 if own == n else own
+    first_col = ghosted_col + col_low
+    block_width = col_high - col_low + 1
+    for drow in range(row_low, row_high + 1):
+        r = row + drow
+        if r < 0 or r >= rows:
+            continue
+        if block_width == 4:
+            k0 = ghosted[_at(r), _at(first_col)]
+            k1 = ghosted[_at(r), _at(first_col + 1)]
+            k2 = ghosted[_at(r), _at(first_col + 2)]
+            k3 = ghosted[_at(r), _at(first_col + 3)]
+            near[_at(occupied)] = k0
+            occupied += k0 >= 0
+            near[_at(occupied)] = k1
+            occupied += k1 >= 0
+            near[_at(occupied)] = k2
+            occupied += k2 >= 0
+            near[_at(occupied)] = k3
+            occupied += k3 >= 0
+        else:
+            for dcol in range(block_width):
+                k = ghosted[_at(r), _at(first_col + dcol)]
+                near[_at(occupied)] = k
+                occupied += k >= 0
+    ghosted[_at(row), _at(ghosted_col)] = own
+    return occupied
+
+
+@njit(cache=True, inline="always")
 def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_dy, radius,
                  width, periodic, delta, rule):
     """The move of disc ``n`` at ``(x_old, y_old)`` by the rule of :func:`try_move_among`
@@ -1199,7 +1246,6 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_
     """
     (support_reach2, cos_theta, sin_theta, roll_arc, fall_gather_reach, fall_half,
      roll_gather_reach, roll_half, regather_rolls) = rule
-    rows = ghosted.shape[0]
     diameter = 2.0 * radius
     four_r2 = diameter * diameter
     x_new = x_old
@@ -1217,36 +1263,8 @@ def _decide_move(n, x_old, y_old, step_seed, x, y, ghosted, near, near_dx, near_
         row = int(math.floor(y_old))
         col_low, col_high = _block_span(x_old - col, half, gather_reach)
         row_low, row_high = _block_span(y_old - row, half, gather_reach)
-        # Without a branch on a cell's content (why: ghosted_grid; as in relax).
-        occupied = 0
-        ghosted_col = col + GHOST_COLUMNS
-        own = ghosted[_at(row), _at(ghosted_col)]
-        ghosted[_at(row), _at(ghosted_col)] = -1 if own == n else own
-        first_col = ghosted_col + col_low
-        block_width = col_high - col_low + 1
-        for drow in range(row_low, row_high + 1):
-            r = row + drow
-            if r < 0 or r >= rows:
-                continue
-            if block_width == 4:
-                k0 = ghosted[_at(r), _at(first_col)]
-                k1 = ghosted[_at(r), _at(first_col + 1)]
-                k2 = ghosted[_at(r), _at(first_col + 2)]
-                k3 = ghosted[_at(r), _at(first_col + 3)]
-                near[_at(occupied)] = k0
-                occupied += k0 >= 0
-                near[_at(occupied)] = k1
-                occupied += k1 >= 0
-                near[_at(occupied)] = k2
-                occupied += k2 >= 0
-                near[_at(occupied)] = k3
-                occupied += k3 >= 0
-            else:
-                for dcol in range(block_width):
-                    k = ghosted[_at(r), _at(first_col + dcol)]
-                    near[_at(occupied)] = k
-                    occupied += k >= 0
-        ghosted[_at(row), _at(ghosted_col)] = own
+        occupied = _block_occupants(ghosted, n, row, col + GHOST_COLUMNS, col_low,
+                                    col_high, row_low, row_high, near)
         count = 0
         for i in range(occupied):
             k = near[i]
@@ -1569,40 +1587,10 @@ def relax(hole_x, hole_y, x, y, cell, radius, width, periodic, delta, order, rng
                 row = int(math.floor(y_old))
                 col_low, col_high = _block_span(x_old - col, half, gather_reach)
                 row_low, row_high = _block_span(y_old - row, half, gather_reach)
-                # Without a branch on a cell's content (why: ghosted_grid): first
-                # every cell's entry, the count advanced if it holds a disc (n's own
-                # cell emptied meanwhile), then every such disc's separation, the count
-                # advanced if within reach.  Rows of 4 columns, the common width at
-                # the default radius and delta, are unrolled.
-                occupied = 0
-                ghosted_col = col + GHOST_COLUMNS
-                own = ghosted[_at(row), _at(ghosted_col)]
-                ghosted[_at(row), _at(ghosted_col)] = -1 if own == n else own
-                first_col = ghosted_col + col_low
-                block_width = col_high - col_low + 1
-                for drow in range(row_low, row_high + 1):
-                    r = row + drow
-                    if r < 0 or r >= rows:
-                        continue
-                    if block_width == 4:
-                        k0 = ghosted[_at(r), _at(first_col)]
-                        k1 = ghosted[_at(r), _at(first_col + 1)]
-                        k2 = ghosted[_at(r), _at(first_col + 2)]
-                        k3 = ghosted[_at(r), _at(first_col + 3)]
-                        near[_at(occupied)] = k0
-                        occupied += k0 >= 0
-                        near[_at(occupied)] = k1
-                        occupied += k1 >= 0
-                        near[_at(occupied)] = k2
-                        occupied += k2 >= 0
-                        near[_at(occupied)] = k3
-                        occupied += k3 >= 0
-                    else:
-                        for dcol in range(block_width):
-                            k = ghosted[_at(r), _at(first_col + dcol)]
-                            near[_at(occupied)] = k
-                            occupied += k >= 0
-                ghosted[_at(row), _at(ghosted_col)] = own
+                # The discs of the block, then those within reach with their
+                # separations (both without a branch on a cell's content).
+                occupied = _block_occupants(ghosted, n, row, col + GHOST_COLUMNS, col_low,
+                                            col_high, row_low, row_high, near)
                 count = 0
                 for i in range(occupied):
                     k = near[i]
