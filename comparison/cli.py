@@ -286,6 +286,15 @@ def _build_parser() -> _Parser:
     bench = commands.add_parser("bench", help="measure the speed of the engines and analyses")
     bench.add_argument("--json", action="store_true", help="print JSON instead of a table")
     bench.add_argument("--quick", action="store_true", help="smaller sizes (for a smoke test)")
+    bench.add_argument("--variant", action="append", metavar="FILE",
+                       help="instead of the benchmarks, time this changed copy of the "
+                            "engine's kernel module against the kernel in use on the same "
+                            "steady events, and check its bits (repeatable)")
+    bench.add_argument("--engine", default=None, help="the engine of --variant: pseudo "
+                       "(a copy of pseudo/_disc_kernels.py, the default), lattice-a or "
+                       "lattice-b (of pseudo/_lattice_kernels.py)")
+    bench.add_argument("--rounds", type=int, default=None,
+                       help="alternated rounds of --variant (default 3)")
     return parser
 
 
@@ -589,6 +598,20 @@ def _given_engine_options(args: argparse.Namespace) -> dict:
 def _bench(args: argparse.Namespace) -> int:
     from comparison.bench import format_table, run_benchmarks
 
+    if args.variant is None:
+        if args.engine is not None or args.rounds is not None:
+            raise InputError("--engine and --rounds go with --variant")
+    else:
+        from comparison.bench.variants import compare_variants, format_variants
+
+        rounds = 3 if args.rounds is None else args.rounds
+        if rounds < 1:
+            raise InputError(f"--rounds must be at least 1, got {rounds}")
+        rows = compare_variants(args.variant, args.engine or "pseudo", quick=args.quick,
+                                rounds=rounds,
+                                progress=lambda line: print(line, file=sys.stderr))
+        print(json.dumps(rows, indent=2) if args.json else format_variants(rows))
+        return 0
     results = run_benchmarks(quick=args.quick)
     print(json.dumps(results, indent=2) if args.json else format_table(results))
     return 0

@@ -15,7 +15,7 @@ the files and the analysis treat it like the disc engine.
 from __future__ import annotations
 
 import json
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -232,6 +232,10 @@ class LatticePile:
     of distinct grains moved, ``lifetime`` the number of time steps with at
     least one move.
     """
+
+    #: The batch kernel of :meth:`avalanches` (a subclass may pick another with the same
+    #: signature, as ``avalanches bench --variant`` does to time a changed kernel module).
+    _avalanche_batch: ClassVar = staticmethod(kernels.avalanche_batch)
 
     def __init__(
         self,
@@ -678,7 +682,7 @@ class LatticePile:
             todo = min(chunk, count - done)
             seeds = self._rng.integers(2**63, size=todo)
             self._ensure_headroom(minimum_height=self._top + todo + _HEADROOM + 2)
-            finished = kernels.avalanche_batch(
+            finished = self._avalanche_batch(
                 self._grid,
                 self._gx,
                 self._gy,
