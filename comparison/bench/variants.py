@@ -11,10 +11,10 @@ of them.  Reported per kernel: moves per CPU second summed over the rounds, the 
 the kernel in use, and whether it made the same bits (a digest of every event's size and
 of the final pile: a kernel meant to keep the bits must give the kernel's digest).
 
-The steady piles are those of ``avalanches bench`` (discs: N = 10^4, L = 140 after 2000
-avalanches, about a minute; lattice: N = 10^4, L = 105 after 2 N avalanches), or smaller
-with ``quick``.  Differences of a few per cent are within the noise of a shared machine:
-compare a variant with a copy of the kernel that is the same but for its file first.
+The steady piles have the sizes of ``avalanches bench`` (discs: N = 10^4, L = 140 after
+2000 avalanches, about a minute; lattice: N = 10^4, L = 105 after 2 N avalanches), or
+smaller with ``quick``.  Differences of a few per cent are within the noise of a shared
+machine: an unchanged copy of the kernel module, timed beside the variant, shows how much.
 """
 
 from __future__ import annotations
