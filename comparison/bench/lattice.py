@@ -92,10 +92,12 @@ class _PreviousKernelPile(LatticePile):
         return {"size": table[:, 3].copy()}
 
 
-def _steady_state(model: str, grains: int, width: int, seed: int) -> dict[str, np.ndarray]:
+def _steady_state(model: str, grains: int, width: int, seed: int,
+                  warm_up: int | None = None) -> dict[str, np.ndarray]:
+    """The checkpoint of a fresh deposit after ``warm_up`` avalanches (default 2 N)."""
     pile = LatticePile.deposit(grains=grains, width=width, rng=seed, model=model)
     # Two avalanches per grain reach the density plateau (measured: under one).
-    pile.avalanches(2 * grains)
+    pile.avalanches(2 * grains if warm_up is None else warm_up)
     return pile.checkpoint()
 
 

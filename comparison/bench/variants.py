@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from comparison.bench import discs as disc_bench
+from comparison.bench import lattice as lattice_bench
 from engine_api import InputError
 from pseudo.discs import DiscPile
 from pseudo.lattice import LatticePile
@@ -73,15 +75,11 @@ LATTICE_SIZES = {False: (10_000, 105, 20_000, 20_000), True: (600, 26, 1_200, 2_
 
 
 def _steady_pile(engine: str, grains: int, width: int, warm_up: int) -> dict[str, np.ndarray]:
-    """The checkpoint of a pile of ``engine`` after ``warm_up`` avalanches on a fresh deposit."""
+    """The checkpoint of a pile of ``engine`` after ``warm_up`` avalanches on a fresh
+    deposit, made as the bench makes its steady piles."""
     if engine == "pseudo":
-        pile = DiscPile.deposit(grains=grains, width=width, rng=2)
-        for _ in range(warm_up):
-            pile.avalanche()
-        return pile.checkpoint()
-    lattice = LatticePile.deposit(grains=grains, width=width, rng=1, model=engine[-1].upper())
-    lattice.avalanches(warm_up)
-    return lattice.checkpoint()
+        return disc_bench._steady_pile(grains, width, warm_up).checkpoint()
+    return lattice_bench._steady_state(engine[-1].upper(), grains, width, 1, warm_up)
 
 
 def _disc_round(pile_class: type, checkpoint: dict, events: int) -> tuple[float, int, str]:
