@@ -9,6 +9,8 @@ changes one number of its result (other bits by construction).
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import textwrap
 
 import pytest
@@ -111,3 +113,17 @@ def test_an_error_inside_a_variant_is_its_own_and_keeps_its_traceback(tmp_path):
     broken = _write(tmp_path, "broken.py", "raise RuntimeError('a broken variant')\n")
     with pytest.raises(RuntimeError, match="a broken variant"):
         main(["bench", "--variant", str(broken)])
+
+
+def test_a_variant_cached_on_disk_loads_again_in_another_process(tmp_path):
+    # A copy of a kernel module keeps its cache=True: a second process finds the compiled
+    # kernel in Numba's disk cache, which must be able to import the variant's module.
+    _write(tmp_path, "cached.py", LATTICE_OTHER.replace("@njit\n", "@njit(cache=True)\n"))
+    code = ("from comparison.bench.variants import compare_variants; "
+            "rows = compare_variants(['cached.py'], 'lattice-b', rounds=1, "
+            f"sizes={LATTICE_SIZES!r}); print([row['same_bits'] for row in rows])")
+    for _ in range(2):
+        done = subprocess.run([sys.executable, "-c", code], cwd=tmp_path,
+                              capture_output=True, text=True, check=False)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == "[True, False]"

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import itertools
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -41,9 +41,6 @@ __all__ = ["DISC_SIZES", "ENGINES", "LATTICE_SIZES", "compare_variants", "format
 #: The engines a variant can be timed on, and the kernel function a variant must define.
 ENGINES = {"pseudo": "relax", "lattice-a": "avalanche_batch", "lattice-b": "avalanche_batch"}
 
-_module_names = itertools.count()
-
-
 def load_variant(path: str | Path, engine: str) -> Any:
     """The module of the file ``path``, checked to define the kernel ``engine`` runs.
 
@@ -55,12 +52,21 @@ def load_variant(path: str | Path, engine: str) -> Any:
     path = Path(path)
     if not path.is_file() or path.suffix != ".py":
         raise InputError(f"--variant {path} is not a Python file")
-    spec = importlib.util.spec_from_file_location(
-        f"_avalanche_kernel_variant_{next(_module_names)}", path)
+    # Registered under a name fixed by the file: Numba's disk cache of a kernel compiled
+    # with cache=True (as in a plain copy of a kernel module) names its module, and
+    # another process loading the cached kernel imports it by that name.
+    name = "_avalanche_kernel_variant_" + hashlib.sha1(
+        str(path.resolve()).encode()).hexdigest()[:16]
+    spec = importlib.util.spec_from_file_location(name, path)
     if spec is None or spec.loader is None:  # pragma: no cover - a .py file always has one
         raise InputError(f"--variant {path} cannot be imported")
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[name]
+        raise
     kernel = ENGINES[engine]
     if not callable(getattr(module, kernel, None)):
         raise InputError(f"--variant {path} defines no {kernel}, which the {engine} engine "
