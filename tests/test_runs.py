@@ -16,7 +16,7 @@ from conftest import error_line
 
 import comparison
 from comparison.cli import main
-from comparison.runs.io import read_events, read_json
+from comparison.runs.io import read_events, read_json, read_npz
 
 RUN = ["--engine", "pseudo", "--width", "15", "--grains", "300", "--seed", "21",
        "--snapshot-every", "40"]
@@ -90,6 +90,39 @@ def test_killed_run_resumes_to_identical_bytes(tmp_path, how):
     assert resumed.wait(timeout=300) == 0, log.read_text()
     assert _tree_bytes(out) == _tree_bytes(reference)
     assert not (out / "checkpoint.npz").exists()
+
+
+class _Killed(BaseException):
+    """The process dying: nothing of the driver runs after it."""
+
+
+def test_a_run_killed_between_a_write_and_its_rename_resumes_to_identical_bytes(
+        tmp_path, monkeypatch):
+    # The kill of test_killed_run_resumes_to_identical_bytes, landed where it can leave
+    # a file behind: a snapshot written in full (the temporary file), not yet renamed.
+    arguments = {"engine": "pseudo", "width": 15, "grains": 300, "events": 60, "seed": 21,
+                 "snapshot_every": 40, "progress": False}
+    reference = comparison.run(**arguments, out=tmp_path / "reference")
+    out = tmp_path / "killed"
+    real_replace = os.replace
+
+    def replace_then_die_at_the_second_snapshot(source, destination):
+        if Path(destination).name == "event-0000040.npz":
+            raise _Killed
+        real_replace(source, destination)
+
+    # The run that resumes is another process: another pid, another temporary name.
+    monkeypatch.setattr(os, "getpid", lambda: 4_000_000_001)
+    monkeypatch.setattr(os, "replace", replace_then_die_at_the_second_snapshot)
+    with pytest.raises(_Killed):
+        comparison.run(**arguments, out=out, checkpoint_seconds=0.0)
+    monkeypatch.undo()
+    assert [p.name for p in (out / "snapshots").iterdir() if p.name.startswith(".")] == [
+        ".event-0000040.npz.tmp-4000000001"]
+    assert read_npz(out / "checkpoint.npz")["driver_events_done"] == 39
+    comparison.run(**arguments, out=out, resume=True)
+    assert _tree_bytes(out) == _tree_bytes(reference)
+    assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in reference.iterdir())
 
 
 def _listing(folder: Path) -> dict[str, tuple[int, int]]:

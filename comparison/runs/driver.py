@@ -14,7 +14,8 @@ checkpoint to a state that produces the same future events bit for bit, so a run
 killed at any moment and resumed ends with the same rows and snapshots, byte for
 byte, as a run never interrupted: work since the last checkpoint is redone, never
 lost or duplicated.  A run killed before its first checkpoint restarts from its
-seed.
+seed.  A kill between a file's write and its rename leaves the file as it was and a
+temporary file beside it, which the resumed run deletes.
 
 Batches: an engine that gives every column of the table from one compiled call (the
 lattice, ``avalanches(count, surface_and_band=True)``) is run many events per call
@@ -59,6 +60,7 @@ from comparison.runs.io import (
     read_events,
     read_json,
     read_npz,
+    remove_unfinished_writes,
     write_events,
     write_json,
     write_npz,
@@ -343,6 +345,10 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     total = request["events"]
     every = request["snapshot_every"]
     checkpoint_path = out / "checkpoint.npz"
+    # A run killed in the middle of writing a file (between the write and the
+    # rename) left its temporary file; the write is redone, the file is not needed.
+    for folder in (out, out / "snapshots"):
+        remove_unfinished_writes(folder)
     done = 0
     state = None
     if pile is None and checkpoint_path.is_file():

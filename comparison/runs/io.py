@@ -33,6 +33,7 @@ __all__ = [
     "read_run_events",
     "read_snapshot",
     "recorded",
+    "remove_unfinished_writes",
     "snapshot_arrays",
     "write_events",
     "write_json",
@@ -69,15 +70,36 @@ CHECKPOINT_ROW_PREFIX = "driver_"
 _FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
+def _temporary_path(path: Path) -> Path:
+    """The file :func:`atomic_write_bytes` writes before renaming it to ``path``."""
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file and a rename."""
+    """Write ``data`` to ``path`` through a temporary file and a rename.
+
+    A process killed between the two leaves ``path`` as it was and the temporary
+    file beside it (:func:`remove_unfinished_writes` clears it).
+    """
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp = _temporary_path(path)
     with open(tmp, "wb") as handle:
         handle.write(data)
         handle.flush()
         os.fsync(handle.fileno())
     os.replace(tmp, path)
+
+
+def remove_unfinished_writes(folder: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary files that writes in ``folder`` killed before their rename
+    left there (:func:`atomic_write_bytes`); return them.
+
+    Only for a folder no live process is writing in, such as a run being resumed.
+    """
+    left = sorted(path for path in Path(folder).glob(".*.tmp-*") if path.is_file())
+    for path in left:
+        path.unlink(missing_ok=True)
+    return left
 
 
 def npz_bytes(arrays: Mapping[str, Any]) -> bytes:

@@ -485,14 +485,6 @@ def _exclusive(lock_path: Path) -> Iterator[None]:
             fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
 
 
-def _remove_partial_writes(run_dir: Path) -> None:
-    """Delete temporary files a killed writer left (``.NAME.tmp-PID``, see comparison.runs.io)."""
-    for folder in (run_dir, run_dir / "snapshots"):
-        if folder.is_dir():
-            for path in folder.glob(".*.tmp-*"):
-                path.unlink()
-
-
 def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
     """Run, continue or skip one run of a sweep: the Dask task.
 
@@ -525,7 +517,6 @@ def run_one(spec: Mapping[str, Any]) -> dict[str, Any]:
         if (out / "run.json").is_file():
             started_as = ("complete" if read_json(out / "run.json").get("status") == "complete"
                           else "resumed")
-            _remove_partial_writes(out)
             run(resume=True, **arguments)
         else:
             # A writer killed between creating the folder and writing run.json left
