@@ -96,30 +96,39 @@ class _Killed(BaseException):
     """The process dying: nothing of the driver runs after it."""
 
 
+# With a checkpoint after every event: the kill in the first write of the second
+# snapshot (after the checkpoint of event 39), or in the 30th write of the checkpoint.
+@pytest.mark.parametrize(("name", "folder", "kill_at", "checkpointed"), [
+    ("event-0000040.npz", "snapshots", 1, 39),
+    ("checkpoint.npz", ".", 30, 29),
+])
 def test_a_run_killed_between_a_write_and_its_rename_resumes_to_identical_bytes(
-        tmp_path, monkeypatch):
+        tmp_path, monkeypatch, name, folder, kill_at, checkpointed):
     # The kill of test_killed_run_resumes_to_identical_bytes, landed where it can leave
-    # a file behind: a snapshot written in full (the temporary file), not yet renamed.
+    # a file behind: a file written in full (the temporary file), not yet renamed.
     arguments = {"engine": "pseudo", "width": 15, "grains": 300, "events": 60, "seed": 21,
                  "snapshot_every": 40, "progress": False}
     reference = comparison.run(**arguments, out=tmp_path / "reference")
     out = tmp_path / "killed"
     real_replace = os.replace
+    renames = []
 
-    def replace_then_die_at_the_second_snapshot(source, destination):
-        if Path(destination).name == "event-0000040.npz":
-            raise _Killed
+    def replace_then_die(source, destination):
+        if Path(destination).name == name:
+            renames.append(destination)
+            if len(renames) == kill_at:
+                raise _Killed
         real_replace(source, destination)
 
     # The run that resumes is another process: another pid, another temporary name.
     monkeypatch.setattr(os, "getpid", lambda: 4_000_000_001)
-    monkeypatch.setattr(os, "replace", replace_then_die_at_the_second_snapshot)
+    monkeypatch.setattr(os, "replace", replace_then_die)
     with pytest.raises(_Killed):
         comparison.run(**arguments, out=out, checkpoint_seconds=0.0)
     monkeypatch.undo()
-    assert [p.name for p in (out / "snapshots").iterdir() if p.name.startswith(".")] == [
-        ".event-0000040.npz.tmp-4000000001"]
-    assert read_npz(out / "checkpoint.npz")["driver_events_done"] == 39
+    hidden = [str(p.relative_to(out)) for p in out.rglob(".*")]
+    assert hidden == [str(Path(folder) / f".{name}.tmp-4000000001")]
+    assert read_npz(out / "checkpoint.npz")["driver_events_done"] == checkpointed
     comparison.run(**arguments, out=out, resume=True)
     assert _tree_bytes(out) == _tree_bytes(reference)
     assert sorted(p.name for p in out.iterdir()) == sorted(p.name for p in reference.iterdir())
