@@ -259,6 +259,10 @@ def run(*, engine: str, width: int | None = None, grains: int | None = None, eve
         if recorded_kernel != current_kernel:
             raise InputError(f"cannot resume {out}: it was made by kernel version "
                              f"{recorded_kernel}, this code runs version {current_kernel}")
+        # A run killed in the middle of writing a file (between the write and the
+        # rename) left its temporary file; the write is redone, the file is not needed.
+        for folder in (out, out / "snapshots"):
+            remove_unfinished_writes(folder)
         if differing:
             _extend(out, recorded, request, start_file, complete)
         return _continue(out, request, progress, checkpoint_seconds, on_event,
@@ -345,10 +349,6 @@ def _continue(out: Path, request: dict[str, Any], progress: bool | None,
     total = request["events"]
     every = request["snapshot_every"]
     checkpoint_path = out / "checkpoint.npz"
-    # A run killed in the middle of writing a file (between the write and the
-    # rename) left its temporary file; the write is redone, the file is not needed.
-    for folder in (out, out / "snapshots"):
-        remove_unfinished_writes(folder)
     done = 0
     state = None
     if pile is None and checkpoint_path.is_file():

@@ -70,11 +70,6 @@ CHECKPOINT_ROW_PREFIX = "driver_"
 _FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
-def _temporary_path(path: Path) -> Path:
-    """The file :func:`atomic_write_bytes` writes before renaming it to ``path``."""
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
-
-
 def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file and a rename.
 
@@ -82,7 +77,7 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     file beside it (:func:`remove_unfinished_writes` clears it).
     """
     path = Path(path)
-    tmp = _temporary_path(path)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as handle:
         handle.write(data)
         handle.flush()
@@ -90,16 +85,15 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
     os.replace(tmp, path)
 
 
-def remove_unfinished_writes(folder: str | os.PathLike[str]) -> list[Path]:
+def remove_unfinished_writes(folder: str | os.PathLike[str]) -> None:
     """Delete the temporary files that writes in ``folder`` killed before their rename
-    left there (:func:`atomic_write_bytes`); return them.
+    left there (``.NAME.tmp-PID``, :func:`atomic_write_bytes`).
 
     Only for a folder no live process is writing in, such as a run being resumed.
     """
-    left = sorted(path for path in Path(folder).glob(".*.tmp-*") if path.is_file())
-    for path in left:
-        path.unlink(missing_ok=True)
-    return left
+    for path in Path(folder).glob(".*.tmp-*"):
+        if path.is_file():
+            path.unlink(missing_ok=True)
 
 
 def npz_bytes(arrays: Mapping[str, Any]) -> bytes:
